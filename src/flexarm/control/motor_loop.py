@@ -1,0 +1,140 @@
+"""The inner (motor-position) loop of Fig. 3, with the compensation (4).
+
+At each sample ``k`` (period ``T``, 3 ms in the paper)::
+
+    w[k] = θmr[k] − B(z)·θm[k]                      B(z) = b0 + b1 z⁻¹   (feedback)
+    i[k] = A(z)·w[k] + i_c[k]                        A(z) = a0 + a1 z⁻¹   (forward)
+    i_c  = (Ct ± CF)/K,  Ct = H Θ + h_{n+1} θm      (3), (4)
+
+and ``i[k]`` is limited to the amplifier's current. ``A(1)`` is the loop gain [A/rad];
+``B(1) = 1`` makes the motor settle on its reference. The paper's design (6.1.1):
+``A(z) = 17.442 − 2.442 z⁻¹``, ``B(z) = 6.667 − 5.667 z⁻¹``.
+
+Friction compensation: the sign of ``CF`` in (4) is the sign of the motor velocity,
+estimated by the backward difference (17). At rest (no encoder motion over one sample)
+the velocity has no sign; flexarm then uses the sign of the current the loop demands,
+so that the compensation helps the motor break away in the direction it is asked to go
+(``friction_sign="velocity-or-demand"``, the default); ``"velocity"`` applies no
+Coulomb compensation at rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ..errors import DesignError, describe
+from ..model.arm import Arm
+
+__all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP"]
+
+_FRICTION_SIGNS = ("velocity-or-demand", "velocity")
+
+
+@dataclass(frozen=True)
+class MotorLoopDesign:
+    """First-order forward and feedback compensators of Fig. 3 at period ``period``."""
+
+    a0: float
+    a1: float
+    b0: float
+    b1: float
+    period: float = 0.003
+
+    def __post_init__(self) -> None:
+        for name in ("a0", "a1", "b0", "b1", "period"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise DesignError(f"motor_loop.{name}: expected a finite number, got {describe(value)}")
+        if self.period <= 0:
+            raise DesignError(f"motor_loop.period: expected a time > 0 s, got {describe(self.period)}")
+        if abs(self.b0 + self.b1 - 1.0) > 1e-3:
+            raise DesignError(
+                f"motor_loop: expected B(1) = b0 + b1 = 1 so the motor settles on its reference, "
+                f"got {self.b0 + self.b1:g}"
+            )
+
+    @property
+    def forward(self) -> control.TransferFunction:
+        """``A(z)`` as a python-control transfer function [A/rad]."""
+        return control.tf([self.a0, self.a1], [1.0, 0.0], self.period)
+
+    @property
+    def feedback(self) -> control.TransferFunction:
+        """``B(z)`` as a python-control transfer function."""
+        return control.tf([self.b0, self.b1], [1.0, 0.0], self.period)
+
+    def closed_loop(self, arm: Arm) -> control.TransferFunction:
+        """Linear ``θm/θmr`` of the compensated motor (5) with ZOH and one-sample delay."""
+        motor = arm.motor
+        plant = control.tf([motor.torque_constant / motor.inertia],
+                           [1.0, motor.viscous_friction / motor.inertia, 0.0])
+        delay = control.tf([1.0], [1.0, 0.0], self.period)
+        loop = control.c2d(plant, self.period, method="zoh") * delay
+        return control.minreal(control.feedback(self.forward * loop, self.feedback), verbose=False)
+
+
+PAPER_MOTOR_LOOP = MotorLoopDesign(a0=17.442, a1=-2.442, b0=6.667, b1=-5.667, period=0.003)
+
+
+class MotorLoop:
+    """Stateful inner loop: ``step(θmr, θm, Θ) -> current`` once per ``design.period``.
+
+    Parameters
+    ----------
+    arm
+        The nominal arm: supplies ``K``, ``CF``, ``H``, ``h_{n+1}`` and the current limit
+        (none of which depends on the payload).
+    design
+        The compensators ``A(z)``, ``B(z)``.
+    friction_sign
+        ``"velocity-or-demand"`` (default) or ``"velocity"``; see the module docstring.
+    compensate_friction, compensate_coupling
+        Switch the two terms of (4) on or off.
+    """
+
+    def __init__(self, arm: Arm, design: MotorLoopDesign = PAPER_MOTOR_LOOP, *,
+                 friction_sign: str = "velocity-or-demand", compensate_friction: bool = True,
+                 compensate_coupling: bool = True) -> None:
+        if friction_sign not in _FRICTION_SIGNS:
+            raise DesignError(
+                f"friction_sign: expected one of {', '.join(_FRICTION_SIGNS)}, got {describe(friction_sign)}"
+            )
+        self.design = design
+        self.period = design.period
+        self._k = arm.motor.torque_constant
+        self._cf = arm.motor.coulomb_friction if compensate_friction else 0.0
+        self._h = np.array(arm.beam.coupling) if compensate_coupling else np.zeros(arm.n)
+        self._h_motor = arm.beam.coupling_motor if compensate_coupling else 0.0
+        self._limit = arm.motor.current_limit
+        self._use_demand = friction_sign == "velocity-or-demand"
+        self.reset()
+
+    def reset(self) -> None:
+        self._previous_motor: float | None = None
+        self._previous_w = 0.0
+        self.last_compensation = 0.0
+
+    def step(self, motor_reference: float, motor_angle: float, mass_angles) -> float:
+        """Current [A] for this sample (to be applied at the next one)."""
+        d = self.design
+        previous = motor_angle if self._previous_motor is None else self._previous_motor
+        w = motor_reference - (d.b0 * motor_angle + d.b1 * previous)
+        demand = d.a0 * w + d.a1 * self._previous_w
+        self._previous_w = w
+        self._previous_motor = motor_angle
+        velocity = motor_angle - previous  # sign of (17); T > 0 does not change it
+        if velocity != 0.0:
+            sign = 1.0 if velocity > 0 else -1.0
+        elif self._use_demand and demand != 0.0:
+            sign = 1.0 if demand > 0 else -1.0
+        else:
+            sign = 0.0
+        coupling = float(self._h @ np.asarray(mass_angles, dtype=float)) + self._h_motor * motor_angle
+        compensation = (coupling + sign * self._cf) / self._k
+        self.last_compensation = compensation
+        current = demand + compensation
+        return min(max(current, -self._limit), self._limit)

@@ -1,0 +1,71 @@
+"""Units at the edges: parse user quantities with pint, return SI floats.
+
+Inside flexarm every number is SI (kg, m, s, rad, A, N·m). Strings such as ``"133g"``,
+``"0.5 mrad"`` or ``"0.674 lbf*in/rad"`` are converted here, and only here; a bare
+number is taken as already SI.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import pint
+
+from .errors import UnitError, describe
+
+__all__ = ["parse_quantity"]
+
+
+@lru_cache(maxsize=1)
+def _registry() -> pint.UnitRegistry:
+    return pint.UnitRegistry()
+
+
+def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
+    """Convert ``value`` to a float in ``unit`` (an SI unit string).
+
+    Parameters
+    ----------
+    value
+        A string with units (``"54 g"``), or a bare number taken as SI.
+    unit
+        The SI unit to convert to, e.g. ``"kg"``, ``"rad"``, ``"s"``.
+    field
+        Name used in error messages (e.g. ``"--payload"``).
+
+    Raises
+    ------
+    UnitError
+        If the text is not a quantity, has the wrong dimension, or is not finite.
+    """
+    if isinstance(value, bool):
+        raise UnitError(f"{field}: expected a quantity in {unit}, got {describe(value)}")
+    if isinstance(value, (int, float)):
+        number = float(value)
+    elif isinstance(value, str):
+        text = value.strip()
+        if not text:
+            raise UnitError(f"{field}: expected a quantity in {unit}, got an empty string")
+        ureg = _registry()
+        try:
+            quantity = ureg.Quantity(text)
+        except Exception:  # pint raises many types for malformed text
+            raise UnitError(
+                f"{field}: cannot read {describe(value)} as a quantity (expected e.g. '1.5 {unit}')"
+            ) from None
+        if isinstance(quantity, (int, float)):
+            number = float(quantity)
+        else:
+            try:
+                number = float(quantity.to(unit).magnitude)
+            except pint.DimensionalityError:
+                raise UnitError(
+                    f"{field}: {describe(value)} has units of {quantity.dimensionality}, "
+                    f"expected a quantity convertible to {unit}"
+                ) from None
+    else:
+        raise UnitError(f"{field}: expected a number or a string with units, got {describe(value)}")
+    if not math.isfinite(number):
+        raise UnitError(f"{field}: expected a finite quantity, got {describe(value)}")
+    return number
