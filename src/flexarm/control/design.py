@@ -15,7 +15,7 @@ CONTROLLER_KINDS = ("nominal", "adaptive")
 
 
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
-                     start: float = 0.1, settle_time: float = 1.0,
+                     start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
                      estimator: str = "double-integration", release_after: float = 0.15,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
                      friction_sign: str = "velocity-or-demand"):
@@ -31,6 +31,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         The tip motion; defaults to ``arm.maneuver``.
     start
         Time the motion starts [s] (the arm rests before).
+    initial_angle
+        Tip angle at rest before the motion [rad]; the move goes to
+        ``initial_angle + maneuver.distance``.
     settle_time
         Time after the motion included in the controller's ``horizon`` [s].
     estimator
@@ -61,7 +64,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
             f"{describe(arm.non_minimum_phase_zeros().round(4).tolist())}); the general scheme "
             "of section 4.2 is not available yet"
         )
-    profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start)
+    profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
+                               initial=initial_angle)
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     payload = None
     if controller == "adaptive":

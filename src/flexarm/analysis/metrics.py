@@ -1,0 +1,101 @@
+"""Tracking metrics and run records.
+
+Windows (all on the simulator's sample instants, true plant angles):
+
+- ``rms_tip_error_rad``, ``max_tip_error_rad``: over the whole run ``[0, duration]``,
+  error = commanded tip reference ``θnr`` − true tip angle ``θn``;
+- ``final_tip_error_rad``: ``|θnr − θn|`` at the last sample;
+- ``max_current_A``: largest ``|i|`` the amplifier applied over the whole run;
+- ``stable``: the closed loop is judged stable when every signal is finite **and** over
+  the *final window* (the last ``final_window`` seconds, which must follow the end of
+  the motion) the tip error is either *settled* (``max |e| ≤ settle_tolerance``) or
+  *clearly decaying* (the peak ``|e|`` over the window's second half is at most half the
+  peak over its first half). A run that diverges, or that keeps oscillating in a
+  saturation limit cycle, is not stable; one still converging is.
+
+``settle_tolerance`` defaults to 2 % of the move's distance (at least 1 mrad).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SimulationError, describe
+from ..sim.simulate import SimulationResult
+
+__all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS"]
+
+RUN_RECORD_FIELDS = (
+    "experiment", "figure", "arm", "payload_kg", "controller", "payload_estimate_kg",
+    "rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad", "max_current_A",
+    "stable", "seed", "duration_s",
+)
+
+
+@dataclass(frozen=True)
+class TipMetrics:
+    rms_tip_error_rad: float
+    max_tip_error_rad: float
+    final_tip_error_rad: float
+    max_current_A: float
+    stable: bool
+    settled: bool
+    decaying: bool
+
+
+def _finite_or_inf(value: float) -> float:
+    return float(value) if math.isfinite(value) else math.inf
+
+
+def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = None,
+                final_window: float = 0.3) -> TipMetrics:
+    """Tracking metrics of ``result`` (see the module docstring for the windows)."""
+    if not (math.isfinite(final_window) and final_window > 0):
+        raise SimulationError(f"final_window: expected a positive time in s, got {describe(final_window)}")
+    error = result.tip_error
+    reference = result.tip_reference
+    if settle_tolerance is None:
+        span = float(np.max(reference) - np.min(reference))
+        settle_tolerance = max(0.02 * span, 1e-3)
+    finite = bool(np.all(np.isfinite(error)) and np.all(np.isfinite(result.current)))
+    abs_error = np.abs(error)
+    window = abs_error[result.t >= result.t[-1] - final_window]
+    if window.size < 4:
+        raise SimulationError(f"final_window: {final_window} s holds fewer than 4 samples")
+    half = window.size // 2
+    settled = finite and float(window.max()) <= settle_tolerance
+    decaying = finite and float(window[half:].max()) <= 0.5 * float(window[:half].max())
+    return TipMetrics(
+        rms_tip_error_rad=_finite_or_inf(np.sqrt(np.mean(error**2))),
+        max_tip_error_rad=_finite_or_inf(abs_error.max()),
+        final_tip_error_rad=_finite_or_inf(abs_error[-1]),
+        max_current_A=_finite_or_inf(np.max(np.abs(result.current))),
+        stable=bool(finite and (settled or decaying)),
+        settled=bool(settled),
+        decaying=bool(decaying),
+    )
+
+
+def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
+               controller: str, **metric_options) -> dict:
+    """The run record of ``result`` (fields ``RUN_RECORD_FIELDS``), JSON-ready."""
+    metrics = tip_metrics(result, **metric_options)
+    estimate = result.payload_estimate
+    return {
+        "experiment": experiment,
+        "figure": figure,
+        "arm": result.arm.name,
+        "payload_kg": result.arm.tip_mass,
+        "controller": controller,
+        "payload_estimate_kg": None if estimate is None else float(estimate),
+        "rms_tip_error_rad": metrics.rms_tip_error_rad,
+        "max_tip_error_rad": metrics.max_tip_error_rad,
+        "final_tip_error_rad": metrics.final_tip_error_rad,
+        "max_current_A": metrics.max_current_A,
+        "stable": metrics.stable,
+        "seed": result.seed,
+        "duration_s": float(result.t[-1]),
+    }

@@ -1,0 +1,189 @@
+"""The ``flexarm`` command line.
+
+    flexarm reproduce {single-mass,all} [--out DIR] [--seed N]
+    flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
+                         [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
+
+Quantities take units (``133g``, ``0.5mrad``, ``2 s``); a bare number is SI. Errors
+print one line on stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import FlexarmError
+from .units import parse_quantity
+
+__all__ = ["main"]
+
+REPRODUCIBLE = ("single-mass", "all")
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise _UsageError(message)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _progress(index: int, total: int, label: str) -> None:
+    print(f"[{index + 1}/{total}] {label}", file=sys.stderr, flush=True)
+
+
+def _json_ready(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_ready(v) for v in value]
+    return value
+
+
+def _cmd_reproduce(args) -> int:
+    from .experiments.paper import EXPERIMENTS
+    from .report.figures import SINGLE_MASS_CAPTIONS, save_figure, tip_response_figure
+    from .report.html import write_index
+
+    out = Path(args.out)
+    names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
+    out.mkdir(parents=True, exist_ok=True)
+    records, claims, figures = [], [], []
+    for name in names:
+        output = EXPERIMENTS[name](seed=args.seed, progress=_progress)
+        records.extend(output.records)
+        claims.extend(c.as_dict() for c in output.claims)
+        if name == "single-mass":
+            for figure, caption in SINGLE_MASS_CAPTIONS.items():
+                runs = [(run.controller, result) for run, result in output.results if run.figure == figure]
+                fig = tip_response_figure(runs, title=f"Fig. {figure}: {caption}")
+                save_figure(fig, out / f"fig{figure}.png")
+                figures.append((f"fig{figure}.png", f"Figure {figure}: {caption}"))
+    summary = json.dumps(_json_ready(records), indent=2)
+    _write_atomic(out / "summary.json", summary + "\n")
+    html_path = out / "index.html"
+    write_index(html_path, title="flexarm — reproduction of Feliu, Rattan & Brown (1989), section 6",
+                figures=figures, claims=claims, records=records,
+                notes=[f"Seed {args.seed}. Plant: nonlinear motor with stick-slip Coulomb friction, "
+                       "3 A amplifier saturation, encoder quantisation and mass-angle sensor noise."])
+    for claim in claims:
+        mark = "ok " if claim["holds"] else "NO "
+        print(f"{mark} {claim['section']}: {claim['claim']} — paper: {claim['paper']}; ours: {claim['ours']}")
+    print(f"wrote {len(figures)} figures, summary.json and index.html to {out}")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from .analysis.metrics import run_record
+    from .control.design import build_controller
+    from .model.presets import load_arm
+    from .report.figures import save_figure, tip_response_figure
+    from .sim.sensors import Sensors
+    from .sim.simulate import simulate
+
+    nominal = load_arm(args.arm)
+    payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
+    if payload <= 0:
+        raise FlexarmError(f"--payload: expected a mass > 0, got {args.payload!r}")
+    sensors = Sensors()
+    if args.noise is not None:
+        noise = parse_quantity(args.noise, "rad", field="--noise")
+        if noise < 0:
+            raise FlexarmError(f"--noise: expected an angle >= 0, got {args.noise!r}")
+        sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
+    duration = None
+    if args.duration is not None:
+        duration = parse_quantity(args.duration, "s", field="--duration")
+        if duration <= 0.3:
+            raise FlexarmError(f"--duration: expected a time > 0.3 s, got {args.duration!r}")
+    controller = build_controller(nominal, args.controller)
+    result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
+                      sensors=sensors, duration=duration)
+    record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
+    for key, value in record.items():
+        print(f"{key:22s} {value}")
+    if args.json:
+        _write_atomic(Path(args.json), json.dumps(_json_ready(record), indent=2) + "\n")
+    if args.plot:
+        fig = tip_response_figure([(args.controller, result)],
+                                  title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
+                                        f"{args.controller} controller")
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        save_figure(fig, Path(args.plot))
+    return 0
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="flexarm", description="Adaptive control of single-link flexible arms "
+                     "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    rep = sub.add_parser("reproduce", help="reproduce the paper's experiments (figures, summary, report)")
+    rep.add_argument("experiment", choices=REPRODUCIBLE)
+    rep.add_argument("--out", default="results", help="output folder (default: results)")
+    rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
+    rep.set_defaults(func=_cmd_reproduce)
+    sim = sub.add_parser("simulate", help="simulate one run and print its run record")
+    sim.add_argument("arm", help="preset name: single-mass")
+    sim.add_argument("--payload", help="tip mass, payload included (e.g. 142g); default nominal")
+    sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
+    sim.add_argument("--seed", type=_seed, default=0)
+    sim.add_argument("--noise", help="std. dev. of the mass-angle sensor noise (e.g. 0.1mrad)")
+    sim.add_argument("--duration", help="simulated time (e.g. 2s); default: motion + 1 s")
+    sim.add_argument("--json", help="write the run record to this JSON file")
+    sim.add_argument("--plot", help="write a figure of the run to this PNG file")
+    sim.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``flexarm`` command; returns the exit status."""
+    try:
+        args = _parser().parse_args(argv)
+        return args.func(args)
+    except _UsageError as exc:
+        print(f"flexarm: error: {exc}", file=sys.stderr)
+        return 2
+    except FlexarmError as exc:
+        print(f"flexarm: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"flexarm: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexarm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""Section 6.1 (single-mass arm, Figs. 11–14) as a runnable experiment.
+
+Each run simulates the nonlinear plant carrying the *actual* payload with a controller
+designed for the *nominal* arm (54 g). The paper's claims are re-checked on our
+results and returned as a table of ``Claim`` rows (paper value beside ours).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import control
+import numpy as np
+
+from ..analysis.metrics import run_record
+from ..control.design import build_controller
+from ..control.minimum_phase import PAPER_TIP_PD
+from ..control.motor_loop import PAPER_MOTOR_LOOP
+from ..model.presets import load_arm
+from ..sim.sensors import Sensors
+from ..sim.simulate import SimulationResult, simulate
+
+__all__ = ["Run", "Claim", "ExperimentOutput", "run_experiment", "EXPERIMENTS",
+           "SINGLE_MASS_RUNS", "SINGLE_MASS_RANGE"]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One simulated run of an experiment."""
+
+    figure: int | None
+    payload_kg: float
+    controller: str
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A quantitative or qualitative claim of the paper beside our result."""
+
+    section: str
+    claim: str
+    paper: str
+    ours: str
+    holds: bool
+
+    def as_dict(self) -> dict:
+        return {"section": self.section, "claim": self.claim, "paper": self.paper,
+                "ours": self.ours, "holds": self.holds}
+
+
+@dataclass
+class ExperimentOutput:
+    """Results, run records and claims of one experiment."""
+
+    experiment: str
+    results: list[tuple[Run, SimulationResult]] = field(default_factory=list)
+    records: list[dict] = field(default_factory=list)
+    claims: list[Claim] = field(default_factory=list)
+
+    def result(self, figure: int, controller: str) -> SimulationResult:
+        for run, result in self.results:
+            if run.figure == figure and run.controller == controller:
+                return result
+        raise KeyError((figure, controller))
+
+    def record(self, figure: int | None, controller: str, payload_kg: float | None = None) -> dict:
+        for rec in self.records:
+            if rec["figure"] == figure and rec["controller"] == controller and (
+                    payload_kg is None or abs(rec["payload_kg"] - payload_kg) < 1e-9):
+                return rec
+        raise KeyError((figure, controller, payload_kg))
+
+
+SINGLE_MASS_RUNS = (
+    Run(11, 0.054, "nominal"),
+    Run(12, 0.054, "adaptive"),
+    Run(13, 0.142, "nominal"),
+    Run(13, 0.142, "adaptive"),
+    Run(14, 0.01573, "nominal"),
+    Run(14, 0.01573, "adaptive"),
+)
+
+#: The conclusions' payload range, 1/3 to 3 times the nominal 54 g (no figure).
+SINGLE_MASS_RANGE = tuple(Run(None, m, "adaptive") for m in (0.018, 0.030, 0.090, 0.162))
+
+Progress = Callable[[int, int, str], None]
+
+
+def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
+                   progress: Progress | None, experiment: str, output: ExperimentOutput,
+                   offset: int, total: int) -> None:
+    nominal = load_arm(arm_name)
+    for index, run in enumerate(runs):
+        label = f"{arm_name}: {run.controller} controller, payload {run.payload_kg * 1e3:g} g"
+        if progress is not None:
+            progress(offset + index, total, label)
+        controller = build_controller(nominal, run.controller)
+        result = simulate(nominal.with_tip_mass(run.payload_kg), controller, seed=seed,
+                          sensors=sensors)
+        output.results.append((run, result))
+        output.records.append(run_record(result, experiment=experiment, figure=run.figure,
+                                         controller=run.controller))
+
+
+def _fmt(value: float, unit: str = "", digits: int = 4) -> str:
+    return f"{value:.{digits}g}{(' ' + unit) if unit else ''}"
+
+
+def single_mass_claims(output: ExperimentOutput) -> list[Claim]:
+    """Check the claims of section 6.1 on ``output``."""
+    arm = load_arm("single-mass")
+    claims = []
+    tf = arm.tip_transfer_function()
+    num = float(tf.num[0][0][-1])
+    den = [float(c) for c in tf.den[0][0]]
+    claims.append(Claim("6.1 (25)", "tip transfer function g1(s)", "43.75/(s^2 + 43.75)",
+                        f"{num:.6g}/({den[0]:.4g} s^2 + {den[2]:.6g})",
+                        abs(num - 43.75) < 1e-9 and abs(den[2] - 43.75) < 1e-9))
+    claims.append(Claim("6.1", "g1(s) is minimum phase (scheme 4.1 applies)", "yes",
+                        "yes" if arm.is_minimum_phase() else "no", arm.is_minimum_phase()))
+    gc = PAPER_TIP_PD.discrete(0.003)
+    b = np.asarray(gc.num[0][0], float)
+    a = np.asarray(gc.den[0][0], float)
+    gain, zero, pole = b[0] / a[0], -b[1] / b[0], -a[1] / a[0]
+    claims.append(Claim("6.1.2 (27)", "Gc(z), Tustin image of the analog PD at T = 3 ms",
+                        "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)",
+                        f"{gain:.6g} (1 - {zero:.5g} z^-1)/(1 - {pole:.5g} z^-1)",
+                        bool(np.allclose([gain, zero, pole], [3281.25, 0.987, 0.74], rtol=1e-6))))
+    loop = PAPER_MOTOR_LOOP.closed_loop(arm)
+    step = np.asarray(control.step_response(loop, T=np.arange(0, 0.3, 0.003)).outputs).ravel()
+    outside = np.nonzero(np.abs(step - 1.0) > 0.01)[0]
+    settling = (outside[-1] + 1) * 0.003 if outside.size else 0.0
+    claims.append(Claim("6.1.1", "inner loop A(z)=17.442-2.442/z, B(z)=6.667-5.667/z: fast, "
+                        "no overshoot (linear step response, 1 % settling)",
+                        "no overshoot; settling time not given",
+                        f"overshoot {100 * (step.max() - 1):.1f} %, settles in {settling * 1e3:.0f} ms",
+                        bool(step.max() - 1 < 0.005)))
+    nominal54 = output.record(11, "nominal")
+    claims.append(Claim("6.1.3 Fig. 11", "nominal controller tracks at 54 g", "very good response",
+                        f"RMS error {_fmt(nominal54['rms_tip_error_rad'] * 1e3, 'mrad', 3)}, "
+                        f"stable={nominal54['stable']}", nominal54["stable"]))
+    adaptive54 = output.record(12, "adaptive")
+    estimate = adaptive54["payload_estimate_kg"]
+    claims.append(Claim("6.1.3 Fig. 12 / 7", "payload estimate at 54 g (19), within 10 %",
+                        "within 10 % (conclusions)",
+                        f"{estimate * 1e3:.2f} g ({100 * (estimate / 0.054 - 1):+.1f} %)",
+                        abs(estimate / 0.054 - 1) <= 0.10))
+    n142, a142 = output.record(13, "nominal"), output.record(13, "adaptive")
+    claims.append(Claim("6.1.3 Fig. 13", "at 142 g the adaptive controller tracks better",
+                        "adaptive better than nominal",
+                        f"RMS {_fmt(a142['rms_tip_error_rad'] * 1e3, 'mrad', 3)} vs "
+                        f"{_fmt(n142['rms_tip_error_rad'] * 1e3, 'mrad', 3)} nominal; estimate "
+                        f"{a142['payload_estimate_kg'] * 1e3:.1f} g",
+                        a142["stable"] and a142["rms_tip_error_rad"] < n142["rms_tip_error_rad"]))
+    n15, a15 = output.record(14, "nominal"), output.record(14, "adaptive")
+    claims.append(Claim("6.1.3 Fig. 14", "at 15.73 g the nominal controller is unstable, the "
+                        "adaptive one is not", "nominal unstable; adaptive tracks",
+                        f"nominal stable={n15['stable']} (max error "
+                        f"{_fmt(n15['max_tip_error_rad'], 'rad', 3)}); adaptive stable={a15['stable']} "
+                        f"(RMS {_fmt(a15['rms_tip_error_rad'] * 1e3, 'mrad', 3)})",
+                        (not n15["stable"]) and a15["stable"]))
+    rng_records = [r for r in output.records if r["figure"] is None]
+    if rng_records:
+        ok = all(r["stable"] for r in rng_records)
+        masses = ", ".join(f"{r['payload_kg'] * 1e3:g}" for r in rng_records)
+        claims.append(Claim("7", "adaptive control works for payloads from 1/3 to 3 times nominal",
+                            "18 g to 162 g", f"stable at {masses} g: {'all' if ok else 'not all'}", ok))
+    return claims
+
+
+def run_single_mass(*, seed: int = 0, sensors: Sensors | None = None,
+                    progress: Progress | None = None, include_range: bool = True) -> ExperimentOutput:
+    """Figures 11–14 (and the payload-range check of the conclusions)."""
+    output = ExperimentOutput("single-mass")
+    runs = SINGLE_MASS_RUNS + (SINGLE_MASS_RANGE if include_range else ())
+    _simulate_runs("single-mass", runs, seed=seed, sensors=sensors, progress=progress,
+                   experiment="single-mass", output=output, offset=0, total=len(runs))
+    output.claims = single_mass_claims(output)
+    return output
+
+
+EXPERIMENTS = {"single-mass": run_single_mass}
+
+
+def run_experiment(name: str, *, seed: int = 0, progress: Progress | None = None) -> ExperimentOutput:
+    """Run the named experiment of section 6."""
+    return EXPERIMENTS[name](seed=seed, progress=progress)

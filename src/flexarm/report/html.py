@@ -1,0 +1,67 @@
+"""One-page HTML report: figures, the paper's claims beside ours, and the run records."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+__all__ = ["write_index"]
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 4px 8px; text-align: left; vertical-align: top; }
+th { background: #eee; }
+td.ok { color: #176317; font-weight: bold; } td.bad { color: #a11; font-weight: bold; }
+figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.9em; color: #444; }
+"""
+
+_RECORD_COLUMNS = (
+    ("figure", "figure", None), ("arm", "arm", None), ("controller", "controller", None),
+    ("payload_kg", "payload [g]", 1e3), ("payload_estimate_kg", "estimate [g]", 1e3),
+    ("rms_tip_error_rad", "RMS tip error [mrad]", 1e3),
+    ("max_tip_error_rad", "max tip error [mrad]", 1e3),
+    ("final_tip_error_rad", "final tip error [mrad]", 1e3),
+    ("max_current_A", "max current [A]", 1.0), ("stable", "stable", None),
+)
+
+
+def _cell(value, scale) -> str:
+    if value is None:
+        return "—"
+    if scale is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{value * scale:.4g}"
+    return html.escape(str(value))
+
+
+def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claims: list[dict],
+                records: list[dict], notes: list[str] = ()) -> Path:
+    """Write ``index.html``. ``figures`` are ``(file name, caption)`` relative to it."""
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+             f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"]
+    for note in notes:
+        parts.append(f"<p>{html.escape(note)}</p>")
+    parts.append("<h2>The paper's claims beside ours</h2><table><tr><th>section</th><th>claim</th>"
+                 "<th>paper</th><th>flexarm</th><th>holds</th></tr>")
+    for claim in claims:
+        ok = claim["holds"]
+        parts.append(
+            "<tr>" + "".join(f"<td>{html.escape(str(claim[key]))}</td>"
+                             for key in ("section", "claim", "paper", "ours"))
+            + f"<td class='{'ok' if ok else 'bad'}'>{'yes' if ok else 'no'}</td></tr>")
+    parts.append("</table><h2>Figures</h2>")
+    for name, caption in figures:
+        parts.append(f"<figure><img src='{html.escape(name)}' alt='{html.escape(caption)}'>"
+                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    parts.append("<h2>Run records</h2><table><tr>"
+                 + "".join(f"<th>{html.escape(label)}</th>" for _, label, _ in _RECORD_COLUMNS) + "</tr>")
+    for record in records:
+        parts.append("<tr>" + "".join(f"<td>{_cell(record.get(key), scale)}</td>"
+                                      for key, _, scale in _RECORD_COLUMNS) + "</tr>")
+    parts.append("</table><p>Metric windows: RMS and max error over the whole run, final error at "
+                 "the last sample, stability judged on the last 0.3 s (settled within 2 % of the "
+                 "move, or clearly decaying).</p></body></html>")
+    path = Path(path)
+    path.write_text("\n".join(parts), encoding="utf-8")
+    return path
