@@ -56,6 +56,8 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
             ) from None
         if isinstance(quantity, (int, float)):
             number = float(quantity)
+        elif quantity.unitless:  # a bare number in a string is SI too
+            number = float(quantity.magnitude)
         else:
             try:
                 number = float(quantity.to(unit).magnitude)

@@ -1,27 +1,30 @@
 """Tip-mass estimation from the beam equation (1), section 5.1.
 
 The tip row of (1) reads ``m_n θn'' = f``, ``f = C_n·(EI·A Θ + EI·B θm)``, and ``f`` does
-not depend on any mass. Three estimators follow:
+not depend on any mass. Three estimators follow, from the motion's start ``t0``:
 
-- ``"acceleration"`` (18): ``m_n = f / θn''``;
-- ``"double-integration"`` (19): ``m_n = ∫∫ f / Δθn``, no derivative of the noisy tip;
-- ``"intermediate"``: ``m_n = ∫ f / Δθn'`` (one derivative, one integral).
+- ``"acceleration"`` (18): ``m_n θn''(t) = f(t)``;
+- ``"intermediate"``: ``m_n (θn'(t) − v0) = ∫ f``  (one derivative, one integral);
+- ``"double-integration"`` (19): ``m_n (θn(t) − θ0 − v0 (t − t0)) = ∫∫ f``, no
+  derivative of the noisy tip angle.
 
-Each is applied as a least-squares fit over all samples since the motion started
-(``m = Σ y·x / Σ x²`` with ``x`` the tip term and ``y`` the force term), which equals
-the paper's pointwise ratio for exact data and averages noise otherwise. Motions need
-not start at zero: the tip angle and ``f`` are referred to their values at rest just
-before the motion (averaged over up to ``rest_samples`` samples), so an initial angle
-or a constant calibration offset in ``f`` cancels. The arm must start at rest.
+Each relation is fitted by linear least squares over all samples since ``t0``. For
+exact data this equals the paper's pointwise ratio; with noise it averages. The initial
+tip angle ``θ0`` and velocity ``v0`` are fitted as nuisance unknowns, so motions need
+not start at zero, and an arm that is not perfectly still at the start (jiggling under
+sensor noise) does not bias the estimate. A constant calibration offset in ``f`` is
+*not* separable from the mass in (19) (both grow as ``t²`` on a parabolic profile) —
+the sensitivity the paper reports; ``subtract_rest_force=True`` removes it by averaging
+``f`` over ``rest_samples`` samples before ``t0`` (right only if the arm is then at rest).
 
 For ``"acceleration"`` and ``"intermediate"`` every signal is first low-pass filtered
 (first order, ``filter_cutoff`` rad/s, 100 in the paper) — all alike, so the relation
 still holds — and the tip derivative comes from a least-squares parabola over the last
 ``window`` samples, taken at the window's centre (the force term is delayed to match).
 
-The estimate is *released* ``release_after`` seconds after the motion starts (0.15 s in
-the paper), if it is finite and within ``mass_range``; otherwise it is rejected and
-``estimate`` stays ``None`` (the controller keeps its nominal tuning).
+The estimate is *released* ``release_after`` seconds after ``t0`` (0.15 s in the paper)
+if it is finite and within ``mass_range``; otherwise it is rejected, ``estimate`` stays
+``None`` and the controller keeps its nominal tuning.
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ from ..model.arm import Arm
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS"]
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
+
+# number of unknowns: the mass plus the nuisance initial conditions
+_UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1}
 
 
 class PayloadEstimator:
@@ -59,15 +65,19 @@ class PayloadEstimator:
     window
         Samples in the parabola fit (odd, ≥ 5).
     mass_range
-        ``(low, high)`` [kg]: a released estimate outside it is rejected.
+        ``(low, high)`` [kg]: a released estimate outside it is rejected
+        (default: 1/20 to 20 times the nominal tip mass).
+    subtract_rest_force
+        Remove a constant offset of ``f`` measured at rest before ``start``.
     rest_samples
-        Samples before ``start`` averaged for the reference at rest.
+        Samples before ``start`` averaged for that offset.
     """
 
     def __init__(self, arm: Arm, *, period: float, start: float,
                  method: str = "double-integration", release_after: float = 0.15,
                  filter_cutoff: float = 100.0, window: int = 9,
-                 mass_range: tuple[float, float] | None = None, rest_samples: int = 16) -> None:
+                 mass_range: tuple[float, float] | None = None,
+                 subtract_rest_force: bool = False, rest_samples: int = 16) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -76,6 +86,8 @@ class PayloadEstimator:
                             ("filter_cutoff", filter_cutoff)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"estimator.{name}: expected a positive number, got {describe(value)}")
+        if not (isinstance(start, (int, float)) and math.isfinite(start)):
+            raise DesignError(f"estimator.start: expected a finite time in s, got {describe(start)}")
         if mass_range is None:
             mass_range = (arm.tip_mass / 20.0, arm.tip_mass * 20.0)
         low, high = (float(v) for v in mass_range)
@@ -87,41 +99,43 @@ class PayloadEstimator:
         self.release_after = float(release_after)
         self.mass_range = (low, high)
         self.window = window
+        self.subtract_rest_force = bool(subtract_rest_force)
         self._row_a = np.array(arm.beam.stiffness[-1])
         self._row_b = float(arm.beam.input[-1])
         self._alpha = math.exp(-filter_cutoff * period)  # exact pole of the first-order filter
-        self._rest_samples = rest_samples
-        # least-squares parabola over the window: coefficient rows for value, slope, curvature
+        self._rest_samples = int(rest_samples)
+        self._unknowns = _UNKNOWNS[method]
+        # least-squares parabola over the window: θ ≈ c0 + c1 τ + c2 τ², τ centred
         tau = (np.arange(window) - (window - 1) / 2) * period
-        design = np.vander(tau, 3, increasing=True)
-        self._fit = np.linalg.pinv(design)  # rows: c0, c1, c2 (θ ≈ c0 + c1 τ + c2 τ²)
+        self._fit = np.linalg.pinv(np.vander(tau, 3, increasing=True))
         self.reset()
 
     def reset(self) -> None:
+        """Forget everything; ready for a new motion."""
         self.estimate: float | None = None
         self.running: float | None = None
         self.rejected: str | None = None
         self.released_at: float | None = None
-        self._rest_f: deque = deque(maxlen=self._rest_samples)
-        self._rest_tip: deque = deque(maxlen=self._rest_samples)
-        self._f0 = 0.0
-        self._tip0 = 0.0
+        self._rest: deque = deque(maxlen=max(self._rest_samples, 1))
+        self._offset = 0.0
         self._started = False
         self._filtered: np.ndarray | None = None
         self._tips: deque = deque(maxlen=self.window)
-        self._forces: deque = deque(maxlen=self.window)
+        self._terms: deque = deque(maxlen=self.window)
         self._integral1 = 0.0
         self._integral2 = 0.0
         self._previous_f = 0.0
-        self._sxy = 0.0
-        self._sxx = 0.0
+        self._normal = np.zeros((self._unknowns, self._unknowns))
+        self._rhs = np.zeros(self._unknowns)
 
-    def _force(self, motor_angle: float, masses: np.ndarray) -> float:
-        return float(self._row_a @ masses + self._row_b * motor_angle)
+    @property
+    def done(self) -> bool:
+        """True once the estimate has been released or rejected."""
+        return self.estimate is not None or self.rejected is not None
 
     def update(self, t: float, motor_angle: float, mass_angles) -> None:
-        """Feed one sample of measured angles."""
-        if self.estimate is not None or self.rejected is not None:
+        """Feed one sample of measured angles (call every ``period``)."""
+        if self.done:
             return
         signals = np.concatenate([[motor_angle], np.asarray(mass_angles, dtype=float)])
         if self.method != "double-integration":
@@ -130,46 +144,54 @@ class PayloadEstimator:
             else:
                 self._filtered = self._alpha * self._filtered + (1 - self._alpha) * signals
             signals = self._filtered
-        force = self._force(signals[0], signals[1:])
+        force = float(self._row_a @ signals[1:] + self._row_b * signals[0])
         tip = float(signals[-1])
         if t < self.start - 1e-12:
-            self._rest_f.append(force)
-            self._rest_tip.append(tip)
+            self._rest.append(force)
             return
         if not self._started:
             self._started = True
-            if self._rest_f:
-                self._f0 = float(np.mean(self._rest_f))
-                self._tip0 = float(np.mean(self._rest_tip))
-            else:
-                self._f0, self._tip0 = force, tip
-            self._previous_f = force - self._f0
-        force -= self._f0
-        tip -= self._tip0
-        self._accumulate(force, tip)
-        if self._sxx > 0:
-            self.running = self._sxy / self._sxx
+            if self.subtract_rest_force:
+                self._offset = float(np.mean(self._rest)) if self._rest else force
+            self._previous_f = force - self._offset
+        self._accumulate(force - self._offset, tip, t - self.start)
+        self.running = self._solve()
         if t >= self.start + self.release_after - 1e-12:
             self._release(t)
 
-    def _accumulate(self, force: float, tip: float) -> None:
+    def _accumulate(self, force: float, tip: float, elapsed: float) -> None:
         T = self.period
         previous_i1 = self._integral1
         self._integral1 += 0.5 * T * (force + self._previous_f)
         self._previous_f = force
         if self.method == "double-integration":
             self._integral2 += 0.5 * T * (self._integral1 + previous_i1)
-            x, y = tip, self._integral2
+            # ∫∫f = m·θn(t) + (−m θ0)·1 + (−m v0)·(t − t0)
+            regressors, target = np.array([tip, 1.0, elapsed]), self._integral2
         else:
             self._tips.append(tip)
-            self._forces.append(self._integral1 if self.method == "intermediate" else force)
+            self._terms.append(self._integral1 if self.method == "intermediate" else force)
             if len(self._tips) < self.window:
                 return
-            coefficients = self._fit @ np.fromiter(self._tips, float, self.window)
-            x = coefficients[1] if self.method == "intermediate" else 2.0 * coefficients[2]
-            y = self._forces[(self.window - 1) // 2]
-        self._sxy += x * y
-        self._sxx += x * x
+            c = self._fit @ np.fromiter(self._tips, float, self.window)
+            target = self._terms[(self.window - 1) // 2]
+            if self.method == "intermediate":  # ∫f = m·θn' + (−m v0)
+                regressors = np.array([c[1], 1.0])
+            else:  # f = m·θn''
+                regressors = np.array([2.0 * c[2]])
+        self._normal += np.outer(regressors, regressors)
+        self._rhs += regressors * target
+
+    def _solve(self) -> float | None:
+        normal = self._normal
+        scale = np.sqrt(np.diag(normal))
+        if np.any(scale == 0):
+            return None
+        scaled = normal / np.outer(scale, scale)
+        if np.linalg.cond(scaled) > 1e12:
+            return None
+        solution = np.linalg.solve(scaled, self._rhs / scale) / scale
+        return float(solution[0])
 
     def _release(self, t: float) -> None:
         value = self.running

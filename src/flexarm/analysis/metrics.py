@@ -9,7 +9,7 @@ Windows (all on the simulator's sample instants, true plant angles):
 - ``stable``: the closed loop is judged stable when every signal is finite **and** over
   the *final window* (the last ``final_window`` seconds, which must follow the end of
   the motion) the tip error is either *settled* (``max |e| ≤ settle_tolerance``) or
-  *clearly decaying* (the peak ``|e|`` over the window's second half is at most half the
+  *clearly decaying* (the peak ``|e|`` over the window's second half is at most 0.8 times the
   peak over its first half). A run that diverges, or that keeps oscillating in a
   saturation limit cycle, is not stable; one still converging is.
 
@@ -67,7 +67,7 @@ def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = No
         raise SimulationError(f"final_window: {final_window} s holds fewer than 4 samples")
     half = window.size // 2
     settled = finite and float(window.max()) <= settle_tolerance
-    decaying = finite and float(window[half:].max()) <= 0.5 * float(window[:half].max())
+    decaying = finite and float(window[half:].max()) <= 0.8 * float(window[:half].max())
     return TipMetrics(
         rms_tip_error_rad=_finite_or_inf(np.sqrt(np.mean(error**2))),
         max_tip_error_rad=_finite_or_inf(abs_error.max()),

@@ -61,7 +61,7 @@ def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claim
                                       for key, _, scale in _RECORD_COLUMNS) + "</tr>")
     parts.append("</table><p>Metric windows: RMS and max error over the whole run, final error at "
                  "the last sample, stability judged on the last 0.3 s (settled within 2 % of the "
-                 "move, or clearly decaying).</p></body></html>")
+                 "move, or its peak error over the last 0.15 s at most 0.8 times that over the 0.15 s before).</p></body></html>")
     path = Path(path)
     path.write_text("\n".join(parts), encoding="utf-8")
     return path

@@ -1,0 +1,92 @@
+"""The ``flexarm`` command line: outputs, run records, one-line errors with status 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flexarm.analysis.metrics import RUN_RECORD_FIELDS
+from flexarm.cli import main
+
+
+def _run(args, tmp_path):
+    return subprocess.run([sys.executable, "-m", "flexarm.cli", *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_writes_a_run_record(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    plot = tmp_path / "run.png"
+    assert main(["simulate", "single-mass", "--payload", "142g", "--controller", "adaptive",
+                 "--seed", "1", "--json", str(out), "--plot", str(plot)]) == 0
+    record = json.loads(out.read_text())
+    assert tuple(record) == RUN_RECORD_FIELDS
+    assert record["payload_kg"] == pytest.approx(0.142)
+    assert record["controller"] == "adaptive" and record["seed"] == 1
+    assert record["stable"] is True
+    assert abs(record["payload_estimate_kg"] / 0.142 - 1) < 0.1
+    assert plot.stat().st_size > 10_000
+    assert "rms_tip_error_rad" in capsys.readouterr().out
+
+
+def test_simulate_nominal_has_no_estimate_and_takes_units(tmp_path):
+    out = tmp_path / "run.json"
+    assert main(["simulate", "single-mass", "--payload", "0.2 lb", "--controller", "nominal",
+                 "--noise", "0.05mrad", "--duration", "1500 ms", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert record["payload_estimate_kg"] is None
+    assert record["payload_kg"] == pytest.approx(0.0907185, rel=1e-5)
+    assert record["duration_s"] == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["simulate", "single-mass", "--payload", "20 m"], "--payload"),
+    (["simulate", "single-mass", "--payload", "-5g"], "--payload"),
+    (["simulate", "nine-mass"], "unknown preset 'nine-mass'"),
+    (["simulate", "two-mass"], "non-minimum phase"),
+    (["simulate", "single-mass", "--seed", "-1"], "--seed"),
+    (["simulate", "single-mass", "--controller", "clever"], "--controller"),
+    (["simulate", "single-mass", "--noise", "3 kg"], "--noise"),
+    (["simulate", "single-mass", "--duration", "0.1s"], "--duration"),
+    (["reproduce", "sideways"], "invalid choice"),
+    ([], "required"),
+])
+def test_bad_arguments_give_one_line_and_status_2(tmp_path, monkeypatch, capsys, args, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert needle in lines[0] and lines[0].startswith("flexarm: error:")
+    assert captured.out == ""
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_installed_command_exits_2_without_traceback(tmp_path):
+    script = Path(sys.executable).parent / "flexarm"
+    proc = subprocess.run([str(script), "simulate", "single-mass", "--payload", "20 m"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "flexarm: error: --payload: '20 m' has units of [length], expected a quantity convertible to kg"]
+
+
+@pytest.mark.slow
+def test_reproduce_single_mass(tmp_path):
+    proc = _run(["reproduce", "single-mass", "--out", "out", "--seed", "0"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "out"
+    for n in (11, 12, 13, 14):
+        assert (out / f"fig{n}.png").stat().st_size > 20_000
+    records = json.loads((out / "summary.json").read_text())
+    assert {r["figure"] for r in records} >= {11, 12, 13, 14}
+    assert all(tuple(r) == RUN_RECORD_FIELDS for r in records)
+    by = {(r["figure"], r["controller"]): r for r in records if r["figure"]}
+    assert not by[(14, "nominal")]["stable"] and by[(14, "adaptive")]["stable"]
+    html = (out / "index.html").read_text()
+    for n in (11, 12, 13, 14):
+        assert f"fig{n}.png" in html
+    assert "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)" in html
+    assert "[1/" in proc.stderr  # progress is shown
