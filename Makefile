@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/activate
 install: $(VENV)/.installed
 
 reproduce: install
-	$(BIN)/flexarm reproduce single-mass --out $(OUT)
+	$(BIN)/flexarm reproduce all --out $(OUT)
 
 test: install
 	$(BIN)/python -m pytest

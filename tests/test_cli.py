@@ -31,6 +31,15 @@ def test_simulate_writes_a_run_record(tmp_path, capsys):
     assert "rms_tip_error_rad" in capsys.readouterr().out
 
 
+def test_simulate_two_mass_adaptive(tmp_path):
+    out = tmp_path / "run.json"
+    assert main(["simulate", "two-mass", "--payload", "90g", "--controller", "adaptive",
+                 "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert record["arm"] == "two-mass" and record["stable"] is True
+    assert abs(record["payload_estimate_kg"] / 0.090 - 1) < 0.15
+
+
 def test_simulate_nominal_has_no_estimate_and_takes_units(tmp_path):
     out = tmp_path / "run.json"
     assert main(["simulate", "single-mass", "--payload", "0.2 lb", "--controller", "nominal",
@@ -45,12 +54,12 @@ def test_simulate_nominal_has_no_estimate_and_takes_units(tmp_path):
     (["simulate", "single-mass", "--payload", "20 m"], "--payload"),
     (["simulate", "single-mass", "--payload", "-5g"], "--payload"),
     (["simulate", "nine-mass"], "unknown preset 'nine-mass'"),
-    (["simulate", "two-mass"], "non-minimum phase"),
     (["simulate", "single-mass", "--seed", "-1"], "--seed"),
     (["simulate", "single-mass", "--controller", "clever"], "--controller"),
     (["simulate", "single-mass", "--noise", "3 kg"], "--noise"),
-    (["simulate", "single-mass", "--duration", "0.1s"], "--duration"),
+    (["simulate", "single-mass", "--duration", "0.1s"], "--duration: expected at least 1.40 s"),
     (["reproduce", "sideways"], "invalid choice"),
+    (["simulate", "two-mass", "--controller", "adaptive", "--duration", "0.5s"], "--duration"),
     ([], "required"),
 ])
 def test_bad_arguments_give_one_line_and_status_2(tmp_path, monkeypatch, capsys, args, needle):

@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 import flexarm
 from flexarm.control.discrete import DiscreteFilter
+from flexarm.control.general import GeneralController
 from flexarm.control.minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from flexarm.control.motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from flexarm.control.profiles import ParabolicProfile
@@ -142,8 +143,8 @@ def test_minimum_phase_loop_makes_the_tip_a_double_integrator(single_mass):
 def test_minimum_phase_controller_refuses_non_minimum_phase_arms(two_mass):
     with pytest.raises(DesignError, match="right half-plane zeros"):
         MinimumPhaseController(two_mass, ParabolicProfile(0.2, 0.4), MotorLoop(two_mass))
-    with pytest.raises(DesignError, match="non-minimum phase"):
-        flexarm.build_controller(two_mass, "adaptive")
+    # build_controller picks the general scheme (4.2) instead
+    assert isinstance(flexarm.build_controller(two_mass, "adaptive"), GeneralController)
 
 
 def test_lead_pd_validation():

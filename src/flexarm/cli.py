@@ -1,6 +1,6 @@
 """The ``flexarm`` command line.
 
-    flexarm reproduce {single-mass,all} [--out DIR] [--seed N]
+    flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
 
@@ -23,7 +23,7 @@ from .units import parse_quantity
 
 __all__ = ["main"]
 
-REPRODUCIBLE = ("single-mass", "all")
+REPRODUCIBLE = ("single-mass", "two-mass", "all")
 
 
 class _UsageError(Exception):
@@ -63,7 +63,11 @@ def _json_ready(value):
 
 def _cmd_reproduce(args) -> int:
     from .experiments.paper import EXPERIMENTS
-    from .report.figures import SINGLE_MASS_CAPTIONS, save_figure, tip_response_figure
+    from .control.design import build_controller
+    from .model.presets import load_arm
+    from .report.figures import (SINGLE_MASS_CAPTIONS, TWO_MASS_CAPTIONS, feedforward_figure,
+                                 motor_tracking_figure, reference_figure, save_figure,
+                                 tip_response_figure)
     from .report.html import write_index
 
     out = Path(args.out)
@@ -80,6 +84,25 @@ def _cmd_reproduce(args) -> int:
                 fig = tip_response_figure(runs, title=f"Fig. {figure}: {caption}")
                 save_figure(fig, out / f"fig{figure}.png")
                 figures.append((f"fig{figure}.png", f"Figure {figure}: {caption}"))
+        if name == "two-mass":
+            nominal = load_arm("two-mass")
+            feedforward = build_controller(nominal, "nominal").feedforward
+            made = {
+                15: reference_figure(feedforward, title=f"Fig. 15: {TWO_MASS_CAPTIONS[15]}"),
+                16: feedforward_figure(feedforward, tip_mass=nominal.tip_mass,
+                                       title=f"Fig. 16: {TWO_MASS_CAPTIONS[16]}"),
+                17: tip_response_figure([("adaptive", output.result(17, "adaptive"))],
+                                        title=f"Fig. 17: {TWO_MASS_CAPTIONS[17]}"),
+                18: motor_tracking_figure(output.result(17, "adaptive"),
+                                          title=f"Fig. 18: {TWO_MASS_CAPTIONS[18]}"),
+                19: tip_response_figure([("adaptive", output.result(19, "adaptive"))],
+                                        title=f"Fig. 19: {TWO_MASS_CAPTIONS[19]}"),
+                20: tip_response_figure([("nominal", output.result(20, "nominal"))],
+                                        title=f"Fig. 20: {TWO_MASS_CAPTIONS[20]}"),
+            }
+            for figure, fig in made.items():
+                save_figure(fig, out / f"fig{figure}.png")
+                figures.append((f"fig{figure}.png", f"Figure {figure}: {TWO_MASS_CAPTIONS[figure]}"))
     summary = json.dumps(_json_ready(records), indent=2)
     _write_atomic(out / "summary.json", summary + "\n")
     html_path = out / "index.html"
@@ -112,12 +135,14 @@ def _cmd_simulate(args) -> int:
         if noise < 0:
             raise FlexarmError(f"--noise: expected an angle >= 0, got {args.noise!r}")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
+    controller = build_controller(nominal, args.controller)
     duration = None
     if args.duration is not None:
         duration = parse_quantity(args.duration, "s", field="--duration")
-        if duration <= 0.3:
-            raise FlexarmError(f"--duration: expected a time > 0.3 s, got {args.duration!r}")
-    controller = build_controller(nominal, args.controller)
+        shortest = controller.minimum_duration
+        if duration < shortest:
+            raise FlexarmError(f"--duration: expected at least {shortest:.2f} s for this "
+                               f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
     result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
                       sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
@@ -154,7 +179,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     rep.set_defaults(func=_cmd_reproduce)
     sim = sub.add_parser("simulate", help="simulate one run and print its run record")
-    sim.add_argument("arm", help="preset name: single-mass")
+    sim.add_argument("arm", help="preset name: single-mass or two-mass")
     sim.add_argument("--payload", help="tip mass, payload included (e.g. 142g); default nominal")
     sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
     sim.add_argument("--seed", type=_seed, default=0)

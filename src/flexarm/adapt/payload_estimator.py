@@ -22,9 +22,15 @@ For ``"acceleration"`` and ``"intermediate"`` every signal is first low-pass fil
 still holds — and the tip derivative comes from a least-squares parabola over the last
 ``window`` samples, taken at the window's centre (the force term is delayed to match).
 
-The estimate is *released* ``release_after`` seconds after ``t0`` (0.15 s in the paper)
-if it is finite and within ``mass_range``; otherwise it is rejected, ``estimate`` stays
-``None`` and the controller keeps its nominal tuning.
+Release. With ``release="time"`` the estimate is released ``release_after`` seconds
+after ``t0`` (0.15 s in the paper, for (19) on the single-mass arm). With
+``release="consistent"`` (for (18), whose early values are unreliable while ``θn'' ≈ 0``)
+it is released at the first sample, no earlier than ``release_after``, at which the
+running estimate has stayed within ``±consistency_tolerance`` (relative) of its current
+value over the last ``consistency_samples`` samples; if that has not happened by
+``max_time`` after ``t0`` the estimate is rejected as inconsistent. Either way a
+released value must be finite and within ``mass_range``, else it is rejected,
+``estimate`` stays ``None`` and the controller keeps its nominal tuning.
 """
 
 from __future__ import annotations
@@ -37,9 +43,10 @@ import numpy as np
 from ..errors import DesignError, describe
 from ..model.arm import Arm
 
-__all__ = ["PayloadEstimator", "ESTIMATOR_METHODS"]
+__all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES"]
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
+RELEASE_RULES = ("time", "consistent")
 
 # number of unknowns: the mass plus the nuisance initial conditions
 _UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1}
@@ -71,13 +78,20 @@ class PayloadEstimator:
         Remove a constant offset of ``f`` measured at rest before ``start``.
     rest_samples
         Samples before ``start`` averaged for that offset.
+    release
+        ``"time"`` or ``"consistent"`` (see the module docstring).
+    consistency_samples, consistency_tolerance, max_time
+        The consistency criterion: samples, relative band, and the time after
+        ``start`` [s] by which it must be met.
     """
 
     def __init__(self, arm: Arm, *, period: float, start: float,
                  method: str = "double-integration", release_after: float = 0.15,
                  filter_cutoff: float = 100.0, window: int = 9,
                  mass_range: tuple[float, float] | None = None,
-                 subtract_rest_force: bool = False, rest_samples: int = 16) -> None:
+                 subtract_rest_force: bool = False, rest_samples: int = 16,
+                 release: str = "time", consistency_samples: int = 10,
+                 consistency_tolerance: float = 0.03, max_time: float = 0.4) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -88,6 +102,13 @@ class PayloadEstimator:
                 raise DesignError(f"estimator.{name}: expected a positive number, got {describe(value)}")
         if not (isinstance(start, (int, float)) and math.isfinite(start)):
             raise DesignError(f"estimator.start: expected a finite time in s, got {describe(start)}")
+        if release not in RELEASE_RULES:
+            raise DesignError(f"estimator.release: expected one of {', '.join(RELEASE_RULES)}, got {describe(release)}")
+        if not (isinstance(consistency_samples, int) and consistency_samples >= 2):
+            raise DesignError(f"estimator.consistency_samples: expected an integer >= 2, got {describe(consistency_samples)}")
+        for name, value in (("consistency_tolerance", consistency_tolerance), ("max_time", max_time)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise DesignError(f"estimator.{name}: expected a positive number, got {describe(value)}")
         if mass_range is None:
             mass_range = (arm.tip_mass / 20.0, arm.tip_mass * 20.0)
         low, high = (float(v) for v in mass_range)
@@ -100,6 +121,10 @@ class PayloadEstimator:
         self.mass_range = (low, high)
         self.window = window
         self.subtract_rest_force = bool(subtract_rest_force)
+        self.release = release
+        self.consistency_samples = consistency_samples
+        self.consistency_tolerance = float(consistency_tolerance)
+        self.max_time = float(max_time)
         self._row_a = np.array(arm.beam.stiffness[-1])
         self._row_b = float(arm.beam.input[-1])
         self._alpha = math.exp(-filter_cutoff * period)  # exact pole of the first-order filter
@@ -127,6 +152,7 @@ class PayloadEstimator:
         self._previous_f = 0.0
         self._normal = np.zeros((self._unknowns, self._unknowns))
         self._rhs = np.zeros(self._unknowns)
+        self._history: deque = deque(maxlen=self.consistency_samples)
 
     @property
     def done(self) -> bool:
@@ -156,8 +182,26 @@ class PayloadEstimator:
             self._previous_f = force - self._offset
         self._accumulate(force - self._offset, tip, t - self.start)
         self.running = self._solve()
-        if t >= self.start + self.release_after - 1e-12:
+        self._history.append(math.nan if self.running is None else self.running)
+        elapsed = t - self.start
+        if self.release == "time":
+            if elapsed >= self.release_after - 1e-12:
+                self._release(t)
+        elif elapsed >= self.release_after - 1e-12 and self._consistent():
             self._release(t)
+        elif elapsed >= self.max_time - 1e-12:
+            self.rejected = (f"not consistent within {self.max_time:g} s: the last "
+                             f"{self.consistency_samples} estimates spread more than "
+                             f"±{100 * self.consistency_tolerance:g} %")
+            self.released_at = t
+
+    def _consistent(self) -> bool:
+        if len(self._history) < self.consistency_samples or self.running is None:
+            return False
+        values = np.asarray(self._history)
+        if not np.all(np.isfinite(values)) or self.running <= 0:
+            return False
+        return bool(np.max(np.abs(values / self.running - 1.0)) <= self.consistency_tolerance)
 
     def _accumulate(self, force: float, tip: float, elapsed: float) -> None:
         T = self.period

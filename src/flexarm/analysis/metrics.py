@@ -1,11 +1,16 @@
 """Tracking metrics and run records.
 
-Windows (all on the simulator's sample instants, true plant angles):
+Windows (all on the simulator's sample instants, true plant angles). The *evaluation
+window* is the whole run ``[0, duration]``, except for controllers that report a
+``phase`` signal (the four-phase experiment of 6.2.3): there it starts with the real
+motion, phase 3 (``MOVE``), so the identification and return phases — whose tip
+reference is reset to the start by design — do not count.
 
-- ``rms_tip_error_rad``, ``max_tip_error_rad``: over the whole run ``[0, duration]``,
+- ``rms_tip_error_rad``, ``max_tip_error_rad``: over the evaluation window,
   error = commanded tip reference ``θnr`` − true tip angle ``θn``;
 - ``final_tip_error_rad``: ``|θnr − θn|`` at the last sample;
 - ``max_current_A``: largest ``|i|`` the amplifier applied over the whole run;
+- ``phase_rms_tip_error`` (not a record field): RMS over one phase, e.g. the motion.
 - ``stable``: the closed loop is judged stable when every signal is finite **and** over
   the *final window* (the last ``final_window`` seconds, which must follow the end of
   the motion) the tip error is either *settled* (``max |e| ≤ settle_tolerance``) or
@@ -26,7 +31,10 @@ import numpy as np
 from ..errors import SimulationError, describe
 from ..sim.simulate import SimulationResult
 
-__all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS"]
+__all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS",
+           "evaluation_start", "phase_rms_tip_error"]
+
+MOVE_PHASE = 3
 
 RUN_RECORD_FIELDS = (
     "experiment", "figure", "arm", "payload_kg", "controller", "payload_estimate_kg",
@@ -50,19 +58,42 @@ def _finite_or_inf(value: float) -> float:
     return float(value) if math.isfinite(value) else math.inf
 
 
+def evaluation_start(result: SimulationResult) -> float:
+    """Start of the evaluation window [s]: 0, or the start of phase ``MOVE`` if reported."""
+    phase = result.signals.get("phase")
+    if phase is None:
+        return 0.0
+    moving = np.nonzero(phase == MOVE_PHASE)[0]
+    if moving.size == 0:
+        raise SimulationError("result: the run never reached the motion phase (MOVE); "
+                              "simulate longer")
+    return float(result.t[moving[0]])
+
+
+def phase_rms_tip_error(result: SimulationResult, phase: int = MOVE_PHASE) -> float:
+    """RMS tip error [rad] over the samples spent in ``phase``."""
+    if "phase" not in result.signals:
+        raise SimulationError("result: the controller reported no 'phase' signal")
+    inside = result.signals["phase"] == phase
+    if not inside.any():
+        raise SimulationError(f"result: no sample in phase {phase}")
+    return float(np.sqrt(np.mean(result.tip_error[inside] ** 2)))
+
+
 def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = None,
                 final_window: float = 0.3) -> TipMetrics:
     """Tracking metrics of ``result`` (see the module docstring for the windows)."""
     if not (math.isfinite(final_window) and final_window > 0):
         raise SimulationError(f"final_window: expected a positive time in s, got {describe(final_window)}")
-    error = result.tip_error
-    reference = result.tip_reference
+    inside = result.t >= evaluation_start(result) - 1e-12
+    error = result.tip_error[inside]
+    reference = result.tip_reference[inside]
     if settle_tolerance is None:
         span = float(np.max(reference) - np.min(reference))
         settle_tolerance = max(0.02 * span, 1e-3)
     finite = bool(np.all(np.isfinite(error)) and np.all(np.isfinite(result.current)))
     abs_error = np.abs(error)
-    window = abs_error[result.t >= result.t[-1] - final_window]
+    window = abs_error[result.t[inside] >= result.t[-1] - final_window]
     if window.size < 4:
         raise SimulationError(f"final_window: {final_window} s holds fewer than 4 samples")
     half = window.size // 2

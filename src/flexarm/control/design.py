@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
+from ..adapt.retune import RETUNE_METHODS
+from ..adapt.supervisor import SupervisorSettings
 from ..errors import DesignError, describe
 from ..model.arm import Arm, Maneuver
+from .feedback import lqr_design
+from .general import GeneralController
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
-from .profiles import ParabolicProfile
+from .profiles import ParabolicProfile, QuasiParabolicProfile
 
 __all__ = ["build_controller", "CONTROLLER_KINDS"]
 
@@ -16,9 +20,12 @@ CONTROLLER_KINDS = ("nominal", "adaptive")
 
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
-                     estimator: str = "double-integration", release_after: float = 0.15,
+                     estimator: str | None = None, release_after: float = 0.15,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
-                     friction_sign: str = "velocity-or-demand"):
+                     friction_sign: str = "velocity-or-demand", transition: float | None = None,
+                     state_weight=None, input_weight: float = 1.0, outer_ratio: int = 2,
+                     retune: str = "poles", max_identification_time: float = 0.3,
+                     supervisor: SupervisorSettings | None = None):
     """Design a controller for the *nominal* ``arm``.
 
     Parameters
@@ -37,39 +44,90 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     settle_time
         Time after the motion included in the controller's ``horizon`` [s].
     estimator
-        Payload estimator of 5.1: ``"double-integration"`` (19, the paper's choice for
-        the single-mass arm), ``"acceleration"`` (18) or ``"intermediate"``.
+        Payload estimator of 5.1: ``"double-integration"`` (19), ``"acceleration"`` (18)
+        or ``"intermediate"``. Default: the paper's choices, (19) for minimum-phase arms
+        and (18) for the general scheme.
     release_after
-        Identification time after the motion starts [s] (0.15 in the paper).
+        Identification time after the motion starts [s] (0.15 in the paper); for the
+        general scheme the earliest release of a *consistent* (18) estimate.
     motor_loop, pd
         Inner-loop compensators (Fig. 3) and tip PD (27).
     friction_sign
         Friction compensation at rest, see :mod:`flexarm.control.motor_loop`.
+    transition
+        General scheme: length of each acceleration blend of the quasi-parabolic
+        profile [s] (default: a third of the move's duration, the smoothest blend; shorter
+        transitions ask the 3 A amplifier for more than it gives).
+    state_weight, input_weight
+        General scheme: LQR weights ``R1`` (matrix or diagonal) and ``R2`` of (13);
+        default ``R1 = diag(1, …, 1, 2, 0, …, 0)`` (tip position weighted twice, as in
+        6.2.2), ``R2 = 1``.
+    outer_ratio
+        General scheme: outer-loop period in inner periods (2 → 6 ms).
+    retune
+        General scheme: ``"poles"`` (pole placement, 5.2.2; default) or ``"law"``
+        ((35)–(36), exact only for one mass, unstable below ≈ 31 g on the two-mass arm).
+    max_identification_time
+        General scheme: if (18) is not consistent this long after the motion starts,
+        the estimate is rejected and the nominal tuning kept [s].
+    supervisor
+        General scheme: phase-switching settings of the four-phase experiment.
 
     Returns
     -------
-    MinimumPhaseController
-        For minimum-phase arms (section 4.1).
+    MinimumPhaseController or GeneralController
+        Section 4.1 for minimum-phase arms, section 4.2 otherwise.
     """
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
+    general = not arm.is_minimum_phase()
+    if estimator is None:
+        estimator = "acceleration" if general else "double-integration"
     if estimator not in ESTIMATOR_METHODS:
         raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(estimator)}")
     maneuver = maneuver if maneuver is not None else arm.maneuver
     if maneuver is None:
         raise DesignError(f"arm {arm.name!r}: no maneuver given and the arm has no default maneuver")
-    if not arm.is_minimum_phase():
-        raise DesignError(
-            f"arm {arm.name!r} is non-minimum phase (tip zeros "
-            f"{describe(arm.non_minimum_phase_zeros().round(4).tolist())}); the general scheme "
-            "of section 4.2 is not available yet"
-        )
+    if retune not in RETUNE_METHODS:
+        raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS)}, got {describe(retune)}")
+    loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
+    if general:
+        return _general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
+                        settle_time=settle_time, estimator=estimator, release_after=release_after,
+                        transition=transition, state_weight=state_weight,
+                        input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
+                        max_identification_time=max_identification_time, supervisor=supervisor)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
-    loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     payload = None
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after)
     return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
                                   estimator=payload, settle_time=settle_time)
+
+
+def default_state_weight(n: int):
+    """``R1 = diag(1, …, 1, 2, 0, …, 0)``: positions, the tip's twice (6.2.2)."""
+    weights = [1.0] * (n - 1) + [2.0] + [0.0] * n
+    return weights
+
+
+def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, start: float,
+             initial_angle: float, settle_time: float, estimator: str, release_after: float,
+             transition: float | None, state_weight, input_weight: float, outer_ratio: int,
+             retune: str, max_identification_time: float,
+             supervisor: SupervisorSettings | None) -> GeneralController:
+    transition = maneuver.duration / 3.0 if transition is None else transition
+    profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                    transition=transition, start=start, initial=initial_angle)
+    weights = default_state_weight(arm.n) if state_weight is None else state_weight
+    feedback = lqr_design(arm, weights, input_weight)
+    payload = None
+    if controller == "adaptive":
+        payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
+                                   release_after=release_after, release="consistent",
+                                   max_time=max_identification_time)
+    return GeneralController(arm, profile, loop, feedback, start=start, outer_ratio=outer_ratio,
+                             adaptive=controller == "adaptive", estimator=payload,
+                             retune_method=retune, supervisor=supervisor, hold_time=settle_time)

@@ -116,6 +116,8 @@ class MinimumPhaseController:
         self.adaptive = adaptive
         self.estimator = estimator if adaptive else None
         self.horizon = profile.end + settle_time
+        #: Shortest run whose final 0.3 s stability window follows the motion [s].
+        self.minimum_duration = profile.end + 0.3
         beam = arm.beam
         self._nominal_mass = arm.tip_mass
         self._row_a = np.array(beam.stiffness[-1])

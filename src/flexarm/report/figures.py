@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 
 from ..sim.simulate import SimulationResult  # noqa: E402
 
-__all__ = ["tip_response_figure", "save_figure", "SINGLE_MASS_CAPTIONS"]
+__all__ = ["tip_response_figure", "save_figure", "SINGLE_MASS_CAPTIONS", "TWO_MASS_CAPTIONS",
+           "reference_figure", "feedforward_figure", "motor_tracking_figure"]
 
 SINGLE_MASS_CAPTIONS = {
     11: "Tip position response with the nominal controller and a payload of 54 g (single-mass arm)",
@@ -25,6 +26,20 @@ SINGLE_MASS_CAPTIONS = {
     13: "Tip position response of nominal and adaptive controllers with a payload of 142 g (single-mass arm)",
     14: "Tip position response of nominal and adaptive controllers with a payload of 15.73 g (single-mass arm)",
 }
+
+# Numbered as in the paper's list of figures and its text (6.2.2); the captions printed at
+# the end of the report swap 15 and 16.
+TWO_MASS_CAPTIONS = {
+    15: "Nominal trajectory Pp and optimum realizable reference trajectory θ2r (two-mass arm)",
+    16: "The two components of the feedforward signal (two-mass arm)",
+    17: "Tip position response of adaptive controller with a payload of 54 g (two-mass arm)",
+    18: "Motor position reference and actual motor position with a payload of 54 g (two-mass arm)",
+    19: "Tip position response of adaptive controller with a payload of 133 g (two-mass arm)",
+    20: "Tip response with a payload of 133 g, and the nominal controller is used (two-mass arm)",
+}
+
+_PHASES = {1: ("1 identify", "#fde2c8"), 2: ("2 return", "#f3d0d0"), 3: ("3 move", "#d6eadb"),
+           4: ("4 hold", "#dfe6f5")}
 
 _STYLE = {"nominal": {"color": "tab:red", "label": "nominal controller"},
           "adaptive": {"color": "tab:blue", "label": "adaptive controller"}}
@@ -35,6 +50,26 @@ def _label(controller: str, result: SimulationResult) -> str:
     if result.payload_estimate is not None:
         label += f" (estimate {result.payload_estimate * 1e3:.1f} g)"
     return label
+
+
+def _shade_phases(axes, result: SimulationResult) -> None:
+    """Shade the four phases of 6.2.3 (if the controller reports them) on ``axes``."""
+    phase = result.signals.get("phase")
+    if phase is None:
+        return
+    t = result.t
+    edges = np.nonzero(np.diff(phase) != 0)[0] + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [t.size - 1]])
+    for first, last in zip(starts, ends):
+        key = int(phase[first])
+        if key not in _PHASES:
+            continue
+        label, color = _PHASES[key]
+        for ax in axes:
+            ax.axvspan(t[first], t[last], color=color, alpha=0.6, lw=0, zorder=0)
+        axes[0].text(0.5 * (t[first] + t[last]), 1.0, label, transform=axes[0].get_xaxis_transform(),
+                     ha="center", va="bottom", fontsize=8)
 
 
 def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
@@ -51,7 +86,7 @@ def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str)
     ref = reference.tip_reference * 1e3
     top.plot(t, ref, "k--", lw=1.4, label=r"tip reference $\theta_{nr}$")
     span = float(ref.max() - ref.min())
-    low, high = float(ref.min()) - 0.25 * span, float(ref.max()) + 0.25 * span
+    low, high = float(ref.min()) - 0.3 * span, float(ref.max()) + 0.3 * span
     diverged = False
     for controller, result in runs:
         style = _STYLE[controller]
@@ -59,16 +94,18 @@ def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str)
         top.plot(result.t, tip, color=style["color"], lw=1.3, label=_label(controller, result))
         error = result.tip_error * 1e3
         bottom.plot(result.t, error, color=style["color"], lw=1.1, label=style["label"])
-        if np.max(np.abs(tip - ref)) > 0.25 * span:
+        if tip.min() < low or tip.max() > high:
             diverged = True
             top.annotate(f"{style['label']} leaves the plot\n(|tip| reaches {np.max(np.abs(tip)) / 1e3:.3g} rad)",
                          xy=(0.98, 0.05), xycoords="axes fraction", ha="right", va="bottom",
                          color=style["color"], fontsize=9)
     top.set_ylim(low, high)
+    _shade_phases((top, bottom), runs[0][1])
     top.set_ylabel("tip angle [mrad]")
     top.legend(loc="upper left", fontsize=9)
     top.grid(alpha=0.3)
-    top.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
+    top.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10,
+                  pad=14 if "phase" in runs[0][1].signals else 6)
     if diverged:
         bottom.set_yscale("symlog", linthresh=1.0)
         bottom.set_ylabel("tip error [mrad]\n(symmetric log)")
@@ -78,6 +115,68 @@ def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str)
     bottom.set_xlabel("time [s]")
     bottom.grid(alpha=0.3)
     bottom.legend(loc="best", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def reference_figure(feedforward, *, title: str):
+    """Fig. 15: the profile ``Pp`` and the realisable tip reference ``θnr = Bp Q Pp`` (9)."""
+    t = feedforward.times
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    ax.plot(t, feedforward.profile.evaluate(t, 0) * 1e3, "k--", lw=1.4,
+            label=r"quasi-parabolic profile $P_p$")
+    ax.plot(t, feedforward.tip_reference * 1e3, color="tab:blue", lw=1.6,
+            label=r"optimal realisable reference $\theta_{2r} = B_p Q\, P_p$")
+    ax.set_xlabel("time from the start of the move [s]")
+    ax.set_ylabel("tip angle [mrad]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=9)
+    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def feedforward_figure(feedforward, *, tip_mass: float, title: str):
+    """Fig. 16: ``θ̂'mr``, ``m_n θ̂''mr`` and their sum (21) for ``tip_mass`` [kg]."""
+    t = feedforward.times
+    free = feedforward.payload_free * 1e3
+    part = tip_mass * feedforward.payload_coefficient * 1e3
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    ax.plot(t, free, color="tab:green", lw=1.4, label=r"$\hat\theta\,'_{mr}$ (independent of the payload)")
+    ax.plot(t, part, color="tab:purple", lw=1.4,
+            label=rf"$m_n\,\hat\theta\,''_{{mr}}$, $m_n$ = {tip_mass * 1e3:g} g")
+    ax.plot(t, free + part, "k", lw=1.0, alpha=0.7, label=r"$\hat\theta_{mr}$ (21)")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("time from the start of the move [s]")
+    ax.set_ylabel("motor angle [mrad]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=9)
+    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def motor_tracking_figure(result: SimulationResult, *, title: str):
+    """Fig. 18: motor trajectory commanded by the tip loop vs the motor angle."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    t = result.t
+    wanted = result.signals["motor_feedforward"] * 1e3
+    top.plot(t, wanted, "k--", lw=1.3, label=r"motor reference $\hat\theta_{mr}$ (tip loop)")
+    top.plot(t, result.signals["motor_reference"] * 1e3, color="tab:orange", lw=0.9, alpha=0.8,
+             label=r"command to the inner loop $\theta_{mr}$ (preview-compensated)")
+    top.plot(t, result.motor_angle * 1e3, color="tab:blue", lw=1.3, label=r"motor angle $\theta_m$")
+    bottom.plot(t, wanted - result.motor_angle * 1e3, color="tab:blue", lw=1.0,
+                label=r"$\hat\theta_{mr} - \theta_m$")
+    _shade_phases((top, bottom), result)
+    top.set_ylabel("motor angle [mrad]")
+    top.legend(loc="upper left", fontsize=8)
+    top.grid(alpha=0.3)
+    top.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10, pad=14)
+    bottom.set_ylabel("tracking error [mrad]")
+    bottom.set_xlabel("time [s]")
+    bottom.grid(alpha=0.3)
+    bottom.legend(loc="upper right", fontsize=9)
     fig.tight_layout()
     return fig
 

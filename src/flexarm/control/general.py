@@ -1,0 +1,210 @@
+"""The general tip-position scheme, section 4.2 (Figs. 5 and 8), with the four-phase
+adaptive experiment of section 6.2.3.
+
+Two rates: the inner motor loop (Fig. 3) runs at ``period`` (3 ms); the outer tip loop
+at ``outer_ratio × period`` (6 ms in the paper) and holds its output ``θmr`` between its
+samples. The outer loop combines
+
+- the feedforward (21) ``θ̂mr = θ̂'mr + m̂_n θ̂''mr``, the tip reference ``θnr`` (9) and
+  the mass references (22), all precomputed exactly once on the outer grid
+  (:class:`~flexarm.control.feedforward.Feedforward`);
+- the feedback (13)–(14), ``θmr = θ̂mr + Λ1 (Θr − Θ) + Λ2 (Θr' − Θ')``, with the mass
+  velocities by the backward difference (17) at the outer period.
+
+As in the paper's experiment, the motion runs in open loop (feedforward only) and the
+feedback works while the arm rests at a position. The adaptive controller runs the
+phases of :class:`~flexarm.adapt.supervisor.FourPhaseSupervisor`: identify with the
+nominal feedforward while (18) estimates the tip mass, return to the start under the
+retuned feedback, move under the retuned feedforward, hold under the retuned feedback.
+The nominal controller moves under the nominal feedforward and holds under the nominal
+feedback (phases ``MOVE`` and ``HOLD`` only).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..adapt.payload_estimator import PayloadEstimator
+from ..adapt.retune import RETUNE_METHODS, retune
+from ..adapt.supervisor import FourPhaseSupervisor, Phase, SupervisorSettings
+from ..errors import DesignError, describe
+from ..model.arm import Arm
+from .feedback import FeedbackDesign
+from .feedforward import Feedforward
+from .motor_inverse import preview_command
+from .motor_loop import MotorLoop, MotorLoopDesign
+from .profiles import QuasiParabolicProfile
+
+__all__ = ["GeneralController"]
+
+
+class GeneralController:
+    """Nominal or adaptive controller of Figs. 5 and 8 (inner loop included).
+
+    Implements the controller interface (``period``, ``reset()``, ``step()``,
+    ``payload_estimate``) plus ``signals()`` and ``horizon``.
+
+    Parameters
+    ----------
+    arm
+        Nominal arm the controller is designed for.
+    profile
+        Tip profile ``Pp`` (its ``start`` is ignored: each motion starts when its phase
+        does; ``start`` below sets the first).
+    motor_loop
+        The inner loop; its period is the controller's period.
+    feedback
+        The nominal LQR design (13)–(14).
+    start
+        Time the first motion starts [s].
+    outer_ratio
+        Outer-loop period in inner periods (2 → 6 ms).
+    adaptive
+        Run the four-phase adaptive experiment; otherwise move and hold with nominal
+        tuning.
+    estimator
+        Payload estimator (required when ``adaptive``).
+    retune_method
+        ``"law"`` ((35)–(36)) or ``"poles"`` (pole placement, 5.2.2).
+    supervisor
+        Phase-switching settings.
+    hold_time
+        Time kept after the expected end of the last motion in ``horizon`` [s].
+    motor_loop_preview
+        Smoothing ``σ`` of the inner-loop preview compensation of the open-loop
+        feedforward (:mod:`~flexarm.control.motor_inverse`), or ``None`` to send
+        ``θ̂mr`` to the inner loop unchanged, as the paper does.
+    """
+
+    def __init__(self, arm: Arm, profile: QuasiParabolicProfile, motor_loop: MotorLoop,
+                 feedback: FeedbackDesign, *, start: float = 0.1, outer_ratio: int = 2,
+                 adaptive: bool = False, estimator: PayloadEstimator | None = None,
+                 retune_method: str = "poles", supervisor: SupervisorSettings | None = None,
+                 hold_time: float = 1.0, motor_loop_preview: float | None = 0.1) -> None:
+        if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
+            raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
+        if retune_method not in RETUNE_METHODS:
+            raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS)}, got {describe(retune_method)}")
+        if adaptive and estimator is None:
+            raise DesignError("adaptive controller: an estimator is required")
+        if feedback.gains.size != 2 * arm.n:
+            raise DesignError(f"feedback gains: expected {2 * arm.n} values, got {feedback.gains.size}")
+        self.arm = arm
+        self.motor_loop = motor_loop
+        self.period = motor_loop.period
+        self.outer_ratio = outer_ratio
+        self.outer_period = outer_ratio * self.period
+        self.feedback = feedback
+        self.adaptive = bool(adaptive)
+        self.estimator = estimator if adaptive else None
+        self.retune_method = retune_method
+        self.start = float(start)
+        self.settings = supervisor or SupervisorSettings()
+        relative = QuasiParabolicProfile(distance=profile.distance, duration=profile.duration,
+                                         transition=profile.transition, start=0.0,
+                                         initial=profile.initial)
+        self.profile = relative
+        self.initial = relative.initial
+        self.target = relative.final
+        motion = relative.duration + self.settings.move_tail
+        steps = outer_ratio * int(math.ceil(motion / self.outer_period - 1e-9))
+        # designed on the inner grid: the open-loop phases update θmr every inner sample
+        self.feedforward = Feedforward.design(arm, relative, np.arange(steps + 1) * self.period)
+        self._last_index = steps
+        free, coefficient = self.feedforward.payload_free, self.feedforward.payload_coefficient
+        self.motor_loop_preview = motor_loop_preview
+        if motor_loop_preview is not None:
+            loop = MotorLoopDesign.closed_loop(motor_loop.design, arm)
+            free, coefficient = preview_command(
+                loop, np.column_stack([free, coefficient]), smoothing=motor_loop_preview).T
+        self._command_free, self._command_coefficient = free, coefficient
+        expected = self.start + motion + hold_time
+        if self.adaptive:
+            expected += (self.estimator.max_time if self.estimator.release == "consistent"
+                         else self.estimator.release_after) + self.settings.return_timeout
+        self.horizon = expected
+        #: Lower bound of a run whose final 0.3 s window follows the motion [s] (the
+        #: return phase of the adaptive experiment may take longer).
+        self.minimum_duration = self.start + motion + 0.3 + (
+            self.estimator.release_after if self.adaptive else 0.0)
+        self.reset()
+
+    # -- interface ----------------------------------------------------------------------
+    def reset(self) -> None:
+        self.motor_loop.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
+        self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
+                                              motion_time=self.profile.duration,
+                                              adaptive=self.adaptive)
+        self.gains = np.array(self.feedback.gains)
+        self.tip_mass_model = self.arm.tip_mass  # m̂_n used by the feedforward
+        self._count = 0
+        self._previous_masses: np.ndarray | None = None
+        self._motor_reference = self.initial
+        self._feedforward = self.initial
+        self._tip_reference = self.initial
+        self._velocity = np.zeros(self.arm.n)
+        self.retuned_gains: np.ndarray | None = None
+
+    @property
+    def payload_estimate(self) -> float | None:
+        """The released tip-mass estimate [kg], or ``None``."""
+        return None if self.estimator is None else self.estimator.estimate
+
+    @property
+    def phase(self) -> Phase:
+        return self.supervisor.phase
+
+    def signals(self) -> dict[str, float]:
+        running = None if self.estimator is None else self.estimator.running
+        return {"tip_reference": self._tip_reference, "motor_reference": self._motor_reference,
+                "motor_feedforward": self._feedforward,
+                "phase": float(self.supervisor.phase), "tip_mass_model_kg": self.tip_mass_model,
+                "payload_estimate_kg": math.nan if running is None else running}
+
+    def step(self, t: float, motor_angle: float, mass_angles) -> float:
+        """Current [A] to apply at the next sample."""
+        masses = np.asarray(mass_angles, dtype=float)
+        if self.estimator is not None and self.supervisor.phase <= Phase.IDENTIFY:
+            self.estimator.update(t, motor_angle, masses)
+        if self._count % self.outer_ratio == 0:
+            self._outer(t, masses)
+        if self.supervisor.phase in (Phase.IDENTIFY, Phase.MOVE):  # open loop, inner rate
+            k = min(int(round((t - self.supervisor.phase_start) / self.period)), self._last_index)
+            self._tip_reference = self.feedforward.tip_reference[k]
+            self._feedforward = self.feedforward.motor_reference(self.feedforward.times[k], self.tip_mass_model)
+            self._motor_reference = self._command_free[k] + self.tip_mass_model * self._command_coefficient[k]
+        self._count += 1
+        return self.motor_loop.step(self._motor_reference, motor_angle, masses)
+
+    # -- the outer loop -----------------------------------------------------------------
+    def _outer(self, t: float, masses: np.ndarray) -> None:
+        if self._previous_masses is not None:
+            self._velocity = (masses - self._previous_masses) / self.outer_period  # (17)
+        self._previous_masses = masses.copy()
+        s = self.settings
+        at_rest = bool(np.max(np.abs(masses - self.initial)) <= s.rest_position_tolerance)
+        before = self.supervisor.phase
+        phase = self.supervisor.update(
+            t, estimator_done=self.estimator is not None and self.estimator.done,
+            at_initial_rest=at_rest)
+        if phase != before and phase == Phase.RETURN:
+            self._retune()
+        if phase not in (Phase.IDENTIFY, Phase.MOVE):
+            rest = self.target if phase == Phase.HOLD else self.initial
+            self._tip_reference = rest
+            n = self.arm.n
+            error = np.concatenate([rest - masses, -self._velocity])
+            self._feedforward = rest
+            self._motor_reference = rest + float(self.gains[:2 * n] @ error)
+
+    def _retune(self) -> None:
+        estimate = self.estimator.estimate if self.estimator is not None else None
+        if estimate is None:
+            return  # rejected: keep the nominal tuning
+        self.gains = retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
+        self.retuned_gains = self.gains.copy()
+        self.tip_mass_model = estimate
