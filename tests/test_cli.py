@@ -83,19 +83,23 @@ def test_installed_command_exits_2_without_traceback(tmp_path):
 
 
 @pytest.mark.slow
-def test_reproduce_single_mass(tmp_path):
-    proc = _run(["reproduce", "single-mass", "--out", "out", "--seed", "0"], tmp_path)
+def test_reproduce_all(tmp_path):
+    proc = _run(["reproduce", "all", "--out", "out", "--seed", "0"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "out"
-    for n in (11, 12, 13, 14):
+    for n in range(11, 21):
         assert (out / f"fig{n}.png").stat().st_size > 20_000
     records = json.loads((out / "summary.json").read_text())
     assert {r["figure"] for r in records} >= {11, 12, 13, 14}
     assert all(tuple(r) == RUN_RECORD_FIELDS for r in records)
     by = {(r["figure"], r["controller"]): r for r in records if r["figure"]}
     assert not by[(14, "nominal")]["stable"] and by[(14, "adaptive")]["stable"]
+    assert {r["arm"] for r in records} == {"single-mass", "two-mass"}
+    two = {(r["figure"], r["controller"]): r for r in records if r["arm"] == "two-mass"}
+    assert abs(two[(19, "adaptive")]["payload_estimate_kg"] / 0.133 - 1) < 0.15
     html = (out / "index.html").read_text()
-    for n in (11, 12, 13, 14):
+    for n in range(11, 21):
         assert f"fig{n}.png" in html
     assert "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)" in html
+    assert "(0.4428, 0.5572, 0.0534, 0.1828)" in html and "120 g" in html
     assert "[1/" in proc.stderr  # progress is shown

@@ -14,7 +14,7 @@ from typing import Callable
 import control
 import numpy as np
 
-from ..adapt.retune import pole_deviation, retune
+from ..adapt.retune import pole_deviation, retune, retuned_poles
 from ..analysis.metrics import phase_rms_tip_error, run_record
 from ..control.design import build_controller
 from ..control.feedback import closed_loop_poles
@@ -265,6 +265,14 @@ def two_mass_claims(output: ExperimentOutput) -> list[Claim]:
                         f"{100 * worst_law:.0f} %" + (f", unstable at {', '.join(f'{m * 1e3:g}' for m in unstable_law)} g"
                                                       if unstable_law else ""),
                         worst_poles < 0.2))
+    for mass in (0.030, 0.133):
+        report = retuned_poles(arm, gains, mass)
+        claims.append(Claim(
+            "5.2.2 / 6.2.3", f"closed-loop poles of (14) at {mass * 1e3:g} g for each retuning",
+            "kept near the nominal ones",
+            f"pole placement: {_poles_text(report['poles'])}; law (35)-(36): "
+            f"{_poles_text(report['law'])}; no retuning: {_poles_text(report['unadapted'])}",
+            bool(pole_deviation(report["poles"], poles).max() < 1e-6)))
     a54 = output.record(17, "adaptive")
     a133, n133 = output.record(19, "adaptive"), output.record(20, "nominal")
     claims.append(Claim("6.2.3 Fig. 17", "estimated tip mass, 54 g payload (18)", "58 g",
