@@ -56,7 +56,7 @@ import numpy as np
 import scipy.optimize
 
 from ..control.feedback import closed_loop_poles
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm
 
 __all__ = ["RETUNE_METHODS", "adaptive_law", "place_gains", "retune", "retuned_poles",
@@ -82,13 +82,7 @@ def _gain_vector(gains, n: int | None = None) -> np.ndarray:
 
 
 def _ratio(value, name: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise DesignError(f"{name}: expected a number > 0, got {describe(value)}") from None
-    if not math.isfinite(number) or number <= 0:
-        raise DesignError(f"{name}: expected a finite number > 0, got {describe(value)}")
-    return number
+    return positive_number(name, value, error=DesignError)
 
 
 def adaptive_law(gains, rho: float) -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm
 
 __all__ = ["FeedbackDesign", "lqr_design", "closed_loop_matrix", "closed_loop_poles"]
@@ -135,12 +135,7 @@ def lqr_design(arm: Arm, state_weight, input_weight: float = 1.0) -> FeedbackDes
     if np.min(np.linalg.eigvalsh(r1)) < -1e-12 * max(1.0, np.max(np.abs(r1))):
         raise DesignError(f"R1: expected a positive semidefinite matrix, got eigenvalues "
                           f"{describe(np.linalg.eigvalsh(r1).round(6).tolist())}")
-    try:
-        r2 = float(input_weight)
-    except (TypeError, ValueError):
-        raise DesignError(f"R2: expected a number > 0, got {describe(input_weight)}") from None
-    if not math.isfinite(r2) or r2 <= 0:
-        raise DesignError(f"R2: expected a finite number > 0, got {describe(input_weight)}")
+    r2 = positive_number("R2", input_weight, error=DesignError)
     sys = arm.state_space()
     try:
         k, _, _ = control.lqr(sys.A, sys.B, r1, np.array([[r2]]))

@@ -58,7 +58,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm
 from .optimal_filter import optimal_filter_coefficients
 from .profiles import ParabolicProfile
@@ -200,13 +200,7 @@ class FeedforwardFilters:
 
 
 def _mass(tip_mass: float) -> float:
-    try:
-        m = float(tip_mass)
-    except (TypeError, ValueError):
-        raise DesignError(f"tip_mass: expected a mass in kg, got {describe(tip_mass)}") from None
-    if not math.isfinite(m) or m <= 0:
-        raise DesignError(f"tip_mass: expected a finite mass > 0 kg, got {describe(tip_mass)}")
-    return m
+    return positive_number("tip_mass", tip_mass, error=DesignError, unit="kg")
 
 
 def feedforward_filters(arm: Arm) -> FeedforwardFilters:

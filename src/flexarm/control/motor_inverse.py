@@ -64,8 +64,11 @@ def preview_command(loop: control.TransferFunction, desired, *, smoothing: float
     impulse = control.forced_response(loop, T=np.arange(size) * loop.dt, U=pulse).outputs.ravel()
     h = scipy.linalg.toeplitz(impulse, np.zeros(size))
     d = np.eye(size) - np.eye(size, k=-1)
-    system = np.vstack([h, smoothing * d])
-    rhs = np.vstack([y, np.zeros_like(y)])
-    r, *_ = np.linalg.lstsq(system, rhs, rcond=None)
+    # normal equations (HᵀH + σ² DᵀD) r = Hᵀ y: symmetric positive definite for σ > 0
+    normal = h.T @ h + smoothing**2 * (d.T @ d)
+    try:
+        r = scipy.linalg.cho_solve(scipy.linalg.cho_factor(normal), h.T @ y)
+    except np.linalg.LinAlgError:  # σ = 0 and a singular H: fall back to least squares
+        r, *_ = np.linalg.lstsq(h, y, rcond=None)
     r = r[:size - settle] + offset
     return r[:, 0] if single else r

@@ -25,20 +25,13 @@ import control
 import numpy as np
 import scipy.signal
 
-from ..errors import ModelError, describe
+from ..errors import ModelError, describe, positive_number
 
 __all__ = ["Motor", "Beam", "Maneuver", "Arm"]
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name}: expected a number, got {describe(value)}") from None
-    if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
-        expected = "a finite number >= 0" if allow_zero else "a finite number > 0"
-        raise ModelError(f"{name}: expected {expected}, got {describe(value)}")
-    return number
+    return positive_number(name, value, error=ModelError, allow_zero=allow_zero)
 
 
 def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
