@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor"]
 
@@ -62,11 +62,12 @@ class SupervisorSettings:
     move_tail: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("rest_position_tolerance", "rest_time",
-                     "return_timeout", "move_tail"):
+        for name in ("rest_position_tolerance", "rest_time", "return_timeout", "move_tail"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            if not isinstance(value, (int, float)):  # no strings, None or arrays
                 raise DesignError(f"supervisor.{name}: expected a finite number >= 0, got {describe(value)}")
+            object.__setattr__(self, name, positive_number(f"supervisor.{name}", value,
+                                                           error=DesignError, allow_zero=True))
 
 
 class FourPhaseSupervisor:

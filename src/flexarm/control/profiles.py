@@ -17,8 +17,23 @@ from ..errors import DesignError, describe
 __all__ = ["ParabolicProfile"]
 
 
+class _RestToRest:
+    """Shared properties of rest-to-rest profiles (fields ``start``, ``duration``,
+    ``initial``, ``distance``)."""
+
+    @property
+    def end(self) -> float:
+        """Time at which the move ends [s]."""
+        return self.start + self.duration
+
+    @property
+    def final(self) -> float:
+        """Tip angle after the move [rad]."""
+        return self.initial + self.distance
+
+
 @dataclass(frozen=True)
-class ParabolicProfile:
+class ParabolicProfile(_RestToRest):
     """Rest-to-rest parabolic profile.
 
     Parameters
@@ -52,16 +67,6 @@ class ParabolicProfile:
     def acceleration_level(self) -> float:
         """``a = 4·distance/duration²`` [rad/s²]."""
         return 4.0 * self.distance / self.duration**2
-
-    @property
-    def end(self) -> float:
-        """Time at which the move ends [s]."""
-        return self.start + self.duration
-
-    @property
-    def final(self) -> float:
-        """Tip angle after the move [rad]."""
-        return self.initial + self.distance
 
     def evaluate(self, t, order: int = 0):
         """``d^order Pp / dt^order`` at ``t`` (scalar or array); orders 0–4."""
@@ -100,7 +105,7 @@ def _poly_scale(coefficients: np.ndarray, factor: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class QuasiParabolicProfile:
+class QuasiParabolicProfile(_RestToRest):
     """Rest-to-rest *quasi-parabolic* profile: smoothed bang–bang acceleration.
 
     Section 4.2.1 and Fig. 6: for a non-minimum-phase arm the feedforward ``ĝn·Pp`` of
@@ -228,16 +233,6 @@ class QuasiParabolicProfile:
     def acceleration_level(self) -> float:
         """``a = 4·distance/(duration − transition)²`` [rad/s²] (see class notes)."""
         return 4.0 * self.distance / (self.duration - self.transition) ** 2
-
-    @property
-    def end(self) -> float:
-        """Time at which the move ends [s]."""
-        return self.start + self.duration
-
-    @property
-    def final(self) -> float:
-        """Tip angle after the move [rad]."""
-        return self.initial + self.distance
 
     @property
     def breakpoints(self) -> np.ndarray:
