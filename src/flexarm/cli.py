@@ -3,6 +3,9 @@
     flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
+    flexarm design ARM [--json FILE]
+
+ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
 Quantities take units (``133g``, ``0.5mrad``, ``2 s``); a bare number is SI. Errors
 print one line on stderr and exit with status 2.
@@ -159,6 +162,19 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_design(args) -> int:
+    from .analysis.design_report import design_report, format_report
+    from .control.design import build_controller
+    from .model.presets import load_arm
+
+    arm = load_arm(args.arm)
+    report = design_report(arm, build_controller(arm, "adaptive"))
+    print(format_report(report))
+    if args.json:
+        _write_atomic(Path(args.json), json.dumps(_json_ready(report), indent=2) + "\n")
+    return 0
+
+
 def _seed(text: str) -> int:
     try:
         value = int(text)
@@ -179,7 +195,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     rep.set_defaults(func=_cmd_reproduce)
     sim = sub.add_parser("simulate", help="simulate one run and print its run record")
-    sim.add_argument("arm", help="preset name: single-mass or two-mass")
+    sim.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     sim.add_argument("--payload", help="tip mass, payload included (e.g. 142g); default nominal")
     sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
     sim.add_argument("--seed", type=_seed, default=0)
@@ -188,6 +204,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", help="write the run record to this JSON file")
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
     sim.set_defaults(func=_cmd_simulate)
+    des = sub.add_parser("design", help="design the controller for an arm and report it")
+    des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    des.add_argument("--json", help="write the design report to this JSON file")
+    des.set_defaults(func=_cmd_design)
     return parser
 
 

@@ -1,0 +1,98 @@
+"""Arm files: TOML with units, the presets shipped as files, clear errors."""
+
+import textwrap
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import flexarm
+from flexarm.errors import ModelError, UnitError
+from flexarm.model.arm_file import MAX_FILE_BYTES, read_arm_file
+
+MOTOR = """
+[motor]
+inertia = "6.24693e-4 kg*m^2"
+viscous_friction = "1.3739e-3 N*m*s/rad"
+torque_constant = "0.246759 N*m/A"
+coulomb_friction = "0.0325735 N*m"
+current_limit = "3 A"
+"""
+
+IDENTIFIED = MOTOR + """
+[beam]
+masses = ["54 g"]
+stiffness = [["-2362.5 g/s^2"]]
+input = ["2362.5 g/s^2"]
+coupling = ["-0.674 lbf*in/rad"]
+coupling_motor = "0.674 lbf*in/rad"
+
+[maneuver]
+distance = "0.3 rad"
+duration = "1000 ms"
+"""
+
+
+def _write(tmp_path, text, name="arm.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_identified_file_equals_the_single_mass_preset(tmp_path):
+    arm = flexarm.load_arm(_write(tmp_path, 'name = "copy"\n' + IDENTIFIED))
+    preset = flexarm.load_arm("single-mass")
+    assert arm.name == "copy"
+    assert_allclose(arm.beam.stiffness, preset.beam.stiffness, rtol=1e-12)
+    assert_allclose(arm.beam.coupling, preset.beam.coupling, rtol=1e-12)
+    assert_allclose(arm.motor.inertia, preset.motor.inertia, rtol=1e-5)
+    assert arm.maneuver == flexarm.Maneuver(distance=0.3, duration=1.0)
+    assert_allclose(arm.tip_transfer_function().den[0][0], [1, 0, 43.75], rtol=1e-12)
+
+
+def test_presets_are_shipped_as_arm_files():
+    from importlib import resources
+    names = sorted(p.name for p in resources.files("flexarm.model.presets").iterdir()
+                   if p.name.endswith(".toml"))
+    assert names == ["single-mass.toml", "two-mass.toml"]
+    two = flexarm.load_arm("two-mass")
+    a, _ = two.beam_matrices()
+    # M^-1 EI A exactly as printed in (29) (paper units: lb)
+    assert_allclose(a, np.array([[-176.6032, 110.377], [27.59425, -22.0754]]) / 0.12136, rtol=1e-12)
+
+
+@pytest.mark.parametrize("edit, error, message", [
+    (lambda t: t.replace('masses = ["54 g"]', 'masses = ["20 m"]'), UnitError,
+     r"\[beam\] masses\[0\]: '20 m' has units of \[length\]"),
+    (lambda t: t.replace('masses = ["54 g"]', 'masses = ["-54 g"]'), ModelError, "beam.masses\\[0\\]"),
+    (lambda t: t.replace('inertia = "6.24693e-4 kg*m^2"', 'inertai = "6.24693e-4 kg*m^2"'), ModelError,
+     r"\[motor\] inertai: unknown key"),
+    (lambda t: t.replace('inertia = "6.24693e-4 kg*m^2"\n', ''), ModelError, r"\[motor\] inertia: missing"),
+    (lambda t: t.replace('[maneuver]', '[maneuvre]'), ModelError, "top level\\] maneuvre: unknown key"),
+    (lambda t: t.replace('stiffness = [["-2362.5 g/s^2"]]', 'stiffness = ["-2362.5 g/s^2"]'), ModelError,
+     r"\[beam\] stiffness: expected a list of rows"),
+    (lambda t: t.replace('input = ["2362.5 g/s^2"]', 'input = ["2362.5 g/s^2", "1 N/m"]'), ModelError,
+     r"beam.input: expected shape \(1,\)"),
+    (lambda t: t.replace('duration = "1000 ms"', 'duration = "-1 s"'), ModelError, "maneuver.duration"),
+    (lambda t: t.replace('coupling_motor = "0.674 lbf*in/rad"', 'coupling_motor = ["0.674 lbf*in/rad"]'),
+     ModelError, r"\[beam\] coupling_motor: expected one quantity"),
+    (lambda t: "name = 3\n" + t, ModelError, "name: expected a non-empty string"),
+])
+def test_bad_files_name_the_field(tmp_path, edit, error, message):
+    with pytest.raises(error, match=message):
+        read_arm_file(_write(tmp_path, edit(IDENTIFIED)))
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(ModelError, match="not valid TOML"):
+        read_arm_file(_write(tmp_path, "[motor\n"))
+    with pytest.raises(ModelError, match="cannot read it"):
+        read_arm_file(tmp_path / "missing.toml")
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (MAX_FILE_BYTES + 10))
+    with pytest.raises(ModelError, match="at most"):
+        read_arm_file(big)
+    with pytest.raises(ModelError, match="missing section \\[beam\\]"):
+        read_arm_file(_write(tmp_path, MOTOR))
+    with pytest.raises(ModelError, match="cannot tell the form"):
+        read_arm_file(_write(tmp_path, MOTOR + '[beam]\nmasses = ["1 g"]\n'))
