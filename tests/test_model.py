@@ -132,3 +132,23 @@ def test_bad_beam_shapes_are_named():
 def test_unknown_preset():
     with pytest.raises(ModelError, match="unknown preset 'three-mass'"):
         flexarm.load_arm("three-mass")
+
+
+def test_tip_zeros_of_a_long_chain_match_python_control():
+    """Numerator coefficients of a lumped chain span > 10 decades; the zeros must not
+    depend on them (regression: trimming small coefficients dropped zeros for n ≥ 3)."""
+    from flexarm.model.geometry import lumped_distributed_beam
+    from flexarm.model.presets import paper_motor
+
+    beam, _ = lumped_distributed_beam(0.5, 2.0, 0.12, 0.054, 4)
+    arm = flexarm.Arm("chain", beam, paper_motor())
+    sys = arm.state_space()
+    tip = control.ss(sys.A, sys.B, sys.C[-1:, :], 0)
+    theirs = np.sort(np.real(control.zeros(tip)))
+    ours = np.sort(np.real(arm.tip_zeros()))
+    assert ours.size == 6
+    assert_allclose(ours, theirs, rtol=1e-7)
+    assert_allclose(ours[3:], [192.126, 1103.18, 2473.64], rtol=1e-5)
+    # and the transfer function (6) agrees with the state space at any frequency
+    for omega in (1.0, 50.0, 500.0):
+        assert_allclose(arm.tip_transfer_function()(1j * omega), tip(1j * omega)[0, 0], rtol=1e-8)

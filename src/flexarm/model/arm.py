@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+import scipy.linalg
 import scipy.signal
 
 from ..errors import ModelError, describe, positive_number
@@ -195,10 +196,20 @@ def _lambda_to_s(coefficients: np.ndarray) -> np.ndarray:
     return out
 
 
-def _trim_leading(coefficients: np.ndarray, *, rtol: float = 1e-10) -> np.ndarray:
-    scale = np.max(np.abs(coefficients))
-    keep = np.nonzero(np.abs(coefficients) > rtol * scale)[0]
-    return coefficients[keep[0]:] if keep.size else coefficients[-1:]
+def _zeros_in_lambda(a: np.ndarray, b: np.ndarray, index: int) -> np.ndarray:
+    """Finite zeros ``λ`` of ``C_i (λI − a)⁻¹ b``: generalized eigenvalues of the
+    Rosenbrock pencil ``([[a, b], [C_i, 0]], diag(I, 0))``. Accurate even when the
+    numerator's coefficients span many decades (long lumped chains)."""
+    n = a.shape[0]
+    pencil = np.zeros((n + 1, n + 1))
+    pencil[:n, :n] = a
+    pencil[:n, n] = b
+    pencil[n, index] = 1.0
+    weight = np.zeros((n + 1, n + 1))
+    weight[:n, :n] = np.eye(n)
+    values = scipy.linalg.eigvals(pencil, weight)
+    finite = values[np.isfinite(values) & (np.abs(values) < 1e12 * (1.0 + np.max(np.abs(a))))]
+    return np.real_if_close(finite, tol=1e6)
 
 
 @dataclass(frozen=True)
@@ -249,11 +260,24 @@ class Arm:
         return np.sort(np.sqrt(np.linalg.eigvals(-a).real))
 
     def _lambda_transfer(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator of ``θ_i/θm`` in ``λ = s²`` (highest power first).
+
+        The numerator is ``g·Π(λ − z_k)`` over the pencil's zeros, with the gain fixed
+        by the static gain ``num(0)/den(0) = −C_i a⁻¹ b`` (= 1 for a rigid rotation).
+        """
         a, b = self.beam_matrices()
-        c = np.zeros((1, self.n))
-        c[0, index] = 1.0
-        num, den = scipy.signal.ss2tf(a, b[:, None], c, np.zeros((1, 1)))
-        return _trim_leading(np.asarray(num[0])), np.asarray(den)
+        den = np.poly(a)
+        zeros = _zeros_in_lambda(a, b, index)
+        monic = np.real(np.poly(zeros)) if zeros.size else np.array([1.0])
+        if abs(monic[-1]) > 1e-12 * np.max(np.abs(monic)):
+            static = -float(np.linalg.solve(a, b)[index])
+            gain = static * den[-1] / monic[-1]
+        else:  # a zero at λ = 0: use the first non-zero Markov parameter C a^(r−1) b
+            markov = b.copy()
+            for _ in range(self.n - zeros.size - 1):
+                markov = a @ markov
+            gain = float(markov[index])
+        return gain * monic, np.asarray(den)
 
     def mass_transfer_function(self, index: int) -> control.TransferFunction:
         """``θ_i(s)/θm(s) = C_i (M s² − EI·A)⁻¹ EI·B`` for mass ``index`` (0-based)."""
@@ -268,8 +292,8 @@ class Arm:
 
     def tip_zeros(self) -> np.ndarray:
         """Zeros of ``g_n(s)``, sorted by real part. They come in pairs ``±b``."""
-        num, _ = self._lambda_transfer(self.n - 1)
-        lam = np.roots(num) if num.size > 1 else np.array([])
+        a, b = self.beam_matrices()
+        lam = _zeros_in_lambda(a, b, self.n - 1)
         zeros = np.concatenate([np.sqrt(lam.astype(complex)), -np.sqrt(lam.astype(complex))])
         zeros = np.where(np.abs(zeros.imag) < 1e-9 * (1 + np.abs(zeros)), zeros.real, zeros)
         return np.array(sorted(zeros, key=lambda z: (np.real(z), np.imag(z))))

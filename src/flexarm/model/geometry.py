@@ -150,7 +150,7 @@ def beam_from_geometry(flexural_rigidity: float, positions, masses) -> Beam:
     Examples
     --------
     >>> beam = beam_from_geometry(1.0, [0.5, 1.0], [0.1, 0.1])
-    >>> [round(v, 4) for v in beam.stiffness[0] / beam.stiffness[1, 1]]
+    >>> [round(float(v), 4) for v in beam.stiffness[0] / beam.stiffness[1, 1]]
     [8.0, -5.0]
     """
     ei = positive_number("flexural_rigidity", flexural_rigidity, error=ModelError, unit="N*m^2")
@@ -227,9 +227,9 @@ def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_dens
                             tip_mass: float, lumps: int) -> tuple[Beam, np.ndarray]:
     """Lump a uniform Euler–Bernoulli beam with a tip mass into ``lumps`` point masses.
 
-    The lumping rule (the consistent "half segment to each end" rule, used here for the
-    modelling of distributed beams of Part I, section 4): the beam is cut into ``n =
-    lumps`` equal segments of length ``L/n``; each segment's mass is split equally between
+    Part I, section 4 models distributed beams by lumping; Part I is not available here,
+    so the rule is ours (the "half segment to each end" rule): the beam is cut into
+    ``n = lumps`` equal segments of length ``L/n``; each segment's mass is split equally between
     its two end nodes ``x_k = kL/n``. The interior nodes ``k = 1 … n−1`` thus carry
     ``ρL/n``, the tip node carries ``ρL/(2n) + tip_mass``. The hub half segment
     (``ρL/(2n)`` at ``x = 0``) sits on the motor axis, where the clamped beam does not

@@ -1,0 +1,635 @@
+"""Optimal design of the inner motor-position loop of Fig. 3 (section 6.1.1).
+
+Section 6.1.1 of Feliu, Rattan & Brown (CMU-RI-TR-89-15) designs the forward and
+feedback compensators of the motor loop, ``A(z)`` and ``B(z)``, by minimising "the
+settling time (considering an error less than 1 %) of the response of the motor to step
+commands in the motor angle reference input", taking "the saturation limit of the current
+amplifier" into account; section 3 asks for a response "without any overshoot". This
+module rebuilds that optimisation.
+
+The loop at sample ``k`` (period ``T``)::
+
+    w[k] = θmr[k] − (b0 θm[k] + b1 θm[k−1])           B(z) = b0 + b1 z⁻¹, B(1) = 1
+    i[k] = a0 w[k] + a1 w[k−1]                         A(z) = a0 + a1 z⁻¹
+    i[k] ← min(max(i[k], −i_max), i_max)               amplifier saturation
+    applied on [(k+1)T, (k+2)T)                        one-sample computational delay
+
+around the motor after the friction and coupling compensation (4), i.e. (5)::
+
+    θm(s)/i(s) = (K/J) / (s (s + V/J)).
+
+:func:`motor_step_response` simulates it exactly at the samples (the zero-order-hold
+discretisation of (5) is exact for a piecewise-constant current), :func:`settling_time`
+and :func:`overshoot` measure a step, and :func:`design_motor_loop` chooses ``a0, a1, b0``
+(``b1 = 1 − b0``) that minimise the worst settling time over several step amplitudes,
+subject to no overshoot and a stable linear loop. The paper's design is evaluated with
+the same measures so the two can be compared (see ``docs/motor-loop.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import differential_evolution, minimize
+
+from ..errors import DesignError, describe
+from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
+
+__all__ = ["DEFAULT_AMPLITUDES", "DEFAULT_BOUNDS", "MotorLoopResult", "motor_step_response",
+           "settling_time", "overshoot", "loop_poles", "step_metrics", "design_motor_loop"]
+
+#: Step amplitudes [rad] of the design: 0.01 rad in the linear regime (the linear
+#: settling time does not depend on the amplitude, and ``a0·0.01 < 3 A`` for any gain in
+#: :data:`DEFAULT_BOUNDS`) and the saturated regime every 0.05 rad up to 0.5 rad, more than
+#: the whole single-mass (0.3 rad) and two-mass (0.2 rad) motions of the paper. Under
+#: saturation settling time and overshoot are not monotonic in the amplitude, so the
+#: saturated range is sampled densely (with only 0.2, 0.3, 0.5 the optimum settled in
+#: 45 ms on those but in 48 ms at 0.39 rad).
+DEFAULT_AMPLITUDES = (0.01, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+
+#: Search box for ``(a0 [A/rad], a1 [A/rad], b0)``; the paper's design (17.442, −2.442,
+#: 6.667) lies well inside it.
+DEFAULT_BOUNDS = ((0.0, 60.0), (-60.0, 60.0), (0.0, 15.0))
+
+_INFEASIBLE_PENALTY = 1e3    # s: base objective of a design violating a constraint
+_UNSETTLED_VIOLATION = 1.0   # violation counted for a step not settled within ``duration``
+_UNSTABLE_PENALTY = 1e4      # s, plus the largest pole radius
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _number(name: str, value, *, positive: bool = False, nonzero: bool = False,
+            nonnegative: bool = False) -> float:
+    """``value`` as a finite float meeting the requested sign, else ``DesignError``."""
+    if positive:
+        expected = "a finite number > 0"
+    elif nonnegative:
+        expected = "a finite number >= 0"
+    elif nonzero:
+        expected = "a finite nonzero number"
+    else:
+        expected = "a finite number"
+    if isinstance(value, bool):
+        raise DesignError(f"{name}: expected {expected}, got {describe(value)}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name}: expected {expected}, got {describe(value)}") from None
+    if (not math.isfinite(number) or (positive and number <= 0) or (nonzero and number == 0)
+            or (nonnegative and number < 0)):
+        raise DesignError(f"{name}: expected {expected}, got {describe(value)}")
+    return number
+
+
+def _integer(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise DesignError(f"{name}: expected an integer >= {minimum}, got {describe(value)}")
+    return int(value)
+
+
+def _check_design(design) -> MotorLoopDesign:
+    if not isinstance(design, MotorLoopDesign):
+        raise DesignError(f"design: expected a MotorLoopDesign, got {describe(design)}")
+    return design
+
+
+def _motor_constants(motor) -> tuple[float, float, float, float]:
+    """``(J, V, K, current_limit)`` of a :class:`flexarm.model.arm.Motor`-like object."""
+    values = []
+    for field in ("inertia", "viscous_friction", "torque_constant", "current_limit"):
+        if not hasattr(motor, field):
+            raise DesignError(f"motor: expected a Motor with a '{field}' attribute, got {describe(motor)}")
+        values.append(_number(f"motor.{field}", getattr(motor, field),
+                              positive=field != "viscous_friction",
+                              nonnegative=field == "viscous_friction"))
+    return tuple(values)  # type: ignore[return-value]
+
+
+def _limit(motor, current_limit) -> float:
+    if current_limit is None:
+        return _motor_constants(motor)[3]
+    return _number("current_limit", current_limit, positive=True)
+
+
+def _zoh(motor, period: float) -> tuple[float, float, float, float, float]:
+    """Exact ZOH image of (5): ``x[k+1] = Φ x[k] + Γ i[k]`` with ``x = (θm, θm')``.
+
+    Returns ``(Φ00, Φ01, Φ11, Γ0, Γ1)`` (``Φ10 = 0``) from the matrix exponential of the
+    augmented matrix ``[[F, G], [0, 0]]·T``.
+    """
+    inertia, viscous, torque, _ = _motor_constants(motor)
+    augmented = np.zeros((3, 3))
+    augmented[0, 1] = 1.0
+    augmented[1, 1] = -viscous / inertia
+    augmented[1, 2] = torque / inertia
+    e = scipy.linalg.expm(augmented * period)
+    return float(e[0, 0]), float(e[0, 1]), float(e[1, 1]), float(e[0, 2]), float(e[1, 2])
+
+
+def _samples(duration: float, period: float) -> int:
+    return int(math.floor(duration / period + 1e-9)) + 1
+
+
+def _simulate(zoh, a0: float, a1: float, b0: float, b1: float, amplitude: float,
+              samples: int, limit: float) -> tuple[list[float], list[float]]:
+    """The loop of the module docstring from rest; Python floats for speed."""
+    p00, p01, p11, g0, g1 = zoh
+    theta = omega = theta_prev = w_prev = applied = 0.0
+    angles = [0.0] * samples
+    currents = [0.0] * samples
+    for k in range(samples):
+        angles[k] = theta
+        currents[k] = applied
+        w = amplitude - (b0 * theta + b1 * theta_prev)
+        demand = a0 * w + a1 * w_prev
+        if demand > limit:
+            demand = limit
+        elif demand < -limit:
+            demand = -limit
+        w_prev = w
+        theta_prev = theta
+        theta, omega = p00 * theta + p01 * omega + g0 * applied, p11 * omega + g1 * applied
+        applied = demand  # computed at k, applied from k + 1 on
+    return angles, currents
+
+
+def _char_poly_roots(zoh, a0: float, a1: float, b0: float, b1: float) -> np.ndarray:
+    """Roots of ``z³ (z − Φ00)(z − Φ11) + (a0 z + a1)(b0 z + b1)(n1 z + n0)``.
+
+    That is ``1 + A(z) B(z) z⁻¹ G(z) = 0`` with ``G(z) = (n1 z + n0)/((z − Φ00)(z − Φ11))``
+    the ZOH image of (5): the poles of the linear loop, without any cancellation.
+    """
+    p00, p01, p11, g0, g1 = zoh
+    n1, n0 = g0, p01 * g1 - p11 * g0
+    den = np.polymul([1.0, 0.0, 0.0, 0.0], np.polymul([1.0, -p00], [1.0, -p11]))
+    num = np.polymul(np.polymul([a0, a1], [b0, b1]), [n1, n0])
+    return np.roots(np.polyadd(den, num))
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def motor_step_response(design: MotorLoopDesign, motor, amplitude: float, duration: float, *,
+                        current_limit: float | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact sampled step response of the motor loop of Fig. 3 with saturation (6.1.1).
+
+    The compensated motor (5) is discretised exactly (zero-order hold, matrix
+    exponential), so the samples are exact for the piecewise-constant current. The loop
+    starts at rest (``θm = θm' = 0``, zero past samples) and the reference jumps to
+    ``amplitude`` at ``t = 0``. Friction and coupling are assumed compensated by (4).
+
+    Parameters
+    ----------
+    design
+        The compensators ``A(z)``, ``B(z)`` and the period ``T``.
+    motor
+        A :class:`flexarm.model.arm.Motor` (``J``, ``V``, ``K``, ``current_limit``), e.g.
+        :func:`flexarm.model.presets.paper_motor`.
+    amplitude
+        Step in the motor reference ``θmr`` [rad] (nonzero).
+    duration
+        Length of the record [s]; samples are at ``t = kT``, ``0 ≤ t ≤ duration``.
+    current_limit
+        Amplifier limit [A]; ``None`` uses ``motor.current_limit``. (With friction
+        compensation active on a real motor the loop has ``CF/K`` less headroom.)
+
+    Returns
+    -------
+    t : ndarray
+        Sample times ``kT`` [s].
+    theta_m : ndarray
+        Motor angle at the samples [rad].
+    current : ndarray
+        Current applied by the amplifier on ``[kT, (k+1)T)`` [A]: the saturated demand
+        computed at sample ``k − 1`` (the one-sample delay), so ``current[0] = 0``.
+
+    Raises
+    ------
+    DesignError
+        On a non-finite or zero amplitude, a duration shorter than one period, or a bad
+        motor / current limit.
+    """
+    design = _check_design(design)
+    amplitude = _number("amplitude", amplitude, nonzero=True)
+    duration = _number("duration", duration, positive=True)
+    if duration < design.period:
+        raise DesignError(f"duration: expected at least one period ({design.period:g} s), "
+                          f"got {describe(duration)}")
+    limit = _limit(motor, current_limit)
+    samples = _samples(duration, design.period)
+    angles, currents = _simulate(_zoh(motor, design.period), design.a0, design.a1, design.b0,
+                                 design.b1, amplitude, samples, limit)
+    t = np.arange(samples) * design.period
+    return t, np.asarray(angles), np.asarray(currents)
+
+
+def settling_time(t, y, target: float, band: float = 0.01, *, interpolate: bool = False) -> float:
+    """Time after which ``|y − target| ≤ band·|target|`` holds to the end of the record.
+
+    Parameters
+    ----------
+    t, y
+        Sample times (increasing) and values, same length.
+    target
+        Final value (nonzero: the band is relative to it).
+    band
+        Relative half-width of the band (0.01 for the paper's 1 %).
+    interpolate
+        ``False`` (default): the first sample time from which every sample is inside the
+        band. ``True``: the time at which the error, interpolated linearly between the
+        last sample outside the band and the next one, crosses the band edge (continuous
+        in the parameters; used as the smoothed objective of :func:`design_motor_loop`).
+
+    Returns
+    -------
+    float
+        The settling time; ``t[0]`` if ``y`` never leaves the band, ``inf`` if the last
+        sample is still outside it.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.shape != t.shape or t.size == 0:
+        raise DesignError(f"t, y: expected two 1-D arrays of equal nonzero length, got shapes "
+                          f"{t.shape} and {y.shape}")
+    target = _number("target", target, nonzero=True)
+    band = _number("band", band, positive=True)
+    tolerance = band * abs(target)
+    error = np.abs(y - target)
+    outside = np.flatnonzero(~(error <= tolerance))  # NaN counts as outside
+    if outside.size == 0:
+        return float(t[0])
+    last = int(outside[-1])
+    if last == t.size - 1:
+        return math.inf
+    if not interpolate:
+        return float(t[last + 1])
+    e0, e1 = error[last], error[last + 1]
+    if not math.isfinite(e0):
+        return float(t[last + 1])
+    fraction = (e0 - tolerance) / (e0 - e1)
+    return float(t[last] + fraction * (t[last + 1] - t[last]))
+
+
+def overshoot(y, target: float) -> float:
+    """Relative overshoot ``max(0, max((y − target)·sign(target)) / |target|)``.
+
+    ``0.067`` means 6.7 %. Undershoot (motion away from the target) is not counted.
+    """
+    y = np.asarray(y, dtype=float)
+    if y.size == 0:
+        raise DesignError("y: expected a non-empty array, got an empty one")
+    target = _number("target", target, nonzero=True)
+    excess = np.max((y - target) * math.copysign(1.0, target)) / abs(target)
+    return float(max(0.0, excess))
+
+
+def loop_poles(design: MotorLoopDesign, motor) -> np.ndarray:
+    """Poles of the linear loop, ``design.closed_loop(arm).poles()`` for this motor.
+
+    Only ``arm.motor`` enters :meth:`MotorLoopDesign.closed_loop`, so any motor can be
+    passed; the poles are sorted by decreasing modulus.
+    """
+    design = _check_design(design)
+    _motor_constants(motor)
+    poles = np.asarray(design.closed_loop(SimpleNamespace(motor=motor)).poles(), dtype=complex)
+    return poles[np.argsort(-np.abs(poles), kind="stable")]
+
+
+def _metrics(zoh, coefficients, amplitudes, samples, period, limit, band):
+    """Per amplitude: (settling, interpolated settling, overshoot, normalised ITAE)."""
+    t = np.arange(samples) * period
+    rows = []
+    for amplitude in amplitudes:
+        angles, _ = _simulate(zoh, *coefficients, amplitude, samples, limit)
+        y = np.asarray(angles)
+        if not np.all(np.isfinite(y)):
+            rows.append((math.inf, math.inf, math.inf, math.inf))
+            continue
+        itae = float(np.sum(np.abs(y / amplitude - 1.0) * t)) * period
+        rows.append((settling_time(t, y, amplitude, band),
+                     settling_time(t, y, amplitude, band, interpolate=True),
+                     overshoot(y, amplitude), itae))
+    return rows
+
+
+def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, *,
+                 band: float = 0.01, duration: float = 0.6,
+                 current_limit: float | None = None) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Settling times [s] and relative overshoots of steps of each amplitude (6.1.1).
+
+    Returns
+    -------
+    settling_times, overshoots : tuple of float
+        One entry per amplitude, from :func:`motor_step_response`, :func:`settling_time`
+        (sample-based) and :func:`overshoot`.
+    """
+    design = _check_design(design)
+    amplitudes = _amplitudes("amplitudes", amplitudes)
+    band = _band(band)
+    duration = _number("duration", duration, positive=True)
+    limit = _limit(motor, current_limit)
+    rows = _metrics(_zoh(motor, design.period), (design.a0, design.a1, design.b0, design.b1),
+                    amplitudes, _samples(duration, design.period), design.period, limit, band)
+    return tuple(r[0] for r in rows), tuple(r[2] for r in rows)
+
+
+def _amplitudes(name: str, amplitudes) -> tuple[float, ...]:
+    try:
+        values = tuple(amplitudes)
+    except TypeError:
+        raise DesignError(f"{name}: expected a non-empty sequence of nonzero step sizes [rad], "
+                          f"got {describe(amplitudes)}") from None
+    if not values:
+        raise DesignError(f"{name}: expected a non-empty sequence of nonzero step sizes [rad], got ()")
+    return tuple(_number(f"{name}[{i}]", v, nonzero=True) for i, v in enumerate(values))
+
+
+def _band(band) -> float:
+    band = _number("band", band, positive=True)
+    if band >= 1:
+        raise DesignError(f"band: expected a relative band in (0, 1), got {describe(band)}")
+    return band
+
+
+@dataclass(frozen=True)
+class MotorLoopResult:
+    """Outcome of :func:`design_motor_loop`, beside the paper's design (6.1.1).
+
+    Attributes
+    ----------
+    design, paper_design
+        The optimised compensators and the paper's (``PAPER_MOTOR_LOOP`` by default).
+    amplitudes
+        Design step amplitudes [rad].
+    settling_times, overshoots
+        Sample-based settling times [s] and relative overshoots of ``design`` per amplitude.
+    paper_settling_times, paper_overshoots
+        The same for ``paper_design``.
+    poles, paper_poles
+        Linear closed-loop poles (``closed_loop()``), by decreasing modulus (read-only).
+    check_amplitudes, check_settling_times, check_overshoots, paper_check_settling_times,
+    paper_check_overshoots
+        The same measures on a denser set of amplitudes that the optimiser did not see.
+    band, max_overshoot, max_pole_radius
+        The constraints used.
+    objective
+        Final value of the smoothed objective [s].
+    evaluations
+        Number of objective evaluations (global search plus refinement).
+    """
+
+    design: MotorLoopDesign
+    amplitudes: tuple[float, ...]
+    settling_times: tuple[float, ...]
+    overshoots: tuple[float, ...]
+    poles: np.ndarray
+    paper_design: MotorLoopDesign
+    paper_settling_times: tuple[float, ...]
+    paper_overshoots: tuple[float, ...]
+    paper_poles: np.ndarray
+    check_amplitudes: tuple[float, ...]
+    check_settling_times: tuple[float, ...]
+    check_overshoots: tuple[float, ...]
+    paper_check_settling_times: tuple[float, ...]
+    paper_check_overshoots: tuple[float, ...]
+    band: float
+    max_overshoot: float
+    max_pole_radius: float
+    objective: float
+    evaluations: int
+
+    @property
+    def worst_settling_time(self) -> float:
+        """Largest settling time of ``design`` over ``amplitudes`` [s]."""
+        return max(self.settling_times)
+
+    @property
+    def paper_worst_settling_time(self) -> float:
+        """Largest settling time of ``paper_design`` over ``amplitudes`` [s]."""
+        return max(self.paper_settling_times)
+
+    @property
+    def pole_radius(self) -> float:
+        """Largest closed-loop pole modulus of ``design``."""
+        return float(np.max(np.abs(self.poles)))
+
+    def table(self) -> str:
+        """Markdown table: ours beside the paper's, per design amplitude."""
+        def coefficients(d: MotorLoopDesign) -> str:
+            return (f"A(z) = {d.a0:.3f} {'-' if d.a1 < 0 else '+'} {abs(d.a1):.3f} z⁻¹, "
+                    f"B(z) = {d.b0:.3f} {'-' if d.b1 < 0 else '+'} {abs(d.b1):.3f} z⁻¹")
+
+        lines = [f"ours: {coefficients(self.design)} (pole radius {self.pole_radius:.3f})",
+                 f"paper: {coefficients(self.paper_design)} "
+                 f"(pole radius {float(np.max(np.abs(self.paper_poles))):.3f})",
+                 "",
+                 "| step [rad] | settling ours [ms] | settling paper [ms] "
+                 "| overshoot ours [%] | overshoot paper [%] |",
+                 "|---|---|---|---|---|"]
+        for a, s, sp, o, op in zip(self.amplitudes, self.settling_times, self.paper_settling_times,
+                                   self.overshoots, self.paper_overshoots):
+            lines.append(f"| {a:g} | {s * 1e3:.0f} | {sp * 1e3:.0f} | {o * 100:.3f} | {op * 100:.3f} |")
+        lines.append(f"| worst | {self.worst_settling_time * 1e3:.0f} "
+                     f"| {self.paper_worst_settling_time * 1e3:.0f} "
+                     f"| {max(self.overshoots) * 100:.3f} | {max(self.paper_overshoots) * 100:.3f} |")
+        return "\n".join(lines)
+
+
+def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLITUDES,
+                      band: float = 0.01, max_overshoot: float = 1e-3,
+                      max_pole_radius: float = 0.95, duration: float = 0.6,
+                      bounds=DEFAULT_BOUNDS, maxiter: int = 100, popsize: int = 15,
+                      refine_maxiter: int = 600, seed: int = 0, tie_break: float = 1.0,
+                      current_limit: float | None = None, check_amplitudes=None,
+                      reference: MotorLoopDesign = PAPER_MOTOR_LOOP) -> MotorLoopResult:
+    """Choose ``A(z)``, ``B(z)`` minimising the worst 1 % settling time of motor steps (6.1.1).
+
+    The problem, over ``x = (a0, a1, b0)`` with ``b1 = 1 − b0`` (so ``B(1) = 1``)::
+
+        minimise    max_j  S_j(x)                       S_j: settling time of step j
+        subject to  overshoot_j(x) ≤ max_overshoot      for every amplitude j
+                    |poles of the linear loop| ≤ max_pole_radius
+
+    with each step simulated by :func:`motor_step_response` (saturation included). The
+    sampled settling time is piecewise constant in ``x`` (it moves in steps of ``T``), so
+    the search minimises a smoothed objective::
+
+        f(x) = max_j S̃_j(x) + tie_break · mean_j ITAE_j(x) + penalties
+
+    where ``S̃_j`` is the interpolated settling time (:func:`settling_time` with
+    ``interpolate=True``), ``ITAE_j = Σ_k |θm[k]/r_j − 1| t_k T`` [s²] breaks ties in flat
+    valleys. Constraints are handled "feasibility first": an infeasible point scores
+    ``10³ s + its violation`` (the summed excess overshoot, 1 per unsettled step) and an
+    unstable one ``10⁴ s + its pole radius``, so every feasible point beats every
+    infeasible one and the search is led towards the feasible set. The global search is :func:`scipy.optimize.differential_evolution` with a fixed
+    seed (deterministic), followed by a Nelder–Mead refinement from its best point.
+
+    Parameters
+    ----------
+    motor
+        The motor (5), e.g. :func:`flexarm.model.presets.paper_motor`.
+    period
+        Sampling period ``T`` [s] (the paper's 3 ms).
+    amplitudes
+        Design step amplitudes [rad]; see :data:`DEFAULT_AMPLITUDES`.
+    band
+        Relative settling band (0.01 = the paper's 1 %).
+    max_overshoot
+        Allowed relative overshoot of every step (``1e-3`` = 0.1 %, a tenth of the band;
+        ``0`` demands none at all, which is much slower, see ``docs/motor-loop.md``).
+    max_pole_radius
+        Stability margin: every pole of the linear loop must have modulus ≤ this.
+    duration
+        Length of each simulated step [s]; a step not settled by then is infeasible.
+    bounds
+        Search box ``((a0_lo, a0_hi), (a1_lo, a1_hi), (b0_lo, b0_hi))``.
+    maxiter, popsize
+        Iteration budget of the differential evolution (generations; population per
+        parameter). The defaults take about 20 s on one core.
+    refine_maxiter
+        Nelder–Mead iterations of the local refinement (0 skips it).
+    seed
+        Seed of the differential evolution.
+    tie_break
+        Weight of the ITAE term [1/s].
+    current_limit
+        Amplifier limit [A]; ``None`` uses ``motor.current_limit``.
+    check_amplitudes
+        Extra amplitudes for the report only (default: 16 log-spaced steps between the
+        smallest and largest design amplitude).
+    reference
+        The design to compare with (the paper's ``PAPER_MOTOR_LOOP``), evaluated with the
+        same measures at its own period.
+
+    Returns
+    -------
+    MotorLoopResult
+
+    Raises
+    ------
+    DesignError
+        On invalid options, or if no feasible design was found in the budget.
+    """
+    period = _number("period", period, positive=True)
+    amplitudes = _amplitudes("amplitudes", amplitudes)
+    band = _band(band)
+    max_overshoot = _number("max_overshoot", max_overshoot, nonnegative=True)
+    max_pole_radius = _number("max_pole_radius", max_pole_radius, positive=True)
+    if max_pole_radius > 1:
+        raise DesignError(f"max_pole_radius: expected a pole modulus in (0, 1], got {describe(max_pole_radius)}")
+    duration = _number("duration", duration, positive=True)
+    if duration < 2 * period:
+        raise DesignError(f"duration: expected at least two periods ({2 * period:g} s), got {describe(duration)}")
+    maxiter = _integer("maxiter", maxiter, 1)
+    popsize = _integer("popsize", popsize, 2)
+    refine_maxiter = _integer("refine_maxiter", refine_maxiter, 0)
+    seed = _integer("seed", seed, 0)
+    tie_break = _number("tie_break", tie_break, nonnegative=True)
+    limit = _limit(motor, current_limit)
+    reference = _check_design(reference)
+    bounds = _bounds(bounds)
+    if check_amplitudes is None:
+        low, high = min(abs(a) for a in amplitudes), max(abs(a) for a in amplitudes)
+        check_amplitudes = tuple(float(a) for a in np.geomspace(low, high, 16)) if high > low else amplitudes
+    check_amplitudes = _amplitudes("check_amplitudes", check_amplitudes)
+
+    zoh = _zoh(motor, period)
+    samples = _samples(duration, period)
+    evaluations = 0
+
+    def objective(x: np.ndarray) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        a0, a1, b0 = float(x[0]), float(x[1]), float(x[2])
+        b1 = 1.0 - b0
+        radius = float(np.max(np.abs(_char_poly_roots(zoh, a0, a1, b0, b1))))
+        if not radius <= max_pole_radius:
+            return _UNSTABLE_PENALTY + radius
+        worst = 0.0
+        violation = 0.0
+        itae = 0.0
+        for _, smooth, over, error in _metrics(zoh, (a0, a1, b0, b1), amplitudes, samples, period,
+                                               limit, band):
+            if not math.isfinite(smooth):
+                violation += _UNSETTLED_VIOLATION
+                continue
+            worst = max(worst, smooth)
+            itae += error
+            if over > max_overshoot:
+                violation += min(over - max_overshoot, 1.0)
+        if violation > 0.0:
+            # feasibility first: any infeasible point is worse than every feasible one, and
+            # among infeasible points the search minimises the violation
+            return _INFEASIBLE_PENALTY + violation
+        return worst + tie_break * itae / len(amplitudes)
+
+    search = differential_evolution(objective, bounds, seed=seed, maxiter=maxiter, popsize=popsize,
+                                    tol=1e-10, atol=0.0, polish=False)
+    best, value = np.asarray(search.x, dtype=float), float(search.fun)
+    if refine_maxiter:
+        scale = np.array([hi - lo for lo, hi in bounds])
+        simplex = np.vstack([best] + [best + 0.02 * scale[i] * np.eye(3)[i] for i in range(3)])
+        local = minimize(objective, best, method="Nelder-Mead",
+                         options={"maxiter": refine_maxiter, "xatol": 1e-7, "fatol": 1e-10,
+                                  "initial_simplex": simplex})
+        if float(local.fun) < value:
+            best, value = np.asarray(local.x, dtype=float), float(local.fun)
+
+    design = MotorLoopDesign(a0=float(best[0]), a1=float(best[1]), b0=float(best[2]),
+                             b1=1.0 - float(best[2]), period=period)
+    settling, overshoots = step_metrics(design, motor, amplitudes, band=band, duration=duration,
+                                        current_limit=limit)
+    poles = _readonly(loop_poles(design, motor))
+    if (max(overshoots) > max_overshoot
+            or not float(np.max(np.abs(poles))) <= max_pole_radius
+            or not all(math.isfinite(s) for s in settling)):
+        raise DesignError(
+            f"design_motor_loop: expected a design with overshoot <= {max_overshoot:g}, pole radius "
+            f"<= {max_pole_radius:g} and every step settled within {duration:g} s; the best found "
+            f"({design.a0:g}, {design.a1:g}, {design.b0:g}) has overshoots {describe(overshoots)} — "
+            f"increase maxiter/popsize, widen bounds or relax max_overshoot"
+        )
+    paper_settling, paper_overshoots = step_metrics(reference, motor, amplitudes, band=band,
+                                                    duration=duration, current_limit=limit)
+    check_settling, check_overshoots = step_metrics(design, motor, check_amplitudes, band=band,
+                                                    duration=duration, current_limit=limit)
+    paper_check_settling, paper_check_overshoots = step_metrics(
+        reference, motor, check_amplitudes, band=band, duration=duration, current_limit=limit)
+    return MotorLoopResult(
+        design=design, amplitudes=amplitudes, settling_times=settling, overshoots=overshoots,
+        poles=poles, paper_design=reference, paper_settling_times=paper_settling,
+        paper_overshoots=paper_overshoots, paper_poles=_readonly(loop_poles(reference, motor)),
+        check_amplitudes=check_amplitudes, check_settling_times=check_settling,
+        check_overshoots=check_overshoots, paper_check_settling_times=paper_check_settling,
+        paper_check_overshoots=paper_check_overshoots, band=band, max_overshoot=max_overshoot,
+        max_pole_radius=max_pole_radius, objective=value, evaluations=evaluations,
+    )
+
+
+def _bounds(bounds) -> list[tuple[float, float]]:
+    try:
+        pairs = [tuple(pair) for pair in bounds]
+    except TypeError:
+        raise DesignError(f"bounds: expected three (low, high) pairs for a0, a1, b0, got {describe(bounds)}") from None
+    if len(pairs) != 3 or any(len(p) != 2 for p in pairs):
+        raise DesignError(f"bounds: expected three (low, high) pairs for a0, a1, b0, got {describe(bounds)}")
+    result = []
+    for name, (low, high) in zip(("a0", "a1", "b0"), pairs):
+        low = _number(f"bounds[{name}] low", low)
+        high = _number(f"bounds[{name}] high", high)
+        if not low < high:
+            raise DesignError(f"bounds[{name}]: expected low < high, got ({low:g}, {high:g})")
+        result.append((low, high))
+    return result
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.array(array)
+    array.setflags(write=False)
+    return array
