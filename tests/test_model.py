@@ -151,4 +151,4 @@ def test_tip_zeros_of_a_long_chain_match_python_control():
     assert_allclose(ours[3:], [192.126, 1103.18, 2473.64], rtol=1e-5)
     # and the transfer function (6) agrees with the state space at any frequency
     for omega in (1.0, 50.0, 500.0):
-        assert_allclose(arm.tip_transfer_function()(1j * omega), tip(1j * omega)[0, 0], rtol=1e-8)
+        assert_allclose(arm.tip_transfer_function()(1j * omega), np.squeeze(tip(1j * omega)), rtol=1e-8)
