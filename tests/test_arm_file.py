@@ -96,3 +96,45 @@ def test_unreadable_files(tmp_path):
         read_arm_file(_write(tmp_path, MOTOR))
     with pytest.raises(ModelError, match="cannot tell the form"):
         read_arm_file(_write(tmp_path, MOTOR + '[beam]\nmasses = ["1 g"]\n'))
+
+
+def test_geometry_form_builds_the_beam_from_radii(tmp_path):
+    from flexarm.model.geometry import beam_from_geometry
+    text = MOTOR + """
+[beam]
+flexural_rigidity = "0.05 N*m^2"
+positions = ["10 cm", "0.25 m", "400 mm"]
+masses = ["20 g", "15 g", "60 g"]
+"""
+    arm = read_arm_file(_write(tmp_path, text))
+    expected = beam_from_geometry(0.05, [0.10, 0.25, 0.40], [0.020, 0.015, 0.060])
+    assert_allclose(arm.beam.stiffness, expected.stiffness, rtol=1e-12)
+    assert arm.n == 3 and arm.tip_mass == pytest.approx(0.060)
+    with pytest.raises(ModelError, match="positions: 2 entries but masses has 3"):
+        read_arm_file(_write(tmp_path, text.replace('"0.25 m", ', "")))
+
+
+def test_distributed_form_lumps_the_beam(tmp_path):
+    from flexarm.model.geometry import euler_bernoulli_frequencies
+    text = MOTOR + """
+[beam]
+length = "0.5 m"
+flexural_rigidity = "2 N*m^2"
+linear_density = "0.12 kg/m"
+tip_mass = "54 g"
+lumps = 40
+"""
+    arm = read_arm_file(_write(tmp_path, text))
+    assert arm.n == 40
+    exact = euler_bernoulli_frequencies(0.5, 2.0, 0.12, 0.054, count=3)
+    assert_allclose(arm.natural_frequencies()[:3], exact, rtol=5e-3)
+    with pytest.raises(ModelError, match="lumps: expected an integer"):
+        read_arm_file(_write(tmp_path, text.replace("lumps = 40", 'lumps = "40"')))
+    with pytest.raises(ModelError, match="unknown key"):
+        read_arm_file(_write(tmp_path, text.replace("lumps = 40", "lumps = 40\npositions = []")))
+
+
+def test_example_arm_file_loads():
+    from pathlib import Path
+    arm = flexarm.load_arm(Path(__file__).parents[1] / "examples" / "three-mass.toml")
+    assert arm.n == 3 and arm.non_minimum_phase_zeros().size == 2
