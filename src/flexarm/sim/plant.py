@@ -139,11 +139,12 @@ class Plant:
 
     @staticmethod
     def _first_root(poly: np.ndarray, h: float) -> float | None:
-        """Smallest ``t`` in ``(0, h]`` with ``Σ poly_k t^k = 0`` where the sign changes."""
+        """Smallest ``t`` in ``[0, h]`` with ``Σ poly_k t^k = 0`` (roots within
+        ``1e-9·h`` of zero count as zero: the event happens at the step's start)."""
         roots = np.roots(poly[::-1])
         real = roots[np.abs(roots.imag) <= 1e-9 * (1.0 + np.abs(roots.real))].real
-        real = real[(real > 1e-9 * h) & (real <= h * (1 + 1e-12))]
-        return float(real.min()) if real.size else None
+        real = real[(real > -1e-9 * h) & (real <= h * (1 + 1e-12))]
+        return max(float(real.min()), 0.0) if real.size else None
 
     def _settle_at_rest(self, state: PlantState, current: float) -> None:
         """At zero motor velocity choose stick or slip from the drive torque."""
@@ -207,6 +208,11 @@ class Plant:
                 self._settle_at_rest(state, current)
                 if (state.mode, state.direction) != old:
                     self._log(events, t + h - remaining, state)
+                elif t_event <= 1e-9 * h:
+                    # at rest and pushed on the same way: no event after all, the
+                    # velocity only touched zero — integrate the rest of the step
+                    state.x = ((remaining) ** np.arange(_ORDER + 1)) @ self._coefficients(state, current)
+                    return
             else:
                 tau = self.drive_torque(state.x, current)
                 self._switch(state, SLIP, 1 if tau > 0 else -1, events, t + h - remaining)

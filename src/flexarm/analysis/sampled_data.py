@@ -1,0 +1,167 @@
+"""Exact linear model of the sampled-data loop, for analysis.
+
+The design models of the paper assume an ideal inner loop (``θm = θmr``) and continuous
+time. The loop that runs has the inner loop of Fig. 3 at ``T`` with its one-sample
+computational delay, the outer loop at ``R·T`` holding ``θmr``, and velocities by the
+backward difference (17). This module builds that loop as a linear periodic system —
+motor (2) with its coupling torque (3), beam (1), the coupling compensation of (4)
+computed from the sampled angles and applied one sample later, no Coulomb friction —
+exactly what the simulator integrates for a frictionless motor, exact sensors and no
+saturation. It returns the closed-loop poles: the eigenvalues ``μ`` of the monodromy
+matrix over one outer period, as equivalent continuous poles ``ln(μ)/(R·T)``.
+
+Used to show how far the sampled loop is from the design (e.g. the two-mass LQR's
+secondary pair) and to scan payloads for stability.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from ..model.arm import Arm
+
+__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles"]
+
+
+def _plant(arm: Arm, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH discretisation of x = (θm, ωm, Θ, Θ') driven by the current (with coupling)."""
+    n = arm.n
+    motor = arm.motor
+    a, b = arm.beam_matrices()
+    size = 2 * n + 2
+    f = np.zeros((size, size))
+    f[0, 1] = 1.0
+    f[1, 1] = -motor.viscous_friction / motor.inertia
+    f[1, 0] = -arm.beam.coupling_motor / motor.inertia
+    f[1, 2:2 + n] = -arm.beam.coupling / motor.inertia
+    f[2:2 + n, 2 + n:] = np.eye(n)
+    f[2 + n:, 2:2 + n] = a
+    f[2 + n:, 0] = b
+    g = np.zeros(size)
+    g[1] = motor.torque_constant / motor.inertia
+    big = np.zeros((size + 1, size + 1))
+    big[:size, :size], big[:size, size] = f, g
+    e = scipy.linalg.expm(big * period)
+    return e[:size, :size], e[:size, size]
+
+
+def _continuous(mu: np.ndarray, period: float) -> np.ndarray:
+    mu = mu[np.abs(mu) > 1e-300]
+    return np.log(mu.astype(complex)) / period
+
+
+def _compensation(model: Arm, size: int) -> np.ndarray:
+    """Row of the coupling compensation current ``(H Θ + h θm)/K`` of (4) (model values)."""
+    n = model.n
+    row = np.zeros(size)
+    row[0] = model.beam.coupling_motor / model.motor.torque_constant
+    row[2:2 + n] = model.beam.coupling / model.motor.torque_constant
+    return row
+
+
+def general_scheme_matrices(arm: Arm, gains, *, design, outer_ratio: int = 2,
+                            model: Arm | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The step matrices ``(with outer update, without)`` of the augmented state
+    ``z = (x, pending current, θm[k−1], w[k−1], θmr held, Θ at the last outer sample)``.
+
+    ``arm`` is the plant; ``model`` (default ``arm``) supplies the coupling compensation.
+    """
+    model = arm if model is None else model
+    n = arm.n
+    T = design.period
+    phi, gamma = _plant(arm, T)
+    nx = 2 * n + 2
+    ip, it, iw, ir, io = nx, nx + 1, nx + 2, nx + 3, nx + 4
+    size = io + n
+    lam = np.asarray(gains, dtype=float).ravel()
+    l1, l2 = lam[:n], lam[n:]
+    To = outer_ratio * T
+    compensation = _compensation(model, size)
+
+    def step(update: bool) -> np.ndarray:
+        theta_r = np.zeros(size)
+        if update:
+            theta_r[2:2 + n] = -l1 - l2 / To
+            theta_r[io:io + n] = l2 / To
+        else:
+            theta_r[ir] = 1.0
+        theta_m = np.zeros(size)
+        theta_m[0] = 1.0
+        w = theta_r - design.b0 * theta_m
+        w[it] -= design.b1
+        i_cmd = design.a0 * w + compensation
+        i_cmd[iw] += design.a1
+        m = np.zeros((size, size))
+        m[:nx, :nx] = phi
+        m[:nx, ip] = gamma          # the pending current acts during this sample
+        m[ip] = i_cmd               # the new command waits one sample
+        m[it] = theta_m
+        m[iw] = w
+        m[ir] = theta_r
+        if update:
+            m[io:io + n, 2:2 + n] = np.eye(n)
+        else:
+            m[io:io + n, io:io + n] = np.eye(n)
+        return m
+
+    return step(True), step(False)
+
+
+def general_scheme_poles(arm: Arm, gains, *, design, outer_ratio: int = 2) -> np.ndarray:
+    """Closed-loop poles of the general scheme's hold/return loop (regulation to rest).
+
+    ``θmr = −Λ1 Θ[k] − Λ2 (Θ[k] − Θ[k−R])/(R T)`` at outer samples, held between them;
+    the inner loop ``i = A(z)(θmr − B(z) θm) + i_c`` with one-sample delay; the motor
+    and beam of ``arm`` (the *actual* arm).
+    """
+    update, hold = general_scheme_matrices(arm, gains, design=design, outer_ratio=outer_ratio)
+    monodromy = update
+    for _ in range(outer_ratio - 1):
+        monodromy = hold @ monodromy
+    return _continuous(np.linalg.eigvals(monodromy), outer_ratio * design.period)
+
+
+def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> np.ndarray:
+    """Closed-loop poles of the minimum-phase scheme (law (7), Fig. 4) regulating to rest.
+
+    ``θmr = (gain·Gc(z)(−θn) − EI·C_n A Θ)/(EI·C_n B)``; ``gc_filter`` is the discrete
+    ``Gc(z)`` (a :class:`~flexarm.control.discrete.DiscreteFilter`); ``gain`` is ``m̂_n``.
+    """
+    n = arm.n
+    T = design.period
+    phi, gamma = _plant(arm, T)
+    nx = 2 * n + 2
+    b_coef, a_coef = gc_filter.b, gc_filter.a
+    order = b_coef.size - 1
+    # z = [x, pending, θm_prev, w_prev, Gc states (order)]
+    ip, it, iw, ig = nx, nx + 1, nx + 2, nx + 3
+    size = ig + order
+    row_a = np.array(arm.beam.stiffness[-1])  # nominal structure: EI·A, EI·B are mass-free
+    row_b = float(arm.beam.input[-1])
+    # Gc in direct form II transposed on u = −θn: y = b0 u + s0; s_i' = s_{i+1} + b_{i+1} u − a_{i+1} y
+    u = np.zeros(size)
+    u[2 + n - 1] = -1.0
+    y = b_coef[0] * u
+    if order:
+        y[ig] += 1.0
+    theta_r = gain * y / row_b
+    theta_r[2:2 + n] -= row_a / row_b
+    theta_m = np.zeros(size)
+    theta_m[0] = 1.0
+    w = theta_r - design.b0 * theta_m
+    w[it] -= design.b1
+    i_cmd = design.a0 * w + _compensation(arm, size)
+    i_cmd[iw] += design.a1
+    m = np.zeros((size, size))
+    m[:nx, :nx] = phi
+    m[:nx, ip] = gamma
+    m[ip] = i_cmd
+    m[it] = theta_m
+    m[iw] = w
+    for i in range(order):
+        row = b_coef[i + 1] * u - a_coef[i + 1] * y
+        if i + 1 < order:
+            row[ig + i + 1] += 1.0
+        m[ig + i] = row
+    return _continuous(np.linalg.eigvals(m), T)
