@@ -88,3 +88,13 @@ def test_three_mass_example_end_to_end(payload, settled_within):
     assert phase_rms_tip_error(result) < 0.015
     final = np.abs(result.tip_error[result.t > result.t[-1] - 0.3])
     assert final.max() < settled_within
+
+
+def test_report_gives_the_sampled_loop_and_its_stable_range():
+    arm = flexarm.load_arm("single-mass")
+    r = design_report(arm, flexarm.build_controller(arm, "adaptive"))
+    stable = r["stable_payload_range_kg"]
+    # Fig. 14: 15.73 g is outside the nominal controller's stable range, inside the retuned one
+    assert stable["unadapted"][0] > 0.01573
+    assert stable["retuned"][0] < 0.01573
+    assert all(p[0] < 0 for p in r["sampled_data_poles"])

@@ -13,6 +13,11 @@ design model stays stable for any payload): for the general scheme (14)
 under ``θm = −Λx``; for the minimum-phase scheme the tip error dynamics of (8) closed by
 the analog PD, ``τ s³ + s² + ρ Kp Td s + ρ Kp`` with ``ρ = m̂_n/m_n``. Both assume an
 ideal inner loop (as the paper's designs do).
+
+The report therefore also gives the poles of the loop that actually runs
+(:mod:`flexarm.analysis.sampled_data`: inner loop with its delay, outer sampling,
+backward-difference velocities) and the payload range over which that loop is *stable*,
+retuned and not.
 """
 
 from __future__ import annotations
@@ -21,11 +26,13 @@ import control
 import numpy as np
 
 from ..adapt.retune import pole_deviation, retune
+from ..control.discrete import DiscreteFilter
 from ..control.feedback import closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
+from .sampled_data import general_scheme_poles, minimum_phase_scheme_poles
 
-__all__ = ["design_report", "format_report", "payload_range"]
+__all__ = ["design_report", "format_report", "payload_range", "stable_range"]
 
 
 def _pairs(values) -> list[list[float]]:
@@ -43,6 +50,27 @@ def _dominant(poles: np.ndarray) -> np.ndarray:
 
 def _minimum_phase_poles(pd, rho: float) -> np.ndarray:
     return np.roots([pd.tau, 1.0, rho * pd.kp * pd.td, rho * pd.kp])
+
+
+def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 201) -> tuple[float, float]:
+    """Contiguous tip-mass interval around nominal over which ``poles_for(mass)`` are all
+    in the open left half-plane (log grid from ``m/span`` to ``m·span``)."""
+    nominal = arm.tip_mass
+    grid = nominal * np.logspace(-np.log10(span), np.log10(span), points)
+    centre = int(np.argmin(np.abs(grid - nominal)))
+    grid[centre] = nominal
+    if poles_for(nominal).real.max() >= 0:
+        return (float("nan"), float("nan"))
+    low = high = centre
+    while low > 0 and poles_for(grid[low - 1]).real.max() < 0:
+        low -= 1
+    while high < points - 1 and poles_for(grid[high + 1]).real.max() < 0:
+        high += 1
+    return float(grid[low]), float(grid[high])
+
+
+def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
+    return poles[np.argsort(-poles.real)][:count]
 
 
 def payload_range(arm: Arm, poles_for, *, tolerance: float = 0.2, span: float = 10.0,
@@ -125,6 +153,17 @@ def design_report(arm: Arm, controller) -> dict:
 
         if method == "poles":
             retune_note = "pole placement keeps every pole exactly in the design model"
+        design, ratio = loop, controller.outer_ratio
+
+        def sampled(mass, gains_for):
+            return general_scheme_poles(arm.with_tip_mass(mass), gains_for(mass), design=design,
+                                        outer_ratio=ratio)
+
+        def sampled_retuned(mass):
+            return sampled(mass, lambda m: retune(arm, gains, m, method=method))
+
+        def sampled_unadapted(mass):
+            return sampled(mass, lambda m: gains)
     else:
         pd = controller.pd
         gc = controller.gc
@@ -144,6 +183,15 @@ def design_report(arm: Arm, controller) -> dict:
             return _minimum_phase_poles(pd, arm.tip_mass / mass)
 
         retune_note = "retuning m_n keeps the tip dynamics (8) exactly"
+        gc_filter = DiscreteFilter.from_tf(gc)
+
+        def sampled_retuned(mass):
+            return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
+                                              gc_filter=gc_filter, gain=mass)
+
+        def sampled_unadapted(mass):
+            return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
+                                              gc_filter=gc_filter, gain=arm.tip_mass)
     low, high, whole = payload_range(arm, retuned)
     ulow, uhigh, uwhole = payload_range(arm, unadapted)
     report["payload_range_kg"] = {
@@ -157,6 +205,14 @@ def design_report(arm: Arm, controller) -> dict:
     if general:
         llow, lhigh, _ = payload_range(arm, law)
         report["payload_range_kg"]["law_35_36"] = [llow, lhigh]
+    nominal_sampled = sampled_retuned(arm.tip_mass)
+    report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, 2 * arm.n if general else 3))
+    report["stable_payload_range_kg"] = {
+        "model": "sampled-data loop with the inner loop, exact compensation, no friction",
+        "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
+        "retuned": list(stable_range(arm, sampled_retuned)),
+        "unadapted": list(stable_range(arm, sampled_unadapted)),
+    }
     return report
 
 
@@ -190,4 +246,11 @@ def format_report(report: dict) -> str:
         + (f"; law (35)-(36) {rng['law_35_36'][0] * 1e3:.4g}-{rng['law_35_36'][1] * 1e3:.4g} g"
            if "law_35_36" in rng else "")
         + f"; not retuned {rng['unadapted'][0] * 1e3:.4g}-{rng['unadapted'][1] * 1e3:.4g} g")
+    lines.append("slowest poles of the loop that runs (sampled, inner loop included): "
+                 + poles(report["sampled_data_poles"]))
+    stable = report["stable_payload_range_kg"]
+    lines.append(
+        f"payload range over which that loop is stable: retuned {stable['retuned'][0] * 1e3:.4g}-"
+        f"{stable['retuned'][1] * 1e3:.4g} g; not retuned {stable['unadapted'][0] * 1e3:.4g}-"
+        f"{stable['unadapted'][1] * 1e3:.4g} g")
     return "\n".join(lines)
