@@ -138,3 +138,22 @@ def test_example_arm_file_loads():
     from pathlib import Path
     arm = flexarm.load_arm(Path(__file__).parents[1] / "examples" / "three-mass.toml")
     assert arm.n == 3 and arm.non_minimum_phase_zeros().size == 2
+
+
+def test_controller_section_sets_build_controller_defaults(tmp_path):
+    text = IDENTIFIED + """
+[controller]
+estimator = "intermediate"
+"""
+    arm = read_arm_file(_write(tmp_path, text))
+    assert arm.controller_options == {"estimator": "intermediate"}
+    assert flexarm.build_controller(arm, "adaptive").estimator.method == "intermediate"
+    # an explicit argument wins
+    ctrl = flexarm.build_controller(arm, "adaptive", estimator="acceleration")
+    assert ctrl.estimator.method == "acceleration"
+    # and the options survive with_tip_mass
+    assert arm.with_tip_mass(0.1).controller_options == {"estimator": "intermediate"}
+    with pytest.raises(ModelError, match=r"\[controller\] feedback: expected one of lqr, sampled"):
+        read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', 'feedback = "magic"')))
+    with pytest.raises(ModelError, match=r"\[controller\] state_weight: expected 2 numbers"):
+        read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', "state_weight = [1]")))

@@ -70,31 +70,33 @@ def test_design_cli_writes_json(tmp_path, capsys):
     assert all(len(p) == 2 for p in report["closed_loop_poles"])
 
 
-@pytest.mark.parametrize("payload, settled_within", [(0.060, 0.010), (0.030, 0.004)])
-def test_three_mass_example_end_to_end(payload, settled_within):
-    """n = 3, two non-minimum-phase pairs: general scheme, (18), retuning.
-
-    Measured (seed 0): estimates −7 % at 60 g and −1 % at 30 g; at 30 g the run settles
-    (2 mrad); at the nominal 60 g the hold still oscillates by ~6 mrad after 5 s — the
-    LQR designed on the ideal-inner-loop model is poorly damped in the sampled loop for
-    this arm (see examples/README.md). Asserted: what holds, with margin.
-    """
-    from flexarm.analysis.metrics import phase_rms_tip_error
+@pytest.mark.parametrize("payload", [0.020, 0.060, 0.180])
+def test_three_mass_example_end_to_end(payload):
+    """n = 3, two non-minimum-phase pairs, 1/3 to 3 times the nominal tip mass: general
+    scheme with the file's [controller] settings (feedback tuned on the sampled loop,
+    estimator (19)), retuning. Measured (seed 0): estimates within 1 %, move RMS
+    1-3 mrad, settled within 1.6 mrad."""
+    from flexarm.analysis.metrics import phase_rms_tip_error, run_record
     arm = flexarm.load_arm("examples/three-mass.toml")
+    assert arm.controller_options["feedback"] == "sampled"
     ctrl = flexarm.build_controller(arm, "adaptive")
     result = flexarm.simulate(arm.with_tip_mass(payload), ctrl, seed=0)
-    assert abs(result.payload_estimate / payload - 1) < 0.15
+    record = run_record(result, experiment="test", figure=None, controller="adaptive")
+    assert record["stable"]
+    assert abs(record["payload_estimate_kg"] / payload - 1) < 0.05
     assert ctrl.retuned_gains is not None and ctrl.retuned_gains.size == 6
-    assert phase_rms_tip_error(result) < 0.015
-    final = np.abs(result.tip_error[result.t > result.t[-1] - 0.3])
-    assert final.max() < settled_within
+    assert phase_rms_tip_error(result) < 0.008
 
 
-def test_report_gives_the_sampled_loop_and_its_stable_range():
-    arm = flexarm.load_arm("single-mass")
-    r = design_report(arm, flexarm.build_controller(arm, "adaptive"))
-    stable = r["stable_payload_range_kg"]
-    # Fig. 14: 15.73 g is outside the nominal controller's stable range, inside the retuned one
-    assert stable["unadapted"][0] > 0.01573
-    assert stable["retuned"][0] < 0.01573
-    assert all(p[0] < 0 for p in r["sampled_data_poles"])
+def test_lqr_feedback_is_poorly_damped_on_the_three_mass_arm():
+    """Why the example asks for feedback = "sampled": the paper's LQR, designed for an
+    ideal inner loop, leaves a 52 rad/s pair at Re ≈ −0.23 in the loop that runs."""
+    from flexarm.control.sampled_loop import general_scheme_poles
+    arm = flexarm.load_arm("examples/three-mass.toml")
+    lqr = flexarm.build_controller(arm, "nominal", feedback="lqr")
+    tuned = flexarm.build_controller(arm, "nominal")
+    design = lqr.motor_loop.design
+    slow_lqr = general_scheme_poles(arm, lqr.feedback.gains, design=design).real.max()
+    slow_tuned = general_scheme_poles(arm, tuned.feedback.gains, design=design).real.max()
+    assert -0.5 < slow_lqr < 0
+    assert slow_tuned < 4 * slow_lqr

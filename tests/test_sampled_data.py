@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 import flexarm
 from flexarm.adapt.retune import retune
-from flexarm.analysis.sampled_data import (general_scheme_matrices, general_scheme_poles,
+from flexarm.control.sampled_loop import (general_scheme_matrices, general_scheme_poles,
                                            minimum_phase_scheme_poles)
 from flexarm.control.discrete import DiscreteFilter
 from flexarm.sim.sensors import Sensors

@@ -15,7 +15,7 @@ the analog PD, ``τ s³ + s² + ρ Kp Td s + ρ Kp`` with ``ρ = m̂_n/m_n``. Bo
 ideal inner loop (as the paper's designs do).
 
 The report therefore also gives the poles of the loop that actually runs
-(:mod:`flexarm.analysis.sampled_data`: inner loop with its delay, outer sampling,
+(:mod:`flexarm.control.sampled_loop`: inner loop with its delay, outer sampling,
 backward-difference velocities) and the payload range over which that loop is *stable*,
 retuned and not.
 """
@@ -30,7 +30,7 @@ from ..control.discrete import DiscreteFilter
 from ..control.feedback import closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
-from .sampled_data import general_scheme_poles, minimum_phase_scheme_poles
+from ..control.sampled_loop import general_scheme_poles, minimum_phase_scheme_poles
 
 __all__ = ["design_report", "format_report", "payload_range", "stable_range"]
 

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
 from ..adapt.retune import RETUNE_METHODS
 from ..adapt.supervisor import SupervisorSettings
 from ..errors import DesignError, describe
 from ..model.arm import Arm, Maneuver
-from .feedback import lqr_design
+from .feedback import closed_loop_poles, lqr_design
+from .sampled_loop import tune_on_sampled_loop
 from .general import GeneralController
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
@@ -16,6 +19,7 @@ from .profiles import ParabolicProfile, QuasiParabolicProfile
 __all__ = ["build_controller", "CONTROLLER_KINDS"]
 
 CONTROLLER_KINDS = ("nominal", "adaptive")
+FEEDBACK_KINDS = ("lqr", "sampled")
 
 
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
@@ -23,8 +27,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      estimator: str | None = None, release_after: float = 0.15,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
-                     state_weight=None, input_weight: float = 1.0, outer_ratio: int = 2,
-                     retune: str = "poles", max_identification_time: float = 0.3,
+                     state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
+                     retune: str | None = None, feedback: str | None = None,
+                     max_identification_time: float = 0.3,
                      supervisor: SupervisorSettings | None = None):
     """Design a controller for the *nominal* ``arm``.
 
@@ -65,13 +70,23 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     outer_ratio
         General scheme: outer-loop period in inner periods (2 → 6 ms).
     retune
-        General scheme: ``"poles"`` (pole placement, 5.2.2; default) or ``"law"``
-        ((35)–(36), exact only for one mass, unstable below ≈ 31 g on the two-mass arm).
+        General scheme: ``"poles"`` (pole placement in the design model, 5.2.2;
+        default), ``"law"`` ((35)–(36), exact only for one mass,
+        unstable below ≈ 31 g on the two-mass arm) or ``"sampled"`` (re-tune on the
+        sampled loop at the switch: 0.2–1 s of computation, for simulation studies).
+    feedback
+        General scheme: ``"lqr"`` (the paper's (13)–(14), designed for an ideal inner
+        loop) or ``"sampled"`` (the LQR gains re-tuned so that the loop that runs — inner
+        loop, outer sampling, (17) — has its poles near the LQR design's;
+        :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`).
     max_identification_time
         General scheme: if (18) is not consistent this long after the motion starts,
         the estimate is rejected and the nominal tuning kept [s].
     supervisor
         General scheme: phase-switching settings of the four-phase experiment.
+
+    Arguments left at ``None`` take the arm's ``controller_options`` (an arm file's
+    ``[controller]`` section), then the defaults above.
 
     Returns
     -------
@@ -80,6 +95,13 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     """
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
+    options = arm.controller_options
+    estimator = options.get("estimator") if estimator is None else estimator
+    retune = options.get("retune") if retune is None else retune
+    feedback = options.get("feedback", "lqr") if feedback is None else feedback
+    transition = options.get("transition") if transition is None else transition
+    state_weight = options.get("state_weight") if state_weight is None else state_weight
+    input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
     general = not arm.is_minimum_phase()
     if estimator is None:
         estimator = "acceleration" if general else "double-integration"
@@ -88,14 +110,20 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     maneuver = maneuver if maneuver is not None else arm.maneuver
     if maneuver is None:
         raise DesignError(f"arm {arm.name!r}: no maneuver given and the arm has no default maneuver")
-    if retune not in RETUNE_METHODS:
-        raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS)}, got {describe(retune)}")
+    if feedback not in FEEDBACK_KINDS:
+        raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)}, got {describe(feedback)}")
+    if retune is None:
+        retune = "poles"
+    if retune not in RETUNE_METHODS + ("sampled",):
+        raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS + ('sampled',))}, "
+                          f"got {describe(retune)}")
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     if general:
         return _general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
                         settle_time=settle_time, estimator=estimator, release_after=release_after,
                         transition=transition, state_weight=state_weight,
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
+                        feedback=feedback,
                         max_identification_time=max_identification_time, supervisor=supervisor)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
@@ -116,18 +144,24 @@ def default_state_weight(n: int):
 def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, start: float,
              initial_angle: float, settle_time: float, estimator: str, release_after: float,
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
-             retune: str, max_identification_time: float,
+             retune: str, feedback: str, max_identification_time: float,
              supervisor: SupervisorSettings | None) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
     weights = default_state_weight(arm.n) if state_weight is None else state_weight
-    feedback = lqr_design(arm, weights, input_weight)
+    lqr = lqr_design(arm, weights, input_weight)
+    design = lqr
+    if feedback == "sampled":
+        tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
+                                     outer_ratio=outer_ratio)
+        design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned))
     payload = None
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, release="consistent",
                                    max_time=max_identification_time)
-    return GeneralController(arm, profile, loop, feedback, start=start, outer_ratio=outer_ratio,
+    return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
-                             retune_method=retune, supervisor=supervisor, hold_time=settle_time)
+                             retune_method=retune, supervisor=supervisor, hold_time=settle_time,
+                             target_poles=lqr.poles)

@@ -34,6 +34,7 @@ from ..model.arm import Arm
 from .feedback import FeedbackDesign
 from .feedforward import Feedforward
 from .motor_inverse import preview_command
+from .sampled_loop import tune_on_sampled_loop
 from .motor_loop import MotorLoop, MotorLoopDesign
 from .profiles import QuasiParabolicProfile
 
@@ -67,7 +68,12 @@ class GeneralController:
     estimator
         Payload estimator (required when ``adaptive``).
     retune_method
-        ``"law"`` ((35)–(36)) or ``"poles"`` (pole placement, 5.2.2).
+        ``"law"`` ((35)–(36)), ``"poles"`` (pole placement in the design model (14),
+        5.2.2) or ``"sampled"`` (re-tune the gains on the sampled loop of the arm carrying
+        the estimate, towards ``target_poles``; 0.2–1 s of computation at the switch).
+    target_poles
+        Closed-loop poles the ``"sampled"`` retuning aims at (default: those of
+        ``feedback`` in the design model).
     supervisor
         Phase-switching settings.
     hold_time
@@ -82,11 +88,13 @@ class GeneralController:
                  feedback: FeedbackDesign, *, start: float = 0.1, outer_ratio: int = 2,
                  adaptive: bool = False, estimator: PayloadEstimator | None = None,
                  retune_method: str = "poles", supervisor: SupervisorSettings | None = None,
-                 hold_time: float = 1.0, motor_loop_preview: float | None = 0.1) -> None:
+                 hold_time: float = 1.0, motor_loop_preview: float | None = 0.1,
+                 target_poles=None) -> None:
         if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
             raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
-        if retune_method not in RETUNE_METHODS:
-            raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS)}, got {describe(retune_method)}")
+        if retune_method not in RETUNE_METHODS + ("sampled",):
+            raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS + ('sampled',))}, "
+                              f"got {describe(retune_method)}")
         if adaptive and estimator is None:
             raise DesignError("adaptive controller: an estimator is required")
         if feedback.gains.size != 2 * arm.n:
@@ -97,6 +105,7 @@ class GeneralController:
         self.outer_ratio = outer_ratio
         self.outer_period = outer_ratio * self.period
         self.feedback = feedback
+        self.target_poles = np.asarray(feedback.poles if target_poles is None else target_poles)
         self.adaptive = bool(adaptive)
         self.estimator = estimator if adaptive else None
         self.retune_method = retune_method
@@ -205,6 +214,12 @@ class GeneralController:
         estimate = self.estimator.estimate if self.estimator is not None else None
         if estimate is None:
             return  # rejected: keep the nominal tuning
-        self.gains = retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
+        if self.retune_method == "sampled":
+            self.gains = tune_on_sampled_loop(
+                self.arm.with_tip_mass(estimate), self.feedback.gains,
+                design=self.motor_loop.design, target_poles=self.target_poles,
+                outer_ratio=self.outer_ratio)
+        else:
+            self.gains = retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
         self.retuned_gains = self.gains.copy()
         self.tip_mass_model = estimate

@@ -42,17 +42,20 @@ from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
 __all__ = ["DEFAULT_AMPLITUDES", "DEFAULT_BOUNDS", "MotorLoopResult", "motor_step_response",
            "settling_time", "overshoot", "loop_poles", "step_metrics", "design_motor_loop"]
 
-#: Step amplitudes [rad] of the design: 0.01 rad in the linear regime (the linear
-#: settling time does not depend on the amplitude, and ``a0·0.01 < 3 A`` for any gain in
-#: :data:`DEFAULT_BOUNDS`) and the saturated regime every 0.05 rad up to 0.5 rad, more than
-#: the whole single-mass (0.3 rad) and two-mass (0.2 rad) motions of the paper. Under
-#: saturation settling time and overshoot are not monotonic in the amplitude, so the
-#: saturated range is sampled densely (with only 0.2, 0.3, 0.5 the optimum settled in
-#: 45 ms on those but in 48 ms at 0.39 rad).
+#: Step amplitudes [rad] of the design: 0.01 rad for the linear regime (the linear
+#: settling time does not depend on the amplitude, and the first current ``a0·0.01`` is at
+#: most 0.6 A in :data:`DEFAULT_BOUNDS`), then the saturated regime every 0.05 rad up to
+#: 0.5 rad, which is more than the whole single-mass (0.3 rad) and two-mass (0.2 rad)
+#: motions of the paper. Under saturation, settling time and overshoot are not monotonic
+#: in the amplitude, so the saturated range is sampled densely: with only
+#: (0.01, 0.05, 0.1, 0.2, 0.3, 0.5) the optimum settled in 45 ms on those amplitudes but
+#: took 48 ms at 0.39 rad.
 DEFAULT_AMPLITUDES = (0.01, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
 
-#: Search box for ``(a0 [A/rad], a1 [A/rad], b0)``; the paper's design (17.442, −2.442,
-#: 6.667) lies well inside it.
+#: Search box for ``(a0 [A/rad], a1 [A/rad], b0)``. The paper's design (17.442, −2.442,
+#: 6.667) and the optimum (≈ 21.2, −5.5, 6.9) lie well inside it. A box up to
+#: ``a0 = 150`` has the same optimum, but it also holds an infeasible basin near
+#: ``a0 ≈ 80`` (the linear step overshoots 7 %) that traps reduced budgets.
 DEFAULT_BOUNDS = ((0.0, 60.0), (-60.0, 60.0), (0.0, 15.0))
 
 _INFEASIBLE_PENALTY = 1e3    # s: base objective of a design violating a constraint
@@ -290,15 +293,23 @@ def overshoot(y, target: float) -> float:
 
 
 def loop_poles(design: MotorLoopDesign, motor) -> np.ndarray:
-    """Poles of the linear loop, ``design.closed_loop(arm).poles()`` for this motor.
+    """Poles of the linear loop, sorted by decreasing modulus (read-only array).
 
-    Only ``arm.motor`` enters :meth:`MotorLoopDesign.closed_loop`, so any motor can be
-    passed; the poles are sorted by decreasing modulus.
+    The roots of ``z³ (z − 1)(z − e^{−VT/J}) + (a0 z + a1)(b0 z + b1) n(z)``, i.e. of
+    ``1 + A(z) B(z) z⁻¹ G(z)`` with ``G(z) = n(z)/((z − 1)(z − e^{−VT/J}))`` the exact ZOH
+    image of (5). They are the poles of :meth:`MotorLoopDesign.closed_loop` (checked in
+    the tests), except that no mode is lost to a pole-zero cancellation there (e.g. with
+    ``A(z) = 0`` the motor's integrator stays a pole at 1 here).
     """
     design = _check_design(design)
-    _motor_constants(motor)
-    poles = np.asarray(design.closed_loop(SimpleNamespace(motor=motor)).poles(), dtype=complex)
-    return poles[np.argsort(-np.abs(poles), kind="stable")]
+    roots = _char_poly_roots(_zoh(motor, design.period), design.a0, design.a1, design.b0, design.b1)
+    return _readonly(roots[np.argsort(-np.abs(roots), kind="stable")].astype(complex))
+
+
+def _closed_loop_radius(design: MotorLoopDesign, motor) -> float:
+    """Largest pole modulus of ``design.closed_loop(arm)`` (python-control)."""
+    poles = np.asarray(design.closed_loop(SimpleNamespace(motor=motor)).poles())
+    return float(np.max(np.abs(poles))) if poles.size else 0.0
 
 
 def _metrics(zoh, coefficients, amplitudes, samples, period, limit, band):
@@ -323,6 +334,19 @@ def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, 
                  current_limit: float | None = None) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Settling times [s] and relative overshoots of steps of each amplitude (6.1.1).
 
+    Parameters
+    ----------
+    design, motor
+        As for :func:`motor_step_response`.
+    amplitudes
+        Step amplitudes [rad] (nonzero); :data:`DEFAULT_AMPLITUDES` by default.
+    band
+        Relative settling band (0.01 = 1 %).
+    duration
+        Length of each step record [s]; a step not settled by then has ``inf``.
+    current_limit
+        Amplifier limit [A]; ``None`` uses ``motor.current_limit``.
+
     Returns
     -------
     settling_times, overshoots : tuple of float
@@ -333,6 +357,9 @@ def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, 
     amplitudes = _amplitudes("amplitudes", amplitudes)
     band = _band(band)
     duration = _number("duration", duration, positive=True)
+    if duration < design.period:
+        raise DesignError(f"duration: expected at least one period ({design.period:g} s), "
+                          f"got {describe(duration)}")
     limit = _limit(motor, current_limit)
     rows = _metrics(_zoh(motor, design.period), (design.a0, design.a1, design.b0, design.b1),
                     amplitudes, _samples(duration, design.period), design.period, limit, band)
@@ -372,7 +399,8 @@ class MotorLoopResult:
     paper_settling_times, paper_overshoots
         The same for ``paper_design``.
     poles, paper_poles
-        Linear closed-loop poles (``closed_loop()``), by decreasing modulus (read-only).
+        Poles of the linear loop (:func:`loop_poles`, the poles of ``closed_loop()``), by
+        decreasing modulus (read-only).
     check_amplitudes, check_settling_times, check_overshoots, paper_check_settling_times,
     paper_check_overshoots
         The same measures on a denser set of amplitudes that the optimiser did not see.
@@ -442,7 +470,7 @@ class MotorLoopResult:
 
 
 def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLITUDES,
-                      band: float = 0.01, max_overshoot: float = 1e-3,
+                      band: float = 0.01, max_overshoot: float = 1e-4,
                       max_pole_radius: float = 0.95, duration: float = 0.6,
                       bounds=DEFAULT_BOUNDS, maxiter: int = 100, popsize: int = 15,
                       refine_maxiter: int = 600, seed: int = 0, tie_break: float = 1.0,
@@ -481,8 +509,10 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
     band
         Relative settling band (0.01 = the paper's 1 %).
     max_overshoot
-        Allowed relative overshoot of every step (``1e-3`` = 0.1 %, a tenth of the band;
-        ``0`` demands none at all, which is much slower, see ``docs/motor-loop.md``).
+        Allowed relative overshoot of every step: ``1e-4`` = 0.01 %, 1 µrad on a 0.01 rad
+        step, i.e. "without any overshoot" in practice (section 3). ``0`` exactly forbids
+        even the last ripple of the linear response and costs ~80 % more settling time
+        (81 ms instead of 45 ms, see ``docs/motor-loop.md``); ``1e-3`` gives the same 45 ms.
     max_pole_radius
         Stability margin: every pole of the linear loop must have modulus ≤ this.
     duration
@@ -491,7 +521,7 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
         Search box ``((a0_lo, a0_hi), (a1_lo, a1_hi), (b0_lo, b0_hi))``.
     maxiter, popsize
         Iteration budget of the differential evolution (generations; population per
-        parameter). The defaults take about 20 s on one core.
+        parameter). The defaults take 7–10 s on one core (about 4 800 evaluations).
     refine_maxiter
         Nelder–Mead iterations of the local refinement (0 skips it).
     seed
@@ -585,9 +615,9 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
                              b1=1.0 - float(best[2]), period=period)
     settling, overshoots = step_metrics(design, motor, amplitudes, band=band, duration=duration,
                                         current_limit=limit)
-    poles = _readonly(loop_poles(design, motor))
-    if (max(overshoots) > max_overshoot
-            or not float(np.max(np.abs(poles))) <= max_pole_radius
+    poles = loop_poles(design, motor)
+    radius = max(float(np.max(np.abs(poles))), _closed_loop_radius(design, motor))
+    if (max(overshoots) > max_overshoot or not radius <= max_pole_radius
             or not all(math.isfinite(s) for s in settling)):
         raise DesignError(
             f"design_motor_loop: expected a design with overshoot <= {max_overshoot:g}, pole radius "
@@ -604,7 +634,7 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
     return MotorLoopResult(
         design=design, amplitudes=amplitudes, settling_times=settling, overshoots=overshoots,
         poles=poles, paper_design=reference, paper_settling_times=paper_settling,
-        paper_overshoots=paper_overshoots, paper_poles=_readonly(loop_poles(reference, motor)),
+        paper_overshoots=paper_overshoots, paper_poles=loop_poles(reference, motor),
         check_amplitudes=check_amplitudes, check_settling_times=check_settling,
         check_overshoots=check_overshoots, paper_check_settling_times=paper_check_settling,
         paper_check_overshoots=paper_check_overshoots, band=band, max_overshoot=max_overshoot,

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import control
 import numpy as np
@@ -228,6 +230,12 @@ class Arm:
     beam: Beam
     motor: Motor
     maneuver: Maneuver | None = field(default=None)
+    #: Controller settings the arm file recommends (``[controller]`` section): keyword
+    #: defaults for :func:`flexarm.build_controller`, which explicit arguments override.
+    controller_options: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "controller_options", MappingProxyType(dict(self.controller_options)))
 
     # -- basic properties -------------------------------------------------------------
     @property

@@ -26,6 +26,14 @@
     distance = "200 mrad"
     duration = "0.4 s"
 
+    [controller]                                 # optional; build_controller defaults
+    feedback = "sampled"                         # "lqr" (paper) | "sampled"
+    retune = "poles"                             # "poles" | "law" | "sampled"
+    estimator = "double-integration"             # | "acceleration" | "intermediate"
+    transition = "0.2 s"                         # quasi-parabolic blend length
+    state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
+    input_weight = 1.0
+
 Files are read with the standard library's ``tomllib`` (no code is executed); units are
 parsed by pint (:func:`flexarm.units.parse_quantity`); a bare number is SI. Unknown
 keys are errors, so a typo cannot silently fall back to a default.
@@ -58,6 +66,36 @@ _FORMS = {
                      "tip_mass": "kg", "lumps": None}, ("tip_mass",)),
 }
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
+_CONTROLLER_CHOICES = {"feedback": ("lqr", "sampled"), "retune": ("poles", "law", "sampled"),
+                       "estimator": ("double-integration", "acceleration", "intermediate")}
+_CONTROLLER_KEYS = tuple(_CONTROLLER_CHOICES) + ("transition", "state_weight", "input_weight")
+
+
+def _parse_controller(table: dict, n: int) -> dict:
+    _check_keys(table, _CONTROLLER_KEYS, "controller")
+    options: dict = {}
+    for key, choices in _CONTROLLER_CHOICES.items():
+        if key in table:
+            if table[key] not in choices:
+                raise ModelError(f"[controller] {key}: expected one of {', '.join(choices)}, "
+                                 f"got {describe(table[key])}")
+            options[key] = table[key]
+    if "transition" in table:
+        options["transition"] = _scalar(table, "transition", "s", "controller")
+    if "input_weight" in table:
+        value = table["input_weight"]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ModelError(f"[controller] input_weight: expected a number > 0, got {describe(value)}")
+        options["input_weight"] = float(value)
+    if "state_weight" in table:
+        weights = table["state_weight"]
+        if (not isinstance(weights, list) or len(weights) != 2 * n
+                or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and w >= 0
+                           for w in weights)):
+            raise ModelError(f"[controller] state_weight: expected {2 * n} numbers >= 0 (the "
+                             f"diagonal of R1), got {describe(weights)}")
+        options["state_weight"] = [float(w) for w in weights]
+    return options
 
 
 def _table(data: dict, key: str, where: str, *, required: bool = True) -> dict | None:
@@ -160,7 +198,7 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     """Build an :class:`Arm` from the parsed TOML ``data`` (see the module docstring)."""
     if not isinstance(data, dict):
         raise ModelError(f"{where}: expected a TOML table, got {describe(data)}")
-    _check_keys(data, ("name", "motor", "beam", "maneuver"), "top level")
+    _check_keys(data, ("name", "motor", "beam", "maneuver", "controller"), "top level")
     name = data.get("name", "arm")
     if not isinstance(name, str) or not name.strip() or len(name) > 200:
         raise ModelError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
@@ -178,7 +216,9 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
         _check_keys(maneuver_table, _MANEUVER_UNITS, "maneuver")
         maneuver = Maneuver(**{key: _scalar(maneuver_table, key, unit, "maneuver")
                                for key, unit in _MANEUVER_UNITS.items()})
-    return Arm(name.strip(), beam, motor, maneuver)
+    controller_table = _table(data, "controller", where, required=False)
+    options = {} if controller_table is None else _parse_controller(controller_table, beam.n)
+    return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
 
 
 def read_arm_file(path: str | Path) -> Arm:

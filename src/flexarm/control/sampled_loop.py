@@ -21,7 +21,8 @@ import scipy.linalg
 
 from ..model.arm import Arm
 
-__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles"]
+__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles",
+           "tune_on_sampled_loop"]
 
 
 def _plant(arm: Arm, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -165,3 +166,35 @@ def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> n
             row[ig + i + 1] += 1.0
         m[ig + i] = row
     return _continuous(np.linalg.eigvals(m), T)
+
+
+def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: int = 2,
+                         max_evaluations: int = 4000) -> np.ndarray:
+    """Feedback gains ``Λ`` whose *sampled* loop has its slowest ``2n`` poles near
+    ``target_poles`` (typically the LQR design's, computed for an ideal inner loop).
+
+    Minimises ``Σ (|p − p*|/|p*|)²`` over optimally paired poles, plus a penalty on any
+    pole slower than the slowest target, by Nelder–Mead from ``gains`` (deterministic).
+    Costs 0.2–1 s for n = 2–3: a design-time or once-per-payload computation, not one
+    for every sample.
+    """
+    from ..adapt.retune import pole_deviation
+
+    n = arm.n
+    target = np.asarray(target_poles, dtype=complex)
+    slowest_target = float(target.real.max())
+
+    def cost(values: np.ndarray) -> float:
+        poles = general_scheme_poles(arm, values, design=design, outer_ratio=outer_ratio)
+        slow = poles[np.argsort(-poles.real)][:2 * n]
+        deviation = pole_deviation(slow, target)
+        return float(np.sum(deviation**2)) + 10.0 * max(0.0, float(poles.real.max()) - slowest_target)
+
+    import scipy.optimize
+
+    start = np.asarray(gains, dtype=float).ravel()
+    result = scipy.optimize.minimize(cost, start, method="Nelder-Mead",
+                                     options={"maxfev": max_evaluations, "xatol": 1e-7,
+                                              "fatol": 1e-12})
+    best = result.x if result.fun <= cost(start) else start
+    return np.asarray(best, dtype=float)
