@@ -146,6 +146,19 @@ def single_mass_claims(output: ExperimentOutput) -> list[Claim]:
                         "no overshoot; settling time not given",
                         f"overshoot {100 * (step.max() - 1):.1f} %, settles in {settling * 1e3:.0f} ms",
                         bool(step.max() - 1 < 0.005)))
+    from ..control.motor_loop_design import design_motor_loop
+
+    ours = design_motor_loop(arm.motor)
+    d = ours.design
+    claims.append(Claim(
+        "6.1.1", "inner loop designed by minimising the 1 % settling time of motor steps "
+        "(0.01-0.5 rad) under 3 A saturation, without overshoot",
+        "A(z) = 17.442 - 2.442 z^-1, B(z) = 6.667 - 5.667 z^-1",
+        f"A(z) = {d.a0:.4g} {d.a1:+.4g} z^-1, B(z) = {d.b0:.4g} {d.b1:+.4g} z^-1: worst settling "
+        f"{1e3 * max(ours.settling_times):.0f} ms, overshoot {100 * max(ours.overshoots):.2g} %; "
+        f"the paper's: {1e3 * max(ours.paper_settling_times):.0f} ms, "
+        f"{100 * max(ours.paper_overshoots):.2g} %",
+        max(ours.settling_times) <= max(ours.paper_settling_times) and max(ours.overshoots) <= 1e-3))
     nominal54 = output.record(11, "nominal")
     claims.append(Claim("6.1.3 Fig. 11", "nominal controller tracks at 54 g", "very good response",
                         f"RMS error {_fmt(nominal54['rms_tip_error_rad'] * 1e3, 'mrad', 3)}, "
