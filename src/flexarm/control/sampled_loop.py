@@ -27,20 +27,10 @@ __all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_sch
 
 def _plant(arm: Arm, period: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of x = (θm, ωm, Θ, Θ') driven by the current (with coupling)."""
-    n = arm.n
-    motor = arm.motor
-    a, b = arm.beam_matrices()
-    size = 2 * n + 2
-    f = np.zeros((size, size))
-    f[0, 1] = 1.0
-    f[1, 1] = -motor.viscous_friction / motor.inertia
-    f[1, 0] = -arm.beam.coupling_motor / motor.inertia
-    f[1, 2:2 + n] = -arm.beam.coupling / motor.inertia
-    f[2:2 + n, 2 + n:] = np.eye(n)
-    f[2 + n:, 2:2 + n] = a
-    f[2 + n:, 0] = b
-    g = np.zeros(size)
-    g[1] = motor.torque_constant / motor.inertia
+    from ..sim.plant import Plant
+
+    f, g = Plant(arm).linear_matrices()
+    size = f.shape[0]
     big = np.zeros((size + 1, size + 1))
     big[:size, :size], big[:size, size] = f, g
     e = scipy.linalg.expm(big * period)

@@ -119,6 +119,17 @@ def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str)
     return fig
 
 
+def _finish_single(fig, ax, *, title: str, ylabel: str, legend: str):
+    """Common labelling of the one-panel feedforward figures (time from the move's start)."""
+    ax.set_xlabel("time from the start of the move [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(loc=legend, fontsize=9)
+    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def reference_figure(feedforward, *, title: str):
     """Fig. 15: the profile ``Pp`` and the realisable tip reference ``θnr = Bp Q Pp`` (9)."""
     t = feedforward.times
@@ -127,13 +138,7 @@ def reference_figure(feedforward, *, title: str):
             label=r"quasi-parabolic profile $P_p$")
     ax.plot(t, feedforward.tip_reference * 1e3, color="tab:blue", lw=1.6,
             label=r"optimal realisable reference $\theta_{2r} = B_p Q\, P_p$")
-    ax.set_xlabel("time from the start of the move [s]")
-    ax.set_ylabel("tip angle [mrad]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=9)
-    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
-    fig.tight_layout()
-    return fig
+    return _finish_single(fig, ax, title=title, ylabel="tip angle [mrad]", legend="upper left")
 
 
 def feedforward_figure(feedforward, *, tip_mass: float, title: str):
@@ -147,13 +152,7 @@ def feedforward_figure(feedforward, *, tip_mass: float, title: str):
             label=rf"$m_n\,\hat\theta\,''_{{mr}}$, $m_n$ = {tip_mass * 1e3:g} g")
     ax.plot(t, free + part, "k", lw=1.0, alpha=0.7, label=r"$\hat\theta_{mr}$ (21)")
     ax.axhline(0.0, color="k", lw=0.5)
-    ax.set_xlabel("time from the start of the move [s]")
-    ax.set_ylabel("motor angle [mrad]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=9)
-    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
-    fig.tight_layout()
-    return fig
+    return _finish_single(fig, ax, title=title, ylabel="motor angle [mrad]", legend="upper right")
 
 
 def motor_tracking_figure(result: SimulationResult, *, title: str):

@@ -106,6 +106,17 @@ class Plant:
         self._cs = motor.breakaway_torque
         self._limit = motor.current_limit
 
+    def linear_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, g)`` of the sliding plant without Coulomb friction, ``x' = F x + g i``.
+
+        With the motor turning (or ``CF = 0``) the plant is linear; this is the matrix the
+        integrator uses while slipping, and the one :mod:`flexarm.control.sampled_loop`
+        discretises.
+        """
+        g = np.zeros(2 * self.n + 2)
+        g[1] = self._k / self._j
+        return self._f[SLIP].copy(), g
+
     # -- state helpers ----------------------------------------------------------------
     def initial_state(self, motor_angle: float = 0.0, mass_angles=None) -> PlantState:
         """The arm at rest, motor stuck, beam undeflected unless ``mass_angles`` given."""
