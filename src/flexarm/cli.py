@@ -4,6 +4,9 @@
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
     flexarm design ARM [--json FILE]
+    flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
+                      [--controller nominal,adaptive] [--seeds N] [--out FILE.parquet]
+                      [--plot FILE.png] [--scheduler tcp://host:port] [--workers N]
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
@@ -208,6 +211,8 @@ def _parser() -> argparse.ArgumentParser:
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     des.add_argument("--json", help="write the design report to this JSON file")
     des.set_defaults(func=_cmd_design)
+    from .analysis.sweep import add_sweep_command
+    add_sweep_command(sub)
     return parser
 
 

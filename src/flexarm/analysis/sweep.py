@@ -1,0 +1,596 @@
+"""Parameter sweeps on Dask: payload × friction × sensor noise × controller × seed.
+
+- :func:`scenario_grid` builds the list of :class:`~flexarm.analysis.batch.Scenario`;
+- :func:`parse_range` reads ``"20g:200g:10"`` (start:stop:count), ``"54g,133g"`` or ``"0.1mrad"``;
+- :func:`run_sweep` runs the scenarios on Dask — an embedded ``LocalCluster`` bound to
+  127.0.0.1 with no dashboard, or an existing scheduler — in chunks, each chunk one task
+  that calls :func:`~flexarm.analysis.batch.run_scenario` serially, and optionally
+  writes the table to Parquet;
+- :func:`sweep_map_figure` draws heat maps of the tracking error (reads the table only);
+- :func:`add_sweep_command` / :func:`cmd_sweep` wire ``flexarm sweep`` into the CLI.
+
+See ``docs/sweeps.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import tempfile
+import time
+import uuid
+import warnings
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from ..errors import FlexarmError, UnitError, describe
+from ..units import parse_quantity
+from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
+                    check_scenarios, check_workers, records_frame, run_scenario)
+
+__all__ = ["scenario_grid", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
+           "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY"]
+
+PARQUET_METADATA_KEY = b"flexarm.sweep"
+MIN_CHUNK = 4    # runs per task when there are enough of them (≈ 1–3 s of work)
+MAX_CHUNK = 32   # so progress, load balance and Ctrl-C losses stay fine-grained
+
+
+# --------------------------------------------------------------------------- grid, ranges
+
+def _values(name: str, values) -> list:
+    if isinstance(values, (int, float)) and not isinstance(values, bool):
+        return [values]
+    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        raise ScenarioError(f"{name}: expected a sequence of values, got {describe(values)}"
+                            + (" (use parse_range for text)" if isinstance(values, str) else ""))
+    items = list(values)
+    if not items:
+        raise ScenarioError(f"{name}: expected at least one value, got an empty sequence")
+    return items
+
+
+def scenario_grid(arm: str, payloads, controllers, friction_scales=(1.0,), noises=(1e-4,),
+                  seeds=(0,)) -> list[Scenario]:
+    """Every combination, as a list of :class:`Scenario`.
+
+    Order (outermost first): friction scale, noise, payload, controller, seed — so
+    consecutive rows of a table differ by seed, then by controller. Values are taken as
+    given (SI: kg, rad); each is validated by :class:`Scenario`.
+    """
+    payloads = _values("payloads", payloads)
+    controllers = [controllers] if isinstance(controllers, str) else _values("controllers", controllers)
+    friction_scales = _values("friction_scales", friction_scales)
+    noises = _values("noises", noises)
+    seeds = _values("seeds", seeds)
+    return [Scenario(arm=arm, payload_kg=payload, controller=controller, friction_scale=friction,
+                     mass_noise_rad=noise, seed=seed)
+            for friction in friction_scales for noise in noises for payload in payloads
+            for controller in controllers for seed in seeds]
+
+
+def _tidy(value: float) -> float:
+    """``value`` rounded to 12 significant digits (0.06000000000000001 → 0.06)."""
+    return float(f"{value:.12g}")
+
+
+def _is_bare(text: str) -> bool | None:
+    """True for a bare number, False for a quantity, None for a bare 0 (unit-free)."""
+    try:
+        number = float(text)
+    except ValueError:
+        return False
+    return None if number == 0 else True
+
+
+def parse_range(text: str, unit: str, field: str, *, positive: bool = False,
+                non_negative: bool = False) -> list[float]:
+    """Values in SI ``unit`` from ``text``.
+
+    ``"20g:200g:10"``
+        ``count`` (an integer >= 2) values evenly spaced from start to stop, both
+        included (either order). Give both endpoints units or neither (a bare 0 goes
+        with either).
+    ``"54g,133g"``
+        the listed values, in that order.
+    ``"0.1mrad"``
+        one value.
+
+    A bare number is SI (as everywhere in flexarm); a dimensionless quantity takes
+    ``unit="dimensionless"``. ``positive`` / ``non_negative`` check every value. Errors
+    (:class:`~flexarm.errors.UnitError`) name ``field``, the text and what was expected.
+    """
+    if not isinstance(text, str):
+        if isinstance(text, (int, float)) and not isinstance(text, bool):
+            text = repr(text)
+        else:
+            raise UnitError(f"{field}: expected text such as '20g:200g:10', '54g,133g' or "
+                            f"'54g', got {describe(text)}")
+    spec = text.strip()
+    if not spec:
+        raise UnitError(f"{field}: expected a value, a comma list or start:stop:count, got an empty string")
+    if ":" in spec:
+        parts = [part.strip() for part in spec.split(":")]
+        if len(parts) != 3 or not all(parts):
+            raise UnitError(f"{field}: expected start:stop:count (e.g. '20g:200g:10'), got {describe(text)}")
+        start_text, stop_text, count_text = parts
+        try:
+            count = int(count_text)
+        except ValueError:
+            raise UnitError(f"{field}: the count of {describe(text)} must be an integer >= 2, "
+                            f"got {describe(count_text)}") from None
+        if count < 2:
+            raise UnitError(f"{field}: the count of {describe(text)} must be an integer >= 2, "
+                            f"got {count} (give a single value instead)")
+        bare = {_is_bare(start_text), _is_bare(stop_text)} - {None}
+        if len(bare) > 1:
+            raise UnitError(f"{field}: {describe(text)} gives units on one endpoint only; give "
+                            f"both endpoints units (a bare number is SI, {unit})")
+        start = parse_quantity(start_text, unit, field=field)
+        stop = parse_quantity(stop_text, unit, field=field)
+        values = [_tidy(start + (stop - start) * i / (count - 1)) for i in range(count)]
+    else:
+        parts = [part.strip() for part in spec.split(",")]
+        if not all(parts):
+            raise UnitError(f"{field}: empty item in the list {describe(text)}")
+        values = [_tidy(parse_quantity(part, unit, field=field)) for part in parts]
+    for value in values:
+        if positive and not value > 0:
+            raise UnitError(f"{field}: expected values > 0 {unit}, got {value:g} {unit} from {describe(text)}")
+        if non_negative and not value >= 0:
+            raise UnitError(f"{field}: expected values >= 0 {unit}, got {value:g} {unit} from {describe(text)}")
+    return values
+
+
+# --------------------------------------------------------------------------- running
+
+def default_chunk_size(n_scenarios: int, workers: int) -> int:
+    """Runs per Dask task: ``ceil(n / (4·workers))`` (about four tasks per worker),
+    raised to ``min(4, ceil(n / workers))`` so a task is ≥ ~1 s of work without idling
+    workers on a small sweep, and capped at 32. Always ≥ 1.
+    """
+    if n_scenarios <= 0:
+        return 1
+    workers = max(1, workers)
+    per_worker = math.ceil(n_scenarios / workers)
+    size = max(math.ceil(n_scenarios / (4 * workers)), min(MIN_CHUNK, per_worker))
+    return max(1, min(size, MAX_CHUNK))
+
+
+def _run_chunk(chunk: Sequence[Scenario]) -> list[dict]:
+    """One Dask task: the scenarios of ``chunk``, serially, in order."""
+    return [run_scenario(scenario) for scenario in chunk]
+
+
+def _check_out(out) -> Path | None:
+    if out is None:
+        return None
+    if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
+        raise ScenarioError(f"out: expected the path of a .parquet file, got {describe(out)}")
+    path = Path(out)
+    if path.suffix.lower() != ".parquet":
+        raise ScenarioError(f"out: expected the path of a .parquet file, got {describe(str(out))}")
+    return path
+
+
+def write_parquet(frame, path: Path, *, partial: bool, total: int) -> Path:
+    """Write ``frame`` to ``path`` atomically, with sweep metadata (partial, counts)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    info = {"partial": bool(partial), "completed": int(len(frame)), "total": int(total)}
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                           PARQUET_METADATA_KEY: json.dumps(info).encode()})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_sweep(path):
+    """Read a sweep table written by :func:`run_sweep`; ``attrs`` holds ``partial``,
+    ``completed`` and ``total``."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    frame = pd.read_parquet(path)
+    metadata = pq.read_schema(path).metadata or {}
+    info = json.loads(metadata.get(PARQUET_METADATA_KEY, b"{}"))
+    frame.attrs.update(info)
+    return frame
+
+
+def _connect(scheduler, workers: int):
+    """``(client, cluster)``; ``cluster`` is ``None`` for an existing scheduler."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is None:
+        with warnings.catch_warnings():
+            # No dashboard, but the scheduler still serves /health on 127.0.0.1, default
+            # port 8787; if that is taken (another cluster) it picks a free port and warns.
+            warnings.filterwarnings("ignore", message="Port 8787 is already in use",
+                                    category=UserWarning)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None,
+                                   silence_logs=logging.ERROR)
+        try:
+            return Client(cluster, set_as_default=False), cluster
+        except BaseException:
+            cluster.close()
+            raise
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise ScenarioError(f"scheduler: expected an address such as 'tcp://host:8786', got {describe(scheduler)}")
+    try:
+        return Client(scheduler, timeout="10s", set_as_default=False), None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ScenarioError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
+
+
+def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, workers: int = 2,
+              chunk_size: int | None = None, progress: bool = True, out=None):
+    """Run ``scenarios`` on Dask; the same table as :func:`~flexarm.analysis.batch.run_batch`.
+
+    Parameters
+    ----------
+    scenarios
+        The runs; rows come back in this order (column ``scenario_index``).
+    scheduler
+        Address of an existing Dask scheduler (``"tcp://host:8786"``); its workers need
+        flexarm installed. ``None``: an embedded ``LocalCluster`` of ``workers``
+        single-threaded processes on 127.0.0.1, no dashboard, closed on return.
+    workers
+        Worker processes of the embedded cluster (ignored with ``scheduler``).
+    chunk_size
+        Runs per task; default :func:`default_chunk_size`.
+    progress
+        Show a tqdm progress bar on stderr.
+    out
+        A ``.parquet`` path: the table is written there (atomically).
+
+    On ``KeyboardInterrupt`` the tasks not yet finished are cancelled, the finished runs
+    are written to ``out`` (metadata ``partial: true``; the returned table would carry
+    ``attrs["partial"]``) and the interrupt is re-raised. A task lost by Dask (e.g. a
+    killed worker) gives error rows for its scenarios. The client and cluster are
+    always closed.
+    """
+    items = check_scenarios(scenarios)
+    workers = check_workers(workers)
+    if chunk_size is not None:
+        chunk_size = check_workers(chunk_size, field="chunk_size")
+    path = _check_out(out)
+    if not items:
+        frame = records_frame([])
+        frame.attrs.update(partial=False, completed=0, total=0)
+        if path is not None:
+            write_parquet(frame, path, partial=False, total=0)
+        return frame
+
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    client, cluster = _connect(scheduler, workers)
+    bar = None
+    done: dict[int, dict] = {}
+    try:
+        if chunk_size is None:
+            threads = sum(client.nthreads().values()) or workers
+            chunk_size = default_chunk_size(len(items), threads)
+        starts = range(0, len(items), chunk_size)
+        token = uuid.uuid4().hex[:8]
+        futures = {}
+        for number, first in enumerate(starts):
+            chunk = tuple(items[first:first + chunk_size])
+            future = client.submit(_run_chunk, chunk, key=f"flexarm-sweep-{token}-{number}",
+                                   pure=False)
+            futures[future] = first
+        bar = tqdm(total=len(items), unit="run", desc="sweep", file=sys.stderr,
+                   disable=not progress, dynamic_ncols=True)
+        try:
+            for future in as_completed(list(futures), loop=client.loop):
+                first = futures[future]
+                chunk = items[first:first + chunk_size]
+                try:
+                    records = future.result()
+                except Exception as exc:  # lost task, killed worker: error rows, go on
+                    message = f"dask task failed: {type(exc).__name__}: {exc}"
+                    records = [_error_record(s, message, math.nan) for s in chunk]
+                for offset, record in enumerate(records):
+                    done[first + offset] = record
+                bar.update(len(records))
+        except KeyboardInterrupt:
+            pending = [f for f in futures if not f.done()]
+            try:
+                client.cancel(pending, force=True)
+            except Exception:
+                pass
+            frame = _frame(done, total=len(items))
+            if path is not None:
+                write_parquet(frame, path, partial=True, total=len(items))
+                if progress:
+                    print(f"\nflexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
+                          f"{path} (partial)", file=sys.stderr, flush=True)
+            raise
+    finally:
+        if bar is not None:
+            bar.close()
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+    frame = _frame(done, total=len(items))
+    if path is not None:
+        write_parquet(frame, path, partial=False, total=len(items))
+    return frame
+
+
+def _frame(done: dict[int, dict], *, total: int):
+    indices = sorted(done)
+    frame = records_frame([done[i] for i in indices], indices)
+    frame.attrs.update(partial=len(indices) < total, completed=len(indices), total=total)
+    return frame
+
+
+# --------------------------------------------------------------------------- figure
+
+_VALUE_LABELS = {
+    "rms_tip_error_rad": "RMS tip error",
+    "max_tip_error_rad": "max tip error",
+    "final_tip_error_rad": "final tip error",
+    "max_current_A": "max current",
+}
+
+
+def _display(value: str) -> tuple[str, float, str]:
+    """(label, scale, unit) for a value column."""
+    label = _VALUE_LABELS.get(value, value.replace("_", " "))
+    if value.endswith("_rad"):
+        return label, 1e3, "mrad"
+    if value.endswith("_A"):
+        return label, 1.0, "A"
+    if value.endswith("_kg"):
+        return label, 1e3, "g"
+    return label, 1.0, ""
+
+
+def _ticks(values: Sequence[float], scale: float) -> list[str]:
+    return [f"{v * scale:.4g}" for v in values]
+
+
+def sweep_map_figure(df, *, value: str = "rms_tip_error_rad"):
+    """Heat maps of ``value`` over payload × friction scale, one panel per controller.
+
+    The y axis is the friction scale; if the table has a single friction scale, the
+    sensor noise; if that is single too, one row (payload alone). When both friction and
+    noise vary, there is one row of panels per noise level. Cells average the seeds
+    (finite values only); a cell where any run was unstable or failed is hatched, one
+    with no finite value is grey with a ×. Log colour scale shared by all panels,
+    spanning the good runs (worse values take the top colour).
+    Returns a ``matplotlib.figure.Figure`` (Agg canvas; ``fig.savefig(path)``).
+    """
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch, Rectangle
+    from matplotlib.ticker import FuncFormatter, LogLocator
+    import matplotlib
+
+    needed = {"arm", "payload_kg", "controller", "friction_scale", "mass_noise_rad", "stable", value}
+    missing = sorted(needed - set(getattr(df, "columns", ())))
+    if missing:
+        raise ScenarioError(f"df: expected a sweep table with columns {', '.join(sorted(needed))}; "
+                            f"missing {', '.join(missing)}")
+    if len(df) == 0:
+        raise ScenarioError("df: the sweep table is empty; nothing to plot")
+    arms = list(dict.fromkeys(df["arm"]))
+    if len(arms) != 1:
+        raise ScenarioError(f"df: expected runs of one arm, got {', '.join(map(str, arms))}; "
+                            "filter the table first")
+    label, scale, unit = _display(value)
+    known = [c for c in CONTROLLERS if c in set(df["controller"])]
+    controllers = known + sorted(set(df["controller"]) - set(known))
+    payloads = sorted(set(df["payload_kg"]))
+    frictions = sorted(set(df["friction_scale"]))
+    noises = sorted(set(df["mass_noise_rad"]))
+    if len(frictions) > 1:
+        y_name, y_values, facets = "friction_scale", frictions, noises
+        y_label, y_ticks = "Coulomb friction scale [× nominal CF]", _ticks(frictions, 1.0)
+        over = "payload × friction scale"
+    elif len(noises) > 1:
+        y_name, y_values, facets = "mass_noise_rad", noises, [None]
+        y_label, y_ticks = "mass-angle sensor noise [mrad]", _ticks(noises, 1e3)
+        over = "payload × sensor noise"
+    else:
+        y_name, y_values, facets = None, [None], [None]
+        y_label, y_ticks = "", [""]
+        over = "payload"
+    n_seeds = int(df.groupby(["payload_kg", "controller", "friction_scale", "mass_noise_rad"])
+                  .size().max())
+
+    values = np.asarray(df[value], dtype=float) * scale
+    finite = np.isfinite(values) & (values > 0)
+    bad_run = ~np.asarray(df["stable"], dtype=bool)
+    if "error" in df.columns:
+        bad_run |= df["error"].notna().to_numpy()
+    # The colour range spans the good runs: a diverged run (errors of rad) would
+    # otherwise squash the range of interest; it is drawn in the top colour, hatched.
+    scaled = finite & ~bad_run if (finite & ~bad_run).any() else finite
+    extend = "neither"
+    if scaled.any():
+        vmin, vmax = float(values[scaled].min()), float(values[scaled].max())
+        if (values[finite] > vmax).any():
+            extend = "max"
+        if vmin == vmax:
+            vmin, vmax = vmin / 2, vmax * 2
+    else:
+        vmin, vmax = 1e-3, 1.0
+
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="#d9d9d9")
+    norm = LogNorm(vmin=vmin, vmax=vmax)
+    ncols, nrows = len(controllers), len(facets)
+    height = max(2.4, 0.38 * len(y_values) + 1.9)
+    fig = Figure(figsize=(1.2 + 4.6 * ncols, 0.7 + height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    payload_index = {p: i for i, p in enumerate(payloads)}
+    y_index = {y: i for i, y in enumerate(y_values)}
+    annotate = len(payloads) * len(y_values) <= 80
+    mesh = None
+    for row, facet in enumerate(facets):
+        for col, controller in enumerate(controllers):
+            ax = axes[row][col]
+            grid = np.full((len(y_values), len(payloads)), np.nan)
+            hatched = np.zeros(grid.shape, dtype=bool)
+            select = (df["controller"] == controller).to_numpy().copy()
+            if facet is not None:
+                select &= (df["mass_noise_rad"] == facet).to_numpy()
+            sums = np.zeros(grid.shape)
+            counts = np.zeros(grid.shape)
+            for i in np.nonzero(select)[0]:
+                y = df[y_name].iloc[i] if y_name else None
+                cell = (y_index[y], payload_index[df["payload_kg"].iloc[i]])
+                if bad_run[i]:
+                    hatched[cell] = True
+                if finite[i]:
+                    sums[cell] += values[i]
+                    counts[cell] += 1
+            grid[counts > 0] = sums[counts > 0] / counts[counts > 0]
+            mesh = ax.pcolormesh(np.ma.masked_invalid(grid), cmap=cmap, norm=norm,
+                                 edgecolors="white", linewidth=0.5)
+            for (r, c), bad in np.ndenumerate(hatched):
+                if bad:
+                    ax.add_patch(Rectangle((c, r), 1, 1, fill=False, hatch="////",
+                                           edgecolor="#b00000", linewidth=0.8))
+                if not np.isfinite(grid[r, c]):
+                    ax.text(c + 0.5, r + 0.5, "×", ha="center", va="center", color="#b00000",
+                            fontsize=12)
+                elif annotate:
+                    shade = norm(grid[r, c])
+                    ax.text(c + 0.5, r + 0.5, f"{grid[r, c]:.3g}", ha="center", va="center",
+                            fontsize=7, color="black" if shade > 0.6 else "white")
+            ax.set_xticks(np.arange(len(payloads)) + 0.5)
+            ax.set_xticklabels(_ticks(payloads, 1e3), rotation=45 if len(payloads) > 8 else 0,
+                               fontsize=8)
+            ax.set_yticks(np.arange(len(y_values)) + 0.5)
+            ax.set_yticklabels(y_ticks, fontsize=8)
+            if y_name is None:
+                ax.tick_params(axis="y", left=False)
+            ax.set_xlabel("payload (tip mass) [g]")
+            ax.set_ylabel(y_label)
+            title = f"{controller} controller"
+            if facet is not None and len(facets) > 1:
+                title += f", noise {facet * 1e3:.4g} mrad"
+            ax.set_title(title)
+    bar_label = f"{label} [{unit}]" if unit else label
+    colorbar = fig.colorbar(mesh, ax=axes.ravel().tolist(), label=bar_label + " (log scale)",
+                            extend=extend)
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    colorbar.ax.yaxis.set_major_formatter(plain)
+    colorbar.ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2.0, 5.0)))
+    colorbar.ax.yaxis.set_minor_formatter(plain)
+    seeds = f", mean over {n_seeds} seeds" if n_seeds > 1 else ""
+    fig.suptitle(f"{arms[0]} arm: {label} over {over}{seeds}")
+    fig.legend(handles=[Patch(facecolor="white", edgecolor="#b00000", hatch="////",
+                              label="unstable or failed (any seed)"),
+                        Patch(facecolor="#d9d9d9", edgecolor="#b00000", label="× no finite result")],
+               loc="outside lower center", ncols=2, fontsize=8, frameon=False)
+    return fig
+
+
+# --------------------------------------------------------------------------- CLI
+
+def add_sweep_command(subparsers):
+    """Add ``flexarm sweep`` to an ``argparse`` subparsers object; returns its parser.
+
+    Every argument is read as text and checked in :func:`cmd_sweep`, which raises
+    :class:`~flexarm.errors.FlexarmError` (one line from the CLI) for bad values.
+    """
+    sweep = subparsers.add_parser(
+        "sweep", help="run a grid of payload × friction × noise × controller × seed (Dask)")
+    sweep.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    sweep.add_argument("--payload", required=True,
+                       help="tip masses: start:stop:count (20g:200g:10), a list (54g,133g) or one value")
+    sweep.add_argument("--friction", default="1",
+                       help="Coulomb-friction scales on the actual motor (e.g. 1,2 or 0.5:2:4); default 1")
+    sweep.add_argument("--noise", default="0.1mrad",
+                       help="mass-angle sensor noise std. dev. (e.g. 0.1mrad or 0:0.5mrad:3); default 0.1mrad")
+    sweep.add_argument("--controller", default="nominal,adaptive",
+                       help="comma list of nominal, adaptive (default both)")
+    sweep.add_argument("--seeds", default="1", help="number of noise seeds 0..N-1 (default 1)")
+    sweep.add_argument("--out", help="write the table to this .parquet file")
+    sweep.add_argument("--plot", help="write heat maps of the RMS tip error to this PNG file")
+    sweep.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port); "
+                       "default: a local cluster on 127.0.0.1")
+    sweep.add_argument("--workers", default="2",
+                       help="worker processes of the local cluster (default 2)")
+    sweep.add_argument("--chunk-size", default=None, help="runs per Dask task (default: automatic)")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sweep.set_defaults(func=cmd_sweep)
+    return sweep
+
+
+def _count(text, field: str, *, minimum: int = 1) -> int:
+    try:
+        value = int(str(text).strip())
+    except ValueError:
+        raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}") from None
+    if value < minimum:
+        raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}")
+    return value
+
+
+_PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def cmd_sweep(args) -> int:
+    """Handler of ``flexarm sweep`` (``args`` from :func:`add_sweep_command`)."""
+    from ..model.presets import load_arm
+
+    load_arm(args.arm)  # an unknown arm is one error line, not a table of error rows
+    payloads = parse_range(args.payload, "kg", "--payload", positive=True)
+    frictions = parse_range(args.friction, "dimensionless", "--friction", non_negative=True)
+    noises = parse_range(args.noise, "rad", "--noise", non_negative=True)
+    controllers = [c.strip() for c in str(args.controller).split(",")]
+    for controller in controllers:
+        if controller not in CONTROLLERS:
+            raise FlexarmError(f"--controller: expected a comma list of {', '.join(CONTROLLERS)}, "
+                               f"got {args.controller!r}")
+    seeds = range(_count(args.seeds, "--seeds"))
+    workers = _count(args.workers, "--workers")
+    chunk_size = None if args.chunk_size is None else _count(args.chunk_size, "--chunk-size")
+    if args.out is not None and Path(args.out).suffix.lower() != ".parquet":
+        raise FlexarmError(f"--out: expected a .parquet path, got {args.out!r}")
+    if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
+        raise FlexarmError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
+    scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
+    started = time.perf_counter()
+    table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers, chunk_size=chunk_size,
+                      progress=not args.no_progress, out=args.out)
+    wall = time.perf_counter() - started
+    failed = int(table["error"].notna().sum())
+    unstable = int((~table["stable"]).sum()) - failed
+    print(f"{len(table)} runs in {wall:.1f} s: {len(table) - unstable - failed} stable, "
+          f"{unstable} unstable, {failed} failed")
+    if args.out is None:
+        columns = ["payload_kg", "friction_scale", "mass_noise_rad", "controller", "seed",
+                   "rms_tip_error_rad", "stable"]
+        print(table[columns].to_string(index=False))
+    else:
+        print(f"wrote {args.out}")
+    if args.plot is not None:
+        figure = sweep_map_figure(table)
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(args.plot, dpi=110)
+        print(f"wrote {args.plot}")
+    return 0

@@ -1,0 +1,246 @@
+"""Batches and Dask sweeps (flexarm.analysis.batch / .sweep). Single-mass arm: ~0.3 s a run."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flexarm.analysis.batch import (RECORD_COLUMNS, Scenario, ScenarioError, run_batch,
+                                    run_scenario)
+from flexarm.analysis.sweep import (add_sweep_command, default_chunk_size, parse_range,
+                                    read_sweep, run_sweep, scenario_grid, sweep_map_figure)
+from flexarm.errors import FlexarmError, UnitError
+
+# wall_time_s is the only column allowed to differ between two executions
+COMPARED = [c for c in RECORD_COLUMNS if c != "wall_time_s"]
+
+
+@pytest.fixture(scope="module")
+def scenarios():
+    grid = scenario_grid("single-mass", [0.054, 0.142], ["nominal", "adaptive"])
+    return grid + [Scenario("no-such-arm", 0.05, "nominal"),
+                   Scenario("single-mass", 0.1, "adaptive", friction_scale=2.0,
+                            mass_noise_rad=2e-4, seed=3)]
+
+
+@pytest.fixture(scope="module")
+def serial(scenarios):
+    return run_batch(scenarios, workers=1)
+
+
+# --------------------------------------------------------------------------- Scenario
+
+@pytest.mark.parametrize("field, value, match", [
+    ("payload_kg", 0.0, r"payload_kg: expected a finite number > 0 kg, got 0\.0"),
+    ("payload_kg", "54g", r"payload_kg: .*got '54g'"),
+    ("payload_kg", math.inf, r"payload_kg: .*got inf"),
+    ("controller", "pid", r"controller: expected one of nominal, adaptive, got 'pid'"),
+    ("friction_scale", -1.0, r"friction_scale: expected a finite number >= 0, got -1\.0"),
+    ("mass_noise_rad", math.nan, r"mass_noise_rad: expected a finite number >= 0 rad, got nan"),
+    ("seed", 1.5, r"seed: expected an integer >= 0, got 1\.5"),
+    ("seed", -2, r"seed: expected an integer >= 0, got -2"),
+    ("seed", True, r"seed: expected an integer >= 0, got True"),
+    ("arm", "", r"arm: expected a preset name or an arm file path"),
+    ("arm", 3, r"arm: .*got 3"),
+])
+def test_scenario_validation(field, value, match):
+    kwargs = {"arm": "single-mass", "payload_kg": 0.054, "controller": "adaptive", field: value}
+    with pytest.raises(ScenarioError, match=match) as info:
+        Scenario(**kwargs)
+    assert isinstance(info.value, FlexarmError)
+
+
+def test_scenario_normalises_and_is_frozen():
+    s = Scenario("single-mass", 1, "nominal", friction_scale=2, seed=np.int64(4))
+    assert (s.payload_kg, s.friction_scale, s.seed) == (1.0, 2.0, 4)
+    assert type(s.seed) is int
+    with pytest.raises(AttributeError):
+        s.payload_kg = 2.0
+
+
+# --------------------------------------------------------------------------- parse_range
+
+@pytest.mark.parametrize("text, unit, expected", [
+    ("20g:200g:10", "kg", [0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.14, 0.16, 0.18, 0.2]),
+    ("54g,133g", "kg", [0.054, 0.133]),
+    ("54 g", "kg", [0.054]),
+    ("0.1mrad", "rad", [1e-4]),
+    ("0:0.5mrad:3", "rad", [0.0, 2.5e-4, 5e-4]),
+    ("1,2", "dimensionless", [1.0, 2.0]),
+    ("0.5:2:4", "dimensionless", [0.5, 1.0, 1.5, 2.0]),
+    ("200g:100g:3", "kg", [0.2, 0.15, 0.1]),
+    ("0.1", "kg", [0.1]),
+])
+def test_parse_range(text, unit, expected):
+    assert parse_range(text, unit, "--x") == pytest.approx(expected, rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("20m:200g:10", r"^--payload: '20m' has units of \[length\]"),
+    ("20:200g:10", r"^--payload: .*units on one endpoint only"),
+    ("20g:200g", r"^--payload: expected start:stop:count"),
+    ("20g:200g:1", r"^--payload: the count .* must be an integer >= 2"),
+    ("20g:200g:ten", r"^--payload: the count .* must be an integer >= 2, got 'ten'"),
+    ("54g,,133g", r"^--payload: empty item"),
+    ("", r"^--payload: expected a value"),
+    ("heavy", r"^--payload: cannot read 'heavy'"),
+    ("0g:100g:3", r"^--payload: expected values > 0 kg"),
+])
+def test_parse_range_errors(text, match):
+    with pytest.raises(UnitError, match=match):
+        parse_range(text, "kg", "--payload", positive=True)
+
+
+def test_scenario_grid_order_and_size():
+    grid = scenario_grid("single-mass", [0.05, 0.1], ["nominal", "adaptive"],
+                         friction_scales=(1.0, 2.0), noises=(1e-4,), seeds=range(2))
+    assert len(grid) == 2 * 2 * 2 * 2
+    assert grid[0] == Scenario("single-mass", 0.05, "nominal", 1.0, 1e-4, 0)
+    assert grid[1].seed == 1 and grid[2].controller == "adaptive" and grid[4].payload_kg == 0.1
+    assert grid[8].friction_scale == 2.0
+    with pytest.raises(ScenarioError, match="payloads: expected at least one value"):
+        scenario_grid("single-mass", [], ["nominal"])
+
+
+def test_default_chunk_size():
+    assert default_chunk_size(6, 2) == 3       # one task per worker, not 6 tiny ones
+    assert default_chunk_size(40, 2) == 5      # ceil(40 / 8)
+    assert default_chunk_size(10_000, 2) == 32  # capped
+    assert default_chunk_size(1, 4) == 1
+
+
+# --------------------------------------------------------------------------- batches
+
+def test_run_scenario_record():
+    record = run_scenario(Scenario("single-mass", 0.054, "adaptive"))
+    assert list(record) == [c for c in RECORD_COLUMNS if c != "scenario_index"]
+    assert record["stable"] is True and record["error"] is None
+    assert record["duration_s"] == pytest.approx(2.1, abs=0.05)
+    assert record["wall_time_s"] > 0 and record["friction_scale"] == 1.0
+
+
+def test_failing_scenario_is_an_error_row(serial):
+    row = serial.iloc[4]
+    assert row["arm"] == "no-such-arm"
+    assert not row["stable"]
+    assert "arm: unknown preset 'no-such-arm'" in row["error"]
+    assert math.isnan(row["rms_tip_error_rad"])
+
+
+def test_run_batch_order_and_columns(scenarios, serial):
+    assert list(serial.columns) == list(RECORD_COLUMNS)
+    assert list(serial["scenario_index"]) == list(range(len(scenarios)))
+    assert list(serial["payload_kg"]) == [s.payload_kg for s in scenarios]
+    assert list(serial["controller"]) == [s.controller for s in scenarios]
+    assert list(serial["seed"]) == [s.seed for s in scenarios]
+    good = serial[serial["error"].isna()]
+    assert len(good) == len(scenarios) - 1 and good["stable"].all()
+
+
+def test_run_batch_independent_of_workers(scenarios, serial):
+    parallel = run_batch(scenarios, workers=2)
+    pd.testing.assert_frame_equal(serial[COMPARED], parallel[COMPARED], check_exact=True)
+
+
+def test_run_batch_rejects_bad_input():
+    with pytest.raises(ScenarioError, match="workers: expected an integer >= 1, got 0"):
+        run_batch([Scenario("single-mass", 0.05, "nominal")], workers=0)
+    with pytest.raises(ScenarioError, match=r"scenarios\[0\]: expected a Scenario"):
+        run_batch([{"arm": "single-mass"}], workers=1)
+    assert list(run_batch([], workers=1).columns) == list(RECORD_COLUMNS)
+
+
+# --------------------------------------------------------------------------- Dask sweep
+
+def test_run_sweep_local_cluster_matches_batch(scenarios, serial, tmp_path):
+    out = tmp_path / "sub" / "sweep.parquet"
+    table = run_sweep(scenarios, workers=2, progress=False, out=out)
+    pd.testing.assert_frame_equal(serial[COMPARED], table[COMPARED], check_exact=True)
+    assert table.attrs["partial"] is False
+    written = pd.read_parquet(out)
+    assert list(written.columns) == list(RECORD_COLUMNS)
+    pd.testing.assert_frame_equal(written[COMPARED], table[COMPARED], check_exact=True,
+                                  check_dtype=False)
+    assert read_sweep(out).attrs == {"partial": False, "completed": 6, "total": 6}
+
+
+def test_run_sweep_checks_arguments_before_starting(scenarios, tmp_path):
+    with pytest.raises(ScenarioError, match=r"out: expected the path of a \.parquet file"):
+        run_sweep(scenarios, out=tmp_path / "x.csv")
+    with pytest.raises(ScenarioError, match="chunk_size: expected an integer >= 1"):
+        run_sweep(scenarios, chunk_size=0)
+
+
+# --------------------------------------------------------------------------- figure
+
+def _synthetic(frictions, noises):
+    rows = []
+    for f in frictions:
+        for n in noises:
+            for p in (0.02, 0.054, 0.142):
+                for c in ("nominal", "adaptive"):
+                    bad = c == "nominal" and p == 0.02
+                    rows.append({"arm": "single-mass", "payload_kg": p, "controller": c,
+                                 "friction_scale": f, "mass_noise_rad": n, "seed": 0,
+                                 "rms_tip_error_rad": 10.0 if bad else 1e-3 * p / 0.054 * f,
+                                 "stable": not bad, "error": None})
+    return pd.DataFrame(rows)
+
+
+def test_sweep_map_figure_friction_axes(tmp_path):
+    fig = sweep_map_figure(_synthetic((1.0, 2.0, 3.0), (1e-4,)))
+    axes = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in axes] == ["nominal controller", "adaptive controller"]
+    for ax in axes:
+        assert ax.get_xlabel() == "payload (tip mass) [g]"
+        assert ax.get_ylabel() == "Coulomb friction scale [× nominal CF]"
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["20", "54", "142"]
+    colorbar = [ax for ax in fig.axes if not ax.get_title()]
+    assert len(colorbar) == 1 and "RMS tip error [mrad]" in colorbar[0].get_ylabel()
+    assert colorbar[0].get_yscale() == "log"
+    hatched = [p for p in axes[0].patches if p.get_hatch()]
+    assert len(hatched) == 3  # the unstable 20 g column, one cell per friction scale
+    assert not [p for p in axes[1].patches if p.get_hatch()]
+    assert "payload × friction scale" in fig.get_suptitle()
+    fig.savefig(tmp_path / "map.png", dpi=80)
+    assert (tmp_path / "map.png").stat().st_size > 1000
+
+
+def test_sweep_map_figure_noise_and_single_row(serial):
+    fig = sweep_map_figure(_synthetic((1.0,), (1e-4, 5e-4)))
+    assert fig.axes[0].get_ylabel() == "mass-angle sensor noise [mrad]"
+    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["0.1", "0.5"]
+    one_row = sweep_map_figure(serial[(serial["arm"] == "single-mass")
+                                      & (serial["friction_scale"] == 1.0)])
+    ax = one_row.axes[0]
+    assert ax.get_xlabel() == "payload (tip mass) [g]" and ax.get_ylabel() == ""
+    with pytest.raises(ScenarioError, match="expected runs of one arm"):
+        sweep_map_figure(serial)
+
+
+# --------------------------------------------------------------------------- CLI wiring
+
+def _cli_args(*argv):
+    parser = argparse.ArgumentParser()
+    add_sweep_command(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["sweep", *argv])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["single-mass", "--payload", "20m:200g:10"], r"^--payload: '20m' has units of \[length\]"),
+    (["single-mass", "--payload", "54g", "--friction", "2g"], r"^--friction: '2g'"),
+    (["single-mass", "--payload", "54g", "--controller", "nominal,pid"], r"^--controller: "),
+    (["single-mass", "--payload", "54g", "--seeds", "0"], r"^--seeds: expected an integer >= 1"),
+    (["single-mass", "--payload", "54g", "--workers", "two"], r"^--workers: "),
+    (["single-mass", "--payload", "54g", "--out", "r.csv"], r"^--out: expected a \.parquet"),
+    (["single-mass", "--payload", "54g", "--plot", "m.gif"], r"^--plot: expected"),
+    (["no-such-arm", "--payload", "54g"], r"^arm: unknown preset"),
+])
+def test_cli_bad_arguments_raise_flexarm_error(argv, match):
+    args = _cli_args(*argv)
+    with pytest.raises(FlexarmError, match=match):
+        args.func(args)
