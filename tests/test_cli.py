@@ -103,3 +103,16 @@ def test_reproduce_all(tmp_path):
     assert "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)" in html
     assert "(0.4428, 0.5572, 0.0534, 0.1828)" in html and "120 g" in html
     assert "[1/" in proc.stderr  # progress is shown
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["simulate", "single-mass", "--payload", "1e-9g"], "fastest mode"),
+    (["simulate", "single-mass", "--plot", "x.txt"], "--plot"),
+    (["simulate", "single-mass", "--duration", "1e9s"], "at most 600 s"),
+    (["simulate", "single-mass", "--payload", "10**10**10g"], "cannot read"),
+])
+def test_hostile_arguments_fail_fast_with_one_line(tmp_path, monkeypatch, capsys, args, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]

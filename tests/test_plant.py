@@ -216,3 +216,34 @@ def test_simulator_rejects_bad_settings(single_mass):
 
     with pytest.raises(SimulationError, match="finite current"):
         flexarm.simulate(single_mass, Broken([0.0]), duration=0.1)
+
+
+def test_stiff_distributed_beam_stays_accurate():
+    """40 lumps: the fastest mode is ~1.4e4 rad/s; the step shrinks to keep ρh ≤ 0.05
+    (regression: a fixed 0.25 ms step diverged). Motor held by friction, beam ringing."""
+    from flexarm.model.geometry import lumped_distributed_beam
+    from flexarm.model.presets import paper_motor
+
+    beam, _ = lumped_distributed_beam(0.75, 0.1, 0.2, 0.06, 40)
+    motor = dataclasses.replace(paper_motor(), coulomb_friction=10.0)  # stays stuck
+    arm = flexarm.Arm("stiff", beam, motor)
+    plant = Plant(arm)
+    assert plant.spectral_radius * plant.max_step <= 0.05 + 1e-12
+    deflection = 0.001 * np.linspace(0.05, 1.0, 40) ** 2
+    state = plant.initial_state(0.0, mass_angles=deflection)
+    for _ in range(10):
+        plant.advance(state, 0.0, 0.003)
+    assert state.mode == STICK
+    a, _ = arm.beam_matrices()
+    big = np.block([[np.zeros((40, 40)), np.eye(40)], [a, np.zeros((40, 40))]])
+    exact = scipy.linalg.expm(big * 0.03) @ np.concatenate([deflection, np.zeros(40)])
+    assert_allclose(state.x[2:42], exact[:40], atol=1e-9)
+
+
+def test_non_finite_measurements_never_reach_the_amplifier(single_mass):
+    from flexarm.control.motor_loop import MotorLoop
+    loop = MotorLoop(single_mass)
+    with pytest.raises(SimulationError, match="non-finite input"):
+        loop.step(0.1, float("nan"), np.array([0.0]))
+    with pytest.raises(SimulationError, match="mass_angles: expected 1 angles"):
+        loop.step(0.1, 0.0, np.array([0.0, 0.0]))

@@ -30,6 +30,8 @@ from .units import parse_quantity
 __all__ = ["main"]
 
 REPRODUCIBLE = ("single-mass", "two-mass", "all")
+_PLOT_FORMATS = (".png", ".pdf", ".svg")
+MAX_DURATION = 600.0  # s of simulated time per run
 
 
 class _UsageError(Exception):
@@ -42,8 +44,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise FlexarmError(f"{path}: cannot write it ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
@@ -131,6 +136,9 @@ def _cmd_simulate(args) -> int:
     from .sim.sensors import Sensors
     from .sim.simulate import simulate
 
+    if args.plot and Path(args.plot).suffix.lower() not in _PLOT_FORMATS:
+        raise FlexarmError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
+                           f"{', '.join(_PLOT_FORMATS)}")
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
     if payload <= 0:
@@ -146,6 +154,8 @@ def _cmd_simulate(args) -> int:
     if args.duration is not None:
         duration = parse_quantity(args.duration, "s", field="--duration")
         shortest = controller.minimum_duration
+        if duration > MAX_DURATION:
+            raise FlexarmError(f"--duration: expected at most {MAX_DURATION:g} s, got {args.duration!r}")
         if duration < shortest:
             raise FlexarmError(f"--duration: expected at least {shortest:.2f} s for this "
                                f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
@@ -229,6 +239,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except OSError as exc:
         print(f"flexarm: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except (ValueError, ArithmeticError, MemoryError) as exc:  # numerical failure, e.g. a
+        # model so stiff or a payload so small that the numbers break down
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"flexarm: error: the computation failed ({type(exc).__name__}: {message})",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("flexarm: interrupted", file=sys.stderr)

@@ -8,6 +8,7 @@ number is taken as already SI.
 from __future__ import annotations
 
 import math
+import re
 from functools import lru_cache
 
 import pint
@@ -15,6 +16,11 @@ import pint
 from .errors import UnitError, describe
 
 __all__ = ["parse_quantity"]
+
+MAX_TEXT = 100  # characters: a quantity is short; longer text is refused, not evaluated
+# a plain decimal number, then the unit expression (evaluated by pint as units only)
+_NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf))\s*(.*?)\s*$",
+                     re.IGNORECASE)
 
 
 @lru_cache(maxsize=1)
@@ -47,13 +53,22 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
         text = value.strip()
         if not text:
             raise UnitError(f"{field}: expected a quantity in {unit}, got an empty string")
+        if len(text) > MAX_TEXT:
+            raise UnitError(f"{field}: {len(text)} characters; a quantity has at most {MAX_TEXT}")
+        match = _NUMBER.match(text)
+        if match is None or re.search(r"\d\s*(\*\*|\^)\s*\d+\s*(\*\*|\^)", match.group(2)):
+            raise UnitError(
+                f"{field}: cannot read {describe(value)} as a quantity (expected a number and "
+                f"a unit, e.g. '1.5 {unit}')")
         ureg = _registry()
         try:
-            quantity = ureg.Quantity(text)
+            magnitude = float(match.group(1))
+            units = ureg.parse_units(match.group(2)) if match.group(2) else None
         except Exception:  # pint raises many types for malformed text
             raise UnitError(
                 f"{field}: cannot read {describe(value)} as a quantity (expected e.g. '1.5 {unit}')"
             ) from None
+        quantity = magnitude if units is None else ureg.Quantity(magnitude, units)
         if isinstance(quantity, (int, float)):
             number = float(quantity)
         elif quantity.unitless:  # a bare number in a string is SI too

@@ -164,6 +164,8 @@ class PayloadEstimator:
         if self.done:
             return
         signals = np.concatenate([[motor_angle], np.asarray(mass_angles, dtype=float)])
+        if not np.all(np.isfinite(signals)):
+            return  # a bad sample carries no information about the mass: skip it
         if self.method != "double-integration":
             if self._filtered is None:
                 self._filtered = signals.copy()
@@ -228,6 +230,8 @@ class PayloadEstimator:
 
     def _solve(self) -> float | None:
         normal = self._normal
+        if not (np.all(np.isfinite(normal)) and np.all(np.isfinite(self._rhs))):
+            return None
         scale = np.sqrt(np.diag(normal))
         if np.any(scale == 0):
             return None

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, SimulationError, describe
 from ..model.arm import Arm
 
 __all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP"]
@@ -119,8 +119,23 @@ class MotorLoop:
         self.last_compensation = 0.0
 
     def step(self, motor_reference: float, motor_angle: float, mass_angles) -> float:
-        """Current [A] for this sample (to be applied at the next one)."""
+        """Current [A] for this sample (to be applied at the next one).
+
+        Raises
+        ------
+        SimulationError
+            If an input is not finite: a non-finite current must never reach the
+            amplifier (holding the last good sample is the fail-safe of a later issue).
+        """
         d = self.design
+        masses = np.asarray(mass_angles, dtype=float)
+        if masses.shape != self._h.shape:
+            raise SimulationError(f"mass_angles: expected {self._h.size} angles, got shape {masses.shape}")
+        if not (math.isfinite(motor_reference) and math.isfinite(motor_angle)
+                and np.all(np.isfinite(masses))):
+            raise SimulationError(
+                f"motor loop: non-finite input (motor_reference={motor_reference!r}, "
+                f"motor_angle={motor_angle!r}, mass_angles={masses.tolist()!r}); expected finite angles in rad")
         previous = motor_angle if self._previous_motor is None else self._previous_motor
         w = motor_reference - (d.b0 * motor_angle + d.b1 * previous)
         demand = d.a0 * w + d.a1 * self._previous_w
@@ -133,7 +148,7 @@ class MotorLoop:
             sign = 1.0 if demand > 0 else -1.0
         else:
             sign = 0.0
-        coupling = float(self._h @ np.asarray(mass_angles, dtype=float)) + self._h_motor * motor_angle
+        coupling = float(self._h @ masses) + self._h_motor * motor_angle
         compensation = (coupling + sign * self._cf) / self._k
         self.last_compensation = compensation
         current = demand + compensation

@@ -18,8 +18,9 @@ Integration uses fixed steps of the order-4 Taylor polynomial of the exact flow
 ``x(t) = x0 + Σ_{k=1..4} t^k/k! · F^{k−1} (F x0 + g)``, which is exactly what the
 classical Runge–Kutta method computes for a linear system; events are roots of the same
 polynomial, so the located event and the step agree. The local error is
-``O((‖F‖ h)^5)``; with the default step ``h ≤ 0.25 ms`` and the paper's arms
-(``‖F‖ h < 0.05``) the solution is accurate to about 1e-9 rad (see the tests).
+``O((ρ h)^5)``, ``ρ`` the spectral radius of ``F``; the step is at most 0.25 ms and at
+most ``0.05/ρ`` (for the paper's arms the first bound rules), so the solution is
+accurate to about 1e-9 rad (see the tests) for any arm.
 
 The current is limited by the amplifier's saturation before it acts.
 """
@@ -38,6 +39,7 @@ __all__ = ["Plant", "PlantState", "STICK", "SLIP"]
 
 STICK = 0
 SLIP = 1
+MAX_STEPS_PER_INTERVAL = 20_000
 
 _ORDER = 4
 _FACTORIALS = np.array([math.factorial(k) for k in range(_ORDER + 1)], dtype=float)
@@ -68,7 +70,8 @@ class Plant:
         The *actual* arm (true payload, true friction).
     max_step
         Largest integration step [s]; each sample interval is split into equal steps
-        no longer than this.
+        no longer than this, nor than ``0.05/ρ(F)`` (``ρ`` the plant's fastest rate), so
+        stiff arms (long distributed beams) stay accurate.
     """
 
     def __init__(self, arm: Arm, *, max_step: float = 2.5e-4) -> None:
@@ -105,6 +108,12 @@ class Plant:
         self._cf = motor.coulomb_friction
         self._cs = motor.breakaway_torque
         self._limit = motor.current_limit
+        # keep ρ(F)·h ≤ 0.05 whatever the arm: the order-4 step is then accurate to
+        # ~1e-9 per step and far from its stability limit (ρh ≈ 2.8) on stiff arms
+        radius = max(float(np.max(np.abs(np.linalg.eigvals(m)))) for m in self._f)
+        self.spectral_radius = radius
+        if radius > 0:
+            self.max_step = min(self.max_step, 0.05 / radius)
 
     def linear_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """``(F, g)`` of the sliding plant without Coulomb friction, ``x' = F x + g i``.
@@ -175,6 +184,12 @@ class Plant:
         """
         current = self.saturate(current)
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
+        if steps > MAX_STEPS_PER_INTERVAL:
+            raise SimulationError(
+                f"arm {self.arm.name!r}: its fastest mode ({self.spectral_radius:.3g} rad/s) needs "
+                f"{steps} integration steps per {duration * 1e3:g} ms sample, more than "
+                f"{MAX_STEPS_PER_INTERVAL}; expected a physically plausible arm (check tiny "
+                "masses or very many lumps)")
         h = duration / steps
         t = t0
         for _ in range(steps):
