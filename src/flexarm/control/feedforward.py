@@ -93,11 +93,17 @@ def _trim_balanced(coefficients: np.ndarray, sigma: float, rtol: float = 1e-10) 
     """
     coefficients = np.atleast_1d(np.asarray(coefficients, dtype=float))
     powers = np.arange(coefficients.size - 1, -1, -1)
-    balanced = np.abs(coefficients) * sigma**powers
+    with np.errstate(over="ignore", invalid="ignore"):
+        balanced = np.abs(coefficients) * sigma**powers
     scale = np.max(balanced)
     if scale == 0:
         return np.array([0.0])
     keep = np.nonzero(balanced > rtol * scale)[0]
+    if not np.isfinite(scale) or keep.size == 0:
+        raise DesignError(
+            f"feedforward: the beam polynomials of this arm (degree {coefficients.size - 1}, "
+            f"fastest mode {np.sqrt(sigma):.3g} rad/s) span more decades than double precision "
+            "holds; expected fewer lumped masses (the feedforward (11) is built from d(s))")
     return coefficients[keep[0]:]
 
 
