@@ -27,7 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Iterable, Sequence
 
-from ..errors import FlexarmError, describe
+from ..errors import FlexarmError, describe, positive_number
 
 __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_frame",
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
@@ -52,17 +52,7 @@ class ScenarioError(FlexarmError):
 
 
 def _finite(name: str, value, *, positive: bool, unit: str) -> float:
-    suffix = f" {unit}" if unit else ""
-    expected = f"a finite number > 0{suffix}" if positive else f"a finite number >= 0{suffix}"
-    if isinstance(value, bool):
-        raise ScenarioError(f"{name}: expected {expected}, got {describe(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"{name}: expected {expected}, got {describe(value)}") from None
-    if not math.isfinite(number) or number < 0 or (positive and number == 0):
-        raise ScenarioError(f"{name}: expected {expected}, got {describe(value)}")
-    return number
+    return positive_number(name, value, error=ScenarioError, allow_zero=not positive, unit=unit)
 
 
 @dataclass(frozen=True)
