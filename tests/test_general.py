@@ -9,7 +9,7 @@ payload    estimate     MOVE RMS adaptive  MOVE RMS nominal  max |e|, last 0.3 s
 30 g       30.2 g       1.8 mrad           52 mrad           0.2 mrad
 54 g       54.2 g       0.6 mrad           0.39 mrad         0.4 mrad
 90 g       89.8 g       3.2 mrad           38 mrad           0.8 mrad
-133 g      131.4 g      4.9 mrad           64 mrad           0.8 mrad
+133 g      131.4 g      5.1 mrad           64 mrad           0.8 mrad
 162 g      158.7 g      6.0 mrad           75 mrad           1.2 mrad
 =========  ===========  =================  ================  =====================
 

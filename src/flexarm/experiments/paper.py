@@ -117,6 +117,17 @@ def _fmt(value: float, unit: str = "", digits: int = 4) -> str:
     return f"{value:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
+def _range_claim(output: ExperimentOutput) -> list[Claim]:
+    """The conclusions' claim (7) on the adaptive runs without a figure, if any ran."""
+    ranged = [r for r in output.records if r["figure"] is None and r["controller"] == "adaptive"]
+    if not ranged:
+        return []
+    ok = all(r["stable"] for r in ranged)
+    masses = ", ".join(f"{r['payload_kg'] * 1e3:g}" for r in ranged)
+    return [Claim("7", "adaptive control works for payloads from 1/3 to 3 times nominal",
+                  "18 g to 162 g", f"stable at {masses} g: {'all' if ok else 'not all'}", ok)]
+
+
 def single_mass_claims(output: ExperimentOutput) -> list[Claim]:
     """Check the claims of section 6.1 on ``output``."""
     arm = load_arm("single-mass")
@@ -183,12 +194,7 @@ def single_mass_claims(output: ExperimentOutput) -> list[Claim]:
                         f"{_fmt(n15['max_tip_error_rad'], 'rad', 3)}); adaptive stable={a15['stable']} "
                         f"(RMS {_fmt(a15['rms_tip_error_rad'] * 1e3, 'mrad', 3)})",
                         (not n15["stable"]) and a15["stable"]))
-    rng_records = [r for r in output.records if r["figure"] is None]
-    if rng_records:
-        ok = all(r["stable"] for r in rng_records)
-        masses = ", ".join(f"{r['payload_kg'] * 1e3:g}" for r in rng_records)
-        claims.append(Claim("7", "adaptive control works for payloads from 1/3 to 3 times nominal",
-                            "18 g to 162 g", f"stable at {masses} g: {'all' if ok else 'not all'}", ok))
+    claims.extend(_range_claim(output))
     return claims
 
 
@@ -306,12 +312,7 @@ def two_mass_claims(output: ExperimentOutput) -> list[Claim]:
                         "closely tracked", f"RMS {np.sqrt(np.mean(lag**2)) * 1e3:.2f} mrad "
                         f"over a {travel * 1e3:.0f} mrad swing (with preview compensation)",
                         float(np.sqrt(np.mean(lag**2))) < 0.05 * travel))
-    ranged = [r for r in output.records if r["figure"] is None and r["controller"] == "adaptive"]
-    if ranged:
-        ok = all(r["stable"] for r in ranged)
-        masses = ", ".join(f"{r['payload_kg'] * 1e3:g}" for r in ranged)
-        claims.append(Claim("7", "adaptive control works for payloads from 1/3 to 3 times nominal",
-                            "18 g to 162 g", f"stable at {masses} g: {'all' if ok else 'not all'}", ok))
+    claims.extend(_range_claim(output))
     return claims
 
 
