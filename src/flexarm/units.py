@@ -8,12 +8,13 @@ number is taken as already SI.
 from __future__ import annotations
 
 import math
+import numbers
 import re
 from functools import lru_cache
 
 import pint
 
-from .errors import UnitError, describe
+from .errors import UnitError, UnitTypeError, describe
 
 __all__ = ["parse_quantity"]
 
@@ -26,6 +27,12 @@ _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:na
 @lru_cache(maxsize=1)
 def _registry() -> pint.UnitRegistry:
     return pint.UnitRegistry()
+
+
+@lru_cache(maxsize=64)
+def _target(unit: str):
+    """The pint unit ``unit`` (parsed once: pint re-parses a string target every time)."""
+    return _registry().parse_units(unit)
 
 
 def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
@@ -44,11 +51,24 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
     ------
     UnitError
         If the text is not a quantity, has the wrong dimension, or is not finite.
+        Its subclass :class:`~flexarm.errors.UnitTypeError` (also a ``TypeError``) when
+        ``value`` is neither a number nor a string (a bool, a list, a date, ``None``).
+
+    Notes
+    -----
+    The text is matched against a plain decimal number followed by a unit expression of
+    at most :data:`MAX_TEXT` characters in all; only the unit part is given to pint,
+    which reads it as units (no Python is evaluated), and repeated powers such as
+    ``10**10**10`` are refused before pint sees them.
     """
     if isinstance(value, bool):
-        raise UnitError(f"{field}: expected a quantity in {unit}, got {describe(value)}")
-    if isinstance(value, (int, float)):
-        number = float(value)
+        raise UnitTypeError(f"{field}: expected a quantity in {unit}, got {describe(value)}")
+    if isinstance(value, numbers.Real):
+        try:
+            number = float(value)
+        except OverflowError:
+            raise UnitError(f"{field}: expected a finite quantity in {unit}, got an integer "
+                            f"too large for a float ({value.bit_length()} bits)") from None
     elif isinstance(value, str):
         text = value.strip()
         if not text:
@@ -75,14 +95,15 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
             number = float(quantity.magnitude)
         else:
             try:
-                number = float(quantity.to(unit).magnitude)
+                number = float(quantity.to(_target(unit)).magnitude)
             except pint.DimensionalityError:
                 raise UnitError(
                     f"{field}: {describe(value)} has units of {quantity.dimensionality}, "
                     f"expected a quantity convertible to {unit}"
                 ) from None
     else:
-        raise UnitError(f"{field}: expected a number or a string with units, got {describe(value)}")
+        raise UnitTypeError(f"{field}: expected a number or a string with units (e.g. '1.5 {unit}'), "
+                            f"got {describe(value)}")
     if not math.isfinite(number):
         raise UnitError(f"{field}: expected a finite quantity, got {describe(value)}")
     return number

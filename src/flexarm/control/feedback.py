@@ -13,19 +13,27 @@ For the two-mass arm with ``R1 = diag(1, 2, 0, 0)``, ``R2 = 1`` this reproduces 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import control
 import numpy as np
 
-from ..errors import DesignError, describe, positive_number
+from ..errors import DesignError, DesignTypeError, check_numbers, describe, positive_number
 from ..model.arm import Arm
 
 __all__ = ["FeedbackDesign", "lqr_design", "closed_loop_matrix", "closed_loop_poles"]
 
 
+def _arm(arm) -> Arm:
+    if not isinstance(arm, Arm):
+        raise DesignTypeError(f"arm: expected a flexarm Arm (e.g. flexarm.load_arm('two-mass')), "
+                              f"got {describe(arm)}")
+    return arm
+
+
 def _gains(arm: Arm, gains) -> np.ndarray:
+    _arm(arm)
+    check_numbers("gains", gains, error=DesignError)
     try:
         values = np.asarray(gains, dtype=float).ravel()
     except (TypeError, ValueError):
@@ -114,6 +122,15 @@ def lqr_design(arm: Arm, state_weight, input_weight: float = 1.0) -> FeedbackDes
     -------
     FeedbackDesign
 
+    Raises
+    ------
+    DesignError
+        If ``R1`` is not a finite symmetric positive semidefinite ``2n × 2n`` matrix (or
+        ``2n`` diagonal entries), ``R2`` is not a finite number > 0, or the Riccati
+        equation has no stabilising solution; :class:`~flexarm.errors.DesignTypeError`
+        (also a ``TypeError``) when ``arm`` is not an :class:`~flexarm.model.arm.Arm` or
+        a weight is not made of numbers.
+
     Examples
     --------
     >>> import flexarm
@@ -121,7 +138,8 @@ def lqr_design(arm: Arm, state_weight, input_weight: float = 1.0) -> FeedbackDes
     >>> design.gains.round(4).tolist()
     [0.4428, 0.5572, 0.0534, 0.1828]
     """
-    n2 = 2 * arm.n
+    n2 = 2 * _arm(arm).n
+    check_numbers("R1", state_weight, error=DesignError)
     try:
         r1 = np.asarray(state_weight, dtype=float)
     except (TypeError, ValueError):

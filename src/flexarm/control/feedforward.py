@@ -58,7 +58,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ..errors import DesignError, describe, positive_number
+from ..errors import DesignError, DesignTypeError, check_numbers, describe, positive_number
 from ..model.arm import Arm
 from .optimal_filter import optimal_filter_coefficients
 from .profiles import ParabolicProfile
@@ -198,7 +198,9 @@ class FeedforwardFilters:
     def mass_filter(self, index: int, tip_mass: float) -> control.TransferFunction:
         """``Υ_i Bp Q = N_i Q/N̄`` for mass ``index`` (0-based): ``Θr_i = (this)·Pp``."""
         n = len(self.mass_free)
-        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise DesignTypeError(f"mass index: expected an integer 0..{n - 1}, got {describe(index)}")
+        if not 0 <= index < n:
             raise DesignError(f"mass index: expected an integer 0..{n - 1}, got {describe(index)}")
         m = _mass(tip_mass)
         num = np.polyadd(self.mass_free[index], m * self.mass_payload[index])
@@ -207,6 +209,27 @@ class FeedforwardFilters:
 
 def _mass(tip_mass: float) -> float:
     return positive_number("tip_mass", tip_mass, error=DesignError, unit="kg")
+
+
+def _arm(arm) -> Arm:
+    if not isinstance(arm, Arm):
+        raise DesignTypeError(f"arm: expected a flexarm Arm, got {describe(arm)}")
+    return arm
+
+
+def _profile(profile):
+    """A rest-to-rest profile: ``start``, ``end`` and ``evaluate(t, order)``."""
+    if not (callable(getattr(profile, "evaluate", None)) and hasattr(profile, "start")
+            and hasattr(profile, "end")):
+        raise DesignTypeError(f"profile: expected a rest-to-rest profile (QuasiParabolicProfile "
+                              f"or ParabolicProfile), got {describe(profile)}")
+    return profile
+
+
+def _times(times, *, what: str = "a 1-D array of finite times") -> None:
+    if isinstance(times, (str, bytes)):
+        raise DesignTypeError(f"times: expected {what}, got {describe(times)}")
+    check_numbers("times", times, error=DesignError)
 
 
 def feedforward_filters(arm: Arm) -> FeedforwardFilters:
@@ -226,8 +249,13 @@ def feedforward_filters(arm: Arm) -> FeedforwardFilters:
     Returns
     -------
     FeedforwardFilters
+
+    Raises
+    ------
+    DesignTypeError
+        If ``arm`` is not an :class:`~flexarm.model.arm.Arm`.
     """
-    m0 = arm.tip_mass
+    m0 = _arm(arm).tip_mass
     d_a, num_a = _beam_polynomials(arm)
     _, num_b = _beam_polynomials(arm.with_tip_mass(2.0 * m0))
     n = arm.n
@@ -307,8 +335,12 @@ def filter_response(system, profile, times) -> np.ndarray:
     Raises
     ------
     DesignError
-        If ``F`` is unstable or improper by more than the profile's ``max_order``.
+        If ``F`` is unstable or improper by more than the profile's ``max_order``, or
+        ``times`` are not finite; :class:`~flexarm.errors.DesignTypeError` if
+        ``profile`` is not a profile or ``times`` are not numbers.
     """
+    _profile(profile)
+    _times(times)
     if isinstance(system, control.TransferFunction):
         if system.ninputs != 1 or system.noutputs != 1:
             raise DesignError("filter: expected a SISO transfer function")
@@ -493,7 +525,19 @@ class Feedforward:
             non-minimum-phase arm (``Pp''''`` is needed).
         times
             Sample times [s], strictly increasing.
+
+        Raises
+        ------
+        DesignError
+            If ``times`` are not a non-empty strictly increasing 1-D array of finite
+            times, or the profile is not smooth enough for the arm's filter;
+            :class:`~flexarm.errors.DesignTypeError` if ``arm`` is not an
+            :class:`~flexarm.model.arm.Arm`, ``profile`` not a profile, or ``times``
+            not numbers.
         """
+        _arm(arm)
+        _profile(profile)
+        _times(times)
         t = np.asarray(times, dtype=float)
         if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
             raise DesignError(f"times: expected a non-empty 1-D array of finite times, got {describe(times)}")

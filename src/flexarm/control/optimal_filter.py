@@ -58,7 +58,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, DesignTypeError, check_numbers, describe
 from ..model.arm import Arm
 
 __all__ = [
@@ -76,6 +76,7 @@ TRIPLE_ZERO_RTOL = 1e-9
 
 def _zeros(zeros) -> np.ndarray:
     """Validate the right half-plane zeros ``b_j`` (real or conjugate pairs)."""
+    check_numbers("filter zeros", zeros, error=DesignError, complex_ok=True)
     try:
         values = np.atleast_1d(np.asarray(zeros, dtype=complex)).ravel()
     except (TypeError, ValueError):
@@ -109,8 +110,12 @@ def non_minimum_phase_zeros(arm: Arm) -> np.ndarray:
     Raises
     ------
     DesignError
-        If ``gn`` has zeros on the imaginary axis (``ĝn`` would be marginally stable).
+        If ``gn`` has zeros on the imaginary axis (``ĝn`` would be marginally stable);
+        :class:`~flexarm.errors.DesignTypeError` if ``arm`` is not an
+        :class:`~flexarm.model.arm.Arm`.
     """
+    if not isinstance(arm, Arm):
+        raise DesignTypeError(f"arm: expected a flexarm Arm, got {describe(arm)}")
     zeros = np.asarray(arm.tip_zeros(), dtype=complex)
     scale = 1.0 + np.max(np.abs(zeros)) if zeros.size else 1.0
     on_axis = np.abs(zeros.real) <= 1e-9 * scale
@@ -178,6 +183,10 @@ def _as_rational(q) -> tuple[np.ndarray, np.ndarray]:
         num = np.atleast_1d(np.asarray(q.num[0][0], dtype=float))
         den = np.atleast_1d(np.asarray(q.den[0][0], dtype=float))
     else:
+        if isinstance(q, (str, bytes)):
+            raise DesignTypeError(f"filter Q: expected coefficients (q0, q1, q2, ...) or a "
+                                  f"transfer function, got {describe(q)}")
+        check_numbers("filter Q", q, error=DesignError)
         try:
             ascending = np.atleast_1d(np.asarray(q, dtype=float)).ravel()
         except (TypeError, ValueError):

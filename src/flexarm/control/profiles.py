@@ -7,12 +7,11 @@ exact (no numerical differentiation).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, DesignTypeError, describe, finite_number
 
 __all__ = ["ParabolicProfile"]
 
@@ -20,6 +19,32 @@ __all__ = ["ParabolicProfile"]
 class _RestToRest:
     """Shared properties of rest-to-rest profiles (fields ``start``, ``duration``,
     ``initial``, ``distance``)."""
+
+    def _check_fields(self, names) -> None:
+        """Finite real numbers (wrong types: :class:`~flexarm.errors.DesignTypeError`),
+        ``duration > 0`` and ``distance != 0``. Python ints and floats are kept as given,
+        other real numbers (NumPy integers, fractions) are stored as floats."""
+        for name in names:
+            value = getattr(self, name)
+            number = finite_number(f"profile.{name}", value, error=DesignError)
+            if not isinstance(value, (int, float)):
+                object.__setattr__(self, name, number)
+        if self.duration <= 0:
+            raise DesignError(f"profile.duration: expected a time > 0 s, got {describe(self.duration)}")
+        if self.distance == 0:
+            raise DesignError("profile.distance: expected a non-zero angle in rad, got 0")
+
+    @staticmethod
+    def _check_order(order) -> None:
+        if isinstance(order, bool) or order not in (0, 1, 2, 3, 4):
+            error = DesignTypeError if isinstance(order, (bool, str, bytes)) or order is None else DesignError
+            raise error(f"profile derivative order: expected 0..4, got {describe(order)}")
+
+    @staticmethod
+    def _check_time(t) -> None:
+        if isinstance(t, (str, bytes, bool)) or t is None:
+            raise DesignTypeError(f"t: expected a time in s (a number or an array of numbers), "
+                                  f"got {describe(t)}")
 
     @property
     def end(self) -> float:
@@ -39,13 +64,20 @@ class ParabolicProfile(_RestToRest):
     Parameters
     ----------
     distance
-        Tip displacement [rad] (may be negative).
+        Tip displacement [rad] (may be negative, not zero).
     duration
-        Time of the move [s].
+        Time of the move [s], > 0.
     start
         Time at which the move begins [s].
     initial
         Tip angle before the move [rad].
+
+    Raises
+    ------
+    DesignError
+        On a non-finite field, ``duration <= 0`` or ``distance == 0``;
+        :class:`~flexarm.errors.DesignTypeError` (also a ``TypeError``) on a field that
+        is not a real number (a string, a bool, ``None``).
     """
 
     distance: float
@@ -54,14 +86,7 @@ class ParabolicProfile(_RestToRest):
     initial: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("distance", "duration", "start", "initial"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise DesignError(f"profile.{name}: expected a finite number, got {describe(value)}")
-        if self.duration <= 0:
-            raise DesignError(f"profile.duration: expected a time > 0 s, got {describe(self.duration)}")
-        if self.distance == 0:
-            raise DesignError("profile.distance: expected a non-zero angle in rad, got 0")
+        self._check_fields(("distance", "duration", "start", "initial"))
 
     @property
     def acceleration_level(self) -> float:
@@ -70,8 +95,8 @@ class ParabolicProfile(_RestToRest):
 
     def evaluate(self, t, order: int = 0):
         """``d^order Pp / dt^order`` at ``t`` (scalar or array); orders 0–4."""
-        if order not in (0, 1, 2, 3, 4):
-            raise DesignError(f"profile derivative order: expected 0..4, got {describe(order)}")
+        self._check_order(order)
+        self._check_time(t)
         tau = np.clip(np.asarray(t, dtype=float) - self.start, 0.0, self.duration)
         half = 0.5 * self.duration
         a = self.acceleration_level
@@ -157,6 +182,13 @@ class QuasiParabolicProfile(_RestToRest):
     initial
         Tip angle before the move [rad].
 
+    Raises
+    ------
+    DesignError
+        On a non-finite field, ``duration <= 0``, ``distance == 0`` or a transition
+        outside ``(0, duration/3]``; :class:`~flexarm.errors.DesignTypeError` (also a
+        ``TypeError``) on a field that is not a real number.
+
     Examples
     --------
     >>> p = QuasiParabolicProfile(distance=0.2, duration=0.4, transition=0.04)
@@ -174,15 +206,7 @@ class QuasiParabolicProfile(_RestToRest):
     max_order = 4
 
     def __post_init__(self) -> None:
-        for name in ("distance", "duration", "transition", "start", "initial"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                    and math.isfinite(value)):
-                raise DesignError(f"profile.{name}: expected a finite number, got {describe(value)}")
-        if self.duration <= 0:
-            raise DesignError(f"profile.duration: expected a time > 0 s, got {describe(self.duration)}")
-        if self.distance == 0:
-            raise DesignError("profile.distance: expected a non-zero angle in rad, got 0")
+        self._check_fields(("distance", "duration", "transition", "start", "initial"))
         if not 0 < self.transition <= self.duration / 3.0 * (1.0 + 1e-12):
             raise DesignError(
                 f"profile.transition: expected a time in (0, duration/3] = (0, "
@@ -258,8 +282,8 @@ class QuasiParabolicProfile(_RestToRest):
         float or numpy.ndarray
             A float for scalar ``t``, otherwise an array shaped like ``t``.
         """
-        if isinstance(order, bool) or order not in (0, 1, 2, 3, 4):
-            raise DesignError(f"profile derivative order: expected 0..4, got {describe(order)}")
+        self._check_order(order)
+        self._check_time(t)
         knots, tables = self._pieces
         table = tables[order]
         time = np.asarray(t, dtype=float)

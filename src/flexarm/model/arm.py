@@ -13,12 +13,18 @@ returns a new arm.
 
 All quantities are SI: kg, rad, s, A, N·m. ``EI·A`` and ``EI·B`` are stored already
 multiplied by the flexural rigidity (units kg/s², so that ``M⁻¹·EI·A`` is in s⁻²).
+
+Every constructor validates its fields: wrong values raise
+:class:`~flexarm.errors.ModelError`, wrong types (a string, a bool, ``None`` where a
+number is expected) its subclass :class:`~flexarm.errors.ModelTypeError`, which is also
+a ``TypeError``. Each message names the field, the value and what was expected.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
+import operator
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -28,26 +34,42 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ..errors import ModelError, describe, positive_number
+from ..errors import (ModelConsistencyWarning, ModelError, ModelTypeError, describe,
+                      finite_number, positive_number, real_array)
 
-__all__ = ["Motor", "Beam", "Maneuver", "Arm"]
+__all__ = ["Motor", "Beam", "Maneuver", "Arm", "CONTROLLER_OPTION_KEYS",
+           "IDENTITY_SILENT_RTOL", "RIGID_ROTATION_ERROR_RTOL", "COUPLING_ERROR_RTOL"]
+
+#: Relative residual of ``B = −A·1`` or ``H·1 + h_{n+1} = 0`` (per row, against the
+#: row's own scale) accepted silently: the rounding of data printed to 4 or more
+#: significant digits (see :class:`Beam`).
+IDENTITY_SILENT_RTOL = 1e-3
+#: Relative residual of ``B = −A·1`` above which a beam is refused (see :class:`Beam`).
+RIGID_ROTATION_ERROR_RTOL = 1e-2
+#: Relative residual of ``H·1 + h_{n+1} = 0`` above which a beam is refused.
+COUPLING_ERROR_RTOL = 1e-1
+
+#: Keys an arm's ``controller_options`` may hold (keyword defaults of
+#: :func:`flexarm.build_controller`; an arm file's ``[controller]`` section).
+CONTROLLER_OPTION_KEYS = ("feedback", "retune", "estimator", "transition", "state_weight",
+                          "input_weight")
 
 
-def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    return positive_number(name, value, error=ModelError, allow_zero=allow_zero)
+def _positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "") -> float:
+    return positive_number(name, value, error=ModelError, allow_zero=allow_zero, unit=unit)
 
 
 def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name}: expected numbers, got {describe(value)}") from None
-    if array.shape != shape:
-        raise ModelError(f"{name}: expected shape {shape}, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ModelError(f"{name}: expected finite numbers, got {describe(array.tolist())}")
+    array = real_array(name, value, error=ModelError, shape=shape)
     array.setflags(write=False)
     return array
+
+
+def _identity_residuals(terms: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """``|Σ_j terms_ij + extra_i| / (Σ_j |terms_ij| + |extra_i|)`` per row (0 for a zero row)."""
+    scale = np.abs(terms).sum(axis=1) + np.abs(extra)
+    residual = np.abs(terms.sum(axis=1) + extra)
+    return np.divide(residual, scale, out=np.zeros_like(residual), where=scale > 0)
 
 
 @dataclass(frozen=True)
@@ -68,6 +90,14 @@ class Motor:
         Amplifier saturation current [A] (not given in the paper; 3 A by default).
     static_friction
         Break-away torque [N·m]; ``None`` means equal to ``coulomb_friction``.
+
+    Raises
+    ------
+    ModelError
+        Unless ``J``, ``K`` and the current limit are finite and > 0, the frictions
+        finite and >= 0, and the static friction at least the Coulomb friction.
+        :class:`~flexarm.errors.ModelTypeError` (also a ``TypeError``) for a value that
+        is not a number (a string, a bool, ``None``).
     """
 
     inertia: float
@@ -78,21 +108,25 @@ class Motor:
     static_friction: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "inertia", _positive("motor.inertia", self.inertia))
+        object.__setattr__(self, "inertia", _positive("motor.inertia", self.inertia, unit="kg*m^2"))
         object.__setattr__(
             self, "viscous_friction",
-            _positive("motor.viscous_friction", self.viscous_friction, allow_zero=True),
+            _positive("motor.viscous_friction", self.viscous_friction, allow_zero=True,
+                      unit="N*m*s/rad"),
         )
         object.__setattr__(
-            self, "torque_constant", _positive("motor.torque_constant", self.torque_constant)
+            self, "torque_constant",
+            _positive("motor.torque_constant", self.torque_constant, unit="N*m/A")
         )
         object.__setattr__(
             self, "coulomb_friction",
-            _positive("motor.coulomb_friction", self.coulomb_friction, allow_zero=True),
+            _positive("motor.coulomb_friction", self.coulomb_friction, allow_zero=True, unit="N*m"),
         )
-        object.__setattr__(self, "current_limit", _positive("motor.current_limit", self.current_limit))
+        object.__setattr__(self, "current_limit",
+                           _positive("motor.current_limit", self.current_limit, unit="A"))
         if self.static_friction is not None:
-            static = _positive("motor.static_friction", self.static_friction, allow_zero=True)
+            static = _positive("motor.static_friction", self.static_friction, allow_zero=True,
+                               unit="N*m")
             if static < self.coulomb_friction:
                 raise ModelError(
                     f"motor.static_friction: expected >= coulomb_friction "
@@ -121,15 +155,60 @@ class Beam:
     Parameters
     ----------
     masses
-        ``m_1 … m_n`` [kg]; the last is the tip mass, payload included.
+        ``m_1 … m_n`` [kg], each finite and > 0; the last is the tip mass, payload
+        included.
     stiffness
-        ``EI·A`` (n × n) [kg/s²].
+        ``EI·A`` (n × n) [kg/s²], such that ``−M⁻¹·EI·A`` has positive real eigenvalues
+        (a stable clamped beam).
     input
         ``EI·B`` (n,) [kg/s²].
     coupling
         ``H = (h_1 … h_n)`` [N·m/rad].
     coupling_motor
         ``h_{n+1}`` [N·m/rad].
+
+    Raises
+    ------
+    ModelError
+        On a non-positive or non-finite mass, a wrong shape, non-finite entries, an
+        unstable clamped beam, or matrices that break the identities below.
+    ModelTypeError
+        (a ``ModelError`` and a ``TypeError``) when an entry is not a number (a string,
+        a bool, ``None``).
+
+    Warns
+    -----
+    ModelConsistencyWarning
+        When an identity below holds only to between :data:`IDENTITY_SILENT_RTOL` and
+        the error threshold.
+
+    Notes
+    -----
+    Two identities hold for every beam clamped to the hub (PAPER-NOTES §1):
+
+    * ``EI·B = −EI·A·1`` — a rigid rotation (``Θ = θm·1``) stresses nothing, so each
+      row of ``EI·A`` sums to minus the matching entry of ``EI·B``;
+    * ``H·1 + h_{n+1} = 0`` — nor does it produce a coupling torque.
+
+    They are checked row by row with the relative residual
+    ``r_i = |Σ_j A_ij + B_i| / (Σ_j |A_ij| + |B_i|)`` (and
+    ``|Σ_j h_j + h_{n+1}| / (Σ_j |h_j| + |h_{n+1}|)``, 0 when there is no coupling at all).
+    If every entry carries a relative rounding error of at most δ, then ``r ≤ δ``, so:
+
+    * ``r ≤ IDENTITY_SILENT_RTOL`` (1e-3, data printed to 4 or more significant
+      digits, and floating-point rounding): accepted silently;
+    * ``B = −A·1`` with ``1e-3 < r ≤ RIGID_ROTATION_ERROR_RTOL`` (1e-2), or the
+      coupling with ``1e-3 < r ≤ COUPLING_ERROR_RTOL`` (1e-1; an identified coupling
+      is often measured separately from the beam, and the user may mean it):
+      a :class:`~flexarm.errors.ModelConsistencyWarning`, and the beam is used as
+      given;
+    * above: :class:`~flexarm.errors.ModelError` naming the row, the value, the value
+      the identity expects and the residual (a sign error gives ``r`` of order 1).
+
+    The beam is never modified, so valid input gives bit-identical results. The paper's
+    data satisfy both identities exactly as printed ((24), (28), (29); residuals of the
+    shipped presets ≤ 1e-16), and beams built from geometry
+    (:func:`~flexarm.model.geometry.beam_from_geometry`) satisfy them by construction.
     """
 
     masses: np.ndarray
@@ -139,24 +218,24 @@ class Beam:
     coupling_motor: float
 
     def __post_init__(self) -> None:
-        masses = np.atleast_1d(np.array(self.masses, dtype=float)) if np.ndim(self.masses) <= 1 else self.masses
+        if isinstance(self.masses, (str, bytes)):
+            raise ModelTypeError(f"beam.masses: expected a sequence of masses in kg, got "
+                                 f"{describe(self.masses)}")
+        masses = self.masses if np.ndim(self.masses) > 1 else np.atleast_1d(
+            real_array("beam.masses", self.masses, error=ModelError))
         n = int(np.size(masses))
         if n < 1:
             raise ModelError("beam.masses: expected at least one mass, got none")
         masses = _frozen_array("beam.masses", masses, (n,))
         for i, m in enumerate(masses):
-            _positive(f"beam.masses[{i}]", m)
+            _positive(f"beam.masses[{i}]", m, unit="kg")
         object.__setattr__(self, "masses", masses)
         object.__setattr__(self, "stiffness", _frozen_array("beam.stiffness", self.stiffness, (n, n)))
         object.__setattr__(self, "input", _frozen_array("beam.input", self.input, (n,)))
         object.__setattr__(self, "coupling", _frozen_array("beam.coupling", self.coupling, (n,)))
-        try:
-            h = float(self.coupling_motor)
-        except (TypeError, ValueError):
-            raise ModelError(f"beam.coupling_motor: expected a number, got {describe(self.coupling_motor)}") from None
-        if not math.isfinite(h):
-            raise ModelError(f"beam.coupling_motor: expected a finite number, got {describe(self.coupling_motor)}")
-        object.__setattr__(self, "coupling_motor", h)
+        object.__setattr__(self, "coupling_motor",
+                           finite_number("beam.coupling_motor", self.coupling_motor,
+                                         error=ModelError, unit="N*m/rad"))
         # The clamped beam must be stable: -M^-1 EI A has positive real eigenvalues.
         eig = np.linalg.eigvals(np.linalg.solve(np.diag(masses), -self.stiffness))
         if np.any(np.abs(eig.imag) > 1e-9 * np.max(np.abs(eig))) or np.any(eig.real <= 0):
@@ -164,6 +243,36 @@ class Beam:
                 "beam.stiffness: expected EI*A such that -M^-1*EI*A has positive real "
                 f"eigenvalues (a stable clamped beam), got eigenvalues {describe(np.round(eig, 6).tolist())}"
             )
+        self._check_identities()
+
+    def _check_identities(self) -> None:
+        """``B = −A·1`` and ``H·1 + h_{n+1} = 0``; see the class notes for the rule."""
+        rows = _identity_residuals(self.stiffness, self.input)
+        i = int(np.argmax(rows))
+        if rows[i] > IDENTITY_SILENT_RTOL:
+            expected = -float(self.stiffness[i].sum())
+            text = (f"beam.input[{i}]: expected EI*B = -EI*A*1 (a rigid rotation stresses "
+                    f"nothing), i.e. input[{i}] = -(sum of row {i} of beam.stiffness) = "
+                    f"{expected:.6g} kg/s^2, got {float(self.input[i]):.6g} (relative residual "
+                    f"{rows[i]:.2g}")
+            if rows[i] > RIGID_ROTATION_ERROR_RTOL:
+                raise ModelError(f"{text} > {RIGID_ROTATION_ERROR_RTOL:g})")
+            warnings.warn(f"{text} > {IDENTITY_SILENT_RTOL:g}, more than the rounding of "
+                          "printed data); the beam is used as given",
+                          ModelConsistencyWarning, stacklevel=4)
+        coupling = float(_identity_residuals(self.coupling[None, :],
+                                             np.array([self.coupling_motor]))[0])
+        if coupling > IDENTITY_SILENT_RTOL:
+            expected = -float(self.coupling.sum())
+            text = (f"beam.coupling_motor: expected H*1 + h_(n+1) = 0 (a rigid rotation "
+                    f"produces no coupling torque), i.e. coupling_motor = -(sum of "
+                    f"beam.coupling) = {expected:.6g} N*m/rad, got {self.coupling_motor:.6g} "
+                    f"(relative residual {coupling:.2g}")
+            if coupling > COUPLING_ERROR_RTOL:
+                raise ModelError(f"{text} > {COUPLING_ERROR_RTOL:g})")
+            warnings.warn(f"{text} > {IDENTITY_SILENT_RTOL:g}, more than the rounding of "
+                          "printed data); the beam is used as given",
+                          ModelConsistencyWarning, stacklevel=4)
 
     @property
     def n(self) -> int:
@@ -172,22 +281,24 @@ class Beam:
 
     def with_tip_mass(self, tip_mass: float) -> "Beam":
         masses = np.array(self.masses)
-        masses[-1] = _positive("tip mass", tip_mass)
+        masses[-1] = _positive("tip mass", tip_mass, unit="kg")
         return dataclasses.replace(self, masses=masses)
 
 
 @dataclass(frozen=True)
 class Maneuver:
-    """The arm's default motion: move the tip by ``distance`` [rad] in ``duration`` [s]."""
+    """The arm's default motion: move the tip by ``distance`` [rad] in ``duration`` [s].
+
+    ``distance`` is a finite non-zero angle (either sign), ``duration`` a finite time > 0.
+    """
 
     distance: float
     duration: float
 
     def __post_init__(self) -> None:
-        distance = float(self.distance)
-        if not math.isfinite(distance) or distance == 0:
-            raise ModelError(f"maneuver.distance: expected a finite non-zero angle, got {describe(self.distance)}")
-        object.__setattr__(self, "distance", distance)
+        object.__setattr__(self, "distance",
+                           finite_number("maneuver.distance", self.distance, error=ModelError,
+                                         nonzero=True, unit="rad"))
         object.__setattr__(self, "duration", _positive("maneuver.duration", self.duration))
 
 
@@ -235,6 +346,26 @@ class Arm:
     controller_options: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ModelTypeError(f"arm.name: expected a non-empty string, got {describe(self.name)}")
+        if not self.name.strip():
+            raise ModelError(f"arm.name: expected a non-empty string, got {describe(self.name)}")
+        for field_name, kind in (("beam", Beam), ("motor", Motor)):
+            value = getattr(self, field_name)
+            if not isinstance(value, kind):
+                raise ModelTypeError(f"arm.{field_name}: expected a flexarm {kind.__name__}, "
+                                     f"got {describe(value)}")
+        if self.maneuver is not None and not isinstance(self.maneuver, Maneuver):
+            raise ModelTypeError(f"arm.maneuver: expected a flexarm Maneuver or None, got "
+                                 f"{describe(self.maneuver)}")
+        if not isinstance(self.controller_options, Mapping):
+            raise ModelTypeError(f"arm.controller_options: expected a mapping of "
+                                 f"{', '.join(CONTROLLER_OPTION_KEYS)}, got "
+                                 f"{describe(self.controller_options)}")
+        unknown = sorted(str(k) for k in self.controller_options if k not in CONTROLLER_OPTION_KEYS)
+        if unknown:
+            raise ModelError(f"arm.controller_options: unknown key {unknown[0]!r}; expected "
+                             f"one of {', '.join(CONTROLLER_OPTION_KEYS)}")
         object.__setattr__(self, "controller_options", MappingProxyType(dict(self.controller_options)))
 
     # -- basic properties -------------------------------------------------------------
@@ -249,11 +380,11 @@ class Arm:
         return float(self.beam.masses[-1])
 
     def with_tip_mass(self, tip_mass: float) -> "Arm":
-        """The same arm carrying a tip mass of ``tip_mass`` kg (payload included)."""
+        """The same arm carrying a tip mass of ``tip_mass`` kg (payload included, > 0)."""
         return dataclasses.replace(self, beam=self.beam.with_tip_mass(tip_mass))
 
     def with_motor(self, motor: Motor) -> "Arm":
-        """The same arm with another motor."""
+        """The same arm with another motor (a :class:`Motor`)."""
         return dataclasses.replace(self, motor=motor)
 
     # -- linear beam dynamics ---------------------------------------------------------
@@ -289,8 +420,16 @@ class Arm:
 
     def mass_transfer_function(self, index: int) -> control.TransferFunction:
         """``θ_i(s)/θm(s) = C_i (M s² − EI·A)⁻¹ EI·B`` for mass ``index`` (0-based)."""
-        if not 0 <= index < self.n:
+        try:
+            if isinstance(index, bool):
+                raise TypeError
+            number = operator.index(index)
+        except TypeError:
+            raise ModelTypeError(f"mass index: expected an integer 0..{self.n - 1}, "
+                                 f"got {describe(index)}") from None
+        if not 0 <= number < self.n:
             raise ModelError(f"mass index: expected 0..{self.n - 1}, got {describe(index)}")
+        index = number
         num, den = self._lambda_transfer(index)
         return control.tf(_lambda_to_s(num), _lambda_to_s(den))
 

@@ -18,6 +18,8 @@
     # (b) identified matrices, as in the paper's (28)-(29)
     # masses = [...]; stiffness = [[...]] (EI*A); input = [...] (EI*B);
     # coupling = [...] (H); coupling_motor = "..." (h_{n+1})
+    # with input = -(row sums of stiffness) and coupling_motor = -sum(coupling), to the
+    # rounding of printed data (flexarm.model.arm.Beam states the rule)
     # (c) a distributed beam lumped into n masses
     # length = "0.5 m"; flexural_rigidity = "..."; linear_density = "0.12 kg/m";
     # tip_mass = "54 g"; lumps = 10
@@ -34,25 +36,49 @@
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
     input_weight = 1.0
 
-Files are read with the standard library's ``tomllib`` (no code is executed); units are
-parsed by pint (:func:`flexarm.units.parse_quantity`); a bare number is SI. Unknown
-keys are errors, so a typo cannot silently fall back to a default.
+Files are read with the standard library's ``tomllib`` (no code is executed, nothing is
+unpickled); units are parsed by pint (:func:`flexarm.units.parse_quantity`); a bare
+number is SI. Unknown keys are errors naming the key and the allowed ones, so a typo
+cannot silently fall back to a default.
+
+Limits (a file beyond them is refused with a :class:`~flexarm.errors.ModelError` before
+or instead of being processed):
+
+* :data:`MAX_FILE_BYTES` bytes (only regular files are read, and never more than that);
+* :data:`MAX_DEPTH` levels of nesting of arrays and tables, and of parts of a dotted
+  key — checked by a linear scan of the text *before* ``tomllib`` sees it (``tomllib``
+  takes time quadratic in the length of a dotted key and recurses on nested arrays);
+* :data:`MAX_MASSES` masses, entries of a list or rows (and entries per row) of a matrix.
+
+Errors name the section and key (``[beam] masses[0]``), the value and what was
+expected: a :class:`~flexarm.errors.UnitError` for a quantity that cannot be read or
+has the wrong dimension (``"20 m"`` for a mass), a
+:class:`~flexarm.errors.ModelError` for anything else. Wrong types (a bool or a table
+where a quantity is expected) raise their ``TypeError`` flavours
+(:class:`~flexarm.errors.UnitTypeError`, :class:`~flexarm.errors.ModelTypeError`).
 """
 
 from __future__ import annotations
 
+import os
+import re
+import stat
 import tomllib
 from pathlib import Path
 
-from ..errors import ModelError, describe
+from ..errors import ModelError, ModelTypeError, describe, positive_number
 from ..units import parse_quantity
-from .arm import Arm, Beam, Maneuver, Motor
+from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
 
-__all__ = ["read_arm_file", "parse_arm", "MAX_FILE_BYTES"]
+__all__ = ["read_arm_file", "parse_arm", "MAX_FILE_BYTES", "MAX_MASSES", "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000  # an arm description is a few hundred bytes
 MAX_MASSES = 500
+#: Deepest nesting of arrays/tables, and most parts of a dotted key, in an arm file
+#: (an arm file needs 2: ``stiffness = [["…"]]``; its keys are plain names).
+MAX_DEPTH = 8
 
+_TOP_KEYS = ("name", "motor", "beam", "maneuver", "controller")
 _MOTOR_UNITS = {
     "inertia": "kg*m^2", "viscous_friction": "N*m*s/rad", "torque_constant": "N*m/A",
     "coulomb_friction": "N*m", "current_limit": "A", "static_friction": "N*m",
@@ -68,9 +94,88 @@ _FORMS = {
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
 _CONTROLLER_CHOICES = {"feedback": ("lqr", "sampled"), "retune": ("poles", "law", "sampled"),
                        "estimator": ("double-integration", "acceleration", "intermediate")}
-_CONTROLLER_KEYS = tuple(_CONTROLLER_CHOICES) + ("transition", "state_weight", "input_weight")
+_CONTROLLER_KEYS = CONTROLLER_OPTION_KEYS  # those of Arm.controller_options
+
+# -- safe reading -------------------------------------------------------------------------
+# TOML tokens, as far as nesting is concerned: strings (whose content is opaque),
+# comments, brackets, separators, newlines, dots, and runs of anything else. Every
+# string pattern succeeds once its opening quote matches (an unterminated string runs
+# to the end of its line or of the text; tomllib then reports it), so the scan never
+# backtracks: it is linear in the length of the text.
+_TOKEN = re.compile(r'''
+      (?P<string>"""(?:[^"\\]|\\(?:.|\Z)|"(?!""))*(?:"{3,5}|\Z)
+               | '\'\'(?:[^']|'(?!''))*(?:'{3,5}|\Z)
+               | "(?:[^"\\\n]|\\(?:.|\Z))*(?:"|(?=\n)|\Z)
+               | '[^'\n]*(?:'|(?=\n)|\Z))
+    | (?P<comment>\#[^\n]*)
+    | (?P<open>[\[{])
+    | (?P<close>[\]}])
+    | (?P<separator>[=,])
+    | (?P<newline>\n)
+    | (?P<dot>\.)
+    | (?P<other>[^"'\#\[\]{}=,.\n]+)
+''', re.VERBOSE | re.DOTALL)
 
 
+def _prescan(text: str, where: str) -> None:
+    """Refuse nesting or dotted keys deeper than :data:`MAX_DEPTH`, in one linear pass.
+
+    Brackets and dots inside strings and comments do not count. Dots are counted per
+    run of the text between separators (``=``, ``,``, brackets, newlines), so a dotted
+    key ``a.b.c`` counts 2 and a number ``1.5`` counts 1; a valid arm file has at most 1.
+    """
+    depth = dots = 0
+    line = 1
+    for match in _TOKEN.finditer(text):
+        kind = match.lastgroup
+        if kind == "open":
+            depth += 1
+            dots = 0
+            if depth > MAX_DEPTH:
+                raise ModelError(f"{where}: line {line}: arrays or tables nested deeper than "
+                                 f"{MAX_DEPTH} levels; an arm file needs at most 2 "
+                                 "(stiffness = [[...]])")
+        elif kind == "close":
+            depth = max(0, depth - 1)
+            dots = 0
+        elif kind in ("separator", "newline"):
+            dots = 0
+            line += kind == "newline"
+        elif kind == "dot":
+            dots += 1
+            if dots > MAX_DEPTH:
+                raise ModelError(f"{where}: line {line}: a dotted key of more than {MAX_DEPTH} "
+                                 "parts; an arm file's keys are plain names (e.g. inertia)")
+        elif kind == "string":
+            line += match.group().count("\n")
+
+
+def _read_text(path: Path, where: str) -> str:
+    """The file's text: a regular file of at most :data:`MAX_FILE_BYTES` bytes, UTF-8."""
+    try:
+        info = path.stat()
+    except OSError as exc:
+        raise ModelError(f"{where}: cannot read it ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ModelError(f"{where}: not a regular file; expected an arm file (TOML)")
+    if info.st_size > MAX_FILE_BYTES:
+        raise ModelError(f"{where}: {info.st_size} bytes; at most {MAX_FILE_BYTES} are accepted")
+    try:
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ModelError(f"{where}: cannot read it ({exc.strerror or exc})") from None
+    if len(raw) > MAX_FILE_BYTES:  # it grew since stat()
+        raise ModelError(f"{where}: more than {MAX_FILE_BYTES} bytes; at most "
+                         f"{MAX_FILE_BYTES} are accepted")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelError(f"{where}: not UTF-8 text") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+
+
+# -- sections -----------------------------------------------------------------------------
 def _parse_controller(table: dict, n: int) -> dict:
     _check_keys(table, _CONTROLLER_KEYS, "controller")
     options: dict = {}
@@ -81,20 +186,23 @@ def _parse_controller(table: dict, n: int) -> dict:
                                  f"got {describe(table[key])}")
             options[key] = table[key]
     if "transition" in table:
-        options["transition"] = _scalar(table, "transition", "s", "controller")
+        options["transition"] = positive_number(
+            "[controller] transition", _scalar(table, "transition", "s", "controller"),
+            error=ModelError, unit="s")
     if "input_weight" in table:
-        value = table["input_weight"]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-            raise ModelError(f"[controller] input_weight: expected a number > 0, got {describe(value)}")
-        options["input_weight"] = float(value)
+        options["input_weight"] = positive_number("[controller] input_weight",
+                                                  table["input_weight"], error=ModelError)
     if "state_weight" in table:
         weights = table["state_weight"]
-        if (not isinstance(weights, list) or len(weights) != 2 * n
-                or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and w >= 0
-                           for w in weights)):
-            raise ModelError(f"[controller] state_weight: expected {2 * n} numbers >= 0 (the "
-                             f"diagonal of R1), got {describe(weights)}")
-        options["state_weight"] = [float(w) for w in weights]
+        expected = f"{2 * n} numbers >= 0 (the diagonal of R1)"
+        if not isinstance(weights, list):
+            raise ModelTypeError(f"[controller] state_weight: expected {expected}, got {describe(weights)}")
+        if len(weights) != 2 * n:
+            raise ModelError(f"[controller] state_weight: expected {expected}, got "
+                             f"{len(weights)} entries {describe(weights)}")
+        options["state_weight"] = [
+            positive_number(f"[controller] state_weight[{i}]", w, error=ModelError, allow_zero=True)
+            for i, w in enumerate(weights)]
     return options
 
 
@@ -105,14 +213,16 @@ def _table(data: dict, key: str, where: str, *, required: bool = True) -> dict |
             raise ModelError(f"{where}: missing section [{key}]")
         return None
     if not isinstance(value, dict):
-        raise ModelError(f"{where}: [{key}] must be a table, got {describe(value)}")
+        raise ModelTypeError(f"[{key}]: expected a table (a [{key}] section), got {describe(value)}")
     return value
 
 
-def _check_keys(table: dict, allowed, section: str) -> None:
+def _check_keys(table: dict, allowed, section: str, *, form: str | None = None) -> None:
     unknown = sorted(set(table) - set(allowed))
     if unknown:
-        raise ModelError(f"[{section}] {unknown[0]}: unknown key; expected one of {', '.join(sorted(allowed))}")
+        what = "unknown key" if form is None else f"unknown key for the {form} form"
+        raise ModelError(f"[{section}] {unknown[0]}: {what}; expected one of "
+                         f"{', '.join(sorted(allowed))}")
 
 
 def _scalar(table: dict, key: str, unit: str, section: str):
@@ -120,7 +230,7 @@ def _scalar(table: dict, key: str, unit: str, section: str):
         raise ModelError(f"[{section}] {key}: missing (expected a quantity in {unit})")
     value = table[key]
     if isinstance(value, (list, dict)):
-        raise ModelError(f"[{section}] {key}: expected one quantity in {unit}, got {describe(value)}")
+        raise ModelTypeError(f"[{section}] {key}: expected one quantity in {unit}, got {describe(value)}")
     return parse_quantity(value, unit, field=f"[{section}] {key}")
 
 
@@ -128,7 +238,10 @@ def _vector(table: dict, key: str, unit: str, section: str) -> list[float]:
     if key not in table:
         raise ModelError(f"[{section}] {key}: missing (expected a list of quantities in {unit})")
     value = table[key]
-    if not isinstance(value, list) or not value:
+    if not isinstance(value, list):
+        raise ModelTypeError(f"[{section}] {key}: expected a non-empty list of quantities in "
+                             f"{unit}, got {describe(value)}")
+    if not value:
         raise ModelError(f"[{section}] {key}: expected a non-empty list of quantities in {unit}, "
                          f"got {describe(value)}")
     if len(value) > MAX_MASSES:
@@ -138,7 +251,7 @@ def _vector(table: dict, key: str, unit: str, section: str) -> list[float]:
 
 
 def _nested_error(section: str, key: str, index: int, unit: str):
-    raise ModelError(f"[{section}] {key}[{index}]: expected a quantity in {unit}, got a list")
+    raise ModelTypeError(f"[{section}] {key}[{index}]: expected a quantity in {unit}, got a list")
 
 
 def _matrix(table: dict, key: str, unit: str, section: str) -> list[list[float]]:
@@ -149,6 +262,10 @@ def _matrix(table: dict, key: str, unit: str, section: str) -> list[list[float]]
         raise ModelError(f"[{section}] {key}: expected a list of rows (e.g. [[\"-2 N/m\"]]), got {describe(rows)}")
     if len(rows) > MAX_MASSES:
         raise ModelError(f"[{section}] {key}: {len(rows)} rows; at most {MAX_MASSES} are supported")
+    for i, row in enumerate(rows):
+        if len(row) != len(rows):
+            raise ModelError(f"[{section}] {key}[{i}]: {len(row)} entries; expected {len(rows)} "
+                             f"(a square matrix, one row and one column per mass)")
     return [[parse_quantity(v, unit, field=f"[{section}] {key}[{i}][{j}]") for j, v in enumerate(row)]
             for i, row in enumerate(rows)]
 
@@ -160,6 +277,8 @@ def _beam_form(beam: dict) -> str:
         return "distributed"
     if "positions" in beam:
         return "geometry"
+    every = set().union(*(units for units, _ in _FORMS.values()))
+    _check_keys(beam, every, "beam")
     raise ModelError("[beam]: cannot tell the form: give positions (geometry), stiffness/input/"
                      "coupling (identified matrices) or length/linear_density/lumps (distributed beam)")
 
@@ -167,10 +286,14 @@ def _beam_form(beam: dict) -> str:
 def _parse_beam(beam: dict) -> Beam:
     form = _beam_form(beam)
     units, optional = _FORMS[form]
-    _check_keys(beam, units, f"beam] ({form} form")
+    _check_keys(beam, units, "beam", form=form)
     if form == "identified":
-        return Beam(masses=_vector(beam, "masses", "kg", "beam"),
-                    stiffness=_matrix(beam, "stiffness", "N/m", "beam"),
+        masses = _vector(beam, "masses", "kg", "beam")
+        stiffness = _matrix(beam, "stiffness", "N/m", "beam")
+        if len(stiffness) != len(masses):
+            raise ModelError(f"[beam] stiffness: {len(stiffness)} rows but masses has "
+                             f"{len(masses)}; expected one row and one column per mass")
+        return Beam(masses=masses, stiffness=stiffness,
                     input=_vector(beam, "input", "N/m", "beam"),
                     coupling=_vector(beam, "coupling", "N*m/rad", "beam"),
                     coupling_motor=_scalar(beam, "coupling_motor", "N*m/rad", "beam"))
@@ -185,7 +308,9 @@ def _parse_beam(beam: dict) -> Beam:
         return beam_from_geometry(_scalar(beam, "flexural_rigidity", "N*m^2", "beam"),
                                   positions, masses)
     lumps = beam.get("lumps")
-    if isinstance(lumps, bool) or not isinstance(lumps, int) or not 1 <= lumps <= MAX_MASSES:
+    if isinstance(lumps, bool) or not isinstance(lumps, int):
+        raise ModelTypeError(f"[beam] lumps: expected an integer from 1 to {MAX_MASSES}, got {describe(lumps)}")
+    if not 1 <= lumps <= MAX_MASSES:
         raise ModelError(f"[beam] lumps: expected an integer from 1 to {MAX_MASSES}, got {describe(lumps)}")
     tip = _scalar(beam, "tip_mass", "kg", "beam") if "tip_mass" in beam else 0.0
     built, _ = lumped_distributed_beam(_scalar(beam, "length", "m", "beam"),
@@ -195,12 +320,30 @@ def _parse_beam(beam: dict) -> Beam:
 
 
 def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
-    """Build an :class:`Arm` from the parsed TOML ``data`` (see the module docstring)."""
+    """Build an :class:`Arm` from the parsed TOML ``data`` (see the module docstring).
+
+    Parameters
+    ----------
+    data
+        The document as ``tomllib`` returns it (nested dicts and lists).
+    where
+        How to name the document in messages about missing sections.
+
+    Raises
+    ------
+    ModelError
+        On a missing or unknown section or key, a wrong value, or a model the
+        constructors of :mod:`flexarm.model.arm` refuse.
+    UnitError
+        On a quantity that cannot be read or has the wrong dimension.
+    """
     if not isinstance(data, dict):
-        raise ModelError(f"{where}: expected a TOML table, got {describe(data)}")
-    _check_keys(data, ("name", "motor", "beam", "maneuver", "controller"), "top level")
+        raise ModelTypeError(f"{where}: expected a TOML table, got {describe(data)}")
+    _check_keys(data, _TOP_KEYS, "top level")
     name = data.get("name", "arm")
-    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+    if not isinstance(name, str):
+        raise ModelTypeError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
+    if not name.strip() or len(name) > 200:
         raise ModelError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
     motor_table = _table(data, "motor", where)
     _check_keys(motor_table, _MOTOR_UNITS, "motor")
@@ -221,19 +364,31 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
 
 
-def read_arm_file(path: str | Path) -> Arm:
-    """Read an arm file (TOML) into an :class:`Arm`."""
+def read_arm_file(path: str | os.PathLike) -> Arm:
+    """Read an arm file (TOML) into an :class:`Arm`.
+
+    Parameters
+    ----------
+    path
+        The file: a regular file of at most :data:`MAX_FILE_BYTES` bytes of UTF-8 TOML.
+
+    Raises
+    ------
+    ModelError
+        If the file cannot be read, is too large, not a regular file, not UTF-8, not
+        valid TOML, nested deeper than :data:`MAX_DEPTH`, or describes an invalid arm
+        (see :func:`parse_arm`; :class:`~flexarm.errors.UnitError` for quantities).
+    """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise ModelTypeError(f"arm file: expected a path, got {describe(path)}")
     path = Path(path)
+    where = f"arm file {str(path)!r}"
+    text = _read_text(path, where)
+    _prescan(text, where)
     try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise ModelError(f"arm file {str(path)!r}: cannot read it ({exc.strerror or exc})") from None
-    if size > MAX_FILE_BYTES:
-        raise ModelError(f"arm file {str(path)!r}: {size} bytes; at most {MAX_FILE_BYTES} are accepted")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ModelError(f"arm file {str(path)!r}: not UTF-8 text") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"arm file {str(path)!r}: not valid TOML ({exc})") from None
-    return parse_arm(data, where=f"arm file {str(path)!r}")
+        raise ModelError(f"{where}: not valid TOML ({exc})") from None
+    except RecursionError:  # not reached after _prescan; kept as a last line of defence
+        raise ModelError(f"{where}: nested too deeply (at most {MAX_DEPTH} levels)") from None
+    return parse_arm(data, where=where)

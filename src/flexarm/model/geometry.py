@@ -35,7 +35,7 @@ import math
 import numpy as np
 import scipy.optimize
 
-from ..errors import ModelError, describe, positive_number
+from ..errors import ModelError, ModelTypeError, describe, positive_number, real_array
 from .arm import Beam
 
 __all__ = [
@@ -49,12 +49,9 @@ __all__ = [
 
 # -- validation helpers -------------------------------------------------------------------
 def _vector(name: str, value) -> np.ndarray:
-    if isinstance(value, (str, bytes)):
-        raise ModelError(f"{name}: expected a sequence of numbers, got {describe(value)}")
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name}: expected a sequence of numbers, got {describe(value)}") from None
+    if isinstance(value, (str, bytes)) or np.ndim(value) == 0:
+        raise ModelTypeError(f"{name}: expected a sequence of numbers, got {describe(value)}")
+    array = real_array(name, value, error=ModelError)
     if array.ndim != 1:
         raise ModelError(f"{name}: expected a one-dimensional sequence of numbers, got "
                          f"{describe(value)} (shape {array.shape})")
@@ -80,7 +77,9 @@ def _positions(value) -> np.ndarray:
 
 
 def _count(name: str, value, *, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ModelTypeError(f"{name}: expected an integer >= {minimum}, got {describe(value)}")
+    if value < minimum:
         raise ModelError(f"{name}: expected an integer >= {minimum}, got {describe(value)}")
     return int(value)
 
@@ -198,7 +197,7 @@ def radius_from_identified(beam: Beam, *, rtol: float = 1e-6) -> np.ndarray | No
         If ``beam`` is not a :class:`~flexarm.model.arm.Beam` or ``rtol`` is not > 0.
     """
     if not isinstance(beam, Beam):
-        raise ModelError(f"beam: expected a flexarm Beam, got {describe(beam)}")
+        raise ModelTypeError(f"beam: expected a flexarm Beam, got {describe(beam)}")
     rtol = positive_number("rtol", rtol, error=ModelError)
     system = np.column_stack([beam.stiffness, beam.input])  # n × (n+1)
     target = np.concatenate([beam.coupling, [beam.coupling_motor]])
@@ -380,7 +379,7 @@ def convergence_table(length: float, flexural_rigidity: float, linear_density: f
     """
     modes = _count("modes", modes)
     if isinstance(lumps, (str, bytes)) or not hasattr(lumps, "__iter__"):
-        raise ModelError(f"lumps: expected a sequence of integers >= 1, got {describe(lumps)}")
+        raise ModelTypeError(f"lumps: expected a sequence of integers >= 1, got {describe(lumps)}")
     counts = [_count(f"lumps[{i}]", n) for i, n in enumerate(lumps)]
     if not counts:
         raise ModelError("lumps: expected at least one number of lumps, got none")
