@@ -3,10 +3,13 @@
     flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
+                         [--engine reference|compiled]
     flexarm design ARM [--json FILE]
+    flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
-                      [--controller nominal,adaptive] [--seeds N] [--out FILE.parquet]
-                      [--plot FILE.png] [--scheduler tcp://host:port] [--workers N]
+                      [--controller nominal,adaptive] [--seeds N | --samples N]
+                      [--out FILE.parquet] [--plot FILE.png] [--scheduler tcp://host:port]
+                      [--workers N] [--engine compiled|reference]
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
@@ -159,6 +162,8 @@ def _cmd_simulate(args) -> int:
         if duration < shortest:
             raise FlexarmError(f"--duration: expected at least {shortest:.2f} s for this "
                                f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
+    if args.engine == "compiled":
+        from .sim.compiled import simulate_compiled as simulate
     result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
                       sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
@@ -185,6 +190,37 @@ def _cmd_design(args) -> int:
     print(format_report(report))
     if args.json:
         _write_atomic(Path(args.json), json.dumps(_json_ready(report), indent=2) + "\n")
+    return 0
+
+
+def _format_fault_table(table) -> str:
+    """The table ``flexarm faults`` prints: fault, stable, max tip error, action."""
+    header = ("fault", "stable", "max tip error [mrad]", "what the controller did")
+    rows = [(str(row.fault), "yes" if row.stable else "NO",
+             f"{row.max_tip_error_rad * 1e3:.3g}" if math.isfinite(row.max_tip_error_rad) else "inf",
+             str(row.controller_action)) for row in table.itertuples()]
+    widths = [max(len(header[i]), *(len(r[i]) for r in rows)) for i in range(3)]
+    lines = []
+    for cells in [header] + rows:
+        lines.append("  ".join([cells[0].ljust(widths[0]), cells[1].ljust(widths[1]),
+                                cells[2].rjust(widths[2]), cells[3]]))
+    return "\n".join(lines)
+
+
+def _cmd_faults(args) -> int:
+    from .analysis.faults import run_fault_set
+    from .model.presets import load_arm
+
+    if args.out is not None and Path(args.out).suffix.lower() != ".csv":
+        raise FlexarmError(f"--out: expected a .csv path, got {args.out!r}")
+    arm = load_arm(args.arm)
+    table = run_fault_set(arm, args.controller, seed=args.seed, progress=_progress)
+    print(f"{arm.name} arm, {args.controller} controller, seed {args.seed}: "
+          f"{int(table['stable'].sum())} of {len(table)} runs stable")
+    print(_format_fault_table(table))
+    if args.out is not None:
+        _write_atomic(Path(args.out), table.to_csv(index=False))
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -216,11 +252,20 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", help="simulated time (e.g. 2s); default: motion + 1 s")
     sim.add_argument("--json", help="write the run record to this JSON file")
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
+    sim.add_argument("--engine", choices=("reference", "compiled"), default="reference",
+                     help="simulation path: reference (Python, default) or compiled (numba; "
+                          "the same run, see docs/performance.md)")
     sim.set_defaults(func=_cmd_simulate)
     des = sub.add_parser("design", help="design the controller for an arm and report it")
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     des.add_argument("--json", help="write the design report to this JSON file")
     des.set_defaults(func=_cmd_design)
+    flt = sub.add_parser("faults", help="run the standard fault set on an arm and tabulate it")
+    flt.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    flt.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
+    flt.add_argument("--seed", type=_seed, default=0)
+    flt.add_argument("--out", help="write the whole table to this .csv file")
+    flt.set_defaults(func=_cmd_faults)
     from .analysis.sweep import add_sweep_command
     add_sweep_command(sub)
     return parser

@@ -192,10 +192,23 @@ class PayloadEstimator:
         elif elapsed >= self.release_after - 1e-12 and self._consistent():
             self._release(t)
         elif elapsed >= self.max_time - 1e-12:
-            self.rejected = (f"not consistent within {self.max_time:g} s: the last "
-                             f"{self.consistency_samples} estimates spread more than "
-                             f"±{100 * self.consistency_tolerance:g} %")
+            self.rejected = self.rejection("inconsistent")
             self.released_at = t
+
+    def rejection(self, reason: str, value: float | None = None) -> str:
+        """The text of :attr:`rejected` for ``reason``: ``"inconsistent"`` (the
+        consistency criterion not met by ``max_time``), ``"no-motion"`` (no estimate) or
+        ``"range"`` (``value`` [kg] outside ``mass_range``)."""
+        if reason == "inconsistent":
+            return (f"not consistent within {self.max_time:g} s: the last "
+                    f"{self.consistency_samples} estimates spread more than "
+                    f"±{100 * self.consistency_tolerance:g} %")
+        if reason == "no-motion":
+            return "no motion seen: the tip did not move enough to estimate its mass"
+        if reason == "range":
+            low, high = self.mass_range
+            return f"estimate {value:.4g} kg outside the physical range [{low:.4g}, {high:.4g}] kg"
+        raise DesignError(f"reason: expected inconsistent, no-motion or range, got {describe(reason)}")
 
     def _consistent(self) -> bool:
         if len(self._history) < self.consistency_samples or self.running is None:
@@ -245,9 +258,9 @@ class PayloadEstimator:
         value = self.running
         low, high = self.mass_range
         if value is None or not math.isfinite(value):
-            self.rejected = "no motion seen: the tip did not move enough to estimate its mass"
+            self.rejected = self.rejection("no-motion")
         elif not low <= value <= high:
-            self.rejected = f"estimate {value:.4g} kg outside the physical range [{low:.4g}, {high:.4g}] kg"
+            self.rejected = self.rejection("range", value)
         else:
             self.estimate = float(value)
         self.released_at = t

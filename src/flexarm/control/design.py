@@ -12,6 +12,7 @@ from ..model.arm import Arm, Maneuver
 from .feedback import closed_loop_poles, lqr_design
 from .sampled_loop import tune_on_sampled_loop
 from .general import GeneralController
+from .guard import SafetySettings
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
@@ -30,7 +31,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
                      retune: str | None = None, feedback: str | None = None,
                      max_identification_time: float = 0.3,
-                     supervisor: SupervisorSettings | None = None):
+                     supervisor: SupervisorSettings | None = None,
+                     safety: SafetySettings | None = None):
     """Design a controller for the *nominal* ``arm``.
 
     Parameters
@@ -84,6 +86,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         the estimate is rejected and the nominal tuning kept [s].
     supervisor
         General scheme: phase-switching settings of the four-phase experiment.
+    safety
+        Measurement screening, fallback and the physical range of the tip mass
+        (:class:`~flexarm.control.guard.SafetySettings`); ``None``: the defaults. Its
+        ``mass_range`` goes to the payload estimator.
 
     Arguments left at ``None`` take the arm's ``controller_options`` (an arm file's
     ``[controller]`` section), then the defaults above.
@@ -95,6 +101,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     """
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
+    if safety is None:
+        safety = SafetySettings()
+    elif not isinstance(safety, SafetySettings):
+        raise DesignError(f"safety: expected a SafetySettings or None, got {describe(safety)}")
     options = arm.controller_options
     estimator = options.get("estimator") if estimator is None else estimator
     retune = options.get("retune") if retune is None else retune
@@ -124,15 +134,16 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         transition=transition, state_weight=state_weight,
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
                         feedback=feedback,
-                        max_identification_time=max_identification_time, supervisor=supervisor)
+                        max_identification_time=max_identification_time, supervisor=supervisor,
+                        safety=safety)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
-                                   release_after=release_after)
+                                   release_after=release_after, mass_range=safety.mass_range)
     return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
-                                  estimator=payload, settle_time=settle_time)
+                                  estimator=payload, settle_time=settle_time, safety=safety)
 
 
 def default_state_weight(n: int):
@@ -145,7 +156,7 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
              initial_angle: float, settle_time: float, estimator: str, release_after: float,
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
              retune: str, feedback: str, max_identification_time: float,
-             supervisor: SupervisorSettings | None) -> GeneralController:
+             supervisor: SupervisorSettings | None, safety: SafetySettings) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
@@ -160,8 +171,8 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, release="consistent",
-                                   max_time=max_identification_time)
+                                   max_time=max_identification_time, mass_range=safety.mass_range)
     return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,
-                             target_poles=lqr.poles)
+                             target_poles=lqr.poles, safety=safety)

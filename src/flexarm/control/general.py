@@ -18,6 +18,17 @@ nominal feedforward while (18) estimates the tip mass, return to the start under
 retuned feedback, move under the retuned feedforward, hold under the retuned feedback.
 The nominal controller moves under the nominal feedforward and holds under the nominal
 feedback (phases ``MOVE`` and ``HOLD`` only).
+
+Fail-safe (issue 6): ``step()`` first screens the measurements with a
+:class:`~flexarm.control.guard.MeasurementGuard` (the rule is in that module). A bad
+value is replaced by the channel's last good one; after ``max_bad_samples`` bad samples
+in a row the controller falls back — ``"rest"``: the inner loop holds the motor at its
+last good angle, the supervisor stops (its phase stays where it was), and the tip and
+motor references report that angle; ``"nominal"``: the nominal gains and tip-mass model
+come back, the estimator stops (an identification in progress ends as if rejected, so
+the experiment goes on with nominal tuning). The released or rejected estimate is
+recorded as an event; ``events`` and ``bad_samples`` report what happened since
+``reset()``.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ from ..errors import DesignError, describe
 from ..model.arm import Arm
 from .feedback import FeedbackDesign
 from .feedforward import Feedforward
+from .guard import NOMINAL, REST, MeasurementGuard, SafetySettings
 from .motor_inverse import preview_command
 from .sampled_loop import tune_on_sampled_loop
 from .motor_loop import MotorLoop, MotorLoopDesign
@@ -82,6 +94,9 @@ class GeneralController:
         Smoothing ``σ`` of the inner-loop preview compensation of the open-loop
         feedforward (:mod:`~flexarm.control.motor_inverse`), or ``None`` to send
         ``θ̂mr`` to the inner loop unchanged, as the paper does.
+    safety
+        Measurement screening and fallback (:class:`~flexarm.control.guard.SafetySettings`);
+        ``None``: the defaults.
     """
 
     def __init__(self, arm: Arm, profile: QuasiParabolicProfile, motor_loop: MotorLoop,
@@ -89,7 +104,7 @@ class GeneralController:
                  adaptive: bool = False, estimator: PayloadEstimator | None = None,
                  retune_method: str = "poles", supervisor: SupervisorSettings | None = None,
                  hold_time: float = 1.0, motor_loop_preview: float | None = 0.1,
-                 target_poles=None) -> None:
+                 target_poles=None, safety: SafetySettings | None = None) -> None:
         if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
             raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
         if retune_method not in RETUNE_METHODS + ("sampled",):
@@ -138,6 +153,8 @@ class GeneralController:
         #: return phase of the adaptive experiment may take longer).
         self.minimum_duration = self.start + motion + 0.3 + (
             self.estimator.release_after if self.adaptive else 0.0)
+        self.safety = SafetySettings() if safety is None else safety
+        self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.reset()
 
     # -- interface ----------------------------------------------------------------------
@@ -157,6 +174,19 @@ class GeneralController:
         self._tip_reference = self.initial
         self._velocity = np.zeros(self.arm.n)
         self.retuned_gains: np.ndarray | None = None
+        self.guard.reset()
+        self._estimating = self.estimator  # None after the "nominal" fallback
+        self._abandoned = False            # the "nominal" fallback ended the estimation
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
+        return list(self.guard.events)
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples with at least one bad channel since ``reset()``."""
+        return self.guard.bad_samples
 
     @property
     def payload_estimate(self) -> float | None:
@@ -175,10 +205,26 @@ class GeneralController:
                 "payload_estimate_kg": math.nan if running is None else running}
 
     def step(self, t: float, motor_angle: float, mass_angles) -> float:
-        """Current [A] to apply at the next sample."""
+        """Current [A] to apply at the next sample.
+
+        Never raises on bad measurements (see the module docstring); the current is
+        always finite and within the inner loop's current limit.
+        """
         masses = np.asarray(mass_angles, dtype=float)
-        if self.estimator is not None and self.supervisor.phase <= Phase.IDENTIFY:
-            self.estimator.update(t, motor_angle, masses)
+        clean = self.guard.screen(t, motor_angle, masses)
+        if not clean:
+            guard = self.guard
+            if guard.mode == REST:
+                self._count += 1
+                return self._rest(guard.motor_angle, guard.mass_angles)
+            if not guard.ready:
+                self._count += 1
+                return 0.0  # no value to hold yet: the arm rests before the motion
+            if guard.mode == NOMINAL and not self._abandoned:
+                self._revert_to_nominal()
+            motor_angle, masses = guard.motor_angle, guard.mass_angles
+        if self._estimating is not None and self.supervisor.phase <= Phase.IDENTIFY:
+            self._estimating.update(t, motor_angle, masses)
         if self._count % self.outer_ratio == 0:
             self._outer(t, masses)
         if self.supervisor.phase in (Phase.IDENTIFY, Phase.MOVE):  # open loop, inner rate
@@ -187,7 +233,30 @@ class GeneralController:
             self._feedforward = self.feedforward.motor_reference(self.feedforward.times[k], self.tip_mass_model)
             self._motor_reference = self._command_free[k] + self.tip_mass_model * self._command_coefficient[k]
         self._count += 1
-        return self.motor_loop.step(self._motor_reference, motor_angle, masses)
+        if not math.isfinite(self._motor_reference):
+            self.guard.output_failed(t, "motor reference", self._motor_reference, clean=clean)
+            return self._rest(motor_angle, masses)
+        current = self.motor_loop.step(self._motor_reference, motor_angle, masses)
+        if not math.isfinite(current):
+            self.guard.output_failed(t, "current", current, clean=clean)
+            return self._rest(motor_angle, masses)
+        return current
+
+    # -- fail-safe ----------------------------------------------------------------------
+    def _revert_to_nominal(self) -> None:
+        """The ``"nominal"`` fallback: nominal gains and feedforward, no more estimation."""
+        self._abandoned = True
+        self._estimating = None
+        self.gains = np.array(self.feedback.gains)
+        self.tip_mass_model = self.arm.tip_mass
+
+    def _rest(self, motor_angle: float, masses: np.ndarray) -> float:
+        """The rest mode's current; the references report the angle the motor is held at."""
+        current = self.guard.rest_current(self.motor_loop, motor_angle, masses)
+        rest = self.guard.rest_angle
+        if rest is not None:
+            self._motor_reference = self._feedforward = self._tip_reference = rest
+        return current
 
     # -- the outer loop -----------------------------------------------------------------
     def _outer(self, t: float, masses: np.ndarray) -> None:
@@ -198,10 +267,10 @@ class GeneralController:
         at_rest = bool(np.max(np.abs(masses - self.initial)) <= s.rest_position_tolerance)
         before = self.supervisor.phase
         phase = self.supervisor.update(
-            t, estimator_done=self.estimator is not None and self.estimator.done,
+            t, estimator_done=self._abandoned or (self.estimator is not None and self.estimator.done),
             at_initial_rest=at_rest)
         if phase != before and phase == Phase.RETURN:
-            self._retune()
+            self._retune(t)
         if phase not in (Phase.IDENTIFY, Phase.MOVE):
             rest = self.target if phase == Phase.HOLD else self.initial
             self._tip_reference = rest
@@ -210,16 +279,29 @@ class GeneralController:
             self._feedforward = rest
             self._motor_reference = rest + float(self.gains[:2 * n] @ error)
 
-    def _retune(self) -> None:
-        estimate = self.estimator.estimate if self.estimator is not None else None
-        if estimate is None:
-            return  # rejected: keep the nominal tuning
+    def _retune(self, t: float) -> None:
+        if self._abandoned or self.estimator is None:
+            return  # the "nominal" fallback: nothing to retune to
+        estimate = self.estimator.estimate
+        if estimate is not None:
+            self.gains = self.retuned_gains_for(estimate)
+            self.retuned_gains = self.gains.copy()
+            self.tip_mass_model = estimate
+        # rejected: keep the nominal tuning, and say so
+        self.guard.record(t, *self.estimate_event(estimate, self.estimator.rejected))
+
+    def retuned_gains_for(self, estimate: float) -> np.ndarray:
+        """The feedback gains the ``retune_method`` gives for a tip-mass ``estimate`` [kg]."""
         if self.retune_method == "sampled":
-            self.gains = tune_on_sampled_loop(
+            return tune_on_sampled_loop(
                 self.arm.with_tip_mass(estimate), self.feedback.gains,
                 design=self.motor_loop.design, target_poles=self.target_poles,
                 outer_ratio=self.outer_ratio)
-        else:
-            self.gains = retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
-        self.retuned_gains = self.gains.copy()
-        self.tip_mass_model = estimate
+        return retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
+
+    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
+        """``(kind, detail)`` of the event recorded when the tuning switches."""
+        if estimate is not None:
+            return "estimate-released", f"{estimate * 1e3:.4g} g; gains retuned ({self.retune_method})"
+        return "estimate-rejected", (f"{rejected}; nominal tuning kept "
+                                     f"({self.arm.tip_mass * 1e3:.4g} g)")

@@ -15,6 +15,15 @@ estimate (5.2.1). For the single-mass arm (24), (7) is ``θmr = η/2362.5 + θ1`
 ``Gc(z)`` is the Tustin image of the analog lead ``Kp (1 + Td s)/(1 + τ s)``; the
 defaults are the analog values whose Tustin image at 3 ms is the paper's (27),
 ``3281.25 (1 − 0.987 z⁻¹)/(1 − 0.74 z⁻¹)``.
+
+Fail-safe (issue 6): ``step()`` first screens the measurements with a
+:class:`~flexarm.control.guard.MeasurementGuard` (the rule is in that module). A bad
+value is replaced by the channel's last good one; after ``max_bad_samples`` bad samples
+in a row the controller falls back — ``"rest"``: the inner loop holds the motor at its
+last good angle (``tip_reference`` and ``motor_reference`` then report that angle);
+``"nominal"``: the gain ``m̂_n`` returns to the nominal tip mass and the estimator
+stops. The released or rejected estimate is recorded as an event; ``events`` and
+``bad_samples`` report what happened since ``reset()``.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ from ..adapt.payload_estimator import PayloadEstimator
 from ..errors import DesignError, describe
 from ..model.arm import Arm
 from .discrete import DiscreteFilter
+from .guard import NOMINAL, REST, MeasurementGuard, SafetySettings
 from .motor_loop import MotorLoop
 from .profiles import ParabolicProfile
 
@@ -95,11 +105,15 @@ class MinimumPhaseController:
         A :class:`PayloadEstimator` (used when ``adaptive``).
     settle_time
         Added after the profile's end in ``horizon`` [s].
+    safety
+        Measurement screening and fallback (:class:`~flexarm.control.guard.SafetySettings`);
+        ``None``: the defaults.
     """
 
     def __init__(self, arm: Arm, profile: ParabolicProfile, motor_loop: MotorLoop, *,
                  pd: LeadPD = PAPER_TIP_PD, adaptive: bool = False,
-                 estimator: PayloadEstimator | None = None, settle_time: float = 1.0) -> None:
+                 estimator: PayloadEstimator | None = None, settle_time: float = 1.0,
+                 safety: SafetySettings | None = None) -> None:
         if not arm.is_minimum_phase():
             raise DesignError(
                 f"arm {arm.name!r}: the tip transfer function has right half-plane zeros "
@@ -126,6 +140,8 @@ class MinimumPhaseController:
             raise DesignError("arm: EI*C_n*B is zero; the law (7) cannot be formed")
         self.gc = pd.discrete(self.period)
         self._gc = DiscreteFilter.from_tf(self.gc)
+        self.safety = SafetySettings() if safety is None else safety
+        self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.reset()
 
     def reset(self) -> None:
@@ -133,9 +149,22 @@ class MinimumPhaseController:
         self._gc.reset()
         if self.estimator is not None:
             self.estimator.reset()
+        self.guard.reset()
+        self._estimating = self.estimator  # None once the estimate is released or rejected
+        self._reverted = False             # the "nominal" fallback has been applied
         self.gain = self._nominal_mass  # m̂_n in Fig. 4
         self._signals = {"tip_reference": self.profile.initial, "motor_reference": 0.0,
                          "eta": 0.0, "gain_kg": self.gain, "payload_estimate_kg": math.nan}
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
+        return list(self.guard.events)
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples with at least one bad channel since ``reset()``."""
+        return self.guard.bad_samples
 
     @property
     def payload_estimate(self) -> float | None:
@@ -147,19 +176,75 @@ class MinimumPhaseController:
         return dict(self._signals)
 
     def step(self, t: float, motor_angle: float, mass_angles) -> float:
-        """Current [A] to apply at the next sample."""
+        """Current [A] to apply at the next sample.
+
+        Never raises on bad measurements (see the module docstring); the current is
+        always finite and within the inner loop's current limit.
+        """
         masses = np.asarray(mass_angles, dtype=float)
-        if self.estimator is not None:
-            self.estimator.update(t, motor_angle, masses)
-            if self.estimator.estimate is not None:
-                self.gain = self.estimator.estimate  # 5.2.1: retune m̂_n
+        clean = self.guard.screen(t, motor_angle, masses)
+        if not clean:
+            guard = self.guard
+            if guard.mode == REST:
+                return self._rest(guard.motor_angle, guard.mass_angles)
+            if not guard.ready:
+                return 0.0  # no value to hold yet: the arm rests before the motion
+            if guard.mode == NOMINAL and not self._reverted:
+                self._revert_to_nominal()
+            motor_angle, masses = guard.motor_angle, guard.mass_angles
+        estimator = self._estimating
+        if estimator is not None:
+            estimator.update(t, motor_angle, masses)
+            if estimator.estimate is not None:
+                self.gain = estimator.estimate  # 5.2.1: retune m̂_n
+            if estimator.done:
+                self._estimation_done(t)
         reference = self.profile.evaluate(t, 0)
         acceleration = self.profile.evaluate(t, 2)
         eta = self.gain * (acceleration + self._gc.step(reference - masses[-1]))
         motor_reference = (eta - float(self._row_a @ masses)) / self._row_b  # (7)
+        if not math.isfinite(motor_reference):
+            self.guard.output_failed(t, "motor reference", motor_reference, clean=clean)
+            return self._rest(motor_angle, masses)
         current = self.motor_loop.step(motor_reference, motor_angle, masses)
         running = None if self.estimator is None else self.estimator.running
         self._signals = {"tip_reference": reference, "motor_reference": motor_reference,
                          "eta": eta, "gain_kg": self.gain,
+                         "payload_estimate_kg": math.nan if running is None else running}
+        if not math.isfinite(current):
+            self.guard.output_failed(t, "current", current, clean=clean)
+            return self._rest(motor_angle, masses)
+        return current
+
+    # -- fail-safe ----------------------------------------------------------------------
+    def _estimation_done(self, t: float) -> None:
+        """Report the released or rejected estimate; stop feeding the estimator."""
+        estimator = self._estimating
+        self._estimating = None
+        self.guard.record(t, *self.estimate_event(estimator.estimate, estimator.rejected))
+
+    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
+        """``(kind, detail)`` of the event recorded when the estimate is released or
+        rejected."""
+        if estimate is not None:
+            return "estimate-released", f"{estimate * 1e3:.4g} g; gain m̂_n retuned"
+        return "estimate-rejected", (f"{rejected}; nominal tuning kept "
+                                     f"({self._nominal_mass * 1e3:.4g} g)")
+
+    def _revert_to_nominal(self) -> None:
+        """The ``"nominal"`` fallback: the nominal gain, no more estimation."""
+        self._reverted = True
+        self._estimating = None
+        self.gain = self._nominal_mass
+
+    def _rest(self, motor_angle: float, masses: np.ndarray) -> float:
+        """The rest mode's current; the signals report the angle the motor is held at."""
+        guard = self.guard
+        current = guard.rest_current(self.motor_loop, motor_angle, masses)
+        rest = guard.rest_angle
+        hold = self._signals["tip_reference"] if rest is None else rest
+        running = None if self.estimator is None else self.estimator.running
+        self._signals = {"tip_reference": hold, "motor_reference": hold, "eta": 0.0,
+                         "gain_kg": self.gain,
                          "payload_estimate_kg": math.nan if running is None else running}
         return current

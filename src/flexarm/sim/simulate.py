@@ -15,6 +15,11 @@ inside ``step()``; the simulator calls ``step()`` once per ``period``.
 The simulator records every signal at the sample instants in a
 :class:`SimulationResult`; plotting and metrics live in :mod:`flexarm.report` and
 :mod:`flexarm.analysis`.
+
+Faults (:mod:`flexarm.sim.faults`) are injected with ``faults=[...]``: sensor faults
+change what ``step()`` is given, plant faults change the actual arm mid-run, jitter
+moves the sample instants. Without faults the loop computes exactly what it computes
+with ``faults=()`` — the same random draws in the same order.
 """
 
 from __future__ import annotations
@@ -26,10 +31,11 @@ import numpy as np
 
 from ..errors import SimulationError, describe
 from ..model.arm import Arm
+from .faults import FaultInjector, check_faults
 from .plant import STICK, Plant
 from .sensors import Sensors
 
-__all__ = ["SimulationResult", "simulate"]
+__all__ = ["SimulationResult", "simulate", "run_length"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,7 +45,8 @@ class SimulationResult:
     Attributes
     ----------
     t
-        Sample instants [s], shape ``(N,)``.
+        Sample instants [s], shape ``(N,)`` (``k·T``; the true, jittered instants with a
+        :class:`~flexarm.sim.faults.SampleJitter` fault).
     motor_angle, mass_angles
         True plant angles [rad], shapes ``(N,)`` and ``(N, n)``.
     measured_motor_angle, measured_mass_angles
@@ -57,6 +64,14 @@ class SimulationResult:
         ``motor_reference``, ``payload_estimate``; each an array of shape ``(N,)``.
     events
         Friction transitions ``(time, "stick" | "slip+" | "slip-")``.
+    payload_estimate
+        The controller's ``payload_estimate`` at the end of the run [kg], or ``None``.
+    controller_events
+        The controller's fail-safe events ``(time, kind, detail)`` (its ``events``
+        attribute at the end of the run; see :mod:`flexarm.control.guard`), e.g.
+        ``"bad-sample"``, ``"fallback"``, ``"estimate-rejected"``.
+    faults
+        The faults injected (:mod:`flexarm.sim.faults`).
     """
 
     arm: Arm
@@ -74,6 +89,13 @@ class SimulationResult:
     signals: dict = field(default_factory=dict)
     events: tuple = ()
     payload_estimate: float | None = None
+    controller_events: tuple = ()
+    faults: tuple = ()
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples the controller screened out (its ``"bad-sample"`` events)."""
+        return sum(1 for event in self.controller_events if event[1] == "bad-sample")
 
     @property
     def tip_angle(self) -> np.ndarray:
@@ -93,9 +115,25 @@ class SimulationResult:
         return self.tip_reference - self.tip_angle
 
 
+def run_length(controller, duration: float | None) -> tuple[float, float]:
+    """``(period, duration)`` of a run: the controller's period and ``duration`` (default
+    ``controller.horizon``), both checked to be positive times [s]."""
+    period = float(getattr(controller, "period", float("nan")))
+    if not (math.isfinite(period) and period > 0):
+        raise SimulationError(f"controller.period: expected a positive time in s, got {describe(period)}")
+    if duration is None:
+        duration = getattr(controller, "horizon", None)
+        if duration is None:
+            raise SimulationError("duration: not given and the controller has no 'horizon'")
+    duration = float(duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise SimulationError(f"duration: expected a positive time in s, got {describe(duration)}")
+    return period, duration
+
+
 def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int | None = 0,
              sensors: Sensors | None = None, max_step: float = 2.5e-4,
-             initial_motor_angle: float = 0.0) -> SimulationResult:
+             initial_motor_angle: float = 0.0, faults=()) -> SimulationResult:
     """Run ``controller`` on the nonlinear plant of ``arm``.
 
     Parameters
@@ -117,18 +155,13 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         Largest integration step of the plant [s].
     initial_motor_angle
         The arm starts at rest, undeflected, at this angle [rad].
+    faults
+        Faults to inject (:mod:`flexarm.sim.faults`), applied in the order given; their
+        random draws come from generators of their own, seeded from ``seed``.
     """
-    period = float(getattr(controller, "period", float("nan")))
-    if not (math.isfinite(period) and period > 0):
-        raise SimulationError(f"controller.period: expected a positive time in s, got {describe(period)}")
-    if duration is None:
-        duration = getattr(controller, "horizon", None)
-        if duration is None:
-            raise SimulationError("duration: not given and the controller has no 'horizon'")
-    duration = float(duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise SimulationError(f"duration: expected a positive time in s, got {describe(duration)}")
+    period, duration = run_length(controller, duration)
     sensors = Sensors() if sensors is None else sensors
+    faults = check_faults(faults)
     rng = np.random.default_rng(seed)
     plant = Plant(arm, max_step=max_step)
     state = plant.initial_state(initial_motor_angle)
@@ -136,6 +169,14 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     n = arm.n
 
     t = np.arange(steps + 1) * period
+    injector = None
+    clock = t  # the instants the controller believes it samples at
+    if faults:
+        injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
+        t = injector.times
+        jitter = injector.jitter is not None
+        sensor_faults = injector.has_sensor_faults
+        actual = arm
     motor = np.empty(steps + 1)
     velocity = np.empty(steps + 1)
     masses = np.empty((steps + 1, n))
@@ -151,13 +192,20 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     controller.reset()
     held = 0.0  # nothing computed yet: the amplifier starts at zero
     for k in range(steps + 1):
+        if injector is not None:
+            changed = injector.plant_change(float(t[k]), actual)
+            if changed is not None:  # the state carries over to the changed arm
+                actual = changed
+                plant = Plant(actual, max_step=max_step)
         x = state.x
         motor[k], velocity[k] = x[0], x[1]
         masses[k] = x[2:2 + n]
         stuck[k] = state.mode == STICK
         m_motor, m_masses = sensors.measure(rng, x[0], x[2:2 + n])
+        if injector is not None and sensor_faults:
+            m_motor, m_masses = injector.measure(float(t[k]), m_motor, m_masses)
         measured_motor[k], measured_masses[k] = m_motor, m_masses
-        current = float(controller.step(float(t[k]), m_motor, m_masses.copy()))
+        current = float(controller.step(float(clock[k]), m_motor, m_masses.copy()))
         if not math.isfinite(current):
             raise SimulationError(
                 f"controller.step returned {describe(current)} at t={t[k]:.4f} s; expected a finite current in A"
@@ -168,7 +216,10 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
             for name, value in report().items():
                 signals.setdefault(name, []).append(value)
         if k < steps:
-            plant.advance(state, held, period, events, float(t[k]))
+            if injector is not None and jitter:
+                plant.advance(state, held, float(t[k + 1] - t[k]), events, float(t[k]))
+            else:
+                plant.advance(state, held, period, events, float(t[k]))
         held = current
 
     return SimulationResult(
@@ -178,4 +229,6 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         stuck=stuck,
         signals={name: np.asarray(values, dtype=float) for name, values in signals.items()},
         events=tuple(events), payload_estimate=getattr(controller, "payload_estimate", None),
+        controller_events=tuple(tuple(event) for event in getattr(controller, "events", ())),
+        faults=faults,
     )
