@@ -19,11 +19,12 @@ install: $(VENV)/.installed
 reproduce: install
 	$(BIN)/flexarm reproduce all --out $(OUT)
 
+# one BLAS thread: the matrices are tiny, and threads only contend on a small machine
 test: install
-	$(BIN)/python -m pytest
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest
 
 test-fast: install
-	$(BIN)/python -m pytest -m "not slow"
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -m "not slow"
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache build src/*.egg-info

@@ -1,35 +1,44 @@
-"""One two-mass adaptive experiment: flexarm's reference path vs the loop a
-python-control user writes today (a Python controller every 3 ms, ``solve_ivp`` over
-each interval with ``CF·sign(ω)`` friction), in the same process. Prints wall times and
-simulated seconds per wall second.
+"""Benchmark (a): one two-mass adaptive experiment (133 g tip, 4.9 s simulated) run by
 
-    .venv/bin/python benchmarks/single_run.py
+- the compiled path (``flexarm.sim.compiled.simulate_compiled``),
+- the reference path (``flexarm.simulate``),
+- the loop a python-control user writes today: a Python controller every 3 ms and
+  ``scipy.integrate.solve_ivp`` over each interval with ``CF·sign(ω)`` friction
+  (python-control cannot interconnect a continuous plant with a sampled controller),
+
+in the same process, as wall times and ratios. The controller design (``build_controller``,
+the same object for all three) is not timed; it is printed separately.
+
+    .venv/bin/python benchmarks/single_run.py [--repeat N]
 """
 
+import argparse
 import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 import flexarm
+from flexarm.sim.compiled import simulate_compiled
 from flexarm.sim.plant import Plant
 
-
-def reference(duration: float) -> float:
-    arm = flexarm.load_arm("two-mass")
-    ctrl = flexarm.build_controller(arm, "adaptive")
-    start = time.perf_counter()
-    flexarm.simulate(arm.with_tip_mass(0.133), ctrl, seed=0, duration=duration)
-    return time.perf_counter() - start
+DURATION = 4.9  # s: the adaptive experiment's horizon
 
 
-def naive(duration: float) -> float:
-    """The straightforward loop: solve_ivp per sample, friction as a sign function."""
-    arm = flexarm.load_arm("two-mass").with_tip_mass(0.133)
-    ctrl = flexarm.build_controller(flexarm.load_arm("two-mass"), "adaptive")
-    f, g = Plant(arm).linear_matrices()
-    cf, j, limit = arm.motor.coulomb_friction, arm.motor.inertia, arm.motor.current_limit
-    n = arm.n
+def best_of(function, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def solve_ivp_loop(actual, ctrl, duration: float) -> None:
+    """The straightforward loop: solve_ivp (RK45, rtol 1e-8) per sample interval."""
+    f, g = Plant(actual).linear_matrices()
+    cf, j, limit = actual.motor.coulomb_friction, actual.motor.inertia, actual.motor.current_limit
+    n = actual.n
 
     def rhs(t, x, current):
         dx = f @ x + g * current
@@ -39,7 +48,6 @@ def naive(duration: float) -> float:
     x = np.zeros(2 * n + 2)
     ctrl.reset()
     held = 0.0
-    start = time.perf_counter()
     for k in range(int(round(duration / ctrl.period))):
         t = k * ctrl.period
         current = ctrl.step(t, x[0], x[2:2 + n].copy())
@@ -47,15 +55,35 @@ def naive(duration: float) -> float:
                         rtol=1e-8, atol=1e-10)
         x = sol.y[:, -1]
         held = current
-    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20)
+    args = parser.parse_args()
+    nominal = flexarm.load_arm("two-mass")
+    start = time.perf_counter()
+    ctrl = flexarm.build_controller(nominal, "adaptive")
+    design = time.perf_counter() - start
+    actual = nominal.with_tip_mass(0.133)
+    start = time.perf_counter()
+    simulate_compiled(actual, ctrl, seed=0, fallback=False)  # loads (or compiles) the kernels
+    first = time.perf_counter() - start
+    compiled = best_of(lambda: simulate_compiled(actual, ctrl, seed=0, fallback=False), args.repeat)
+    reference = best_of(lambda: flexarm.simulate(actual, ctrl, seed=0), max(1, args.repeat // 10))
+    naive_duration = 1.0  # enough to measure it; per simulated second below
+    naive = best_of(lambda: solve_ivp_loop(actual, ctrl, naive_duration), 1)
+    per_s = {"compiled": compiled / DURATION, "reference": reference / DURATION,
+             "solve_ivp loop": naive / naive_duration}
+    print(f"design (build_controller, not timed below): {design:.3f} s; "
+          f"first compiled call (kernels loaded or compiled): {first:.2f} s")
+    print(f"{'implementation':16s} {'wall s per sim s':>18s} {'x real time':>12s} {'vs compiled':>12s}")
+    for name, cost in per_s.items():
+        print(f"{name:16s} {cost:18.6f} {1 / cost:12.0f} {cost / per_s['compiled']:12.0f}")
+    print(f"compiled: one {DURATION} s run in {compiled * 1e3:.2f} ms (best of {args.repeat}); "
+          f"{per_s['solve_ivp loop'] / per_s['compiled']:.0f}x the solve_ivp loop, "
+          f"{per_s['reference'] / per_s['compiled']:.0f}x the reference path")
 
 
 if __name__ == "__main__":
-    duration = 4.9
-    ours = reference(duration)
-    theirs = naive(1.0)  # 1 s is enough to measure it; scaled below
-    print(f"reference path: {ours:.2f} s wall for {duration} s simulated "
-          f"({duration / ours:.1f} simulated s per wall s)")
-    print(f"solve_ivp loop: {theirs:.2f} s wall for 1.0 s simulated "
-          f"({1.0 / theirs:.2f} simulated s per wall s)")
-    print(f"ratio (per simulated second): {theirs / (ours / duration):.1f}x")
+    main()

@@ -12,7 +12,8 @@ import pytest
 from flexarm.analysis.batch import (RECORD_COLUMNS, Scenario, ScenarioError, run_batch,
                                     run_scenario)
 from flexarm.analysis.sweep import (add_sweep_command, default_chunk_size, parse_range,
-                                    read_sweep, run_sweep, scenario_grid, sweep_map_figure)
+                                    random_scenarios, read_sweep, run_sweep, scenario_grid,
+                                    sweep_map_figure, sweep_scatter_figure)
 from flexarm.errors import FlexarmError, UnitError
 
 # wall_time_s is the only column allowed to differ between two executions
@@ -109,7 +110,8 @@ def test_scenario_grid_order_and_size():
 def test_default_chunk_size():
     assert default_chunk_size(6, 2) == 3       # one task per worker, not 6 tiny ones
     assert default_chunk_size(40, 2) == 5      # ceil(40 / 8)
-    assert default_chunk_size(10_000, 2) == 32  # capped
+    assert default_chunk_size(10_000, 2) == 256  # capped
+    assert default_chunk_size(1000, 2) == 125
     assert default_chunk_size(1, 4) == 1
 
 
@@ -144,6 +146,55 @@ def test_run_batch_order_and_columns(scenarios, serial):
 def test_run_batch_independent_of_workers(scenarios, serial):
     parallel = run_batch(scenarios, workers=2)
     pd.testing.assert_frame_equal(serial[COMPARED], parallel[COMPARED], check_exact=True)
+
+
+def test_reference_engine_gives_the_same_records(scenarios, serial):
+    """The compiled path (default) against the reference path: with the default
+    quantised encoder the loop is sensitive to the last bit (tests/test_compiled.py), so
+    the records agree to a stated tolerance, not bit for bit."""
+    reference = run_batch(scenarios, workers=1, engine="reference")
+    assert list(reference["stable"]) == list(serial["stable"])
+    good = serial["error"].isna()
+    for column, rtol in (("rms_tip_error_rad", 0.1), ("max_tip_error_rad", 0.1),
+                         ("payload_estimate_kg", 0.01), ("duration_s", 0.0)):
+        np.testing.assert_allclose(serial.loc[good, column], reference.loc[good, column],
+                                   rtol=rtol, err_msg=column)
+    with pytest.raises(ScenarioError, match="engine: expected one of compiled, reference, got 'fast'"):
+        run_batch(scenarios, workers=1, engine="fast")
+
+
+def test_random_scenarios_are_reproducible_and_in_range():
+    a = random_scenarios("single-mass", ["nominal", "adaptive"], samples=50,
+                         payloads=[0.02, 0.2], friction_scales=[0.5, 2.0], noises=[1e-4], seed=3)
+    b = random_scenarios("single-mass", ["nominal", "adaptive"], samples=50,
+                         payloads=[0.02, 0.2], friction_scales=[0.5, 2.0], noises=[1e-4], seed=3)
+    c = random_scenarios("single-mass", ["nominal", "adaptive"], samples=50,
+                         payloads=[0.02, 0.2], friction_scales=[0.5, 2.0], noises=[1e-4], seed=4)
+    assert a == b and a != c
+    assert len(a) == 100
+    assert [s.controller for s in a[:4]] == ["nominal", "adaptive", "nominal", "adaptive"]
+    assert all(a[2 * i].payload_kg == a[2 * i + 1].payload_kg for i in range(50))  # paired
+    payloads = np.array([s.payload_kg for s in a])
+    assert payloads.min() >= 0.02 and payloads.max() <= 0.2 and np.ptp(payloads) > 0.15
+    assert {s.mass_noise_rad for s in a} == {1e-4}
+    assert len({s.seed for s in a}) == 50
+    with pytest.raises(ScenarioError, match="samples: expected an integer >= 1, got 0"):
+        random_scenarios("single-mass", "nominal", samples=0, payloads=[0.05])
+
+
+def test_sweep_scatter_figure(tmp_path):
+    table = run_batch(random_scenarios("single-mass", ["nominal", "adaptive"], samples=3,
+                                       payloads=[0.01, 0.1], friction_scales=[1.0, 2.0]),
+                      workers=1)
+    figure = sweep_scatter_figure(table)
+    axes = figure.axes
+    assert [ax.get_title() for ax in axes[:2]] == ["nominal (3 runs)", "adaptive (3 runs)"]
+    assert axes[0].get_xlabel() == "tip mass incl. payload [g]"
+    assert axes[0].get_ylabel().endswith("[mrad]")
+    figure.savefig(tmp_path / "scatter.png")
+    assert (tmp_path / "scatter.png").stat().st_size > 10_000
+    with pytest.raises(ScenarioError, match="empty"):
+        sweep_scatter_figure(table.iloc[:0])
 
 
 def test_run_batch_rejects_bad_input():
@@ -239,6 +290,10 @@ def _cli_args(*argv):
     (["single-mass", "--payload", "54g", "--out", "r.csv"], r"^--out: expected a \.parquet"),
     (["single-mass", "--payload", "54g", "--plot", "m.gif"], r"^--plot: expected"),
     (["no-such-arm", "--payload", "54g"], r"^arm: unknown preset"),
+    (["single-mass", "--payload", "54g", "--samples", "0"], r"^--samples: expected an integer >= 1"),
+    (["single-mass", "--payload", "54g", "--samples", "4", "--seeds", "2"], r"^--samples: .*got both"),
+    (["single-mass", "--payload", "54g", "--samples", "4", "--sample-seed", "-1"],
+     r"^--sample-seed: expected an integer >= 0"),
 ])
 def test_cli_bad_arguments_raise_flexarm_error(argv, match):
     args = _cli_args(*argv)

@@ -12,12 +12,19 @@ processes (``concurrent.futures.ProcessPoolExecutor``); each run is seeded and b
 own controller, so the table does not depend on the number of workers, and its rows are
 in scenario order.
 
+Runs use the compiled simulation path (:mod:`flexarm.sim.compiled`, ``engine="compiled"``,
+the default) or the reference path (``engine="reference"``); both give the same records.
+Each process designs a controller once per (arm, controller kind) and reuses it for every
+scenario with that arm: the design is the nominal one and does not depend on the
+scenario's payload, friction, noise or seed.
+
 >>> from flexarm.analysis.batch import Scenario, run_batch
 >>> table = run_batch([Scenario("single-mass", 0.054, "adaptive")], workers=1)
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import operator
@@ -33,6 +40,7 @@ __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_fr
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
 
 CONTROLLERS = ("nominal", "adaptive")
+ENGINES = ("compiled", "reference")
 
 METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "duration_s")
@@ -120,32 +128,70 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
     }
 
 
-def run_scenario(scenario: Scenario) -> dict:
+def check_engine(engine) -> str:
+    """``engine`` if it is one of ``ENGINES``, else :class:`ScenarioError`."""
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine: expected one of {', '.join(ENGINES)}, got {describe(engine)}")
+    return engine
+
+
+def _arm_key(arm: str) -> tuple:
+    """Cache key of an arm: the name, and for a file its size and modification time
+    (an edited file is designed anew)."""
+    try:
+        stat = os.stat(arm)
+    except OSError:
+        return (arm,)
+    return (os.path.abspath(arm), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=16)
+def _design(key: tuple, controller: str):
+    from ..control.design import build_controller
+    from ..model.presets import load_arm
+
+    nominal = load_arm(key[0])
+    return nominal, build_controller(nominal, controller)
+
+
+def nominal_design(arm: str, controller: str):
+    """``(nominal arm, controller)`` for a scenario's arm, designed once per process.
+
+    Errors are not cached: a failing design raises again on the next call.
+    """
+    return _design(_arm_key(arm), controller)
+
+
+def run_scenario(scenario: Scenario, *, engine: str = "compiled") -> dict:
     """Simulate ``scenario``; its run record plus the scenario's fields. Never raises
     for a bad run (see the module docstring); ``KeyboardInterrupt`` still propagates.
 
     Fields: those of :func:`flexarm.analysis.metrics.run_record` (``experiment`` is
     ``"sweep"``, ``arm`` is the arm's name), then ``friction_scale``,
-    ``mass_noise_rad``, ``wall_time_s`` (wall-clock time of design + simulation) and
-    ``error`` (``None`` for a good run). ``duration_s`` is the simulated time.
+    ``mass_noise_rad``, ``wall_time_s`` (wall-clock time of the simulation, plus the
+    controller design the first time an arm is seen in the process) and ``error``
+    (``None`` for a good run). ``duration_s`` is the simulated time.
+
+    ``engine``: ``"compiled"`` (:func:`flexarm.sim.compiled.simulate_compiled`) or
+    ``"reference"`` (:func:`flexarm.sim.simulate`).
     """
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"scenario: expected a Scenario, got {describe(scenario)}")
-    from ..control.design import build_controller
-    from ..model.presets import load_arm
+    check_engine(engine)
+    from ..sim.compiled import simulate_compiled
     from ..sim.sensors import Sensors
     from ..sim.simulate import simulate
     from .metrics import run_record
 
     start = time.perf_counter()
     try:
-        nominal = load_arm(scenario.arm)
-        controller = build_controller(nominal, scenario.controller)
+        nominal, controller = nominal_design(scenario.arm, scenario.controller)
         actual = nominal.with_tip_mass(scenario.payload_kg)
         if scenario.friction_scale != 1.0:
             actual = actual.with_motor(actual.motor.with_friction_scale(scenario.friction_scale))
         sensors = Sensors(mass_noise=scenario.mass_noise_rad)
-        result = simulate(actual, controller, seed=scenario.seed, sensors=sensors)
+        run = simulate_compiled if engine == "compiled" else simulate
+        result = run(actual, controller, seed=scenario.seed, sensors=sensors)
         record = run_record(result, experiment="sweep", figure=None,
                             controller=scenario.controller)
     except FlexarmError as exc:
@@ -210,24 +256,37 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_batch(scenarios: Iterable[Scenario], *, workers: int | None = None):
+def run_chunk(chunk: Sequence[Scenario], engine: str = "compiled") -> list[dict]:
+    """The records of ``chunk``, run serially in order (one task of a batch or sweep)."""
+    return [run_scenario(scenario, engine=engine) for scenario in chunk]
+
+
+def run_batch(scenarios: Iterable[Scenario], *, workers: int | None = None,
+              engine: str = "compiled", chunk_size: int | None = None):
     """Run ``scenarios`` and return their records as a ``pandas.DataFrame``.
 
     ``workers`` processes (default: the usable cores; ``1`` runs in this process). Rows
     are in scenario order (column ``scenario_index``) and identical, except
-    ``wall_time_s``, for any number of workers. On ``KeyboardInterrupt`` the pending
-    runs are cancelled and the interrupt re-raised.
+    ``wall_time_s``, for any number of workers. ``engine``: see :func:`run_scenario`.
+    ``chunk_size``: scenarios per task (default: a few tasks per worker, so that the
+    per-task overhead and each process's one-off design and kernel loading are shared).
+    On ``KeyboardInterrupt`` the pending runs are cancelled and the interrupt re-raised.
     """
     items = check_scenarios(scenarios)
+    check_engine(engine)
     workers = available_cores() if workers is None else check_workers(workers)
     workers = max(1, min(workers, len(items)))
     if workers == 1:
-        return records_frame([run_scenario(s) for s in items])
+        return records_frame(run_chunk(items, engine))
+    if chunk_size is None:
+        chunk_size = max(1, math.ceil(len(items) / (4 * workers)))
+    chunk_size = check_workers(chunk_size, field="chunk_size")
+    chunks = [items[i:i + chunk_size] for i in range(0, len(items), chunk_size)]
     context = multiprocessing.get_context("spawn")  # no fork of a threaded parent
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
     try:
-        futures = [executor.submit(run_scenario, s) for s in items]
-        records = [future.result() for future in futures]
+        futures = [executor.submit(run_chunk, chunk, engine) for chunk in chunks]
+        records = [record for future in futures for record in future.result()]
     except BaseException:
         executor.shutdown(wait=False, cancel_futures=True)
         raise

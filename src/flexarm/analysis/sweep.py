@@ -1,6 +1,7 @@
 """Parameter sweeps on Dask: payload × friction × sensor noise × controller × seed.
 
 - :func:`scenario_grid` builds the list of :class:`~flexarm.analysis.batch.Scenario`;
+  :func:`random_scenarios` draws them at random (Monte Carlo) over the same ranges;
 - :func:`parse_range` reads ``"20g:200g:10"`` (start:stop:count), ``"54g,133g"`` or ``"0.1mrad"``;
 - :func:`run_sweep` runs the scenarios on Dask — an embedded ``LocalCluster`` bound to
   127.0.0.1 with no dashboard, or an existing scheduler — in chunks, each chunk one task
@@ -29,14 +30,15 @@ from typing import Iterable, Sequence
 from ..errors import FlexarmError, UnitError, describe
 from ..units import parse_quantity
 from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
-                    check_scenarios, check_workers, records_frame, run_scenario)
+                    check_engine, check_scenarios, check_workers, records_frame, run_chunk)
 
-__all__ = ["scenario_grid", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
+__all__ = ["scenario_grid", "random_scenarios", "sweep_scatter_figure", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
            "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY"]
 
 PARQUET_METADATA_KEY = b"flexarm.sweep"
-MIN_CHUNK = 4    # runs per task when there are enough of them (≈ 1–3 s of work)
-MAX_CHUNK = 32   # so progress, load balance and Ctrl-C losses stay fine-grained
+MIN_CHUNK = 4    # runs per task when there are enough of them
+MAX_CHUNK = 256  # compiled runs take ~2–10 ms: 256 of them ≈ 1 s, so progress, load
+                 # balance and Ctrl-C losses stay fine-grained
 
 
 # --------------------------------------------------------------------------- grid, ranges
@@ -70,6 +72,40 @@ def scenario_grid(arm: str, payloads, controllers, friction_scales=(1.0,), noise
                      mass_noise_rad=noise, seed=seed)
             for friction in friction_scales for noise in noises for payload in payloads
             for controller in controllers for seed in seeds]
+
+
+def _bounds(name: str, values) -> tuple[float, float]:
+    items = [float(v) for v in _values(name, values)]
+    return min(items), max(items)
+
+
+def random_scenarios(arm: str, controllers, *, samples: int, payloads, friction_scales=(1.0,),
+                     noises=(1e-4,), seed: int = 0) -> list[Scenario]:
+    """``samples`` random points, each run with every controller (paired comparison).
+
+    Each point draws its payload, friction scale and noise independently and uniformly
+    between the smallest and largest of the given values (a single value is fixed), and
+    a noise seed, from ``numpy.random.default_rng(seed)``: the same ``seed`` gives the
+    same scenarios. Order: point, then controller.
+    """
+    import numpy as np
+
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ScenarioError(f"samples: expected an integer >= 1, got {describe(samples)}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"seed: expected an integer >= 0, got {describe(seed)}")
+    controllers = [controllers] if isinstance(controllers, str) else _values("controllers", controllers)
+    ranges = [_bounds("payloads", payloads), _bounds("friction_scales", friction_scales),
+              _bounds("noises", noises)]
+    rng = np.random.default_rng(seed)
+    points = rng.uniform([low for low, _ in ranges], [high for _, high in ranges],
+                         size=(samples, 3))
+    seeds = rng.integers(0, 2**31 - 1, size=samples)
+    return [Scenario(arm=arm, payload_kg=float(payload), controller=controller,
+                     friction_scale=float(friction), mass_noise_rad=float(noise),
+                     seed=int(run_seed))
+            for (payload, friction, noise), run_seed in zip(points, seeds)
+            for controller in controllers]
 
 
 def _tidy(value: float) -> float:
@@ -149,8 +185,9 @@ def parse_range(text: str, unit: str, field: str, *, positive: bool = False,
 
 def default_chunk_size(n_scenarios: int, workers: int) -> int:
     """Runs per Dask task: ``ceil(n / (4·workers))`` (about four tasks per worker),
-    raised to ``min(4, ceil(n / workers))`` so a task is ≥ ~1 s of work without idling
-    workers on a small sweep, and capped at 32. Always ≥ 1.
+    raised to ``min(4, ceil(n / workers))`` so that small sweeps do not pay the per-task
+    overhead (about 1.6 ms here) on every run without idling workers, and capped at
+    256 (about a second of compiled runs). Always ≥ 1.
     """
     if n_scenarios <= 0:
         return 1
@@ -158,11 +195,6 @@ def default_chunk_size(n_scenarios: int, workers: int) -> int:
     per_worker = math.ceil(n_scenarios / workers)
     size = max(math.ceil(n_scenarios / (4 * workers)), min(MIN_CHUNK, per_worker))
     return max(1, min(size, MAX_CHUNK))
-
-
-def _run_chunk(chunk: Sequence[Scenario]) -> list[dict]:
-    """One Dask task: the scenarios of ``chunk``, serially, in order."""
-    return [run_scenario(scenario) for scenario in chunk]
 
 
 def _check_out(out) -> Path | None:
@@ -237,7 +269,8 @@ def _connect(scheduler, workers: int):
 
 
 def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, workers: int = 2,
-              chunk_size: int | None = None, progress: bool = True, out=None):
+              chunk_size: int | None = None, progress: bool = True, out=None,
+              engine: str = "compiled"):
     """Run ``scenarios`` on Dask; the same table as :func:`~flexarm.analysis.batch.run_batch`.
 
     Parameters
@@ -256,6 +289,9 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         Show a tqdm progress bar on stderr.
     out
         A ``.parquet`` path: the table is written there (atomically).
+    engine
+        ``"compiled"`` (default) or ``"reference"``: the simulation path
+        (:func:`~flexarm.analysis.batch.run_scenario`).
 
     On ``KeyboardInterrupt`` the tasks not yet finished are cancelled, the finished runs
     are written to ``out`` (metadata ``partial: true``; the returned table would carry
@@ -265,6 +301,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
     """
     items = check_scenarios(scenarios)
     workers = check_workers(workers)
+    check_engine(engine)
     if chunk_size is not None:
         chunk_size = check_workers(chunk_size, field="chunk_size")
     path = _check_out(out)
@@ -290,7 +327,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         futures = {}
         for number, first in enumerate(starts):
             chunk = tuple(items[first:first + chunk_size])
-            future = client.submit(_run_chunk, chunk, key=f"flexarm-sweep-{token}-{number}",
+            future = client.submit(run_chunk, chunk, engine, key=f"flexarm-sweep-{token}-{number}",
                                    pure=False)
             futures[future] = first
         bar = tqdm(total=len(items), unit="run", desc="sweep", file=sys.stderr,
@@ -508,6 +545,59 @@ def sweep_map_figure(df, *, value: str = "rms_tip_error_rad"):
     return fig
 
 
+def sweep_scatter_figure(df, *, value: str = "rms_tip_error_rad"):
+    """``value`` against the payload for randomly sampled scenarios, one panel per
+    controller; the colour is the friction scale, unstable or failed runs are crosses.
+    Returns a ``matplotlib.figure.Figure`` (Agg canvas; ``fig.savefig(path)``).
+    """
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    needed = {"payload_kg", "controller", "friction_scale", "stable", value}
+    missing = sorted(needed - set(getattr(df, "columns", ())))
+    if missing:
+        raise ScenarioError(f"df: expected a sweep table with columns {', '.join(sorted(needed))}; "
+                            f"missing {', '.join(missing)}")
+    if len(df) == 0:
+        raise ScenarioError("df: the sweep table is empty; nothing to plot")
+    label, scale, unit = _display(value)
+    known = [c for c in CONTROLLERS if c in set(df["controller"])]
+    controllers = known + sorted(set(df["controller"]) - set(known))
+    fig = Figure(figsize=(4.2 * len(controllers) + 1.0, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(controllers), sharey=True, squeeze=False)[0]
+    frictions = np.asarray(df["friction_scale"], dtype=float)
+    low, high = float(frictions.min()), float(frictions.max())
+    mappable = None
+    for ax, controller in zip(axes, controllers):
+        rows = df[df["controller"] == controller]
+        payload = np.asarray(rows["payload_kg"], dtype=float) * 1e3
+        values = np.asarray(rows[value], dtype=float) * scale
+        good = np.asarray(rows["stable"], dtype=bool) & np.isfinite(values) & (values > 0)
+        if "error" in rows.columns:
+            good &= rows["error"].isna().to_numpy()
+        mappable = ax.scatter(payload[good], values[good], c=np.asarray(rows["friction_scale"])[good],
+                              s=14, cmap="viridis", vmin=low, vmax=max(high, low + 1e-12),
+                              label="stable")
+        bad = ~good
+        top = np.nanmax(values[good]) if good.any() else 1.0
+        ax.scatter(payload[bad], np.where(np.isfinite(values[bad]) & (values[bad] > 0),
+                                          np.minimum(values[bad], 10 * top), 10 * top),
+                   marker="x", color="#b00000", s=18, label="unstable or failed")
+        ax.set_yscale("log")
+        ax.set_xlabel("tip mass incl. payload [g]")
+        ax.set_title(f"{controller} ({len(rows)} runs)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel(f"{label} [{unit}]")
+    axes[-1].legend(loc="upper right", fontsize=8)
+    if mappable is not None and high > low:
+        fig.colorbar(mappable, ax=list(axes), label="Coulomb friction scale [× nominal CF]")
+    arm = ", ".join(map(str, dict.fromkeys(df["arm"]))) if "arm" in df.columns else ""
+    fig.suptitle(f"{arm}: {label} over {len(df)} random scenarios")
+    return fig
+
+
 # --------------------------------------------------------------------------- CLI
 
 def add_sweep_command(subparsers):
@@ -527,7 +617,13 @@ def add_sweep_command(subparsers):
                        help="mass-angle sensor noise std. dev. (e.g. 0.1mrad or 0:0.5mrad:3); default 0.1mrad")
     sweep.add_argument("--controller", default="nominal,adaptive",
                        help="comma list of nominal, adaptive (default both)")
-    sweep.add_argument("--seeds", default="1", help="number of noise seeds 0..N-1 (default 1)")
+    sweep.add_argument("--seeds", default=None, help="number of noise seeds 0..N-1 (default 1)")
+    sweep.add_argument("--samples", default=None,
+                       help="instead of the grid: N random points drawn uniformly over the "
+                            "--payload, --friction and --noise ranges, each with its own "
+                            "noise seed and every --controller")
+    sweep.add_argument("--sample-seed", default="0",
+                       help="seed of the random points (default 0)")
     sweep.add_argument("--out", help="write the table to this .parquet file")
     sweep.add_argument("--plot", help="write heat maps of the RMS tip error to this PNG file")
     sweep.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port); "
@@ -535,6 +631,8 @@ def add_sweep_command(subparsers):
     sweep.add_argument("--workers", default="2",
                        help="worker processes of the local cluster (default 2)")
     sweep.add_argument("--chunk-size", default=None, help="runs per Dask task (default: automatic)")
+    sweep.add_argument("--engine", default="compiled", choices=("compiled", "reference"),
+                       help="simulation path: compiled (numba, default) or reference (Python)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.set_defaults(func=cmd_sweep)
     return sweep
@@ -566,22 +664,32 @@ def cmd_sweep(args) -> int:
         if controller not in CONTROLLERS:
             raise FlexarmError(f"--controller: expected a comma list of {', '.join(CONTROLLERS)}, "
                                f"got {args.controller!r}")
-    seeds = range(_count(args.seeds, "--seeds"))
+    if args.samples is not None and args.seeds is not None:
+        raise FlexarmError("--samples: random points draw their own noise seeds; "
+                           "expected either --samples or --seeds, got both")
+    seeds = range(_count(args.seeds if args.seeds is not None else 1, "--seeds"))
     workers = _count(args.workers, "--workers")
     chunk_size = None if args.chunk_size is None else _count(args.chunk_size, "--chunk-size")
     if args.out is not None and Path(args.out).suffix.lower() != ".parquet":
         raise FlexarmError(f"--out: expected a .parquet path, got {args.out!r}")
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
         raise FlexarmError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
-    scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
+    if args.samples is not None:
+        scenarios = random_scenarios(args.arm, controllers, samples=_count(args.samples, "--samples"),
+                                     payloads=payloads, friction_scales=frictions, noises=noises,
+                                     seed=_count(args.sample_seed, "--sample-seed", minimum=0))
+    else:
+        scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
     started = time.perf_counter()
     table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers, chunk_size=chunk_size,
-                      progress=not args.no_progress, out=args.out)
+                      progress=not args.no_progress, out=args.out, engine=args.engine)
     wall = time.perf_counter() - started
     failed = int(table["error"].notna().sum())
     unstable = int((~table["stable"]).sum()) - failed
+    simulated = float(table["duration_s"].sum(skipna=True))
     print(f"{len(table)} runs in {wall:.1f} s: {len(table) - unstable - failed} stable, "
-          f"{unstable} unstable, {failed} failed")
+          f"{unstable} unstable, {failed} failed; {simulated:.0f} simulated s "
+          f"({simulated / wall:.0f} per wall s, cluster start-up included)")
     if args.out is None:
         columns = ["payload_kg", "friction_scale", "mass_noise_rad", "controller", "seed",
                    "rms_tip_error_rad", "stable"]
@@ -589,7 +697,7 @@ def cmd_sweep(args) -> int:
     else:
         print(f"wrote {args.out}")
     if args.plot is not None:
-        figure = sweep_map_figure(table)
+        figure = sweep_scatter_figure(table) if args.samples is not None else sweep_map_figure(table)
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
         figure.savefig(args.plot, dpi=110)
         print(f"wrote {args.plot}")
