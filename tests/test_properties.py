@@ -298,28 +298,21 @@ def test_quasi_parabolic_ends_exactly_at_final(profile, late):
             assert profile.evaluate(t, order) == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: ParabolicProfile does not end exactly at `final`: after `end` the position is "
-    "initial + a·(D/2)² evaluated as 0.5a h² + a h² − 0.5a h², a few ulps off "
-    "initial + distance; e.g. ParabolicProfile(0.3, 1.0).evaluate(2.0) = "
-    "0.29999999999999993 != final 0.3 (QuasiParabolicProfile returns `final` exactly)"))
 @_settings(100)
 @example(ParabolicProfile(distance=0.3, duration=1.0), 1.0)
 @given(_profiles("parabolic"), st.floats(0.0, 10.0))
 def test_parabolic_ends_exactly_at_final(profile, late):
+    """(Was a bug: the position after the move was a few ulps off ``final``.)"""
     assert profile.evaluate(profile.end + late) == profile.final
+    assert profile.evaluate(np.array([profile.end + late]))[0] == profile.final
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: ParabolicProfile.evaluate(p.end, 2) is −a, not 0, when start + duration rounds "
-    "down (t − start < duration at t = end), although order 2 is meant to be 0 for "
-    "t − start >= duration; e.g. ParabolicProfile(distance=1.0, duration=0.25, start=0.1): "
-    "p.end = 0.35, 0.35 − 0.1 = 0.24999999999999997, evaluate(p.end, 2) = −64.0 and "
-    "evaluate(p.end, 1) = 1.8e-15 (quasi-parabolic: both 0)"))
 @_settings(100)
 @example(ParabolicProfile(distance=1.0, duration=0.25, start=0.1))
 @given(_profiles("parabolic"))
 def test_parabolic_is_at_rest_at_end(profile):
+    """(Was a bug: at ``t = end`` the acceleration could be −a when ``end − start``
+    rounds below ``duration``.)"""
     assert profile.evaluate(profile.end, 2) == 0.0
     assert profile.evaluate(profile.end, 1) == 0.0
 
