@@ -2,7 +2,9 @@
 (n = 1…20, a uniform beam lumped into n masses, nominal controller) and with the
 simulated time (two-mass arm, nominal controller held at rest after the move).
 
-For each n: the design time (``build_controller``: feedforward polynomials, LQR, inner-
+For each n (1…12 by default; ``--masses 15,20`` for more — the design alone then takes
+minutes: the feedforward's exact polynomials and the inner-loop preview solve grow
+fast with n): the design time (``build_controller``: feedforward polynomials, LQR, inner-
 loop preview), the plant's integration steps per 3 ms sample (``0.05/ρ(F)`` rules for
 stiff chains), and the compiled run's wall time per simulated second.
 
@@ -41,9 +43,9 @@ def chain(n: int) -> Arm:
                maneuver=Maneuver(distance=0.3, duration=1.0))
 
 
-def masses_table() -> None:
+def masses_table(masses) -> None:
     print(f"{'n':>3s} {'design s':>9s} {'steps/sample':>13s} {'run ms':>9s} {'wall ms per sim s':>18s}")
-    for n in (1, 2, 3, 4, 6, 8, 10, 12, 15, 20):
+    for n in masses:
         arm = chain(n)
         try:
             start = time.perf_counter()
@@ -70,5 +72,11 @@ def time_table() -> None:
 
 
 if __name__ == "__main__":
-    masses_table()
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--masses", default="1,2,3,4,6,8,10,12",
+                        help="comma list of lump counts (default 1,2,3,4,6,8,10,12)")
+    args = parser.parse_args()
+    masses_table([int(v) for v in args.masses.split(",")])
     time_table()

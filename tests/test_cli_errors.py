@@ -6,6 +6,7 @@ Every command is covered: ``simulate``, ``design``, ``sweep``, ``reproduce``. Th
 library side is in ``test_validation.py``.
 """
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -196,21 +197,54 @@ def test_installed_command(workdir, args, needle):
     assert _listing(workdir) == before
 
 
-# -- known gaps in cli.py / analysis/sweep.py (see the report of issue 6) -----------------------
-@pytest.mark.xfail(strict=True, reason="cli._cmd_simulate writes --json before --plot fails: the run "
-                   "record is left behind as if the command had succeeded (fix: check/prepare the "
-                   "--plot destination before simulating, or write both outputs only once both "
-                   "succeeded)")
+# -- outputs are not left behind by a failed command; limits; warnings ---------------------------
 def test_simulate_leaves_no_json_when_the_plot_fails(workdir, capsys):
     _fails_with_one_line(workdir, capsys, ["simulate", "good.toml", "--json", "run.json",
                                            "--plot", "a_file/run.png"],
                          "a_file", stdout_empty=False)
 
 
+@pytest.mark.parametrize("args, needle", [
+    (["--json", "a_file/run.json"], "--json: cannot write 'a_file/run.json': 'a_file' is not a folder"),
+    (["--plot", "a_file/deeper/run.png"], "--plot: cannot write 'a_file/deeper/run.png': 'a_file' is not a folder"),
+    (["--plot", "."], "--plot: '.' has no supported image suffix"),
+    (["--json", "x.json", "--plot", "folder.png"], "--plot: cannot write 'folder.png': it is a folder"),
+    (["--json", "same.png", "--plot", "same.png"], "--plot: 'same.png' is also the --json file"),
+])
+def test_simulate_checks_its_destinations_before_simulating(workdir, capsys, args, needle):
+    (workdir / "folder.png").mkdir()
+    _fails_with_one_line(workdir, capsys, ["simulate", "good.toml", *args], needle)
+
+
+def test_simulate_writes_into_a_new_folder(workdir, capsys):
+    assert main(["simulate", "good.toml", "--json", "new/run.json", "--plot", "new/deeper/run.png"]) == 0
+    assert (workdir / "new" / "run.json").stat().st_size > 100
+    assert (workdir / "new" / "deeper" / "run.png").stat().st_size > 1000
+    assert {p.name for p in (workdir / "new").rglob("*")} == {"run.json", "deeper", "run.png"}
+    umask = os.umask(0o022)
+    os.umask(umask)
+    mode = (workdir / "new" / "deeper" / "run.png").stat().st_mode & 0o777
+    assert mode == 0o666 & ~umask  # as a newly created file, not the temporary file's 0600
+
+
+def test_simulate_leaves_nothing_when_writing_the_figure_fails(workdir, capsys, monkeypatch):
+    import errno
+
+    import flexarm.report.figures as figures
+
+    def full_disk(fig, path):
+        Path(path).write_bytes(b"half a png")
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(figures, "save_figure", full_disk)
+    line = _fails_with_one_line(workdir, capsys, ["simulate", "good.toml", "--json", "run.json",
+                                                  "--plot", "run.png"],
+                                "--plot: run.png: cannot write it (No space left on device)",
+                                stdout_empty=False)
+    assert ".tmp" not in line
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="analysis.sweep.cmd_sweep writes --out (marked complete) "
-                   "before --plot fails (fix: check/prepare the --plot destination before running "
-                   "the sweep)")
 def test_sweep_leaves_no_table_when_the_plot_fails(workdir, capsys):
     _fails_with_one_line(workdir, capsys, ["sweep", "good.toml", "--payload", "54g", "--controller",
                                            "nominal", "--no-progress", "--out", "table.parquet",
@@ -218,27 +252,90 @@ def test_sweep_leaves_no_table_when_the_plot_fails(workdir, capsys):
                          "a_file", stdout_empty=False)
 
 
-@pytest.mark.xfail(strict=True, reason="analysis.sweep.cmd_sweep has no upper bound on --workers "
-                   "(an embedded LocalCluster of 100000 processes is started; likewise --seeds and "
-                   "the count of --payload start:stop:count are unbounded). Fix: refuse values above "
-                   "a documented limit (e.g. --workers <= available cores x 4, total runs <= 1e5) "
-                   "with one line naming the option")
-def test_sweep_refuses_too_many_workers(workdir, capsys, monkeypatch):
+@pytest.mark.slow
+def test_sweep_removes_the_table_when_writing_the_figure_fails(workdir, capsys, monkeypatch):
+    import errno
+
+    import flexarm.analysis.sweep as sweep
+
+    class FullDisk:
+        def savefig(self, path, **kwargs):
+            Path(path).write_bytes(b"half a png")
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(sweep, "sweep_map_figure", lambda table: FullDisk())
+    _fails_with_one_line(workdir, capsys, ["sweep", "good.toml", "--payload", "54g", "--controller",
+                                           "nominal", "--no-progress", "--workers", "1",
+                                           "--out", "table.parquet", "--plot", "map.png"],
+                         "--plot: map.png: cannot write it (No space left on device); removed "
+                         "table.parquet too", stdout_empty=False)
+
+
+@pytest.fixture()
+def no_cluster(monkeypatch):
+    """Make any attempt to start a Dask cluster fail loudly."""
     import distributed
 
-    def no_cluster(*args, **kwargs):
-        raise RuntimeError("LocalCluster started: --workers 100000 was not refused")
+    def refuse(*args, **kwargs):
+        raise RuntimeError("LocalCluster started: the arguments were not refused")
 
-    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)
+    monkeypatch.setattr(distributed, "LocalCluster", refuse)
+
+
+def test_sweep_refuses_too_many_workers(workdir, capsys, no_cluster):
+    from flexarm.analysis.batch import available_cores
+
+    limit = 4 * available_cores()
     _fails_with_one_line(workdir, capsys, ["sweep", "good.toml", "--payload", "54g", "--workers",
-                                           "100000", "--no-progress"], "--workers")
+                                           "100000", "--no-progress"],
+                         f"--workers: expected an integer <= {limit} (4 × the {available_cores()} "
+                         "usable cores), got '100000'")
 
 
-@pytest.mark.xfail(strict=True, reason="cli.main lets Python print a ModelConsistencyWarning in its "
-                   "default format (file:line, then the source line): the error is no longer the "
-                   "one line on stderr. Fix: in main(), show warnings as one line each, e.g. "
-                   "warnings.showwarning = lambda message, category, *rest, **kw: "
-                   "print(f'flexarm: warning: {message}', file=sys.stderr)")
+@pytest.mark.parametrize("args, needle", [
+    (["--payload", "54g", "--seeds", "100001"],
+     "--seeds: expected an integer <= 100000 (the most runs in one sweep), got '100001'"),
+    (["--payload", "54g", "--samples", "100001"],
+     "--samples: expected an integer <= 100000 (the most runs in one sweep), got '100001'"),
+    (["--payload", "54g", "--samples", "60000"],
+     "--samples × --controller: 60000 × 2 = 120000 runs; expected at most 100000 runs in one sweep"),
+    (["--payload", "54g", "--seeds", "50001"],
+     "--payload × --friction × --noise × --controller × --seeds: 1 × 1 × 1 × 2 × 50001 = 100002 "
+     "runs; expected at most 100000"),
+    (["--payload", "20g:200g:100", "--friction", "1:2:100", "--noise", "0:1mrad:11",
+      "--controller", "nominal"],
+     "--payload × --friction × --noise × --controller × --seeds: 100 × 100 × 11 × 1 × 1 = 110000 runs"),
+    # a count this large must be refused before any list is built (it would hang or exhaust memory)
+    (["--payload", "20g:200g:10000000000000"],
+     "--payload: the count of '20g:200g:10000000000000' must be at most 100000 (the most runs in "
+     "one sweep), got 10000000000000"),
+    (["--payload", "54g", "--friction", "0:2:100001"], "--friction: the count of '0:2:100001' must be at most"),
+    (["--payload", "54g", "--noise", "0:1mrad:1_000_000_000"], "--noise: the count of"),
+    (["--payload", ",".join(["54g"] * 100_001)], "--payload: the number of values in '54g,54g,"),
+    (["--payload", "54g", "--out", "a_file/t.parquet"], "--out: cannot write 'a_file/t.parquet': 'a_file' is not a folder"),
+    (["--payload", "54g", "--plot", "a_file"], "--plot: expected a .png, .pdf, .svg path, got 'a_file'"),
+])
+def test_sweep_limits(workdir, capsys, no_cluster, args, needle):
+    _fails_with_one_line(workdir, capsys, ["sweep", "good.toml", "--no-progress", *args], needle)
+
+
+def test_sweep_at_the_run_limit_is_accepted(workdir, capsys, monkeypatch):
+    """Exactly MAX_SWEEP_RUNS runs pass the checks (the sweep itself is not run here)."""
+    import flexarm.analysis.sweep as sweep
+
+    seen = {}
+
+    def fake_run_sweep(scenarios, **kwargs):
+        seen["n"] = len(scenarios)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    assert main(["sweep", "good.toml", "--payload", "20g:200g:100", "--friction", "1:2:10",
+                 "--noise", "0:1mrad:10", "--controller", "nominal,adaptive", "--seeds", "5",
+                 "--no-progress"]) == 130
+    assert seen["n"] == sweep.MAX_SWEEP_RUNS == 100_000
+
+
 def test_warnings_do_not_break_the_one_line_error(workdir):
     text = ARM.replace('input = ["2362.5 g/s^2"]', 'input = ["2370 g/s^2"]')  # 0.16 % off: a warning
     (workdir / "rounded.toml").write_text(text)
@@ -250,3 +347,19 @@ def test_warnings_do_not_break_the_one_line_error(workdir):
     assert all(line.startswith("flexarm: ") for line in lines), lines
     assert [line for line in lines if line.startswith("flexarm: error: ")] == [
         "flexarm: error: --payload: '20 m' has units of [length], expected a quantity convertible to kg"]
+    assert any(line.startswith("flexarm: warning: ") for line in lines), lines
+
+
+def test_main_restores_the_warning_machinery(workdir, capsys):
+    import warnings
+
+    before_show, before_filters = warnings.showwarning, list(warnings.filters)
+    text = ARM.replace('input = ["2362.5 g/s^2"]', 'input = ["2370 g/s^2"]')
+    (workdir / "rounded.toml").write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert main(["simulate", "rounded.toml", "--payload", "20 m"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith("flexarm: error: --payload: '20 m'")
+    assert all(line.startswith("flexarm: ") for line in err) and len(err) >= 2, err
+    assert warnings.showwarning is before_show and warnings.filters == before_filters

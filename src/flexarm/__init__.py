@@ -11,6 +11,7 @@ Part III* (CMU-RI-TR-89-15, 1989). SI units throughout.
 """
 
 from .control.design import build_controller
+from .control.guard import SafetySettings
 from .errors import FlexarmError
 from .model.arm import Arm, Beam, Maneuver, Motor
 from .model.presets import load_arm
@@ -19,7 +20,8 @@ from .sim.simulate import SimulationResult, simulate
 
 __version__ = "0.1.0"
 
-__all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "Sensors", "SimulationResult",
+__all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "SafetySettings", "Sensors",
+           "SimulationResult",
            "build_controller", "load_arm", "simulate", "simulate_compiled", "__version__"]
 
 

@@ -14,7 +14,14 @@
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
 Quantities take units (``133g``, ``0.5mrad``, ``2 s``); a bare number is SI. Errors
-print one line on stderr and exit with status 2.
+print one line on stderr and exit with status 2; Python warnings (e.g. a
+``ModelConsistencyWarning`` for an arm file) print one line each, ``flexarm: warning: ...``.
+
+Output files are never left behind looking complete by a command that failed: their
+destinations are checked before any simulation (the folder must exist or be creatable,
+and be writable), each file is written to a temporary file beside its destination and
+renamed into place, and ``simulate --json X --plot Y`` moves both only once both were
+written. ``flexarm sweep`` limits: see :func:`flexarm.analysis.sweep.cmd_sweep`.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import math
 import os
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 from .errors import FlexarmError
@@ -59,6 +67,93 @@ def _write_atomic(path: Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _check_destination(path: Path, field: str) -> Path:
+    """Check, before any work, that an output file can be written at ``path``.
+
+    Parameters
+    ----------
+    path
+        The destination of an output file.
+    field
+        The option that named it (``"--plot"``), for the error message.
+
+    Returns
+    -------
+    Path
+        ``path``, unchanged. Nothing is created: a missing folder is created only when
+        the file is written.
+
+    Raises
+    ------
+    FlexarmError
+        If ``path`` is an existing folder or other non-regular file, or its nearest
+        existing ancestor is not a folder or not writable.
+    """
+    expected = "expected a file path in a writable folder"
+    if path.is_dir() or (path.exists() and not path.is_file()):
+        kind = "a folder" if path.is_dir() else "not a regular file"
+        raise FlexarmError(f"{field}: cannot write {str(path)!r}: it is {kind}; {expected}")
+    folder = path.parent
+    while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
+        folder = folder.parent  # the nearest ancestor that exists (or a dangling link)
+    if folder.is_symlink() and not folder.exists():
+        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is a broken "
+                           f"symbolic link; {expected}")
+    if not folder.is_dir():
+        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is not a folder; "
+                           f"{expected}")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise FlexarmError(f"{field}: cannot write {str(path)!r}: the folder {str(folder)!r} is "
+                           f"not writable; {expected}")
+    return path
+
+
+def _temporary_beside(path: Path, field: str) -> Path:
+    """An empty temporary file next to ``path``, to be renamed onto it once complete.
+
+    Parameters
+    ----------
+    path
+        The destination; its folder is created if missing.
+    field
+        The option that named it, for the error message.
+
+    Returns
+    -------
+    Path
+        A hidden file ``.<name>.<random>.tmp<suffix>`` in the folder of ``path`` (the
+        suffix is kept so that writers choosing a format by suffix, e.g. matplotlib,
+        pick the right one), with the permissions a new file would get (umask applied).
+        The caller removes it if writing fails.
+
+    Raises
+    ------
+    FlexarmError
+        If the folder cannot be created or the file cannot be made.
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                   suffix=f".tmp{path.suffix}")
+    except OSError as exc:
+        raise FlexarmError(f"{field}: {path}: cannot write it ({exc.strerror or exc})") from None
+    try:
+        umask = os.umask(0o022)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
+    except (AttributeError, OSError):  # no fchmod (Windows): keep mkstemp's mode
+        pass
+    finally:
+        os.close(fd)
+    return Path(tmp)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` for the CLI: one line, ``flexarm: warning: <message>``."""
+    text = " ".join(str(message).splitlines()).strip() or category.__name__
+    print(f"flexarm: warning: {text}", file=sys.stderr if file is None else file, flush=True)
 
 
 def _progress(index: int, total: int, label: str) -> None:
@@ -139,9 +234,18 @@ def _cmd_simulate(args) -> int:
     from .sim.sensors import Sensors
     from .sim.simulate import simulate
 
-    if args.plot and Path(args.plot).suffix.lower() not in _PLOT_FORMATS:
+    plot = Path(args.plot) if args.plot else None
+    json_path = Path(args.json) if args.json else None
+    if plot is not None and plot.suffix.lower() not in _PLOT_FORMATS:
         raise FlexarmError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
                            f"{', '.join(_PLOT_FORMATS)}")
+    if json_path is not None:
+        _check_destination(json_path, "--json")
+    if plot is not None:
+        _check_destination(plot, "--plot")
+        if json_path is not None and plot.resolve() == json_path.resolve():
+            raise FlexarmError(f"--plot: {args.plot!r} is also the --json file; expected two "
+                               "different paths")
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
     if payload <= 0:
@@ -169,14 +273,40 @@ def _cmd_simulate(args) -> int:
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
     for key, value in record.items():
         print(f"{key:22s} {value}")
-    if args.json:
-        _write_atomic(Path(args.json), json.dumps(_json_ready(record), indent=2) + "\n")
-    if args.plot:
+    # The figure goes to a temporary file first; the run record is written, then the
+    # figure moved into place: a failure leaves neither output (nor a temporary file).
+    drawn = None
+    if plot is not None:
         fig = tip_response_figure([(args.controller, result)],
                                   title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
                                         f"{args.controller} controller")
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        save_figure(fig, Path(args.plot))
+        try:
+            drawn = _temporary_beside(plot, "--plot")
+            save_figure(fig, drawn)
+        except BaseException as exc:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+            if drawn is not None:
+                drawn.unlink(missing_ok=True)
+            if isinstance(exc, OSError):
+                raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc})") from None
+            raise
+    try:
+        if json_path is not None:
+            _write_atomic(json_path, json.dumps(_json_ready(record), indent=2) + "\n")
+        if drawn is not None:
+            try:
+                os.replace(drawn, plot)
+            except BaseException as exc:
+                if json_path is not None:
+                    json_path.unlink(missing_ok=True)
+                if isinstance(exc, OSError):
+                    raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc})") from None
+                raise
+    finally:
+        if drawn is not None:
+            drawn.unlink(missing_ok=True)  # gone already once moved into place
     return 0
 
 
@@ -272,7 +402,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``flexarm`` command; returns the exit status."""
+    """Entry point of the ``flexarm`` command; returns the exit status.
+
+    While the command runs, Python warnings are shown as one line each on stderr
+    (``flexarm: warning: <message>``); the warning filters and ``warnings.showwarning``
+    are restored when it returns.
+    """
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(argv)
+
+
+def _run(argv: list[str] | None) -> int:
+    """Parse ``argv``, run the command and turn its errors into one line on stderr."""
     try:
         args = _parser().parse_args(argv)
         return args.func(args)

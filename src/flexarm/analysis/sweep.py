@@ -600,6 +600,18 @@ def sweep_scatter_figure(df, *, value: str = "rms_tip_error_rad"):
 
 # --------------------------------------------------------------------------- CLI
 
+MAX_SWEEP_RUNS = 100_000
+"""The most runs ``flexarm sweep`` starts in one go: the size of the grid (payloads ×
+friction scales × noise levels × controllers × seeds) or ``--samples`` × controllers.
+At 2–10 ms a compiled run that is minutes to a quarter of an hour of CPU (hours with
+``--engine reference``) and a table of tens of MB; split a larger study into several
+sweeps."""
+MAX_WORKERS_PER_CORE = 4
+"""``--workers`` is at most this many times the usable cores
+(:func:`~flexarm.analysis.batch.available_cores`): more worker processes than that only
+cost memory and start-up time."""
+
+
 def add_sweep_command(subparsers):
     """Add ``flexarm sweep`` to an ``argparse`` subparsers object; returns its parser.
 
@@ -629,36 +641,93 @@ def add_sweep_command(subparsers):
     sweep.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port); "
                        "default: a local cluster on 127.0.0.1")
     sweep.add_argument("--workers", default="2",
-                       help="worker processes of the local cluster (default 2)")
+                       help=f"worker processes of the local cluster (default 2, at most "
+                            f"{MAX_WORKERS_PER_CORE} × the usable cores)")
     sweep.add_argument("--chunk-size", default=None, help="runs per Dask task (default: automatic)")
     sweep.add_argument("--engine", default="compiled", choices=("compiled", "reference"),
                        help="simulation path: compiled (numba, default) or reference (Python)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sweep.epilog = (f"At most {MAX_SWEEP_RUNS} runs per sweep (grid size × controllers × "
+                    "seeds, or samples × controllers).")
     sweep.set_defaults(func=cmd_sweep)
     return sweep
 
 
-def _count(text, field: str, *, minimum: int = 1) -> int:
+def _count(text, field: str, *, minimum: int = 1, maximum: int | None = None,
+           limit: str = "") -> int:
+    """``text`` read as an integer in ``[minimum, maximum]``, else :class:`FlexarmError`.
+
+    ``limit`` explains ``maximum`` in the message (e.g. ``" (the most runs in one
+    sweep)"``).
+    """
     try:
         value = int(str(text).strip())
     except ValueError:
         raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}") from None
     if value < minimum:
         raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}")
+    if maximum is not None and value > maximum:
+        raise FlexarmError(f"{field}: expected an integer <= {maximum}{limit}, got {text!r}")
     return value
+
+
+def _range_size(text) -> int | None:
+    """How many values :func:`parse_range` would give for ``text``, read without
+    building them; ``None`` if ``text`` is malformed (``parse_range`` then says why)."""
+    if not isinstance(text, str):
+        return None
+    spec = text.strip()
+    if ":" not in spec:
+        return spec.count(",") + 1
+    parts = spec.split(":")
+    if len(parts) != 3:
+        return None
+    try:
+        return int(parts[2].strip())
+    except ValueError:
+        return None
+
+
+def _bounded_range(text, unit: str, field: str, **checks) -> list[float]:
+    """:func:`parse_range`, refusing more than :data:`MAX_SWEEP_RUNS` values before any
+    is built (``"20g:200g:10000000000"`` is one error line, not a hung process)."""
+    size = _range_size(text)
+    if size is not None and size > MAX_SWEEP_RUNS:
+        what = "the count of" if ":" in text else "the number of values in"
+        raise FlexarmError(f"{field}: {what} {describe(text)} must be at most {MAX_SWEEP_RUNS} "
+                           f"(the most runs in one sweep), got {size}")
+    return parse_range(text, unit, field, **checks)
 
 
 _PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def cmd_sweep(args) -> int:
-    """Handler of ``flexarm sweep`` (``args`` from :func:`add_sweep_command`)."""
+    """Handler of ``flexarm sweep`` (``args`` from :func:`add_sweep_command`).
+
+    Every argument is checked before any cluster is started, each error a
+    :class:`~flexarm.errors.FlexarmError` naming the option, the value and what was
+    expected. Limits: ``--workers`` at most :data:`MAX_WORKERS_PER_CORE` × the usable
+    cores (checked also with ``--scheduler``, where it is ignored); ``--seeds``,
+    ``--samples``, the count of each ``start:stop:count`` range and the total number
+    of runs (payloads × friction scales × noise levels × controllers × seeds, or
+    samples × controllers) at most :data:`MAX_SWEEP_RUNS`.
+
+    The ``--out`` and ``--plot`` destinations are checked before the sweep (the folder
+    must exist or be creatable, and be writable). The figure is written to a temporary
+    file beside ``--plot`` and renamed into place; if drawing or writing it fails, the
+    table just written to ``--out`` is removed too, so that a failed command leaves no
+    output that looks complete. (On Ctrl-C during the sweep, the finished runs are
+    written to ``--out`` marked partial, as by :func:`run_sweep`.)
+    """
+    from ..cli import _check_destination
     from ..model.presets import load_arm
+    from .batch import available_cores
 
     load_arm(args.arm)  # an unknown arm is one error line, not a table of error rows
-    payloads = parse_range(args.payload, "kg", "--payload", positive=True)
-    frictions = parse_range(args.friction, "dimensionless", "--friction", non_negative=True)
-    noises = parse_range(args.noise, "rad", "--noise", non_negative=True)
+    payloads = _bounded_range(args.payload, "kg", "--payload", positive=True)
+    frictions = _bounded_range(args.friction, "dimensionless", "--friction", non_negative=True)
+    noises = _bounded_range(args.noise, "rad", "--noise", non_negative=True)
     controllers = [c.strip() for c in str(args.controller).split(",")]
     for controller in controllers:
         if controller not in CONTROLLERS:
@@ -667,17 +736,34 @@ def cmd_sweep(args) -> int:
     if args.samples is not None and args.seeds is not None:
         raise FlexarmError("--samples: random points draw their own noise seeds; "
                            "expected either --samples or --seeds, got both")
-    seeds = range(_count(args.seeds if args.seeds is not None else 1, "--seeds"))
-    workers = _count(args.workers, "--workers")
+    runs_limit = " (the most runs in one sweep)"
+    seeds = range(_count(args.seeds if args.seeds is not None else 1, "--seeds",
+                         maximum=MAX_SWEEP_RUNS, limit=runs_limit))
+    cores = available_cores()
+    workers = _count(args.workers, "--workers", maximum=MAX_WORKERS_PER_CORE * cores,
+                     limit=f" ({MAX_WORKERS_PER_CORE} × the {cores} usable cores)")
     chunk_size = None if args.chunk_size is None else _count(args.chunk_size, "--chunk-size")
     if args.out is not None and Path(args.out).suffix.lower() != ".parquet":
         raise FlexarmError(f"--out: expected a .parquet path, got {args.out!r}")
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
         raise FlexarmError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
+    out = None if args.out is None else _check_destination(Path(args.out), "--out")
+    plot = None if args.plot is None else _check_destination(Path(args.plot), "--plot")
     if args.samples is not None:
-        scenarios = random_scenarios(args.arm, controllers, samples=_count(args.samples, "--samples"),
-                                     payloads=payloads, friction_scales=frictions, noises=noises,
-                                     seed=_count(args.sample_seed, "--sample-seed", minimum=0))
+        samples = _count(args.samples, "--samples", maximum=MAX_SWEEP_RUNS, limit=runs_limit)
+        sample_seed = _count(args.sample_seed, "--sample-seed", minimum=0)
+        sizes = {"--samples": samples, "--controller": len(controllers)}
+    else:
+        sizes = {"--payload": len(payloads), "--friction": len(frictions), "--noise": len(noises),
+                 "--controller": len(controllers), "--seeds": len(seeds)}
+    total = math.prod(sizes.values())
+    if total > MAX_SWEEP_RUNS:
+        raise FlexarmError(f"{' × '.join(sizes)}: {' × '.join(map(str, sizes.values()))} = {total} "
+                           f"runs; expected at most {MAX_SWEEP_RUNS} runs in one sweep (split it "
+                           "into several)")
+    if args.samples is not None:
+        scenarios = random_scenarios(args.arm, controllers, samples=samples, payloads=payloads,
+                                     friction_scales=frictions, noises=noises, seed=sample_seed)
     else:
         scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
     started = time.perf_counter()
@@ -690,15 +776,55 @@ def cmd_sweep(args) -> int:
     print(f"{len(table)} runs in {wall:.1f} s: {len(table) - unstable - failed} stable, "
           f"{unstable} unstable, {failed} failed; {simulated:.0f} simulated s "
           f"({simulated / wall:.0f} per wall s, cluster start-up included)")
-    if args.out is None:
+    if out is None:
         columns = ["payload_kg", "friction_scale", "mass_noise_rad", "controller", "seed",
                    "rms_tip_error_rad", "stable"]
         print(table[columns].to_string(index=False))
-    else:
+    if plot is not None:
+        _write_sweep_figure(table, plot, scatter=args.samples is not None, table_path=out)
+    if out is not None:
         print(f"wrote {args.out}")
-    if args.plot is not None:
-        figure = sweep_scatter_figure(table) if args.samples is not None else sweep_map_figure(table)
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        figure.savefig(args.plot, dpi=110)
+    if plot is not None:
         print(f"wrote {args.plot}")
     return 0
+
+
+def _write_sweep_figure(table, plot: Path, *, scatter: bool, table_path: Path | None) -> None:
+    """Draw the figure of ``table`` and write it to ``plot`` (temporary file + rename).
+
+    Parameters
+    ----------
+    table
+        The sweep table.
+    plot
+        The destination (.png, .pdf or .svg).
+    scatter
+        :func:`sweep_scatter_figure` (random samples) instead of :func:`sweep_map_figure`.
+    table_path
+        The ``--out`` file already written for ``table``; removed if the figure fails.
+
+    Raises
+    ------
+    FlexarmError
+        If the figure cannot be written (an ``OSError``), naming ``--plot`` and the path;
+        other errors propagate. Either way the temporary file and ``table_path`` are gone.
+    """
+    from ..cli import _temporary_beside
+
+    drawn = None
+    try:
+        figure = sweep_scatter_figure(table) if scatter else sweep_map_figure(table)
+        drawn = _temporary_beside(plot, "--plot")
+        figure.savefig(drawn, dpi=110)
+        os.replace(drawn, plot)
+    except BaseException as exc:
+        if drawn is not None:
+            drawn.unlink(missing_ok=True)
+        if table_path is not None:
+            table_path.unlink(missing_ok=True)
+        removed = f"; removed {table_path} too, so that no output looks complete" if table_path else ""
+        if isinstance(exc, OSError):
+            raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc}){removed}") from None
+        if isinstance(exc, FlexarmError) and removed:
+            raise FlexarmError(f"{exc}{removed}") from None
+        raise
