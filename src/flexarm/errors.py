@@ -145,6 +145,17 @@ def _is_number_type(value) -> bool:
     return hasattr(value, "__float__")
 
 
+def _as_float(name: str, value, error: type[FlexarmError], expected: str) -> float:
+    """``float(value)`` of a real number; the ``TypeError`` flavour of ``error`` for other
+    types, ``error`` if it does not convert (overflow)."""
+    if not _is_number_type(value):
+        raise type_error(error)(f"{name}: expected {expected}, got {describe(value)}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise error(f"{name}: expected {expected}, got {describe(value)}") from None
+
+
 def positive_number(name: str, value, *, error: type[FlexarmError] = FlexarmError,
                     allow_zero: bool = False, unit: str = "") -> float:
     """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``), else ``error``.
@@ -155,12 +166,7 @@ def positive_number(name: str, value, *, error: type[FlexarmError] = FlexarmErro
     """
     suffix = f" {unit}" if unit else ""
     expected = f"a finite number >= 0{suffix}" if allow_zero else f"a finite number > 0{suffix}"
-    if not _is_number_type(value):
-        raise type_error(error)(f"{name}: expected {expected}, got {describe(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise error(f"{name}: expected {expected}, got {describe(value)}") from None
+    number = _as_float(name, value, error, expected)
     if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
         raise error(f"{name}: expected {expected}, got {describe(value)}")
     return number
@@ -175,12 +181,7 @@ def finite_number(name: str, value, *, error: type[FlexarmError] = FlexarmError,
     """
     suffix = f" in {unit}" if unit else ""
     expected = f"a finite non-zero number{suffix}" if nonzero else f"a finite number{suffix}"
-    if not _is_number_type(value):
-        raise type_error(error)(f"{name}: expected {expected}, got {describe(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise error(f"{name}: expected {expected}, got {describe(value)}") from None
+    number = _as_float(name, value, error, expected)
     if not math.isfinite(number) or (nonzero and number == 0):
         raise error(f"{name}: expected {expected}, got {describe(value)}")
     return number

@@ -44,7 +44,7 @@ from ..errors import DesignError, describe
 from ..model.arm import Arm
 from .feedback import FeedbackDesign
 from .feedforward import Feedforward
-from .guard import NOMINAL, REST, MeasurementGuard, SafetySettings
+from .guard import NOMINAL, REST, GuardReport, MeasurementGuard, SafetySettings
 from .motor_inverse import preview_command
 from .sampled_loop import tune_on_sampled_loop
 from .motor_loop import MotorLoop, MotorLoopDesign
@@ -53,7 +53,7 @@ from .profiles import QuasiParabolicProfile
 __all__ = ["GeneralController"]
 
 
-class GeneralController:
+class GeneralController(GuardReport):
     """Nominal or adaptive controller of Figs. 5 and 8 (inner loop included).
 
     Implements the controller interface (``period``, ``reset()``, ``step()``,
@@ -177,16 +177,6 @@ class GeneralController:
         self.guard.reset()
         self._estimating = self.estimator  # None after the "nominal" fallback
         self._abandoned = False            # the "nominal" fallback ended the estimation
-
-    @property
-    def events(self) -> list[tuple[float, str, str]]:
-        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
-        return list(self.guard.events)
-
-    @property
-    def bad_samples(self) -> int:
-        """Samples with at least one bad channel since ``reset()``."""
-        return self.guard.bad_samples
 
     @property
     def payload_estimate(self) -> float | None:

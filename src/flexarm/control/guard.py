@@ -86,7 +86,7 @@ import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
 
-__all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST"]
+__all__ = ["SafetySettings", "MeasurementGuard", "GuardReport", "FALLBACKS", "NORMAL", "NOMINAL", "REST"]
 
 FALLBACKS = ("rest", "nominal")
 
@@ -358,3 +358,19 @@ class MeasurementGuard:
             self._loop_idle = False
         current = motor_loop.step(self.rest_angle, motor_angle, masses)
         return current if math.isfinite(current) else 0.0
+
+
+class GuardReport:
+    """What a guarded controller (``self.guard``) reports: ``events``, ``bad_samples``."""
+
+    guard: MeasurementGuard
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
+        return list(self.guard.events)
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples with at least one bad channel since ``reset()``."""
+        return self.guard.bad_samples

@@ -38,7 +38,7 @@ from ..adapt.payload_estimator import PayloadEstimator
 from ..errors import DesignError, describe
 from ..model.arm import Arm
 from .discrete import DiscreteFilter
-from .guard import NOMINAL, REST, MeasurementGuard, SafetySettings
+from .guard import NOMINAL, REST, GuardReport, MeasurementGuard, SafetySettings
 from .motor_loop import MotorLoop
 from .profiles import ParabolicProfile
 
@@ -82,7 +82,7 @@ def _lead_from_tustin(gain: float, zero: float, pole: float, period: float) -> L
 PAPER_TIP_PD = _lead_from_tustin(3281.25, 0.987, 0.74, 0.003)
 
 
-class MinimumPhaseController:
+class MinimumPhaseController(GuardReport):
     """Nominal or adaptive controller of Figs. 4 and 10 (inner loop included).
 
     Implements the controller interface: ``period``, ``reset()``,
@@ -155,16 +155,6 @@ class MinimumPhaseController:
         self.gain = self._nominal_mass  # m̂_n in Fig. 4
         self._signals = {"tip_reference": self.profile.initial, "motor_reference": 0.0,
                          "eta": 0.0, "gain_kg": self.gain, "payload_estimate_kg": math.nan}
-
-    @property
-    def events(self) -> list[tuple[float, str, str]]:
-        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
-        return list(self.guard.events)
-
-    @property
-    def bad_samples(self) -> int:
-        """Samples with at least one bad channel since ``reset()``."""
-        return self.guard.bad_samples
 
     @property
     def payload_estimate(self) -> float | None:

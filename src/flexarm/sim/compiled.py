@@ -848,6 +848,32 @@ def _record_plant(out, k, x, regime, n):
 
 
 @_jit
+def _sample(out, k, x, regime, sens, noise, masses, guard_previous, guard_limit):
+    """Steps 1 of ``simulate`` at sample ``k``: record the plant, measure (into
+    ``masses``), apply the guard's test. Returns ``(measured θm, plausible)``."""
+    n = masses.size
+    _record_plant(out, k, x, regime, n)
+    motor = _measure(sens, x, n, noise, k, masses)
+    out.measured_motor[k] = motor
+    out.measured_masses[k, :] = masses
+    return motor, _plausible(motor, masses, guard_previous, k == 0, guard_limit)
+
+
+@_jit
+def _apply(pt, out, k, steps, x, regime, held, current, t, work):
+    """Steps 2–3 of ``simulate``: record the command, apply the held current over the
+    interval (saturated). False if the interval left the exact domain."""
+    out.command[k] = current
+    out.applied[k] = min(max(held, -pt.limit), pt.limit)
+    if k < steps:
+        if not _advance(pt, x, regime, held, t, out.events, out.event_count, work):
+            return False
+        if out.event_count[0] > out.events.shape[0]:
+            return False
+    return True
+
+
+@_jit
 def _plausible(motor_angle, masses, previous, first, limit):
     """The guard's test (:mod:`flexarm.control.guard`) on a sample following good ones:
     every channel finite and, after the first sample, within ``limit`` of its previous
@@ -892,11 +918,9 @@ def _run_minimum_phase(pt, sens, mp, ep, es, adaptive, gc_b, gc_a, gc_z, row_a, 
     work = _work(x.size)
     order = gc_z.size
     for k in range(steps + 1):
-        _record_plant(out, k, x, regime, n)
-        motor = _measure(sens, x, n, noise, k, masses)
-        out.measured_motor[k] = motor
-        out.measured_masses[k, :] = masses
-        if not _plausible(motor, masses, guard_previous, k == 0, guard_limit):
+        motor, plausible = _sample(out, k, x, regime, sens, noise, masses, guard_previous,
+                                   guard_limit)
+        if not plausible:
             return _UNSUPPORTED, k
         t = times[k]
         if adaptive:
@@ -917,13 +941,8 @@ def _run_minimum_phase(pt, sens, mp, ep, es, adaptive, gc_b, gc_a, gc_z, row_a, 
         row = out.signals[k]
         row[0], row[1], row[2], row[3] = reference[k], motor_reference, eta, scalars[0]
         row[4] = es.scalars[_E_RUNNING] if (adaptive and es.flags[_E_HAS_RUNNING]) else math.nan
-        out.command[k] = current
-        out.applied[k] = min(max(scalars[1], -pt.limit), pt.limit)
-        if k < steps:
-            if not _advance(pt, x, regime, scalars[1], t, out.events, out.event_count, work):
-                return _UNSUPPORTED, k
-            if out.event_count[0] > out.events.shape[0]:
-                return _UNSUPPORTED, k
+        if not _apply(pt, out, k, steps, x, regime, scalars[1], current, t, work):
+            return _UNSUPPORTED, k
         scalars[1] = current
     return _DONE, steps
 
@@ -986,15 +1005,10 @@ def _run_general(pt, sens, mp, ep, es, sup, gp, gs, times, noise, loop_state, x,
     work = _work(x.size)
     s = gs.scalars
     k0 = int(s[_G_K0])
-    motor_out, velocity_out, masses_out, stuck_out = out.motor, out.velocity, out.masses, out.stuck
     for k in range(k0, steps + 1):
-        motor_out[k], velocity_out[k], stuck_out[k] = x[0], x[1], regime[0] == 0
-        for i in range(n):
-            masses_out[k, i] = x[2 + i]
-        motor = _measure(sens, x, n, noise, k, masses)
-        out.measured_motor[k] = motor
-        out.measured_masses[k, :] = masses
-        if not _plausible(motor, masses, guard_previous, k == 0, guard_limit):
+        motor, plausible = _sample(out, k, x, regime, sens, noise, masses, guard_previous,
+                                   guard_limit)
+        if not plausible:
             return _UNSUPPORTED, k
         t = times[k]
         if gp.adaptive and gs.phase[0] <= _IDENTIFY:
@@ -1023,13 +1037,8 @@ def _run_general(pt, sens, mp, ep, es, sup, gp, gs, times, noise, loop_state, x,
         row[0], row[1], row[2] = s[_G_TIP_REFERENCE], s[_G_MOTOR_REFERENCE], s[_G_FEEDFORWARD]
         row[3], row[4] = gs.phase[0], s[_G_TIP_MASS]
         row[5] = es.scalars[_E_RUNNING] if (gp.adaptive and es.flags[_E_HAS_RUNNING]) else math.nan
-        out.command[k] = current
-        out.applied[k] = min(max(s[_G_HELD], -pt.limit), pt.limit)
-        if k < steps:
-            if not _advance(pt, x, regime, s[_G_HELD], t, out.events, out.event_count, work):
-                return _UNSUPPORTED, k
-            if out.event_count[0] > out.events.shape[0]:
-                return _UNSUPPORTED, k
+        if not _apply(pt, out, k, steps, x, regime, s[_G_HELD], current, t, work):
+            return _UNSUPPORTED, k
         s[_G_HELD] = current
     return _DONE, steps
 
