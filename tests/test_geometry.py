@@ -10,6 +10,8 @@ import math
 import control
 import numpy as np
 import pytest
+
+from flexarm.errors import ModelConsistencyWarning
 import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -140,8 +142,9 @@ def test_single_mass_reproduces_23_and_24(single_mass):
 
 def test_radius_from_identified_rejects_inconsistent_beams(two_mass):
     b = two_mass.beam
-    skewed = Beam(masses=b.masses, stiffness=b.stiffness, input=b.input,
-                  coupling=b.coupling * np.array([1.0, 1.1]), coupling_motor=b.coupling_motor)
+    with pytest.warns(ModelConsistencyWarning, match=r"beam.coupling_motor: expected H\*1 \+ h_\(n\+1\) = 0"):
+        skewed = Beam(masses=b.masses, stiffness=b.stiffness, input=b.input,
+                      coupling=b.coupling * np.array([1.0, 1.1]), coupling_motor=b.coupling_motor)
     assert radius_from_identified(skewed) is None       # H·1 + h ≠ 0
     flipped = Beam(masses=b.masses, stiffness=b.stiffness, input=b.input,
                    coupling=-b.coupling, coupling_motor=-b.coupling_motor)
