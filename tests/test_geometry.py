@@ -10,14 +10,13 @@ import math
 import control
 import numpy as np
 import pytest
-
-from flexarm.errors import ModelConsistencyWarning
 import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 import flexarm
+from flexarm.errors import ModelConsistencyWarning
 from flexarm.errors import ModelError
 from flexarm.model.arm import Arm, Beam
 from flexarm.model.geometry import (
