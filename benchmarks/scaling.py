@@ -12,8 +12,7 @@ stiff chains), and the compiled run's wall time per simulated second.
 """
 
 import time
-
-import numpy as np
+import timeit
 
 import flexarm
 from flexarm.errors import FlexarmError
@@ -27,12 +26,8 @@ REPEAT = 5
 
 
 def best(function, repeat=REPEAT) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+    """Shortest wall time of ``repeat`` calls [s]."""
+    return min(timeit.repeat(function, number=1, repeat=repeat))
 
 
 def chain(n: int) -> Arm:

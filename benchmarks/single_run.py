@@ -14,6 +14,7 @@ the same object for all three) is not timed; it is printed separately.
 
 import argparse
 import time
+import timeit
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -26,12 +27,8 @@ DURATION = 4.9  # s: the adaptive experiment's horizon
 
 
 def best_of(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+    """Shortest wall time of ``repeat`` calls [s]."""
+    return min(timeit.repeat(function, number=1, repeat=repeat))
 
 
 def solve_ivp_loop(actual, ctrl, duration: float) -> None:

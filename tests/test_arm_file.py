@@ -10,23 +10,10 @@ import flexarm
 from flexarm.errors import ModelError, UnitError
 from flexarm.model.arm_file import MAX_FILE_BYTES, read_arm_file
 
-MOTOR = """
-[motor]
-inertia = "6.24693e-4 kg*m^2"
-viscous_friction = "1.3739e-3 N*m*s/rad"
-torque_constant = "0.246759 N*m/A"
-coulomb_friction = "0.0325735 N*m"
-current_limit = "3 A"
-"""
+from arm_texts import MOTOR, SINGLE_MASS_BEAM
 
-IDENTIFIED = MOTOR + """
-[beam]
-masses = ["54 g"]
-stiffness = [["-2362.5 g/s^2"]]
-input = ["2362.5 g/s^2"]
-coupling = ["-0.674 lbf*in/rad"]
-coupling_motor = "0.674 lbf*in/rad"
 
+IDENTIFIED = MOTOR + SINGLE_MASS_BEAM + """
 [maneuver]
 distance = "0.3 rad"
 duration = "1000 ms"

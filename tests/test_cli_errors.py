@@ -17,22 +17,9 @@ import pytest
 from flexarm.cli import main
 from flexarm.model.arm_file import MAX_DEPTH, MAX_FILE_BYTES
 
-MOTOR = """
-[motor]
-inertia = "6.24693e-4 kg*m^2"
-viscous_friction = "1.3739e-3 N*m*s/rad"
-torque_constant = "0.246759 N*m/A"
-coulomb_friction = "0.0325735 N*m"
-current_limit = "3 A"
-"""
-ARM = 'name = "one"\n' + MOTOR + """
-[beam]
-masses = ["54 g"]
-stiffness = [["-2362.5 g/s^2"]]
-input = ["2362.5 g/s^2"]
-coupling = ["-0.674 lbf*in/rad"]
-coupling_motor = "0.674 lbf*in/rad"
+from arm_texts import MOTOR, SINGLE_MASS_BEAM
 
+ARM = 'name = "one"\n' + MOTOR + SINGLE_MASS_BEAM + """
 [maneuver]
 distance = "300 mrad"
 duration = "1 s"

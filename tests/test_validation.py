@@ -35,6 +35,8 @@ from flexarm.model.geometry import (beam_from_geometry, lumped_distributed_beam,
                                     radius_from_identified)
 from flexarm.units import MAX_TEXT, parse_quantity
 
+from arm_texts import MOTOR
+
 
 def _exact(text: str) -> str:
     """A regex matching ``text`` literally."""
@@ -393,14 +395,6 @@ def test_parse_quantity_refuses(value, error, message):
 
 
 # -- arm files ----------------------------------------------------------------------------------
-MOTOR = """
-[motor]
-inertia = "6.24693e-4 kg*m^2"
-viscous_friction = "1.3739e-3 N*m*s/rad"
-torque_constant = "0.246759 N*m/A"
-coulomb_friction = "0.0325735 N*m"
-current_limit = "3 A"
-"""
 IDENTIFIED = 'name = "two"\n' + MOTOR + """
 [beam]
 masses = ["54 g", "54 g"]

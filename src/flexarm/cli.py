@@ -54,6 +54,11 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message)
 
 
+def _write_error(field: str, path, exc: OSError) -> FlexarmError:
+    """The one-line error for an output ``path`` of option ``field`` that cannot be written."""
+    return FlexarmError(f"{field}: {path}: cannot write it ({exc.strerror or exc})")
+
+
 def _write_atomic(path: Path, text: str) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -138,7 +143,7 @@ def _temporary_beside(path: Path, field: str) -> Path:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
                                    suffix=f".tmp{path.suffix}")
     except OSError as exc:
-        raise FlexarmError(f"{field}: {path}: cannot write it ({exc.strerror or exc})") from None
+        raise _write_error(field, path, exc) from None
     try:
         umask = os.umask(0o022)
         os.umask(umask)
@@ -266,10 +271,11 @@ def _cmd_simulate(args) -> int:
         if duration < shortest:
             raise FlexarmError(f"--duration: expected at least {shortest:.2f} s for this "
                                f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
+    run = simulate
     if args.engine == "compiled":
-        from .sim.compiled import simulate_compiled as simulate
-    result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
-                      sensors=sensors, duration=duration)
+        from .sim.compiled import simulate_compiled as run
+    result = run(nominal.with_tip_mass(payload), controller, seed=args.seed,
+                 sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
     for key, value in record.items():
         print(f"{key:22s} {value}")
@@ -290,7 +296,7 @@ def _cmd_simulate(args) -> int:
             if drawn is not None:
                 drawn.unlink(missing_ok=True)
             if isinstance(exc, OSError):
-                raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc})") from None
+                raise _write_error("--plot", plot, exc) from None
             raise
     try:
         if json_path is not None:
@@ -302,7 +308,7 @@ def _cmd_simulate(args) -> int:
                 if json_path is not None:
                     json_path.unlink(missing_ok=True)
                 if isinstance(exc, OSError):
-                    raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc})") from None
+                    raise _write_error("--plot", plot, exc) from None
                 raise
     finally:
         if drawn is not None:

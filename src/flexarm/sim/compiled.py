@@ -50,9 +50,9 @@ from collections import namedtuple
 import numba
 import numpy as np
 
-from ..errors import FlexarmError, SimulationError, describe
+from ..errors import FlexarmError, describe
 from ..model.arm import Arm
-from .plant import STICK, Plant
+from .plant import Plant
 from .sensors import Sensors
 
 __all__ = ["simulate_compiled", "CompiledPathUnsupported", "supports"]
@@ -94,9 +94,6 @@ class CompiledPathUnsupported(FlexarmError):
 #: Every kernel: compiled once, cached on disk; float division by zero gives inf/NaN as
 #: in numpy (the reference arithmetic is numpy's).
 _jit = numba.njit(cache=True, error_model="numpy")
-#: Per-sample functions that take the parameter bundles: inlined into the loops, since
-#: passing a bundle through a call costs about 0.3 µs (copies and reference counts).
-_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 # ---------------------------------------------------------------------------------------
 # parameter bundles (immutable) and state bundles (arrays mutated in place by the kernels)
