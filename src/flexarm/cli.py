@@ -31,11 +31,11 @@ import json
 import math
 import os
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 
 from .errors import FlexarmError
+from .outputs import check_destination, temporary_beside, write_atomic, write_error
 from .units import parse_quantity
 
 __all__ = ["main"]
@@ -52,107 +52,6 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage dump
         raise _UsageError(message)
-
-
-def _write_error(field: str, path, exc: OSError) -> FlexarmError:
-    """The one-line error for an output ``path`` of option ``field`` that cannot be written."""
-    return FlexarmError(f"{field}: {path}: cannot write it ({exc.strerror or exc})")
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise FlexarmError(f"{path}: cannot write it ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _check_destination(path: Path, field: str) -> Path:
-    """Check, before any work, that an output file can be written at ``path``.
-
-    Parameters
-    ----------
-    path
-        The destination of an output file.
-    field
-        The option that named it (``"--plot"``), for the error message.
-
-    Returns
-    -------
-    Path
-        ``path``, unchanged. Nothing is created: a missing folder is created only when
-        the file is written.
-
-    Raises
-    ------
-    FlexarmError
-        If ``path`` is an existing folder or other non-regular file, or its nearest
-        existing ancestor is not a folder or not writable.
-    """
-    expected = "expected a file path in a writable folder"
-    if path.is_dir() or (path.exists() and not path.is_file()):
-        kind = "a folder" if path.is_dir() else "not a regular file"
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: it is {kind}; {expected}")
-    folder = path.parent
-    while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
-        folder = folder.parent  # the nearest ancestor that exists (or a dangling link)
-    if folder.is_symlink() and not folder.exists():
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is a broken "
-                           f"symbolic link; {expected}")
-    if not folder.is_dir():
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is not a folder; "
-                           f"{expected}")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: the folder {str(folder)!r} is "
-                           f"not writable; {expected}")
-    return path
-
-
-def _temporary_beside(path: Path, field: str) -> Path:
-    """An empty temporary file next to ``path``, to be renamed onto it once complete.
-
-    Parameters
-    ----------
-    path
-        The destination; its folder is created if missing.
-    field
-        The option that named it, for the error message.
-
-    Returns
-    -------
-    Path
-        A hidden file ``.<name>.<random>.tmp<suffix>`` in the folder of ``path`` (the
-        suffix is kept so that writers choosing a format by suffix, e.g. matplotlib,
-        pick the right one), with the permissions a new file would get (umask applied).
-        The caller removes it if writing fails.
-
-    Raises
-    ------
-    FlexarmError
-        If the folder cannot be created or the file cannot be made.
-    """
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
-                                   suffix=f".tmp{path.suffix}")
-    except OSError as exc:
-        raise _write_error(field, path, exc) from None
-    try:
-        umask = os.umask(0o022)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-    except (AttributeError, OSError):  # no fchmod (Windows): keep mkstemp's mode
-        pass
-    finally:
-        os.close(fd)
-    return Path(tmp)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -218,7 +117,7 @@ def _cmd_reproduce(args) -> int:
                 save_figure(fig, out / f"fig{figure}.png")
                 figures.append((f"fig{figure}.png", f"Figure {figure}: {TWO_MASS_CAPTIONS[figure]}"))
     summary = json.dumps(_json_ready(records), indent=2)
-    _write_atomic(out / "summary.json", summary + "\n")
+    write_atomic(out / "summary.json", summary + "\n")
     html_path = out / "index.html"
     write_index(html_path, title="flexarm — reproduction of Feliu, Rattan & Brown (1989), section 6",
                 figures=figures, claims=claims, records=records,
@@ -245,9 +144,9 @@ def _cmd_simulate(args) -> int:
         raise FlexarmError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
                            f"{', '.join(_PLOT_FORMATS)}")
     if json_path is not None:
-        _check_destination(json_path, "--json")
+        check_destination(json_path, "--json")
     if plot is not None:
-        _check_destination(plot, "--plot")
+        check_destination(plot, "--plot")
         if json_path is not None and plot.resolve() == json_path.resolve():
             raise FlexarmError(f"--plot: {args.plot!r} is also the --json file; expected two "
                                "different paths")
@@ -287,7 +186,7 @@ def _cmd_simulate(args) -> int:
                                   title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
                                         f"{args.controller} controller")
         try:
-            drawn = _temporary_beside(plot, "--plot")
+            drawn = temporary_beside(plot, "--plot")
             save_figure(fig, drawn)
         except BaseException as exc:
             import matplotlib.pyplot as plt
@@ -296,11 +195,11 @@ def _cmd_simulate(args) -> int:
             if drawn is not None:
                 drawn.unlink(missing_ok=True)
             if isinstance(exc, OSError):
-                raise _write_error("--plot", plot, exc) from None
+                raise write_error("--plot", plot, exc) from None
             raise
     try:
         if json_path is not None:
-            _write_atomic(json_path, json.dumps(_json_ready(record), indent=2) + "\n")
+            write_atomic(json_path, json.dumps(_json_ready(record), indent=2) + "\n")
         if drawn is not None:
             try:
                 os.replace(drawn, plot)
@@ -308,7 +207,7 @@ def _cmd_simulate(args) -> int:
                 if json_path is not None:
                     json_path.unlink(missing_ok=True)
                 if isinstance(exc, OSError):
-                    raise _write_error("--plot", plot, exc) from None
+                    raise write_error("--plot", plot, exc) from None
                 raise
     finally:
         if drawn is not None:
@@ -325,7 +224,7 @@ def _cmd_design(args) -> int:
     report = design_report(arm, build_controller(arm, "adaptive"))
     print(format_report(report))
     if args.json:
-        _write_atomic(Path(args.json), json.dumps(_json_ready(report), indent=2) + "\n")
+        write_atomic(Path(args.json), json.dumps(_json_ready(report), indent=2) + "\n")
     return 0
 
 
@@ -355,7 +254,7 @@ def _cmd_faults(args) -> int:
           f"{int(table['stable'].sum())} of {len(table)} runs stable")
     print(_format_fault_table(table))
     if args.out is not None:
-        _write_atomic(Path(args.out), table.to_csv(index=False))
+        write_atomic(Path(args.out), table.to_csv(index=False))
         print(f"wrote {args.out}")
     return 0
 

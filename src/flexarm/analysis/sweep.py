@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from ..errors import FlexarmError, UnitError, describe
+from ..outputs import check_destination, temporary_beside
 from ..units import parse_quantity
 from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
                     check_engine, check_scenarios, check_workers, records_frame, run_chunk)
@@ -720,7 +721,6 @@ def cmd_sweep(args) -> int:
     output that looks complete. (On Ctrl-C during the sweep, the finished runs are
     written to ``--out`` marked partial, as by :func:`run_sweep`.)
     """
-    from ..cli import _check_destination
     from ..model.presets import load_arm
     from .batch import available_cores
 
@@ -747,8 +747,8 @@ def cmd_sweep(args) -> int:
         raise FlexarmError(f"--out: expected a .parquet path, got {args.out!r}")
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
         raise FlexarmError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
-    out = None if args.out is None else _check_destination(Path(args.out), "--out")
-    plot = None if args.plot is None else _check_destination(Path(args.plot), "--plot")
+    out = None if args.out is None else check_destination(Path(args.out), "--out")
+    plot = None if args.plot is None else check_destination(Path(args.plot), "--plot")
     if args.samples is not None:
         samples = _count(args.samples, "--samples", maximum=MAX_SWEEP_RUNS, limit=runs_limit)
         sample_seed = _count(args.sample_seed, "--sample-seed", minimum=0)
@@ -809,12 +809,10 @@ def _write_sweep_figure(table, plot: Path, *, scatter: bool, table_path: Path | 
         If the figure cannot be written (an ``OSError``), naming ``--plot`` and the path;
         other errors propagate. Either way the temporary file and ``table_path`` are gone.
     """
-    from ..cli import _temporary_beside
-
     drawn = None
     try:
         figure = sweep_scatter_figure(table) if scatter else sweep_map_figure(table)
-        drawn = _temporary_beside(plot, "--plot")
+        drawn = temporary_beside(plot, "--plot")
         figure.savefig(drawn, dpi=110)
         os.replace(drawn, plot)
     except BaseException as exc:
