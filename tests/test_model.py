@@ -112,6 +112,47 @@ def test_coupling_torque_is_3(two_mass):
     assert_allclose(two_mass.coupling_torque(theta, 0.2), expected, rtol=1e-12)
 
 
+def test_plant_matrices_of_the_single_mass_arm_by_hand(single_mass):
+    # By hand, from the printed data of section 6.1 (the preset file), x = (θm, ωm, θ1, θ1'):
+    #   θm'  = ωm
+    #   J ωm' = K i − V ωm − c (θm − θ1)      (2), (3): H = −c, h2 = c, c = 0.674 lbf·in/rad
+    #   m θ1'' = k (θm − θ1)                  (1): EI·A = −k, EI·B = k, k = 2.3625 kg/s², m = 54 g
+    # J = 0.005529 lbf·in·s², V = 0.01216 lbf·in·s/rad, K = 2.184 lbf·in/A: the lbf·in
+    # cancels in c/J, V/J and K/J, so no unit conversion enters.
+    J, V, K, c = 0.005529, 0.01216, 2.184, 0.674
+    w2 = 2.3625 / 0.054  # 43.75 s⁻², (25)
+    expected_f = np.array([[0.0, 1.0, 0.0, 0.0],
+                           [-c / J, -V / J, c / J, 0.0],
+                           [0.0, 0.0, 0.0, 1.0],
+                           [w2, 0.0, -w2, 0.0]])
+    expected_g = np.array([0.0, K / J, 0.0, 0.0])
+    f, g = single_mass.plant_matrices()
+    assert f.shape == (4, 4) and g.shape == (4,)
+    assert_allclose(f, expected_f, rtol=1e-12, atol=1e-12)
+    assert_allclose(g, expected_g, rtol=1e-12)
+    # the payload enters only through M: the beam row scales with 1/m
+    heavy_f, heavy_g = single_mass.with_tip_mass(0.142).plant_matrices()
+    assert_allclose(heavy_f[3], [2.3625 / 0.142, 0.0, -2.3625 / 0.142, 0.0], rtol=1e-12)
+    assert_allclose(heavy_f[:3], expected_f[:3], rtol=1e-12, atol=1e-12)
+    assert_allclose(heavy_g, expected_g, rtol=1e-12)
+    # fresh arrays: changing one does not change the arm
+    f[:] = 0.0
+    g[:] = 0.0
+    assert_allclose(single_mass.plant_matrices()[0], expected_f, rtol=1e-12, atol=1e-12)
+
+
+def test_plant_matrices_leave_a_rigid_rotation_at_rest(two_mass):
+    # x = (θm, 0, θm·1, 0): no stress (B = −A·1), no coupling torque (H·1 + h = 0)
+    f, g = two_mass.plant_matrices()
+    rigid = np.array([1.0, 0.0, 1.0, 1.0, 0.0, 0.0])
+    assert_allclose(f @ rigid, np.zeros(6), atol=1e-9 * np.abs(f).max())
+    # a constant motor velocity with the beam following rigidly moves everything alike
+    spinning = np.array([0.0, 1.0, 0.0, 0.0, 1.0, 1.0])
+    v_over_j = two_mass.motor.viscous_friction / two_mass.motor.inertia
+    assert_allclose(f @ spinning, [1.0, -v_over_j, 1.0, 1.0, 0.0, 0.0], atol=1e-9 * np.abs(f).max())
+    assert_allclose(g, [0.0, two_mass.motor.torque_constant / two_mass.motor.inertia, 0, 0, 0, 0])
+
+
 @pytest.mark.parametrize("mass, message", [(-0.01, "tip mass"), (float("nan"), "tip mass"),
                                            (0.0, "tip mass")])
 def test_bad_tip_mass_is_a_model_error(single_mass, mass, message):

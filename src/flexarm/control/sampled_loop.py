@@ -26,10 +26,9 @@ __all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_sch
 
 
 def _plant(arm: Arm, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretisation of x = (θm, ωm, Θ, Θ') driven by the current (with coupling)."""
-    from ..sim.plant import Plant
-
-    f, g = Plant(arm).linear_matrices()
+    """ZOH discretisation of x = (θm, ωm, Θ, Θ') driven by the current (with coupling):
+    :meth:`~flexarm.model.arm.Arm.plant_matrices` held over ``period``."""
+    f, g = arm.plant_matrices()
     size = f.shape[0]
     big = np.zeros((size + 1, size + 1))
     big[:size, :size], big[:size, size] = f, g

@@ -393,6 +393,62 @@ class Arm:
         inv_m = 1.0 / self.beam.masses
         return inv_m[:, None] * self.beam.stiffness, inv_m * self.beam.input
 
+    def plant_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(F_slip, g)`` of the sliding plant without Coulomb friction, ``x' = F x + g i``.
+
+        The motor (2) with its coupling torque (3) and the beam (1), as a linear system
+        in the state ``x = (θm, ωm, Θ, Θ')`` (length ``2n + 2``) driven by the current
+        ``i``::
+
+            θm' = ωm
+            J ωm' = K i − V ωm − (H Θ + h_{n+1} θm)          (2), (3)
+            Θ''  = M⁻¹EI·A Θ + M⁻¹EI·B θm                     (1)
+
+        Returns
+        -------
+        F_slip : numpy.ndarray, shape (2n + 2, 2n + 2)
+            ::
+
+                ⎡   0        1      0     0 ⎤
+                ⎢ −h/J     −V/J   −H/J    0 ⎥
+                ⎢   0        0      0     I ⎥
+                ⎣ M⁻¹EI·B    0   M⁻¹EI·A  0 ⎦
+
+            with ``h = h_{n+1}``, ``H`` a row of ``n``, ``M⁻¹EI·B`` a column of ``n``
+            and ``M⁻¹EI·A`` the ``n × n`` block of :meth:`beam_matrices`.
+        g : numpy.ndarray, shape (2n + 2,)
+            ``(0, K/J, 0, …, 0)``.
+
+        Notes
+        -----
+        This is the plant while the motor turns (slip), with the Coulomb term
+        ``−CF·sign(θm')`` of (2) left out — exactly linear when ``CF = 0``. The simulator
+        (:class:`flexarm.sim.plant.Plant`) adds the friction regimes to it, and
+        :mod:`flexarm.control.sampled_loop` discretises it. Fresh arrays on every call.
+
+        Examples
+        --------
+        >>> import flexarm
+        >>> f, g = flexarm.load_arm("single-mass").plant_matrices()
+        >>> f.shape, g.shape
+        ((4, 4), (4,))
+        """
+        n = self.n
+        motor, beam = self.motor, self.beam
+        a, b = self.beam_matrices()
+        size = 2 * n + 2
+        f = np.zeros((size, size))
+        f[0, 1] = 1.0
+        f[1, 0] = -beam.coupling_motor / motor.inertia
+        f[1, 1] = -motor.viscous_friction / motor.inertia
+        f[1, 2:2 + n] = -beam.coupling / motor.inertia
+        f[2:2 + n, 2 + n:] = np.eye(n)
+        f[2 + n:, 0] = b
+        f[2 + n:, 2:2 + n] = a
+        g = np.zeros(size)
+        g[1] = motor.torque_constant / motor.inertia
+        return f, g
+
     def natural_frequencies(self) -> np.ndarray:
         """Clamped natural frequencies [rad/s], ascending (motor held fixed)."""
         a, _ = self.beam_matrices()
