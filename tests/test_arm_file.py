@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import flexarm
-from flexarm.errors import ModelError, UnitError
+from flexarm.errors import ModelError, ModelTypeError, UnitError
 from flexarm.model.arm_file import MAX_FILE_BYTES, read_arm_file
 
 from arm_texts import MOTOR, SINGLE_MASS_BEAM
@@ -62,8 +62,8 @@ def test_presets_are_shipped_as_arm_files():
      r"beam.input: expected shape \(1,\)"),
     (lambda t: t.replace('duration = "1000 ms"', 'duration = "-1 s"'), ModelError, "maneuver.duration"),
     (lambda t: t.replace('coupling_motor = "0.674 lbf*in/rad"', 'coupling_motor = ["0.674 lbf*in/rad"]'),
-     ModelError, r"\[beam\] coupling_motor: expected one quantity"),
-    (lambda t: "name = 3\n" + t, ModelError, "name: expected a non-empty string"),
+     ModelTypeError, r"\[beam\] coupling_motor: expected one quantity"),
+    (lambda t: "name = 3\n" + t, ModelTypeError, "name: expected a non-empty string"),
 ])
 def test_bad_files_name_the_field(tmp_path, edit, error, message):
     with pytest.raises(error, match=message):
@@ -115,7 +115,7 @@ lumps = 40
     assert arm.n == 40
     exact = euler_bernoulli_frequencies(0.5, 2.0, 0.12, 0.054, count=3)
     assert_allclose(arm.natural_frequencies()[:3], exact, rtol=5e-3)
-    with pytest.raises(ModelError, match="lumps: expected an integer"):
+    with pytest.raises(ModelTypeError, match="lumps: expected an integer"):
         read_arm_file(_write(tmp_path, text.replace("lumps = 40", 'lumps = "40"')))
     with pytest.raises(ModelError, match="unknown key"):
         read_arm_file(_write(tmp_path, text.replace("lumps = 40", "lumps = 40\npositions = []")))

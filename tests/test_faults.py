@@ -18,7 +18,7 @@ from flexarm.analysis.faults import (ENCODER_WRAP_RAD, FAULT_COLUMNS, run_fault_
                                      standard_faults, summarise_events)
 from flexarm.analysis.metrics import tip_metrics
 from flexarm.cli import main
-from flexarm.errors import SimulationError
+from flexarm.errors import FlexarmTypeError, FlexarmValueError, SimulationError
 from flexarm.sim.faults import (AmplifierSaturation, EncoderQuantisation, FrictionScale,
                                 NoiseBurst, PayloadChange, SampleJitter, SensorDropout,
                                 SensorGlitch, StuckSensor)
@@ -304,12 +304,16 @@ def test_standard_fault_set_is_placed_on_the_motion(single_mass):
     assert faults[0] == SensorDropout("tip", 1.3, 0.03)           # 0.2 s after the motion
     assert faults[5] == StuckSensor("tip", 0.6, 0.2)              # mid-motion
     assert faults[-1] == AmplifierSaturation(0.4)
-    with pytest.raises(flexarm.FlexarmError, match=r"^controller: expected one of nominal, adaptive, got 'clever'$"):
+    with pytest.raises(FlexarmValueError, match=r"^controller: expected one of nominal, adaptive, got 'clever'$"):
         run_fault_set(single_mass, "clever")
-    with pytest.raises(flexarm.FlexarmError, match=r"^arm: expected an Arm .*got 'single-mass'$"):
+    with pytest.raises(FlexarmTypeError, match=r"^controller: expected one of nominal, adaptive, got 3$"):
+        run_fault_set(single_mass, 3)
+    with pytest.raises(FlexarmTypeError, match=r"^arm: expected an Arm .*got 'single-mass'$"):
         run_fault_set("single-mass")
-    with pytest.raises(flexarm.FlexarmError, match=r"^seed: expected an integer >= 0, got -1$"):
+    with pytest.raises(FlexarmValueError, match=r"^seed: expected an integer >= 0, got -1$"):
         run_fault_set(single_mass, seed=-1)
+    with pytest.raises(FlexarmTypeError, match=r"^seed: expected an integer >= 0, got 1.5$"):
+        run_fault_set(single_mass, seed=1.5)
 
 
 #: docs/robustness.md: (stable, fallback) of every row, by arm and controller.

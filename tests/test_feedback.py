@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from flexarm.control.feedback import closed_loop_matrix, closed_loop_poles, lqr_design
-from flexarm.errors import DesignError
+from flexarm.errors import DesignError, DesignTypeError
 
 PAPER_GAINS = [0.4428, 0.5572, 0.0534, 0.1828]                     # (34)
 PAPER_POLES = [-3.79 - 7.375j, -3.79 + 7.375j, -6.61 - 40.506j, -6.61 + 40.506j]
@@ -48,15 +48,15 @@ def test_single_mass(single_mass):
     assert d.gains.shape == (2,) and np.all(d.poles.real < 0)
 
 
-@pytest.mark.parametrize("r1, r2, field", [
-    (np.eye(3), 1.0, "R1"),
-    (np.diag([1.0, -1.0, 0.0, 0.0]), 1.0, "R1"),
-    (np.triu(np.ones((4, 4))), 1.0, "R1"),
-    (np.eye(4), 0.0, "R2"),
-    (np.eye(4), "x", "R2"),
+@pytest.mark.parametrize("r1, r2, field, error", [
+    (np.eye(3), 1.0, "R1", DesignError),
+    (np.diag([1.0, -1.0, 0.0, 0.0]), 1.0, "R1", DesignError),
+    (np.triu(np.ones((4, 4))), 1.0, "R1", DesignError),
+    (np.eye(4), 0.0, "R2", DesignError),
+    (np.eye(4), "x", "R2", DesignTypeError),
 ])
-def test_validation(two_mass, r1, r2, field):
-    with pytest.raises(DesignError, match=field):
+def test_validation(two_mass, r1, r2, field, error):
+    with pytest.raises(error, match=field):
         lqr_design(two_mass, r1, r2)
 
 

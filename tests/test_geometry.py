@@ -17,7 +17,7 @@ from numpy.testing import assert_allclose
 
 import flexarm
 from flexarm.errors import ModelConsistencyWarning
-from flexarm.errors import ModelError
+from flexarm.errors import ModelError, ModelTypeError
 from flexarm.model.arm import Arm, Beam
 from flexarm.model.geometry import (
     beam_from_geometry,
@@ -148,7 +148,7 @@ def test_radius_from_identified_rejects_inconsistent_beams(two_mass):
     flipped = Beam(masses=b.masses, stiffness=b.stiffness, input=b.input,
                    coupling=-b.coupling, coupling_motor=-b.coupling_motor)
     assert radius_from_identified(flipped) is None      # x² < 0
-    with pytest.raises(ModelError, match="beam"):
+    with pytest.raises(ModelTypeError, match="beam"):
         radius_from_identified("two-mass")
 
 
@@ -238,42 +238,42 @@ def test_geometric_beams_property(data):
 
 
 # -- validation ---------------------------------------------------------------------------
-@pytest.mark.parametrize("ei, positions, masses, field", [
-    (0.0, [0.1], [0.1], "flexural_rigidity"),
-    (-1.0, [0.1], [0.1], "flexural_rigidity"),
-    (float("nan"), [0.1], [0.1], "flexural_rigidity"),
-    ("stiff", [0.1], [0.1], "flexural_rigidity"),
-    (True, [0.1], [0.1], "flexural_rigidity"),
-    (1.0, [], [], "positions"),
-    (1.0, [[0.1, 0.2]], [0.1, 0.1], "positions"),
-    (1.0, [0.0, 0.2], [0.1, 0.1], r"positions\[0\]"),
-    (1.0, [-0.1, 0.2], [0.1, 0.1], r"positions\[0\]"),
-    (1.0, [0.2, 0.2], [0.1, 0.1], "strictly increasing"),
-    (1.0, [0.3, 0.2], [0.1, 0.1], "strictly increasing"),
-    (1.0, [0.1, float("inf")], [0.1, 0.1], "positions"),
-    (1.0, "0.1", [0.1], "positions"),
-    (1.0, [0.1, 0.2], [0.1], "masses"),
-    (1.0, [0.1, 0.2], [0.1, 0.0], r"masses\[1\]"),
-    (1.0, [0.1, 0.2], [0.1, -2.0], r"masses\[1\]"),
-    (1.0, [0.1], [float("nan")], "masses"),
-    (1.0, [0.1], ["a"], "masses"),
+@pytest.mark.parametrize("ei, positions, masses, field, error", [
+    (0.0, [0.1], [0.1], "flexural_rigidity", ModelError),
+    (-1.0, [0.1], [0.1], "flexural_rigidity", ModelError),
+    (float("nan"), [0.1], [0.1], "flexural_rigidity", ModelError),
+    ("stiff", [0.1], [0.1], "flexural_rigidity", ModelTypeError),
+    (True, [0.1], [0.1], "flexural_rigidity", ModelTypeError),
+    (1.0, [], [], "positions", ModelError),
+    (1.0, [[0.1, 0.2]], [0.1, 0.1], "positions", ModelError),
+    (1.0, [0.0, 0.2], [0.1, 0.1], r"positions\[0\]", ModelError),
+    (1.0, [-0.1, 0.2], [0.1, 0.1], r"positions\[0\]", ModelError),
+    (1.0, [0.2, 0.2], [0.1, 0.1], "strictly increasing", ModelError),
+    (1.0, [0.3, 0.2], [0.1, 0.1], "strictly increasing", ModelError),
+    (1.0, [0.1, float("inf")], [0.1, 0.1], "positions", ModelError),
+    (1.0, "0.1", [0.1], "positions", ModelTypeError),
+    (1.0, [0.1, 0.2], [0.1], "masses", ModelError),
+    (1.0, [0.1, 0.2], [0.1, 0.0], r"masses\[1\]", ModelError),
+    (1.0, [0.1, 0.2], [0.1, -2.0], r"masses\[1\]", ModelError),
+    (1.0, [0.1], [float("nan")], "masses", ModelError),
+    (1.0, [0.1], ["a"], "masses", ModelTypeError),
 ])
-def test_beam_from_geometry_validation(ei, positions, masses, field):
-    with pytest.raises(ModelError, match=field):
+def test_beam_from_geometry_validation(ei, positions, masses, field, error):
+    with pytest.raises(error, match=field):
         beam_from_geometry(ei, positions, masses)
 
 
-@pytest.mark.parametrize("args, field", [
-    ((0.0, 2.0, 0.12, 0.0, 4), "length"),
-    ((0.5, -2.0, 0.12, 0.0, 4), "flexural_rigidity"),
-    ((0.5, 2.0, 0.0, 0.0, 4), "linear_density"),
-    ((0.5, 2.0, 0.12, -0.01, 4), "tip_mass"),
-    ((0.5, 2.0, 0.12, 0.0, 0), "lumps"),
-    ((0.5, 2.0, 0.12, 0.0, 2.5), "lumps"),
-    ((0.5, 2.0, 0.12, 0.0, True), "lumps"),
+@pytest.mark.parametrize("args, field, error", [
+    ((0.0, 2.0, 0.12, 0.0, 4), "length", ModelError),
+    ((0.5, -2.0, 0.12, 0.0, 4), "flexural_rigidity", ModelError),
+    ((0.5, 2.0, 0.0, 0.0, 4), "linear_density", ModelError),
+    ((0.5, 2.0, 0.12, -0.01, 4), "tip_mass", ModelError),
+    ((0.5, 2.0, 0.12, 0.0, 0), "lumps", ModelError),
+    ((0.5, 2.0, 0.12, 0.0, 2.5), "lumps", ModelTypeError),
+    ((0.5, 2.0, 0.12, 0.0, True), "lumps", ModelTypeError),
 ])
-def test_lumped_distributed_beam_validation(args, field):
-    with pytest.raises(ModelError, match=field):
+def test_lumped_distributed_beam_validation(args, field, error):
+    with pytest.raises(error, match=field):
         lumped_distributed_beam(*args)
 
 

@@ -14,7 +14,7 @@ from flexarm.control.optimal_filter import (
     non_minimum_phase_zeros,
     optimal_filter_coefficients,
 )
-from flexarm.errors import DesignError
+from flexarm.errors import DesignError, DesignTypeError
 
 B_PAPER = 35.6833
 ZERO_SETS = [[10.0, 30.0], [5.0, 20.0, 50.0], [3.0 + 4.0j, 3.0 - 4.0j], [2.0, 7.0 + 1.0j, 7.0 - 1.0j]]
@@ -138,12 +138,13 @@ def test_unstable_or_improper_candidates_are_rejected():
     assert ise_cost(zeros, [q0, q1, q2, 1e-3]) == math.inf          # E not strictly proper
 
 
-@pytest.mark.parametrize("zeros", [[-1.0], [0.0], [1.0 + 1.0j], ["a"]])
-def test_zero_validation(zeros):
-    with pytest.raises(DesignError, match="filter zeros"):
+@pytest.mark.parametrize("zeros, error", [([-1.0], DesignError), ([0.0], DesignError),
+                                          ([1.0 + 1.0j], DesignError), (["a"], DesignTypeError)])
+def test_zero_validation(zeros, error):
+    with pytest.raises(error, match="filter zeros"):
         optimal_filter_coefficients(zeros)
 
 
 def test_q_validation():
-    with pytest.raises(DesignError, match="filter Q"):
+    with pytest.raises(DesignTypeError, match="filter Q"):
         ise_cost([1.0], "abc")

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexarm.control.profiles import ParabolicProfile, QuasiParabolicProfile
-from flexarm.errors import DesignError
+from flexarm.errors import DesignError, DesignTypeError
 
 # σ'(u) = 140 u³(1−u)³, max at u = 1/2; σ''(u) = 420 u²(1−u)²(1−2u)
 JERK_PEAK = 140.0 / 64.0
@@ -139,23 +139,24 @@ def test_tends_to_parabolic_profile():
     assert p.evaluate(0.4) == q.evaluate(0.4)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(distance=0.0, duration=1.0, transition=0.1), "distance"),
-    (dict(distance=1.0, duration=0.0, transition=0.1), "duration"),
-    (dict(distance=1.0, duration=1.0, transition=0.0), "transition"),
-    (dict(distance=1.0, duration=1.0, transition=0.34), "transition"),
-    (dict(distance=1.0, duration=1.0, transition=math.nan), "transition"),
-    (dict(distance="1", duration=1.0, transition=0.1), "distance"),
+@pytest.mark.parametrize("kwargs, field, error", [
+    (dict(distance=0.0, duration=1.0, transition=0.1), "distance", DesignError),
+    (dict(distance=1.0, duration=0.0, transition=0.1), "duration", DesignError),
+    (dict(distance=1.0, duration=1.0, transition=0.0), "transition", DesignError),
+    (dict(distance=1.0, duration=1.0, transition=0.34), "transition", DesignError),
+    (dict(distance=1.0, duration=1.0, transition=math.nan), "transition", DesignError),
+    (dict(distance="1", duration=1.0, transition=0.1), "distance", DesignTypeError),
 ])
-def test_validation(kwargs, field):
-    with pytest.raises(DesignError, match=f"profile.{field}"):
+def test_validation(kwargs, field, error):
+    with pytest.raises(error, match=f"profile.{field}"):
         QuasiParabolicProfile(**kwargs)
 
 
 def test_order_validation():
     p = QuasiParabolicProfile(1.0, 1.0, 0.1)
-    for order in (5, -1, 1.5, True):
-        with pytest.raises(DesignError, match="order"):
+    for order, error in ((5, DesignError), (-1, DesignError), (1.5, DesignError),
+                         (True, DesignTypeError)):
+        with pytest.raises(error, match="order"):
             p.evaluate(0.5, order)
 
 

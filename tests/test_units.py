@@ -3,7 +3,7 @@
 import pytest
 from numpy.testing import assert_allclose
 
-from flexarm.errors import UnitError
+from flexarm.errors import UnitError, UnitTypeError
 from flexarm.units import parse_quantity
 
 
@@ -17,13 +17,14 @@ def test_parse_quantity(text, unit, expected):
     assert_allclose(parse_quantity(text, unit, field="x"), expected, rtol=1e-5)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("20 m", r"--payload: '20 m' has units of \[length\], expected a quantity convertible to kg"),
-    ("heavy", "--payload: cannot read 'heavy' as a quantity"),
-    ("", "--payload: expected a quantity in kg, got an empty string"),
-    ("nan g", "--payload: expected a finite quantity"),
-    (True, "--payload: expected a quantity in kg"),
+@pytest.mark.parametrize("text, message, error", [
+    ("20 m", r"--payload: '20 m' has units of \[length\], expected a quantity convertible to kg",
+     UnitError),
+    ("heavy", "--payload: cannot read 'heavy' as a quantity", UnitError),
+    ("", "--payload: expected a quantity in kg, got an empty string", UnitError),
+    ("nan g", "--payload: expected a finite quantity", UnitError),
+    (True, "--payload: expected a quantity in kg", UnitTypeError),
 ])
-def test_bad_quantities_name_field_value_and_expectation(text, message):
-    with pytest.raises(UnitError, match=message):
+def test_bad_quantities_name_field_value_and_expectation(text, message, error):
+    with pytest.raises(error, match=message):
         parse_quantity(text, "kg", field="--payload")

@@ -24,7 +24,7 @@ from flexarm.control.feedforward import Feedforward, feedforward_filters, filter
 from flexarm.control.optimal_filter import OptimalFilter, ise_cost, optimal_filter_coefficients
 from flexarm.control.profiles import ParabolicProfile, QuasiParabolicProfile
 from flexarm.errors import (DesignError, DesignTypeError, FlexarmError, FlexarmTypeError,
-                            ModelConsistencyWarning, ModelError, ModelTypeError, SimulationError,
+                            FlexarmValueError, ModelConsistencyWarning, ModelError, ModelTypeError, SimulationError,
                             SimulationTypeError, UnitError, UnitTypeError, describe,
                             finite_number, positive_number, type_error)
 from flexarm.model.arm import (COUPLING_ERROR_RTOL, IDENTITY_SILENT_RTOL,
@@ -53,14 +53,21 @@ def no_warnings():
 
 # -- the exception hierarchy --------------------------------------------------------------
 def test_hierarchy_value_errors_and_type_errors():
-    for cls in (ModelError, UnitError, DesignError, SimulationError, FlexarmTypeError):
+    assert FlexarmError.__bases__ == (Exception,)
+    assert FlexarmValueError.__bases__ == (FlexarmError, ValueError)
+    assert FlexarmTypeError.__bases__ == (FlexarmError, TypeError)
+    assert type_error(FlexarmError) is FlexarmTypeError
+    assert type_error(FlexarmValueError) is FlexarmTypeError
+    for cls, flavour in ((ModelError, ModelTypeError), (UnitError, UnitTypeError),
+                         (DesignError, DesignTypeError), (SimulationError, SimulationTypeError)):
+        # single inheritance below the two flavours
+        assert cls.__bases__ == (FlexarmValueError,) and flavour.__bases__ == (FlexarmTypeError,)
         assert issubclass(cls, FlexarmError) and issubclass(cls, ValueError)
-    for cls, domain in ((ModelTypeError, ModelError), (UnitTypeError, UnitError),
-                        (DesignTypeError, DesignError), (SimulationTypeError, SimulationError)):
-        assert issubclass(cls, domain) and issubclass(cls, TypeError)
-        assert issubclass(cls, FlexarmTypeError) and issubclass(cls, ValueError)
-        assert type_error(domain) is cls and type_error(cls) is cls
-    assert not issubclass(ModelError, TypeError)
+        assert not issubclass(cls, TypeError)
+        assert issubclass(flavour, FlexarmError) and issubclass(flavour, TypeError)
+        assert not issubclass(flavour, ValueError) and not issubclass(flavour, cls)
+        assert type_error(cls) is flavour and type_error(flavour) is flavour
+    assert not issubclass(FlexarmError, (ValueError, TypeError))
     assert issubclass(ModelConsistencyWarning, UserWarning)
 
     class OtherError(FlexarmError):
@@ -83,14 +90,14 @@ def test_describe_is_short_even_for_huge_or_deep_values():
 @pytest.mark.parametrize("value, error", [
     ("0.1", FlexarmTypeError), (b"1", FlexarmTypeError), (True, FlexarmTypeError),
     (None, FlexarmTypeError), ([0.1], FlexarmTypeError), (1 + 2j, FlexarmTypeError),
-    (-1.0, FlexarmError), (0.0, FlexarmError), (math.nan, FlexarmError), (math.inf, FlexarmError),
-    (10**400, FlexarmError),
+    (-1.0, FlexarmValueError), (0.0, FlexarmValueError), (math.nan, FlexarmValueError),
+    (math.inf, FlexarmValueError), (10**400, FlexarmValueError),
 ])
 def test_positive_number_refuses_with_field_value_and_expectation(value, error):
     with pytest.raises(error, match=r"^x: expected a finite number > 0 kg, got ") as info:
         positive_number("x", value, unit="kg")
-    if error is FlexarmError:
-        assert not isinstance(info.value, TypeError)
+    # a wrong type is a TypeError, a wrong value a ValueError, never both
+    assert isinstance(info.value, TypeError) != isinstance(info.value, ValueError)
     assert positive_number("x", 0.0, allow_zero=True) == 0.0
     assert positive_number("x", np.float64(0.5)) == 0.5 and positive_number("x", 2) == 2.0
 
@@ -193,10 +200,17 @@ def test_beam_shapes_types_and_values(changes, error, message):
         _beam(**changes)
 
 
-def test_type_errors_are_also_caught_as_type_error_and_value_error():
-    for catch in (TypeError, ValueError, ModelError, FlexarmError):
+def test_type_errors_are_caught_as_type_error_and_flexarm_error_not_value_error():
+    for catch in (TypeError, ModelTypeError, FlexarmTypeError, FlexarmError,
+                  (ModelError, ModelTypeError)):
         with pytest.raises(catch):
             _beam(masses=[True, 0.054])
+    with pytest.raises(ModelTypeError) as info:
+        _beam(masses=[True, 0.054])
+    assert not isinstance(info.value, (ValueError, ModelError))
+    with pytest.raises(ModelError) as info:  # and a wrong value is no TypeError
+        _beam(masses=[-0.1, 0.054])
+    assert isinstance(info.value, ValueError) and not isinstance(info.value, TypeError)
 
 
 # -- Beam: the identities B = -A·1 and H·1 + h_{n+1} = 0 ---------------------------------------

@@ -34,7 +34,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from .errors import FlexarmError
+from .errors import FlexarmError, FlexarmValueError
 from .outputs import check_destination, temporary_beside, write_atomic, write_error
 from .units import parse_quantity
 
@@ -141,24 +141,24 @@ def _cmd_simulate(args) -> int:
     plot = Path(args.plot) if args.plot else None
     json_path = Path(args.json) if args.json else None
     if plot is not None and plot.suffix.lower() not in _PLOT_FORMATS:
-        raise FlexarmError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
+        raise FlexarmValueError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
                            f"{', '.join(_PLOT_FORMATS)}")
     if json_path is not None:
         check_destination(json_path, "--json")
     if plot is not None:
         check_destination(plot, "--plot")
         if json_path is not None and plot.resolve() == json_path.resolve():
-            raise FlexarmError(f"--plot: {args.plot!r} is also the --json file; expected two "
+            raise FlexarmValueError(f"--plot: {args.plot!r} is also the --json file; expected two "
                                "different paths")
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
     if payload <= 0:
-        raise FlexarmError(f"--payload: expected a mass > 0, got {args.payload!r}")
+        raise FlexarmValueError(f"--payload: expected a mass > 0, got {args.payload!r}")
     sensors = Sensors()
     if args.noise is not None:
         noise = parse_quantity(args.noise, "rad", field="--noise")
         if noise < 0:
-            raise FlexarmError(f"--noise: expected an angle >= 0, got {args.noise!r}")
+            raise FlexarmValueError(f"--noise: expected an angle >= 0, got {args.noise!r}")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
     controller = build_controller(nominal, args.controller)
     duration = None
@@ -166,9 +166,9 @@ def _cmd_simulate(args) -> int:
         duration = parse_quantity(args.duration, "s", field="--duration")
         shortest = controller.minimum_duration
         if duration > MAX_DURATION:
-            raise FlexarmError(f"--duration: expected at most {MAX_DURATION:g} s, got {args.duration!r}")
+            raise FlexarmValueError(f"--duration: expected at most {MAX_DURATION:g} s, got {args.duration!r}")
         if duration < shortest:
-            raise FlexarmError(f"--duration: expected at least {shortest:.2f} s for this "
+            raise FlexarmValueError(f"--duration: expected at least {shortest:.2f} s for this "
                                f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
     run = simulate
     if args.engine == "compiled":
@@ -247,7 +247,7 @@ def _cmd_faults(args) -> int:
     from .model.presets import load_arm
 
     if args.out is not None and Path(args.out).suffix.lower() != ".csv":
-        raise FlexarmError(f"--out: expected a .csv path, got {args.out!r}")
+        raise FlexarmValueError(f"--out: expected a .csv path, got {args.out!r}")
     arm = load_arm(args.arm)
     table = run_fault_set(arm, args.controller, seed=args.seed, progress=_progress)
     print(f"{arm.name} arm, {args.controller} controller, seed {args.seed}: "

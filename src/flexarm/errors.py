@@ -1,25 +1,34 @@
 """Exceptions and warnings raised by flexarm, and the checks that raise them.
 
 Every error names the offending field, the value it got and what was expected, so a
-user can fix the input without reading a traceback. All derive from ``FlexarmError``,
-which is a ``ValueError`` so generic callers can still catch it::
+user can fix the input without reading a traceback. All derive from ``FlexarmError``;
+each is *either* a ``ValueError`` (a wrong value) *or* a ``TypeError`` (a wrong type),
+never both::
 
-    FlexarmError (ValueError)
-    ├── ModelError          an arm, beam or motor description (or arm file) is invalid
-    ├── UnitError           a quantity cannot be read or has the wrong dimension
-    ├── DesignError         a controller cannot be designed for the arm or options
-    ├── SimulationError     a simulation was asked for with inconsistent settings
-    └── FlexarmTypeError (also TypeError)   a value has the wrong *type*
-        ├── ModelTypeError (also ModelError)
-        ├── UnitTypeError (also UnitError)
-        ├── DesignTypeError (also DesignError)
-        └── SimulationTypeError (also SimulationError)
+    FlexarmError (Exception)                      any flexarm error
+    ├── FlexarmValueError (also ValueError)       a value is wrong
+    │   ├── ModelError          an arm, beam or motor description (or arm file) is invalid
+    │   ├── UnitError           a quantity cannot be read or has the wrong dimension
+    │   ├── DesignError         a controller cannot be designed for the arm or options
+    │   └── SimulationError     a simulation was asked for with inconsistent settings
+    └── FlexarmTypeError (also TypeError)         a value has the wrong *type*
+        ├── ModelTypeError      ... in a model description
+        ├── UnitTypeError       ... where a quantity is expected
+        ├── DesignTypeError     ... in a design argument
+        └── SimulationTypeError ... in a simulation argument
+
+Below the two flavours every class has a single base. Only ``FlexarmValueError`` and
+``FlexarmTypeError`` have two, ``FlexarmError`` and the built-in exception: that is what
+makes ``except FlexarmError`` catch everything flexarm raises while ``except ValueError``
+and ``except TypeError`` keep their usual meaning.
 
 Wrong types — a string, a bool, ``None`` or a list where a number is expected, an
 object that is not an :class:`~flexarm.model.arm.Arm` where one is expected — raise the
-``*TypeError`` flavour of the domain error. It is a ``TypeError`` *and* the domain error
-(hence a ``ValueError``): ``except TypeError``, ``except ModelError`` and ``except
-FlexarmError`` all catch it. Numbers are never parsed from strings outside
+``*TypeError`` flavour of the domain error (:func:`type_error`: ``ModelError`` →
+``ModelTypeError``). It is a ``TypeError`` and a ``FlexarmError``, but *not* the domain
+error nor a ``ValueError``: ``except ModelError`` does not catch a ``ModelTypeError``.
+To catch both flavours of a domain, catch ``(ModelError, ModelTypeError)``; to catch
+every flexarm error, ``FlexarmError``. Numbers are never parsed from strings outside
 :func:`flexarm.units.parse_quantity`; a bool is never taken as 0 or 1.
 
 ``FlexarmWarning`` (a ``UserWarning``) is the base of flexarm's warnings; a
@@ -36,51 +45,60 @@ import reprlib
 
 import numpy as np
 
-__all__ = ["FlexarmError", "ModelError", "UnitError", "DesignError", "SimulationError",
-           "FlexarmTypeError", "ModelTypeError", "UnitTypeError", "DesignTypeError",
-           "SimulationTypeError", "FlexarmWarning", "ModelConsistencyWarning",
+__all__ = ["FlexarmError", "FlexarmValueError", "FlexarmTypeError",
+           "ModelError", "UnitError", "DesignError", "SimulationError",
+           "ModelTypeError", "UnitTypeError", "DesignTypeError", "SimulationTypeError",
+           "FlexarmWarning", "ModelConsistencyWarning",
            "type_error", "describe", "positive_number", "finite_number", "real_array",
            "check_numbers"]
 
 
-class FlexarmError(ValueError):
-    """Base class of all flexarm errors."""
+class FlexarmError(Exception):
+    """Base class of all flexarm errors (raise one of its flavours, not this class)."""
 
 
-class ModelError(FlexarmError):
-    """An arm, beam or motor description is invalid."""
-
-
-class UnitError(FlexarmError):
-    """A quantity could not be parsed or has the wrong physical dimension."""
-
-
-class DesignError(FlexarmError):
-    """A controller cannot be designed for the given arm or options."""
-
-
-class SimulationError(FlexarmError):
-    """A simulation was asked for with inconsistent settings."""
+class FlexarmValueError(FlexarmError, ValueError):
+    """A value is wrong: out of range, inconsistent, or not readable (a ``ValueError``)."""
 
 
 class FlexarmTypeError(FlexarmError, TypeError):
-    """A value has the wrong type (e.g. a string or a bool where a number is expected)."""
+    """A value has the wrong type, e.g. a string or a bool where a number is expected
+    (a ``TypeError``, not a ``ValueError``)."""
 
 
-class ModelTypeError(ModelError, FlexarmTypeError):
-    """A model field has the wrong type."""
+class ModelError(FlexarmValueError):
+    """An arm, beam or motor description is invalid."""
 
 
-class UnitTypeError(UnitError, FlexarmTypeError):
-    """A quantity is neither a number nor a string with units."""
+class UnitError(FlexarmValueError):
+    """A quantity could not be parsed or has the wrong physical dimension."""
 
 
-class DesignTypeError(DesignError, FlexarmTypeError):
-    """A design argument has the wrong type."""
+class DesignError(FlexarmValueError):
+    """A controller cannot be designed for the given arm or options."""
 
 
-class SimulationTypeError(SimulationError, FlexarmTypeError):
-    """A simulation argument has the wrong type."""
+class SimulationError(FlexarmValueError):
+    """A simulation was asked for with inconsistent settings."""
+
+
+class ModelTypeError(FlexarmTypeError):
+    """A model field has the wrong type (the ``TypeError`` flavour of :class:`ModelError`)."""
+
+
+class UnitTypeError(FlexarmTypeError):
+    """A quantity is neither a number nor a string with units (the ``TypeError`` flavour
+    of :class:`UnitError`)."""
+
+
+class DesignTypeError(FlexarmTypeError):
+    """A design argument has the wrong type (the ``TypeError`` flavour of
+    :class:`DesignError`)."""
+
+
+class SimulationTypeError(FlexarmTypeError):
+    """A simulation argument has the wrong type (the ``TypeError`` flavour of
+    :class:`SimulationError`)."""
 
 
 class FlexarmWarning(UserWarning):
@@ -92,8 +110,9 @@ class ModelConsistencyWarning(FlexarmWarning):
 
 
 _TYPE_ERRORS: dict[type, type] = {
-    FlexarmError: FlexarmTypeError, ModelError: ModelTypeError, UnitError: UnitTypeError,
-    DesignError: DesignTypeError, SimulationError: SimulationTypeError,
+    FlexarmError: FlexarmTypeError, FlexarmValueError: FlexarmTypeError,
+    ModelError: ModelTypeError, UnitError: UnitTypeError, DesignError: DesignTypeError,
+    SimulationError: SimulationTypeError,
 }
 
 
@@ -156,7 +175,7 @@ def _as_float(name: str, value, error: type[FlexarmError], expected: str) -> flo
         raise error(f"{name}: expected {expected}, got {describe(value)}") from None
 
 
-def positive_number(name: str, value, *, error: type[FlexarmError] = FlexarmError,
+def positive_number(name: str, value, *, error: type[FlexarmError] = FlexarmValueError,
                     allow_zero: bool = False, unit: str = "") -> float:
     """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``), else ``error``.
 
@@ -172,7 +191,7 @@ def positive_number(name: str, value, *, error: type[FlexarmError] = FlexarmErro
     return number
 
 
-def finite_number(name: str, value, *, error: type[FlexarmError] = FlexarmError,
+def finite_number(name: str, value, *, error: type[FlexarmError] = FlexarmValueError,
                   nonzero: bool = False, unit: str = "") -> float:
     """``value`` as a finite float (``!= 0`` with ``nonzero``), else ``error``.
 
@@ -187,7 +206,7 @@ def finite_number(name: str, value, *, error: type[FlexarmError] = FlexarmError,
     return number
 
 
-def check_numbers(name: str, value, *, error: type[FlexarmError] = FlexarmError,
+def check_numbers(name: str, value, *, error: type[FlexarmError] = FlexarmValueError,
                   complex_ok: bool = False) -> None:
     """Raise the ``TypeError`` flavour of ``error`` unless ``value`` holds only numbers.
 
@@ -220,7 +239,7 @@ def check_numbers(name: str, value, *, error: type[FlexarmError] = FlexarmError,
             raise bad(where, item)
 
 
-def real_array(name: str, value, *, error: type[FlexarmError] = FlexarmError,
+def real_array(name: str, value, *, error: type[FlexarmError] = FlexarmValueError,
                shape: tuple[int, ...] | None = None) -> np.ndarray:
     """``value`` as a finite float array (of ``shape`` if given), else ``error``.
 

@@ -11,7 +11,7 @@ analysis layer, and the analysis layer must not import it.
 - :func:`write_atomic` writes a text file that way;
 - :func:`write_error` is the one-line error for a destination that cannot be written.
 
-Every error is a :class:`~flexarm.errors.FlexarmError` naming the option (``--plot``),
+Every error is a :class:`~flexarm.errors.FlexarmValueError` naming the option (``--plot``),
 the path and what went wrong; the CLI prints it as one line.
 
 Depends only on :mod:`flexarm.errors` (base layer: importable from any layer).
@@ -23,12 +23,12 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import FlexarmError
+from .errors import FlexarmValueError
 
 __all__ = ["check_destination", "temporary_beside", "write_atomic", "write_error"]
 
 
-def write_error(field: str, path, exc: OSError) -> FlexarmError:
+def write_error(field: str, path, exc: OSError) -> FlexarmValueError:
     """The one-line error for an output ``path`` of option ``field`` that cannot be written.
 
     Parameters
@@ -42,11 +42,11 @@ def write_error(field: str, path, exc: OSError) -> FlexarmError:
 
     Returns
     -------
-    FlexarmError
+    FlexarmValueError
         ``"<field>: <path>: cannot write it (<reason>)"``, to be raised by the caller
         (``raise write_error(...) from None``).
     """
-    return FlexarmError(f"{field}: {path}: cannot write it ({exc.strerror or exc})")
+    return FlexarmValueError(f"{field}: {path}: cannot write it ({exc.strerror or exc})")
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -57,7 +57,7 @@ def write_atomic(path: Path, text: str) -> None:
 
     Raises
     ------
-    FlexarmError
+    FlexarmValueError
         If the folder cannot be created or the temporary file cannot be made; an
         ``OSError`` while writing or renaming propagates (the temporary file is gone).
     """
@@ -65,7 +65,7 @@ def write_atomic(path: Path, text: str) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as exc:
-        raise FlexarmError(f"{path}: cannot write it ({exc.strerror or exc})") from None
+        raise FlexarmValueError(f"{path}: cannot write it ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
@@ -93,25 +93,25 @@ def check_destination(path: Path, field: str) -> Path:
 
     Raises
     ------
-    FlexarmError
+    FlexarmValueError
         If ``path`` is an existing folder or other non-regular file, or its nearest
         existing ancestor is not a folder or not writable.
     """
     expected = "expected a file path in a writable folder"
     if path.is_dir() or (path.exists() and not path.is_file()):
         kind = "a folder" if path.is_dir() else "not a regular file"
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: it is {kind}; {expected}")
+        raise FlexarmValueError(f"{field}: cannot write {str(path)!r}: it is {kind}; {expected}")
     folder = path.parent
     while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
         folder = folder.parent  # the nearest ancestor that exists (or a dangling link)
     if folder.is_symlink() and not folder.exists():
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is a "
+        raise FlexarmValueError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is a "
                                 f"broken symbolic link; {expected}")
     if not folder.is_dir():
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is not a "
+        raise FlexarmValueError(f"{field}: cannot write {str(path)!r}: {str(folder)!r} is not a "
                                 f"folder; {expected}")
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise FlexarmError(f"{field}: cannot write {str(path)!r}: the folder {str(folder)!r} "
+        raise FlexarmValueError(f"{field}: cannot write {str(path)!r}: the folder {str(folder)!r} "
                                 f"is not writable; {expected}")
     return path
 
@@ -136,7 +136,7 @@ def temporary_beside(path: Path, field: str) -> Path:
 
     Raises
     ------
-    FlexarmError
+    FlexarmValueError
         If the folder cannot be created or the file cannot be made.
     """
     try:

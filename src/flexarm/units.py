@@ -51,7 +51,8 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
     ------
     UnitError
         If the text is not a quantity, has the wrong dimension, or is not finite.
-        Its subclass :class:`~flexarm.errors.UnitTypeError` (also a ``TypeError``) when
+    UnitTypeError
+        (a ``TypeError``, not a ``UnitError``) when
         ``value`` is neither a number nor a string (a bool, a list, a date, ``None``).
 
     Notes

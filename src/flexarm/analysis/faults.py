@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import FlexarmError, SimulationError, describe
+from ..errors import FlexarmTypeError, FlexarmValueError, SimulationError, describe
 from ..model.arm import Arm
 from ..sim.faults import (AmplifierSaturation, EncoderQuantisation, Fault, FrictionScale,
                           NoiseBurst, PayloadChange, SampleJitter, SensorDropout,
@@ -193,13 +193,18 @@ def run_fault_set(arm: Arm, controller: str = "adaptive", *, seed: int = 0, safe
     from ..sim.simulate import simulate
 
     if not isinstance(arm, Arm):
-        raise FlexarmError(f"arm: expected an Arm (e.g. flexarm.load_arm('single-mass')), "
-                           f"got {describe(arm)}")
+        raise FlexarmTypeError(f"arm: expected an Arm (e.g. flexarm.load_arm('single-mass')), "
+                               f"got {describe(arm)}")
+    if not isinstance(controller, str):
+        raise FlexarmTypeError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, "
+                               f"got {describe(controller)}")
     if controller not in CONTROLLER_KINDS:
-        raise FlexarmError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, "
-                           f"got {describe(controller)}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise FlexarmError(f"seed: expected an integer >= 0, got {describe(seed)}")
+        raise FlexarmValueError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, "
+                                f"got {describe(controller)}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise FlexarmTypeError(f"seed: expected an integer >= 0, got {describe(seed)}")
+    if seed < 0:
+        raise FlexarmValueError(f"seed: expected an integer >= 0, got {describe(seed)}")
     design = build_controller(arm, controller, safety=safety)
     duration = design.horizon
     # the first motion: the profile's start, or the general scheme's ``start``

@@ -27,7 +27,7 @@ import warnings
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..errors import FlexarmError, UnitError, describe
+from ..errors import FlexarmError, FlexarmTypeError, FlexarmValueError, UnitError, describe
 from ..outputs import check_destination, temporary_beside
 from ..units import parse_quantity
 from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
@@ -617,7 +617,7 @@ def add_sweep_command(subparsers):
     """Add ``flexarm sweep`` to an ``argparse`` subparsers object; returns its parser.
 
     Every argument is read as text and checked in :func:`cmd_sweep`, which raises
-    :class:`~flexarm.errors.FlexarmError` (one line from the CLI) for bad values.
+    :class:`~flexarm.errors.FlexarmValueError` (one line from the CLI) for bad values.
     """
     sweep = subparsers.add_parser(
         "sweep", help="run a grid of payload × friction × noise × controller × seed (Dask)")
@@ -656,7 +656,8 @@ def add_sweep_command(subparsers):
 
 def _count(text, field: str, *, minimum: int = 1, maximum: int | None = None,
            limit: str = "") -> int:
-    """``text`` read as an integer in ``[minimum, maximum]``, else :class:`FlexarmError`.
+    """``text`` read as an integer in ``[minimum, maximum]``, else
+    :class:`~flexarm.errors.FlexarmValueError`.
 
     ``limit`` explains ``maximum`` in the message (e.g. ``" (the most runs in one
     sweep)"``).
@@ -664,11 +665,11 @@ def _count(text, field: str, *, minimum: int = 1, maximum: int | None = None,
     try:
         value = int(str(text).strip())
     except ValueError:
-        raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}") from None
+        raise FlexarmValueError(f"{field}: expected an integer >= {minimum}, got {text!r}") from None
     if value < minimum:
-        raise FlexarmError(f"{field}: expected an integer >= {minimum}, got {text!r}")
+        raise FlexarmValueError(f"{field}: expected an integer >= {minimum}, got {text!r}")
     if maximum is not None and value > maximum:
-        raise FlexarmError(f"{field}: expected an integer <= {maximum}{limit}, got {text!r}")
+        raise FlexarmValueError(f"{field}: expected an integer <= {maximum}{limit}, got {text!r}")
     return value
 
 
@@ -695,7 +696,7 @@ def _bounded_range(text, unit: str, field: str, **checks) -> list[float]:
     size = _range_size(text)
     if size is not None and size > MAX_SWEEP_RUNS:
         what = "the count of" if ":" in text else "the number of values in"
-        raise FlexarmError(f"{field}: {what} {describe(text)} must be at most {MAX_SWEEP_RUNS} "
+        raise FlexarmValueError(f"{field}: {what} {describe(text)} must be at most {MAX_SWEEP_RUNS} "
                            f"(the most runs in one sweep), got {size}")
     return parse_range(text, unit, field, **checks)
 
@@ -707,7 +708,7 @@ def cmd_sweep(args) -> int:
     """Handler of ``flexarm sweep`` (``args`` from :func:`add_sweep_command`).
 
     Every argument is checked before any cluster is started, each error a
-    :class:`~flexarm.errors.FlexarmError` naming the option, the value and what was
+    :class:`~flexarm.errors.FlexarmValueError` naming the option, the value and what was
     expected. Limits: ``--workers`` at most :data:`MAX_WORKERS_PER_CORE` × the usable
     cores (checked also with ``--scheduler``, where it is ignored); ``--seeds``,
     ``--samples``, the count of each ``start:stop:count`` range and the total number
@@ -731,10 +732,10 @@ def cmd_sweep(args) -> int:
     controllers = [c.strip() for c in str(args.controller).split(",")]
     for controller in controllers:
         if controller not in CONTROLLERS:
-            raise FlexarmError(f"--controller: expected a comma list of {', '.join(CONTROLLERS)}, "
+            raise FlexarmValueError(f"--controller: expected a comma list of {', '.join(CONTROLLERS)}, "
                                f"got {args.controller!r}")
     if args.samples is not None and args.seeds is not None:
-        raise FlexarmError("--samples: random points draw their own noise seeds; "
+        raise FlexarmValueError("--samples: random points draw their own noise seeds; "
                            "expected either --samples or --seeds, got both")
     runs_limit = " (the most runs in one sweep)"
     seeds = range(_count(args.seeds if args.seeds is not None else 1, "--seeds",
@@ -744,9 +745,9 @@ def cmd_sweep(args) -> int:
                      limit=f" ({MAX_WORKERS_PER_CORE} × the {cores} usable cores)")
     chunk_size = None if args.chunk_size is None else _count(args.chunk_size, "--chunk-size")
     if args.out is not None and Path(args.out).suffix.lower() != ".parquet":
-        raise FlexarmError(f"--out: expected a .parquet path, got {args.out!r}")
+        raise FlexarmValueError(f"--out: expected a .parquet path, got {args.out!r}")
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
-        raise FlexarmError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
+        raise FlexarmValueError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
     out = None if args.out is None else check_destination(Path(args.out), "--out")
     plot = None if args.plot is None else check_destination(Path(args.plot), "--plot")
     if args.samples is not None:
@@ -758,7 +759,7 @@ def cmd_sweep(args) -> int:
                  "--controller": len(controllers), "--seeds": len(seeds)}
     total = math.prod(sizes.values())
     if total > MAX_SWEEP_RUNS:
-        raise FlexarmError(f"{' × '.join(sizes)}: {' × '.join(map(str, sizes.values()))} = {total} "
+        raise FlexarmValueError(f"{' × '.join(sizes)}: {' × '.join(map(str, sizes.values()))} = {total} "
                            f"runs; expected at most {MAX_SWEEP_RUNS} runs in one sweep (split it "
                            "into several)")
     if args.samples is not None:
@@ -805,7 +806,7 @@ def _write_sweep_figure(table, plot: Path, *, scatter: bool, table_path: Path | 
 
     Raises
     ------
-    FlexarmError
+    FlexarmValueError
         If the figure cannot be written (an ``OSError``), naming ``--plot`` and the path;
         other errors propagate. Either way the temporary file and ``table_path`` are gone.
     """
@@ -822,7 +823,8 @@ def _write_sweep_figure(table, plot: Path, *, scatter: bool, table_path: Path | 
             table_path.unlink(missing_ok=True)
         removed = f"; removed {table_path} too, so that no output looks complete" if table_path else ""
         if isinstance(exc, OSError):
-            raise FlexarmError(f"--plot: {plot}: cannot write it ({exc.strerror or exc}){removed}") from None
+            raise FlexarmValueError(f"--plot: {plot}: cannot write it ({exc.strerror or exc}){removed}") from None
         if isinstance(exc, FlexarmError) and removed:
-            raise FlexarmError(f"{exc}{removed}") from None
+            flavour = FlexarmTypeError if isinstance(exc, TypeError) else FlexarmValueError
+            raise flavour(f"{exc}{removed}") from None
         raise

@@ -15,9 +15,11 @@ All quantities are SI: kg, rad, s, A, N·m. ``EI·A`` and ``EI·B`` are stored a
 multiplied by the flexural rigidity (units kg/s², so that ``M⁻¹·EI·A`` is in s⁻²).
 
 Every constructor validates its fields: wrong values raise
-:class:`~flexarm.errors.ModelError`, wrong types (a string, a bool, ``None`` where a
-number is expected) its subclass :class:`~flexarm.errors.ModelTypeError`, which is also
-a ``TypeError``. Each message names the field, the value and what was expected.
+:class:`~flexarm.errors.ModelError` (a ``ValueError``), wrong types (a string, a bool,
+``None`` where a number is expected) its ``TypeError`` flavour
+:class:`~flexarm.errors.ModelTypeError` (not a ``ModelError``; both are
+:class:`~flexarm.errors.FlexarmError`). Each message names the field, the value and what
+was expected.
 """
 
 from __future__ import annotations
@@ -173,7 +175,7 @@ class Beam:
         On a non-positive or non-finite mass, a wrong shape, non-finite entries, an
         unstable clamped beam, or matrices that break the identities below.
     ModelTypeError
-        (a ``ModelError`` and a ``TypeError``) when an entry is not a number (a string,
+        (a ``TypeError``, not a ``ModelError``) when an entry is not a number (a string,
         a bool, ``None``).
 
     Warns
