@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+import flexarm
 import numpy as np
 import pandas as pd
 import pytest
@@ -148,19 +149,21 @@ def test_run_batch_independent_of_workers(scenarios, serial):
     pd.testing.assert_frame_equal(serial[COMPARED], parallel[COMPARED], check_exact=True)
 
 
-def test_reference_engine_gives_the_same_records(scenarios, serial):
-    """The compiled path (default) against the reference path: with the default
-    quantised encoder the loop is sensitive to the last bit (tests/test_compiled.py), so
-    the records agree to a stated tolerance, not bit for bit."""
-    reference = run_batch(scenarios, workers=1, engine="reference")
-    assert list(reference["stable"]) == list(serial["stable"])
-    good = serial["error"].isna()
-    for column, rtol in (("rms_tip_error_rad", 0.1), ("max_tip_error_rad", 0.1),
-                         ("payload_estimate_kg", 0.01), ("duration_s", 0.0)):
-        np.testing.assert_allclose(serial.loc[good, column], reference.loc[good, column],
-                                   rtol=rtol, err_msg=column)
-    with pytest.raises(ScenarioError, match="engine: expected one of compiled, reference, got 'fast'"):
-        run_batch(scenarios, workers=1, engine="fast")
+def test_batch_records_are_those_of_simulate(scenarios, serial):
+    """A batch row is exactly the record of ``flexarm.simulate`` on the scenario's actual
+    arm with a freshly built nominal controller: the batch adds no engine of its own."""
+    from flexarm.analysis.metrics import run_record
+
+    for index in (0, 1):
+        s = scenarios[index]
+        nominal = flexarm.load_arm(s.arm)
+        actual = nominal.with_tip_mass(s.payload_kg)
+        actual = actual.with_motor(actual.motor.with_friction_scale(s.friction_scale))
+        result = flexarm.simulate(actual, flexarm.build_controller(nominal, s.controller),
+                                  seed=s.seed, sensors=flexarm.Sensors(mass_noise=s.mass_noise_rad))
+        record = run_record(result, experiment="sweep", figure=None, controller=s.controller)
+        for key in ("rms_tip_error_rad", "max_tip_error_rad", "max_current_A", "stable"):
+            assert serial.loc[index, key] == record[key], key
 
 
 def test_random_scenarios_are_reproducible_and_in_range():

@@ -7,7 +7,10 @@ Part III* (CMU-RI-TR-89-15, 1989). SI units throughout.
 >>> nominal = flexarm.load_arm("single-mass")
 >>> ctrl = flexarm.build_controller(nominal, controller="adaptive")
 >>> result = flexarm.simulate(nominal.with_tip_mass(0.142), ctrl, seed=0)
->>> fast = flexarm.simulate_compiled(nominal.with_tip_mass(0.142), ctrl, seed=0)  # numba
+
+The controllers and the simulator share one compiled implementation of every block of
+the closed loop (numba, cached on disk): ``ctrl.step()`` on a real arm runs the kernel
+every simulation runs.
 """
 
 from .control.design import build_controller
@@ -22,13 +25,4 @@ __version__ = "0.1.0"
 
 __all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "SafetySettings", "Sensors",
            "SimulationResult",
-           "build_controller", "load_arm", "simulate", "simulate_compiled", "__version__"]
-
-
-def __getattr__(name: str):
-    # the compiled path imports numba (about half a second): only when asked for
-    if name == "simulate_compiled":
-        from .sim.compiled import simulate_compiled
-
-        return simulate_compiled
-    raise AttributeError(f"module 'flexarm' has no attribute {name!r}")
+           "build_controller", "load_arm", "simulate", "__version__"]

@@ -3,13 +3,12 @@
     flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
-                         [--engine reference|compiled]
     flexarm design ARM [--json FILE]
     flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
                       [--controller nominal,adaptive] [--seeds N | --samples N]
                       [--out FILE.parquet] [--plot FILE.png] [--scheduler tcp://host:port]
-                      [--workers N] [--engine compiled|reference]
+                      [--workers N]
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
@@ -170,11 +169,8 @@ def _cmd_simulate(args) -> int:
         if duration < shortest:
             raise FlexarmValueError(f"--duration: expected at least {shortest:.2f} s for this "
                                f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
-    run = simulate
-    if args.engine == "compiled":
-        from .sim.compiled import simulate_compiled as run
-    result = run(nominal.with_tip_mass(payload), controller, seed=args.seed,
-                 sensors=sensors, duration=duration)
+    result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
+                      sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
     for key, value in record.items():
         print(f"{key:22s} {value}")
@@ -287,9 +283,6 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", help="simulated time (e.g. 2s); default: motion + 1 s")
     sim.add_argument("--json", help="write the run record to this JSON file")
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
-    sim.add_argument("--engine", choices=("reference", "compiled"), default="reference",
-                     help="simulation path: reference (Python, default) or compiled (numba; "
-                          "the same run, see docs/performance.md)")
     sim.set_defaults(func=_cmd_simulate)
     des = sub.add_parser("design", help="design the controller for an arm and report it")
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")

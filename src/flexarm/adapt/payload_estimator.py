@@ -31,25 +31,46 @@ value over the last ``consistency_samples`` samples; if that has not happened by
 ``max_time`` after ``t0`` the estimate is rejected as inconsistent. Either way a
 released value must be finite and within ``mass_range``, else it is rejected,
 ``estimate`` stays ``None`` and the controller keeps its nominal tuning.
+
+The estimator is the compiled block :func:`estimator_update` over a design array and a
+state array (packed by :func:`flexarm.jit.pack`; layouts below); the controllers call it
+from their compiled steps, :meth:`PayloadEstimator.update` from Python.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from ..errors import DesignError, describe
+from ..jit import jit, pack, part
 from ..model.arm import Arm
 
-__all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES"]
+__all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
+           "estimator_reset", "estimator_done"]
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
 RELEASE_RULES = ("time", "consistent")
+#: Reasons of a rejection, by code (1, 2, 3).
+REJECTIONS = ("", "inconsistent", "no-motion", "range")
 
 # number of unknowns: the mass plus the nuisance initial conditions
 _UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1}
+DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION = 0, 1, 2
+_METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTERMEDIATE,
+                 "acceleration": ACCELERATION}
+REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE = 0, 1, 2, 3
+
+# design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit
+(METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
+ CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, ALPHA, UNKNOWNS) = range(15)
+D_SCALARS, D_ROW_A, D_FIT = range(3)
+# state: part 0 the scalars below, then the arrays
+(ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
+ REJECTED, REJECTED_VALUE, STARTED, HAS_FILTERED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
+ HISTORY_N) = range(18)
+S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
 
 
 class PayloadEstimator:
@@ -83,6 +104,12 @@ class PayloadEstimator:
     consistency_samples, consistency_tolerance, max_time
         The consistency criterion: samples, relative band, and the time after
         ``start`` [s] by which it must be met.
+
+    Attributes
+    ----------
+    parameters, state
+        The packed arrays of :func:`estimator_update` (views into a controller's arrays
+        once it holds the estimator: :meth:`bind`).
     """
 
     def __init__(self, arm: Arm, *, period: float, start: float,
@@ -125,75 +152,80 @@ class PayloadEstimator:
         self.consistency_samples = consistency_samples
         self.consistency_tolerance = float(consistency_tolerance)
         self.max_time = float(max_time)
-        self._row_a = np.array(arm.beam.stiffness[-1])
-        self._row_b = float(arm.beam.input[-1])
-        self._alpha = math.exp(-filter_cutoff * period)  # exact pole of the first-order filter
-        self._rest_samples = int(rest_samples)
-        self._unknowns = _UNKNOWNS[method]
+        self.n = arm.n
+        unknowns = _UNKNOWNS[method]
+        scalars = np.zeros(15)
+        scalars[METHOD] = _METHOD_CODES[method]
+        scalars[PERIOD], scalars[START] = self.period, self.start
+        scalars[RELEASE_AFTER] = self.release_after
+        scalars[LOW], scalars[HIGH] = low, high
+        scalars[WINDOW] = window
+        scalars[SUBTRACT_REST] = self.subtract_rest_force
+        scalars[TIME_RELEASE] = release == "time"
+        scalars[CONSISTENCY_SAMPLES] = consistency_samples
+        scalars[TOLERANCE], scalars[MAX_TIME] = self.consistency_tolerance, self.max_time
+        scalars[ROW_B] = float(arm.beam.input[-1])
+        scalars[ALPHA] = math.exp(-filter_cutoff * period)  # exact pole of the first-order filter
+        scalars[UNKNOWNS] = unknowns
         # least-squares parabola over the window: θ ≈ c0 + c1 τ + c2 τ², τ centred
         tau = (np.arange(window) - (window - 1) / 2) * period
-        self._fit = np.linalg.pinv(np.vander(tau, 3, increasing=True))
+        fit = np.linalg.pinv(np.vander(tau, 3, increasing=True))
+        self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit)
+        self.state, _ = pack(np.zeros(18), np.zeros(arm.n + 1), np.zeros(max(int(rest_samples), 1)),
+                             np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
+                             np.zeros(unknowns), np.zeros(consistency_samples),
+                             np.zeros(3 * unknowns + unknowns * unknowns))
         self.reset()
+
+    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
+        """Hold the design and state in the given arrays (views of a controller's arrays),
+        copying the current values into them."""
+        parameters[:] = self.parameters
+        state[:] = self.state
+        self.parameters, self.state = parameters, state
 
     def reset(self) -> None:
         """Forget everything; ready for a new motion."""
-        self.estimate: float | None = None
-        self.running: float | None = None
-        self.rejected: str | None = None
-        self.released_at: float | None = None
-        self._rest: deque = deque(maxlen=max(self._rest_samples, 1))
-        self._offset = 0.0
-        self._started = False
-        self._filtered: np.ndarray | None = None
-        self._tips: deque = deque(maxlen=self.window)
-        self._terms: deque = deque(maxlen=self.window)
-        self._integral1 = 0.0
-        self._integral2 = 0.0
-        self._previous_f = 0.0
-        self._normal = np.zeros((self._unknowns, self._unknowns))
-        self._rhs = np.zeros(self._unknowns)
-        self._history: deque = deque(maxlen=self.consistency_samples)
+        estimator_reset(self.state)
+
+    # -- what the state says --------------------------------------------------------------
+    def _scalar(self, index: int) -> float:
+        return float(self.state[int(self.state[2 * S_SCALARS]) + index])
+
+    @property
+    def estimate(self) -> float | None:
+        """The released estimate [kg], or ``None``."""
+        return self._scalar(ESTIMATE) if self._scalar(HAS_ESTIMATE) else None
+
+    @property
+    def running(self) -> float | None:
+        """The least-squares estimate so far [kg], or ``None``."""
+        return self._scalar(RUNNING) if self._scalar(HAS_RUNNING) else None
+
+    @property
+    def released_at(self) -> float | None:
+        """When the estimate was released or rejected [s], or ``None``."""
+        return self._scalar(RELEASED_AT) if self.done else None
+
+    @property
+    def rejected(self) -> str | None:
+        """Why the estimate was rejected, or ``None``."""
+        code = int(self._scalar(REJECTED))
+        return None if code == REJECT_NONE else self.rejection(REJECTIONS[code],
+                                                               self._scalar(REJECTED_VALUE))
 
     @property
     def done(self) -> bool:
         """True once the estimate has been released or rejected."""
-        return self.estimate is not None or self.rejected is not None
+        return bool(estimator_done(self.state))
 
     def update(self, t: float, motor_angle: float, mass_angles) -> None:
-        """Feed one sample of measured angles (call every ``period``)."""
-        if self.done:
-            return
-        signals = np.concatenate([[motor_angle], np.asarray(mass_angles, dtype=float)])
-        if not np.all(np.isfinite(signals)):
-            return  # a bad sample carries no information about the mass: skip it
-        if self.method != "double-integration":
-            if self._filtered is None:
-                self._filtered = signals.copy()
-            else:
-                self._filtered = self._alpha * self._filtered + (1 - self._alpha) * signals
-            signals = self._filtered
-        force = float(self._row_a @ signals[1:] + self._row_b * signals[0])
-        tip = float(signals[-1])
-        if t < self.start - 1e-12:
-            self._rest.append(force)
-            return
-        if not self._started:
-            self._started = True
-            if self.subtract_rest_force:
-                self._offset = float(np.mean(self._rest)) if self._rest else force
-            self._previous_f = force - self._offset
-        self._accumulate(force - self._offset, tip, t - self.start)
-        self.running = self._solve()
-        self._history.append(math.nan if self.running is None else self.running)
-        elapsed = t - self.start
-        if self.release == "time":
-            if elapsed >= self.release_after - 1e-12:
-                self._release(t)
-        elif elapsed >= self.release_after - 1e-12 and self._consistent():
-            self._release(t)
-        elif elapsed >= self.max_time - 1e-12:
-            self.rejected = self.rejection("inconsistent")
-            self.released_at = t
+        """Feed one sample of measured angles (call every ``period``); a sample with a
+        non-finite value carries no information about the mass and is skipped."""
+        masses = np.asarray(mass_angles, dtype=float)
+        if masses.shape != (self.n,):
+            raise DesignError(f"mass_angles: expected {self.n} angles, got shape {masses.shape}")
+        estimator_update(self.parameters, self.state, float(t), float(motor_angle), masses)
 
     def rejection(self, reason: str, value: float | None = None) -> str:
         """The text of :attr:`rejected` for ``reason``: ``"inconsistent"`` (the
@@ -210,57 +242,280 @@ class PayloadEstimator:
             return f"estimate {value:.4g} kg outside the physical range [{low:.4g}, {high:.4g}] kg"
         raise DesignError(f"reason: expected inconsistent, no-motion or range, got {describe(reason)}")
 
-    def _consistent(self) -> bool:
-        if len(self._history) < self.consistency_samples or self.running is None:
+
+# ---------------------------------------------------------------------------------------
+# the compiled block
+# ---------------------------------------------------------------------------------------
+@jit
+def estimator_reset(state):
+    """Forget everything (the arrays keep their sizes)."""
+    state[int(state[0]):] = 0.0
+    part(state, S_SCALARS)[RUNNING] = math.nan
+
+
+@jit
+def estimator_done(state):
+    """True once the estimate has been released or rejected."""
+    s = part(state, S_SCALARS)
+    return s[HAS_ESTIMATE] != 0.0 or s[REJECTED] != REJECT_NONE
+
+
+@jit
+def _push(buffer, s, count_index, head_index, value):
+    """Append to a ring buffer (its fill count and head in ``s``)."""
+    size = buffer.size
+    head = int(s[head_index])
+    buffer[head] = value
+    s[head_index] = (head + 1) % size
+    if s[count_index] < size:
+        s[count_index] += 1
+
+
+@jit
+def _get(buffer, s, count_index, head_index, i):
+    """Element ``i`` (0 = oldest) of a ring buffer."""
+    size = buffer.size
+    start = (int(s[head_index]) - int(s[count_index])) % size
+    return buffer[(start + i) % size]
+
+
+@jit
+def _condition(a, u):
+    """2-norm condition number of the symmetric positive semi-definite ``a`` (u ≤ 3):
+    the ratio of its extreme eigenvalues in closed form (what ``numpy.linalg.cond``
+    computes by an SVD, to rounding). ``inf`` if singular."""
+    if u == 1:
+        return 1.0 if a[0, 0] > 0 else np.inf
+    if u == 2:
+        mean = 0.5 * (a[0, 0] + a[1, 1])
+        radius = math.hypot(0.5 * (a[0, 0] - a[1, 1]), a[0, 1])
+        low, high = mean - radius, mean + radius
+    else:  # symmetric 3×3: the trigonometric solution of the characteristic cubic
+        off = a[0, 1] ** 2 + a[0, 2] ** 2 + a[1, 2] ** 2
+        q = (a[0, 0] + a[1, 1] + a[2, 2]) / 3.0
+        p = math.sqrt(((a[0, 0] - q) ** 2 + (a[1, 1] - q) ** 2 + (a[2, 2] - q) ** 2 + 2.0 * off) / 6.0)
+        if p == 0.0:
+            return 1.0 if q > 0 else np.inf
+        b00, b11, b22 = (a[0, 0] - q) / p, (a[1, 1] - q) / p, (a[2, 2] - q) / p
+        b01, b02, b12 = a[0, 1] / p, a[0, 2] / p, a[1, 2] / p
+        det = (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+               + b02 * (b01 * b12 - b11 * b02))
+        phi = math.acos(min(1.0, max(-1.0, 0.5 * det))) / 3.0
+        high = q + 2.0 * p * math.cos(phi)
+        low = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    if not low > 0.0:
+        return np.inf
+    return high / low
+
+
+@jit
+def _first_unknown(m, r, u, x):
+    """First unknown of ``m x = r`` (u ≤ 3; ``m``, ``r`` overwritten) by Gaussian
+    elimination with partial pivoting."""
+    for col in range(u):
+        pivot = col
+        for row in range(col + 1, u):
+            if abs(m[row, col]) > abs(m[pivot, col]):
+                pivot = row
+        if pivot != col:
+            for j in range(u):
+                m[col, j], m[pivot, j] = m[pivot, j], m[col, j]
+            r[col], r[pivot] = r[pivot], r[col]
+        for row in range(col + 1, u):
+            factor = m[row, col] / m[col, col]
+            for j in range(col, u):
+                m[row, j] -= factor * m[col, j]
+            r[row] -= factor * r[col]
+    for row in range(u - 1, -1, -1):
+        total = r[row]
+        for j in range(row + 1, u):
+            total -= m[row, j] * x[j]
+        x[row] = total / m[row, row]
+    return x[0]
+
+
+@jit
+def _solve(u, normal, rhs, scratch):
+    """The mass from the normal equations (equilibrated, refused above a condition
+    number of 1e12): ``(value, ok)``."""
+    for i in range(u):
+        if not math.isfinite(rhs[i]):
+            return math.nan, False
+        for j in range(u):
+            if not math.isfinite(normal[i * u + j]):
+                return math.nan, False
+    scale = scratch[:u]
+    scaled_rhs = scratch[u:2 * u]
+    x = scratch[2 * u:3 * u]
+    scaled = scratch[3 * u:3 * u + u * u].reshape((u, u))
+    for i in range(u):
+        scale[i] = math.sqrt(normal[i * u + i])
+        if scale[i] == 0.0:
+            return math.nan, False
+    for i in range(u):
+        scaled_rhs[i] = rhs[i] / scale[i]
+        for j in range(u):
+            scaled[i, j] = normal[i * u + j] / (scale[i] * scale[j])
+    if _condition(scaled, u) > 1e12:
+        return math.nan, False
+    return _first_unknown(scaled, scaled_rhs, u, x) / scale[0], True
+
+
+@jit
+def _accumulate(d, state, force, tip, elapsed):
+    """Add one sample to the normal equations of the method's relation."""
+    p = part(d, D_SCALARS)
+    s = part(state, S_SCALARS)
+    u = int(p[UNKNOWNS])
+    period = p[PERIOD]
+    previous_i1 = s[I1]
+    s[I1] += 0.5 * period * (force + s[PREVIOUS_F])
+    s[PREVIOUS_F] = force
+    regressors = part(state, S_SCRATCH)[:u]
+    method = int(p[METHOD])
+    if method == DOUBLE_INTEGRATION:
+        s[I2] += 0.5 * period * (s[I1] + previous_i1)
+        # ∫∫f = m·θn(t) + (−m θ0)·1 + (−m v0)·(t − t0)           (19)
+        regressors[0], regressors[1], regressors[2] = tip, 1.0, elapsed
+        target = s[I2]
+    else:
+        window = int(p[WINDOW])
+        tips = part(state, S_TIPS)
+        terms = part(state, S_TERMS)
+        _push(tips, s, TIPS_N, TIPS_HEAD, tip)
+        # the terms share the tips' head and count (same size, pushed together)
+        terms[(int(s[TIPS_HEAD]) - 1) % window] = s[I1] if method == INTERMEDIATE else force
+        if s[TIPS_N] < window:
+            return
+        fit = part(d, D_FIT)
+        c1 = 0.0
+        c2 = 0.0
+        for i in range(window):
+            value = _get(tips, s, TIPS_N, TIPS_HEAD, i)
+            c1 += fit[window + i] * value
+            c2 += fit[2 * window + i] * value
+        target = _get(terms, s, TIPS_N, TIPS_HEAD, (window - 1) // 2)
+        if method == INTERMEDIATE:  # ∫f = m·θn' + (−m v0)
+            regressors[0], regressors[1] = c1, 1.0
+        else:  # f = m·θn''                                          (18)
+            regressors[0] = 2.0 * c2
+    normal = part(state, S_NORMAL)
+    rhs = part(state, S_RHS)
+    for i in range(u):
+        for j in range(u):
+            normal[i * u + j] += regressors[i] * regressors[j]
+        rhs[i] += regressors[i] * target
+
+
+@jit
+def _consistent(p, s, history):
+    """The last ``consistency_samples`` running estimates lie within ±tolerance of the
+    current one."""
+    samples = int(p[CONSISTENCY_SAMPLES])
+    if s[HISTORY_N] < samples or s[HAS_RUNNING] == 0.0:
+        return False
+    running = s[RUNNING]
+    if running <= 0:
+        return False
+    worst = 0.0
+    for i in range(samples):
+        value = history[i]
+        if not math.isfinite(value):
             return False
-        values = np.asarray(self._history)
-        if not np.all(np.isfinite(values)) or self.running <= 0:
-            return False
-        return bool(np.max(np.abs(values / self.running - 1.0)) <= self.consistency_tolerance)
+        worst = max(worst, abs(value / running - 1.0))
+    return worst <= p[TOLERANCE]
 
-    def _accumulate(self, force: float, tip: float, elapsed: float) -> None:
-        T = self.period
-        previous_i1 = self._integral1
-        self._integral1 += 0.5 * T * (force + self._previous_f)
-        self._previous_f = force
-        if self.method == "double-integration":
-            self._integral2 += 0.5 * T * (self._integral1 + previous_i1)
-            # ∫∫f = m·θn(t) + (−m θ0)·1 + (−m v0)·(t − t0)
-            regressors, target = np.array([tip, 1.0, elapsed]), self._integral2
+
+@jit
+def _release(p, s, t):
+    value = s[RUNNING]
+    if s[HAS_RUNNING] == 0.0 or not math.isfinite(value):
+        s[REJECTED] = REJECT_NO_MOTION
+    elif not (p[LOW] <= value <= p[HIGH]):
+        s[REJECTED] = REJECT_RANGE
+        s[REJECTED_VALUE] = value
+    else:
+        s[ESTIMATE] = value
+        s[HAS_ESTIMATE] = 1.0
+    s[RELEASED_AT] = t
+
+
+@jit
+def estimator_update(d, state, t, motor_angle, masses):
+    """Feed one sample of measured angles ``(θm, Θ)`` at ``t`` (section 5.1).
+
+    Forms ``f = C_n·(EI·A Θ + EI·B θm)`` (filtered first for (18) and the intermediate
+    form), accumulates the method's relation by least squares from the motion's start,
+    and releases (or rejects) the estimate by the release rule. Does nothing once done
+    or on a sample with a non-finite value."""
+    if estimator_done(state):
+        return
+    n = masses.size
+    if not math.isfinite(motor_angle):
+        return
+    for i in range(n):
+        if not math.isfinite(masses[i]):
+            return
+    p = part(d, D_SCALARS)
+    s = part(state, S_SCALARS)
+    f = part(state, S_FILTERED)
+    alpha = p[ALPHA]
+    if int(p[METHOD]) != DOUBLE_INTEGRATION:
+        if s[HAS_FILTERED] == 0.0:
+            f[0] = motor_angle
+            for i in range(n):
+                f[1 + i] = masses[i]
+            s[HAS_FILTERED] = 1.0
         else:
-            self._tips.append(tip)
-            self._terms.append(self._integral1 if self.method == "intermediate" else force)
-            if len(self._tips) < self.window:
-                return
-            c = self._fit @ np.fromiter(self._tips, float, self.window)
-            target = self._terms[(self.window - 1) // 2]
-            if self.method == "intermediate":  # ∫f = m·θn' + (−m v0)
-                regressors = np.array([c[1], 1.0])
-            else:  # f = m·θn''
-                regressors = np.array([2.0 * c[2]])
-        self._normal += np.outer(regressors, regressors)
-        self._rhs += regressors * target
-
-    def _solve(self) -> float | None:
-        normal = self._normal
-        if not (np.all(np.isfinite(normal)) and np.all(np.isfinite(self._rhs))):
-            return None
-        scale = np.sqrt(np.diag(normal))
-        if np.any(scale == 0):
-            return None
-        scaled = normal / np.outer(scale, scale)
-        if np.linalg.cond(scaled) > 1e12:
-            return None
-        solution = np.linalg.solve(scaled, self._rhs / scale) / scale
-        return float(solution[0])
-
-    def _release(self, t: float) -> None:
-        value = self.running
-        low, high = self.mass_range
-        if value is None or not math.isfinite(value):
-            self.rejected = self.rejection("no-motion")
-        elif not low <= value <= high:
-            self.rejected = self.rejection("range", value)
-        else:
-            self.estimate = float(value)
-        self.released_at = t
+            f[0] = alpha * f[0] + (1 - alpha) * motor_angle
+            for i in range(n):
+                f[1 + i] = alpha * f[1 + i] + (1 - alpha) * masses[i]
+    else:
+        f[0] = motor_angle
+        for i in range(n):
+            f[1 + i] = masses[i]
+    row_a = part(d, D_ROW_A)
+    force = p[ROW_B] * f[0]
+    for i in range(n):
+        force += row_a[i] * f[1 + i]
+    tip = f[n]
+    start = p[START]
+    if t < start - 1e-12:
+        _push(part(state, S_REST), s, REST_N, REST_HEAD, force)
+        return
+    if s[STARTED] == 0.0:
+        s[STARTED] = 1.0
+        if p[SUBTRACT_REST] != 0.0:
+            count = int(s[REST_N])
+            if count > 0:
+                rest = part(state, S_REST)
+                total = 0.0
+                for i in range(count):
+                    total += _get(rest, s, REST_N, REST_HEAD, i)
+                s[OFFSET] = total / count
+            else:
+                s[OFFSET] = force
+        s[PREVIOUS_F] = force - s[OFFSET]
+    _accumulate(d, state, force - s[OFFSET], tip, t - start)
+    running, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
+                         part(state, S_SCRATCH))
+    s[RUNNING] = running
+    s[HAS_RUNNING] = 1.0 if ok else 0.0
+    history = part(state, S_HISTORY)
+    samples = int(p[CONSISTENCY_SAMPLES])
+    if s[HISTORY_N] < samples:  # oldest first; short, so shifted rather than a ring
+        history[int(s[HISTORY_N])] = running if ok else math.nan
+        s[HISTORY_N] += 1
+    else:
+        for i in range(samples - 1):
+            history[i] = history[i + 1]
+        history[samples - 1] = running if ok else math.nan
+    elapsed = t - start
+    if p[TIME_RELEASE] != 0.0:
+        if elapsed >= p[RELEASE_AFTER] - 1e-12:
+            _release(p, s, t)
+    elif elapsed >= p[RELEASE_AFTER] - 1e-12 and _consistent(p, s, history):
+        _release(p, s, t)
+    elif elapsed >= p[MAX_TIME] - 1e-12:
+        s[REJECTED] = REJECT_INCONSISTENT
+        s[RELEASED_AT] = t

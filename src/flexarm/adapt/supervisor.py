@@ -13,6 +13,11 @@ Phases (Fig. 17):
 ``FourPhaseSupervisor`` only decides *when* to switch; the controller decides what each
 phase does. Transitions are pure functions of the supervisor's inputs, recorded in
 ``transitions`` as ``(time, from_phase, to_phase, reason)``.
+
+The machine is the compiled block :func:`supervisor_update` over a design array
+(``START … MOVE_TAIL``) and a state array (``PHASE``, ``PHASE_START``, ``REST_SINCE``,
+the number of transitions, then up to ``MAX_TRANSITIONS`` rows ``(t, from, to, reason)``);
+the general controller calls it from its compiled step.
 """
 
 from __future__ import annotations
@@ -21,9 +26,24 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-from ..errors import DesignError, describe, positive_number
+import numpy as np
 
-__all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor"]
+from ..errors import DesignError, describe, positive_number
+from ..jit import jit
+
+__all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
+           "supervisor_reset"]
+
+REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
+# design array
+START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL = range(7)
+# state array: scalars, then the transitions
+PHASE, PHASE_START, REST_SINCE, TRANSITIONS = range(4)
+FIRST_ROW = 4
+MAX_TRANSITIONS = 16
+STATE_SIZE = FIRST_ROW + 4 * MAX_TRANSITIONS
+# reasons, by code
+STARTS_IDENTIFY, STARTS_MOVE, ESTIMATE_DONE, BACK_AT_REST, RETURN_TIMED_OUT, MOTION_DONE = range(6)
 
 
 class Phase(IntEnum):
@@ -92,18 +112,49 @@ class FourPhaseSupervisor:
         self.start = float(start)
         self.motion_time = float(motion_time)
         self.adaptive = bool(adaptive)
+        d = np.empty(7)
+        d[START], d[MOTION_TIME], d[ADAPTIVE] = self.start, self.motion_time, self.adaptive
+        d[REST_TOLERANCE] = settings.rest_position_tolerance
+        d[REST_TIME], d[RETURN_TIMEOUT] = settings.rest_time, settings.return_timeout
+        d[MOVE_TAIL] = settings.move_tail
+        self.parameters = d
+        self.state = np.zeros(STATE_SIZE)
         self.reset()
 
-    def reset(self) -> None:
-        self.phase = Phase.REST
-        self.phase_start = -math.inf
-        self.transitions: list[tuple[float, Phase, Phase, str]] = []
-        self._rest_since: float | None = None
+    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
+        """Hold the design and state in the given arrays (views of a controller's arrays),
+        copying the current values into them."""
+        parameters[:] = self.parameters
+        state[:] = self.state
+        self.parameters, self.state = parameters, state
 
-    def _switch(self, t: float, phase: Phase, reason: str) -> None:
-        self.transitions.append((t, self.phase, phase, reason))
-        self.phase, self.phase_start = phase, t
-        self._rest_since = None
+    def reset(self) -> None:
+        supervisor_reset(self.state)
+
+    @property
+    def phase(self) -> Phase:
+        return Phase(int(self.state[PHASE]))
+
+    @property
+    def phase_start(self) -> float:
+        """When the current phase began [s] (``-inf`` before the first)."""
+        return float(self.state[PHASE_START])
+
+    def _reason(self, code: int) -> str:
+        return ("motion starts: identification in open loop",
+                "motion starts under the nominal feedforward",
+                "payload estimate released or rejected",
+                "back at rest at the initial position",
+                f"return timed out after {self.settings.return_timeout:g} s",
+                "motion done: tuned feedback holds the target")[code]
+
+    @property
+    def transitions(self) -> list[tuple[float, Phase, Phase, str]]:
+        """``(time, from_phase, to_phase, reason)`` of every switch since ``reset()``."""
+        count = min(int(self.state[TRANSITIONS]), MAX_TRANSITIONS)
+        rows = self.state[FIRST_ROW:FIRST_ROW + 4 * count].reshape(count, 4)
+        return [(float(t), Phase(int(a)), Phase(int(b)), self._reason(int(r)))
+                for t, a, b, r in rows.tolist()]
 
     def update(self, t: float, *, estimator_done: bool = False, at_initial_rest: bool = False) -> Phase:
         """Advance the machine at time ``t``; return the phase in force from ``t`` on.
@@ -111,24 +162,50 @@ class FourPhaseSupervisor:
         ``estimator_done``: the payload estimate was released or rejected.
         ``at_initial_rest``: the arm is within the rest tolerances of its initial state.
         """
-        if self.phase == Phase.REST and t >= self.start - 1e-12:
-            if self.adaptive:
-                self._switch(t, Phase.IDENTIFY, "motion starts: identification in open loop")
-            else:
-                self._switch(t, Phase.MOVE, "motion starts under the nominal feedforward")
-        if self.phase == Phase.IDENTIFY and estimator_done:
-            self._switch(t, Phase.RETURN, "payload estimate released or rejected")
-        if self.phase == Phase.RETURN:
-            s = self.settings
-            if at_initial_rest:
-                if self._rest_since is None:
-                    self._rest_since = t
-            else:
-                self._rest_since = None
-            if self._rest_since is not None and t - self._rest_since >= s.rest_time - 1e-12:
-                self._switch(t, Phase.MOVE, "back at rest at the initial position")
-            elif t - self.phase_start >= s.return_timeout - 1e-12:
-                self._switch(t, Phase.MOVE, f"return timed out after {s.return_timeout:g} s")
-        if self.phase == Phase.MOVE and t - self.phase_start >= self.motion_time + self.settings.move_tail - 1e-12:
-            self._switch(t, Phase.HOLD, "motion done: tuned feedback holds the target")
-        return self.phase
+        return Phase(supervisor_update(self.parameters, self.state, float(t),
+                                       bool(estimator_done), bool(at_initial_rest)))
+
+
+@jit
+def supervisor_reset(s):
+    """Back to ``REST``, no transitions."""
+    s[:] = 0.0
+    s[PHASE] = REST
+    s[PHASE_START] = -np.inf
+    s[REST_SINCE] = np.nan
+
+
+@jit
+def _switch(s, t, phase, reason):
+    count = int(s[TRANSITIONS])
+    if count < MAX_TRANSITIONS:
+        row = FIRST_ROW + 4 * count
+        s[row], s[row + 1], s[row + 2], s[row + 3] = t, s[PHASE], phase, reason
+    s[TRANSITIONS] = count + 1
+    s[PHASE], s[PHASE_START], s[REST_SINCE] = phase, t, np.nan
+
+
+@jit
+def supervisor_update(d, s, t, estimator_done, at_initial_rest):
+    """Advance the four-phase machine of 6.2.3 at ``t``; returns the phase in force
+    from ``t`` on (``REST`` … ``HOLD``)."""
+    if s[PHASE] == REST and t >= d[START] - 1e-12:
+        if d[ADAPTIVE] != 0.0:
+            _switch(s, t, IDENTIFY, STARTS_IDENTIFY)
+        else:
+            _switch(s, t, MOVE, STARTS_MOVE)
+    if s[PHASE] == IDENTIFY and estimator_done:
+        _switch(s, t, RETURN, ESTIMATE_DONE)
+    if s[PHASE] == RETURN:
+        if at_initial_rest:
+            if math.isnan(s[REST_SINCE]):
+                s[REST_SINCE] = t
+        else:
+            s[REST_SINCE] = np.nan
+        if not math.isnan(s[REST_SINCE]) and t - s[REST_SINCE] >= d[REST_TIME] - 1e-12:
+            _switch(s, t, MOVE, BACK_AT_REST)
+        elif t - s[PHASE_START] >= d[RETURN_TIMEOUT] - 1e-12:
+            _switch(s, t, MOVE, RETURN_TIMED_OUT)
+    if s[PHASE] == MOVE and t - s[PHASE_START] >= d[MOTION_TIME] + d[MOVE_TAIL] - 1e-12:
+        _switch(s, t, HOLD, MOTION_DONE)
+    return int(s[PHASE])

@@ -12,8 +12,7 @@ processes (``concurrent.futures.ProcessPoolExecutor``); each run is seeded and b
 own controller, so the table does not depend on the number of workers, and its rows are
 in scenario order.
 
-Runs use the compiled simulation path (:mod:`flexarm.sim.compiled`, ``engine="compiled"``,
-the default) or the reference path (``engine="reference"``); both give the same records.
+Runs use :func:`flexarm.sim.simulate` (one compiled loop: the controllers' own kernels).
 Each process designs a controller once per (arm, controller kind) and reuses it for every
 scenario with that arm: the design is the nominal one and does not depend on the
 scenario's payload, friction, noise or seed.
@@ -40,7 +39,6 @@ __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_fr
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
 
 CONTROLLERS = ("nominal", "adaptive")
-ENGINES = ("compiled", "reference")
 
 METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "duration_s")
@@ -128,13 +126,6 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
     }
 
 
-def check_engine(engine) -> str:
-    """``engine`` if it is one of ``ENGINES``, else :class:`ScenarioError`."""
-    if engine not in ENGINES:
-        raise ScenarioError(f"engine: expected one of {', '.join(ENGINES)}, got {describe(engine)}")
-    return engine
-
-
 def _arm_key(arm: str) -> tuple:
     """Cache key of an arm: the name, and for a file its size and modification time
     (an edited file is designed anew)."""
@@ -162,7 +153,7 @@ def nominal_design(arm: str, controller: str):
     return _design(_arm_key(arm), controller)
 
 
-def run_scenario(scenario: Scenario, *, engine: str = "compiled") -> dict:
+def run_scenario(scenario: Scenario) -> dict:
     """Simulate ``scenario``; its run record plus the scenario's fields. Never raises
     for a bad run (see the module docstring); ``KeyboardInterrupt`` still propagates.
 
@@ -171,14 +162,9 @@ def run_scenario(scenario: Scenario, *, engine: str = "compiled") -> dict:
     ``mass_noise_rad``, ``wall_time_s`` (wall-clock time of the simulation, plus the
     controller design the first time an arm is seen in the process) and ``error``
     (``None`` for a good run). ``duration_s`` is the simulated time.
-
-    ``engine``: ``"compiled"`` (:func:`flexarm.sim.compiled.simulate_compiled`) or
-    ``"reference"`` (:func:`flexarm.sim.simulate`).
     """
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"scenario: expected a Scenario, got {describe(scenario)}")
-    check_engine(engine)
-    from ..sim.compiled import simulate_compiled
     from ..sim.sensors import Sensors
     from ..sim.simulate import simulate
     from .metrics import run_record
@@ -190,8 +176,7 @@ def run_scenario(scenario: Scenario, *, engine: str = "compiled") -> dict:
         if scenario.friction_scale != 1.0:
             actual = actual.with_motor(actual.motor.with_friction_scale(scenario.friction_scale))
         sensors = Sensors(mass_noise=scenario.mass_noise_rad)
-        run = simulate_compiled if engine == "compiled" else simulate
-        result = run(actual, controller, seed=scenario.seed, sensors=sensors)
+        result = simulate(actual, controller, seed=scenario.seed, sensors=sensors)
         record = run_record(result, experiment="sweep", figure=None,
                             controller=scenario.controller)
     except FlexarmError as exc:
@@ -256,28 +241,27 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_chunk(chunk: Sequence[Scenario], engine: str = "compiled") -> list[dict]:
+def run_chunk(chunk: Sequence[Scenario]) -> list[dict]:
     """The records of ``chunk``, run serially in order (one task of a batch or sweep)."""
-    return [run_scenario(scenario, engine=engine) for scenario in chunk]
+    return [run_scenario(scenario) for scenario in chunk]
 
 
 def run_batch(scenarios: Iterable[Scenario], *, workers: int | None = None,
-              engine: str = "compiled", chunk_size: int | None = None):
+              chunk_size: int | None = None):
     """Run ``scenarios`` and return their records as a ``pandas.DataFrame``.
 
     ``workers`` processes (default: the usable cores; ``1`` runs in this process). Rows
     are in scenario order (column ``scenario_index``) and identical, except
-    ``wall_time_s``, for any number of workers. ``engine``: see :func:`run_scenario`.
+    ``wall_time_s``, for any number of workers.
     ``chunk_size``: scenarios per task (default: a few tasks per worker, so that the
     per-task overhead and each process's one-off design and kernel loading are shared).
     On ``KeyboardInterrupt`` the pending runs are cancelled and the interrupt re-raised.
     """
     items = check_scenarios(scenarios)
-    check_engine(engine)
     workers = available_cores() if workers is None else check_workers(workers)
     workers = max(1, min(workers, len(items)))
     if workers == 1:
-        return records_frame(run_chunk(items, engine))
+        return records_frame(run_chunk(items))
     if chunk_size is None:
         chunk_size = max(1, math.ceil(len(items) / (4 * workers)))
     chunk_size = check_workers(chunk_size, field="chunk_size")
@@ -285,7 +269,7 @@ def run_batch(scenarios: Iterable[Scenario], *, workers: int | None = None,
     context = multiprocessing.get_context("spawn")  # no fork of a threaded parent
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
     try:
-        futures = [executor.submit(run_chunk, chunk, engine) for chunk in chunks]
+        futures = [executor.submit(run_chunk, chunk) for chunk in chunks]
         records = [record for future in futures for record in future.result()]
     except BaseException:
         executor.shutdown(wait=False, cancel_futures=True)

@@ -31,7 +31,7 @@ from ..errors import FlexarmError, FlexarmTypeError, FlexarmValueError, UnitErro
 from ..outputs import check_destination, temporary_beside
 from ..units import parse_quantity
 from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
-                    check_engine, check_scenarios, check_workers, records_frame, run_chunk)
+                    check_scenarios, check_workers, records_frame, run_chunk)
 
 __all__ = ["scenario_grid", "random_scenarios", "sweep_scatter_figure", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
            "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY"]
@@ -270,8 +270,7 @@ def _connect(scheduler, workers: int):
 
 
 def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, workers: int = 2,
-              chunk_size: int | None = None, progress: bool = True, out=None,
-              engine: str = "compiled"):
+              chunk_size: int | None = None, progress: bool = True, out=None):
     """Run ``scenarios`` on Dask; the same table as :func:`~flexarm.analysis.batch.run_batch`.
 
     Parameters
@@ -290,9 +289,6 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         Show a tqdm progress bar on stderr.
     out
         A ``.parquet`` path: the table is written there (atomically).
-    engine
-        ``"compiled"`` (default) or ``"reference"``: the simulation path
-        (:func:`~flexarm.analysis.batch.run_scenario`).
 
     On ``KeyboardInterrupt`` the tasks not yet finished are cancelled, the finished runs
     are written to ``out`` (metadata ``partial: true``; the returned table would carry
@@ -302,7 +298,6 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
     """
     items = check_scenarios(scenarios)
     workers = check_workers(workers)
-    check_engine(engine)
     if chunk_size is not None:
         chunk_size = check_workers(chunk_size, field="chunk_size")
     path = _check_out(out)
@@ -328,7 +323,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         futures = {}
         for number, first in enumerate(starts):
             chunk = tuple(items[first:first + chunk_size])
-            future = client.submit(run_chunk, chunk, engine, key=f"flexarm-sweep-{token}-{number}",
+            future = client.submit(run_chunk, chunk, key=f"flexarm-sweep-{token}-{number}",
                                    pure=False)
             futures[future] = first
         bar = tqdm(total=len(items), unit="run", desc="sweep", file=sys.stderr,
@@ -604,9 +599,8 @@ def sweep_scatter_figure(df, *, value: str = "rms_tip_error_rad"):
 MAX_SWEEP_RUNS = 100_000
 """The most runs ``flexarm sweep`` starts in one go: the size of the grid (payloads ×
 friction scales × noise levels × controllers × seeds) or ``--samples`` × controllers.
-At 2–10 ms a compiled run that is minutes to a quarter of an hour of CPU (hours with
-``--engine reference``) and a table of tens of MB; split a larger study into several
-sweeps."""
+At a few ms a run that is minutes of CPU and a table of tens of MB; split a larger
+study into several sweeps."""
 MAX_WORKERS_PER_CORE = 4
 """``--workers`` is at most this many times the usable cores
 (:func:`~flexarm.analysis.batch.available_cores`): more worker processes than that only
@@ -645,8 +639,6 @@ def add_sweep_command(subparsers):
                        help=f"worker processes of the local cluster (default 2, at most "
                             f"{MAX_WORKERS_PER_CORE} × the usable cores)")
     sweep.add_argument("--chunk-size", default=None, help="runs per Dask task (default: automatic)")
-    sweep.add_argument("--engine", default="compiled", choices=("compiled", "reference"),
-                       help="simulation path: compiled (numba, default) or reference (Python)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.epilog = (f"At most {MAX_SWEEP_RUNS} runs per sweep (grid size × controllers × "
                     "seeds, or samples × controllers).")
@@ -769,7 +761,7 @@ def cmd_sweep(args) -> int:
         scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
     started = time.perf_counter()
     table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers, chunk_size=chunk_size,
-                      progress=not args.no_progress, out=args.out, engine=args.engine)
+                      progress=not args.no_progress, out=args.out)
     wall = time.perf_counter() - started
     failed = int(table["error"].notna().sum())
     unstable = int((~table["stable"]).sum()) - failed

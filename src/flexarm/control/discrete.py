@@ -10,8 +10,9 @@ import control
 import numpy as np
 
 from ..errors import DesignError, describe
+from ..jit import jit
 
-__all__ = ["DiscreteFilter"]
+__all__ = ["DiscreteFilter", "filter_step"]
 
 
 class DiscreteFilter:
@@ -57,14 +58,21 @@ class DiscreteFilter:
 
     def step(self, u: float) -> float:
         """Advance one sample with input ``u``; return the output."""
-        z = self._z
-        y = self.b[0] * u + (z[0] if z.size else 0.0)
-        for i in range(z.size - 1):
-            z[i] = z[i + 1] + self.b[i + 1] * u - self.a[i + 1] * y
-        if z.size:
-            z[-1] = self.b[-1] * u - self.a[-1] * y
-        return float(y)
+        return filter_step(self.b, self.a, self._z, float(u))
 
     @property
     def dc_gain(self) -> float:
         return float(self.b.sum() / self.a.sum())
+
+
+@jit
+def filter_step(b, a, z, u):
+    """One sample of ``(b0 + b1 z⁻¹ + …)/(1 + a1 z⁻¹ + …)`` in direct form II transposed
+    (state ``z``, one shorter than ``b`` and ``a``): returns ``y`` and updates ``z``."""
+    order = z.size
+    y = b[0] * u + (z[0] if order else 0.0)
+    for i in range(order - 1):
+        z[i] = z[i + 1] + b[i + 1] * u - a[i + 1] * y
+    if order:
+        z[order - 1] = b[order] * u - a[order] * y
+    return y

@@ -29,6 +29,12 @@ come back, the estimator stops (an identification in progress ends as if rejecte
 the experiment goes on with nominal tuning). The released or rejected estimate is
 recorded as an event; ``events`` and ``bad_samples`` report what happened since
 ``reset()``.
+
+The whole step is the compiled block :func:`general_step` (guard, estimator (18),
+supervisor, outer loop (13)–(17) with the feedforward (21), motor loop), which
+``step()`` and the simulator both call. The retuning at the switch to phase 2 needs
+python-control: when the estimate is released the kernel stops and asks for the gains
+(:meth:`GeneralController.service`), then resumes the same sample.
 """
 
 from __future__ import annotations
@@ -37,23 +43,42 @@ import math
 
 import numpy as np
 
-from ..adapt.payload_estimator import PayloadEstimator
+from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
+                                       REJECTED_VALUE, RELEASED_AT, RUNNING, S_SCALARS,
+                                       PayloadEstimator, estimator_done, estimator_update)
 from ..adapt.retune import RETUNE_METHODS, retune
-from ..adapt.supervisor import FourPhaseSupervisor, Phase, SupervisorSettings
+from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
+                                REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
+                                supervisor_update)
 from ..errors import DesignError, describe
+from ..jit import jit, part
 from ..model.arm import Arm
+from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR,
+                         S_GUARD, S_MOTOR, S_OWN, Controller)
 from .feedback import FeedbackDesign
 from .feedforward import Feedforward
-from .guard import NOMINAL, REST, GuardReport, MeasurementGuard, SafetySettings
+from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
+                    MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
+                    guard_screen, guard_screened, log_estimate, log_status)
 from .motor_inverse import preview_command
-from .sampled_loop import tune_on_sampled_loop
-from .motor_loop import MotorLoop, MotorLoopDesign
+from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
+from .sampled_loop import tune_on_sampled_loop
 
-__all__ = ["GeneralController"]
+__all__ = ["GeneralController", "general_step"]
+
+# own design scalars; parts after the common ones
+ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX = range(8)
+(D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
+ D_NOMINAL_GAINS) = range(5, 12)
+# own state scalars (the signals among them); parts after the common ones
+(TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
+ PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
+ PENDING_READY) = range(14)
+S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(4, 9)
 
 
-class GeneralController(GuardReport):
+class GeneralController(Controller):
     """Nominal or adaptive controller of Figs. 5 and 8 (inner loop included).
 
     Implements the controller interface (``period``, ``reset()``, ``step()``,
@@ -155,130 +180,79 @@ class GeneralController(GuardReport):
             self.estimator.release_after if self.adaptive else 0.0)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
+        self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
+                                              motion_time=self.profile.duration,
+                                              adaptive=self.adaptive)
+        own = np.zeros(8)
+        own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
+        own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
+        own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
+        ff = self.feedforward
+        n = arm.n
+        _, views = self._assemble(
+            own, np.zeros(16),
+            design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
+                          ff.payload_coefficient, self._command_free, self._command_coefficient,
+                          feedback.gains),
+            state_parts=(self.supervisor.state, np.zeros(2 * n), np.zeros(2 * n), np.zeros(n),
+                         np.zeros(n)),
+            signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, FEEDFORWARD, PHASE_SIGNAL,
+                            TIP_MASS_MODEL, RUNNING_ESTIMATE))
+        self.supervisor.bind(part(self.design_array, D_SUPERVISOR), views[S_SUPERVISOR])
+        self._gains = views[S_GAINS]
+        self._pending = views[S_PENDING]
         self.reset()
 
     # -- interface ----------------------------------------------------------------------
+    kind = 1
+    SIGNALS = ("tip_reference", "motor_reference", "motor_feedforward", "phase",
+               "tip_mass_model_kg", "payload_estimate_kg")
+
     def reset(self) -> None:
         self.motor_loop.reset()
         if self.estimator is not None:
             self.estimator.reset()
-        self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
-                                              motion_time=self.profile.duration,
-                                              adaptive=self.adaptive)
-        self.gains = np.array(self.feedback.gains)
-        self.tip_mass_model = self.arm.tip_mass  # m̂_n used by the feedforward
-        self._count = 0
-        self._previous_masses: np.ndarray | None = None
-        self._motor_reference = self.initial
-        self._feedforward = self.initial
-        self._tip_reference = self.initial
-        self._velocity = np.zeros(self.arm.n)
-        self.retuned_gains: np.ndarray | None = None
+        self.supervisor.reset()
         self.guard.reset()
-        self._estimating = self.estimator  # None after the "nominal" fallback
-        self._abandoned = False            # the "nominal" fallback ended the estimation
-
-    @property
-    def payload_estimate(self) -> float | None:
-        """The released tip-mass estimate [kg], or ``None``."""
-        return None if self.estimator is None else self.estimator.estimate
+        own = self._own
+        own[:] = 0.0
+        self._gains[:] = self.feedback.gains
+        self._pending[:] = 0.0
+        own[TIP_MASS_MODEL] = self.arm.tip_mass  # m̂_n used by the feedforward
+        own[MOTOR_REFERENCE] = own[FEEDFORWARD] = own[TIP_REFERENCE] = self.initial
+        own[ESTIMATING] = self.estimator is not None
+        own[RUNNING_ESTIMATE] = math.nan
+        own[PHASE_SIGNAL] = float(Phase.REST)
+        part(self.state_array, S_PREVIOUS)[:] = 0.0
+        part(self.state_array, S_VELOCITY)[:] = 0.0
 
     @property
     def phase(self) -> Phase:
         return self.supervisor.phase
 
-    def signals(self) -> dict[str, float]:
-        running = None if self.estimator is None else self.estimator.running
-        return {"tip_reference": self._tip_reference, "motor_reference": self._motor_reference,
-                "motor_feedforward": self._feedforward,
-                "phase": float(self.supervisor.phase), "tip_mass_model_kg": self.tip_mass_model,
-                "payload_estimate_kg": math.nan if running is None else running}
+    @property
+    def gains(self) -> np.ndarray:
+        """The feedback gains ``Λ`` in force (a copy; assign to change them)."""
+        return self._gains.copy()
 
-    def step(self, t: float, motor_angle: float, mass_angles) -> float:
-        """Current [A] to apply at the next sample.
+    @gains.setter
+    def gains(self, values) -> None:
+        self._gains[:] = values
 
-        Never raises on bad measurements (see the module docstring); the current is
-        always finite and within the inner loop's current limit.
-        """
-        masses = np.asarray(mass_angles, dtype=float)
-        clean = self.guard.screen(t, motor_angle, masses)
-        if not clean:
-            guard = self.guard
-            if guard.mode == REST:
-                self._count += 1
-                return self._rest(guard.motor_angle, guard.mass_angles)
-            if not guard.ready:
-                self._count += 1
-                return 0.0  # no value to hold yet: the arm rests before the motion
-            if guard.mode == NOMINAL and not self._abandoned:
-                self._revert_to_nominal()
-            motor_angle, masses = guard.motor_angle, guard.mass_angles
-        if self._estimating is not None and self.supervisor.phase <= Phase.IDENTIFY:
-            self._estimating.update(t, motor_angle, masses)
-        if self._count % self.outer_ratio == 0:
-            self._outer(t, masses)
-        if self.supervisor.phase in (Phase.IDENTIFY, Phase.MOVE):  # open loop, inner rate
-            k = min(int(round((t - self.supervisor.phase_start) / self.period)), self._last_index)
-            self._tip_reference = self.feedforward.tip_reference[k]
-            self._feedforward = self.feedforward.motor_reference(self.feedforward.times[k], self.tip_mass_model)
-            self._motor_reference = self._command_free[k] + self.tip_mass_model * self._command_coefficient[k]
-        self._count += 1
-        if not math.isfinite(self._motor_reference):
-            self.guard.output_failed(t, "motor reference", self._motor_reference, clean=clean)
-            return self._rest(motor_angle, masses)
-        current = self.motor_loop.step(self._motor_reference, motor_angle, masses)
-        if not math.isfinite(current):
-            self.guard.output_failed(t, "current", current, clean=clean)
-            return self._rest(motor_angle, masses)
-        return current
+    @property
+    def retuned_gains(self) -> np.ndarray | None:
+        """The gains retuned to the estimate at the switch to phase 2, or ``None``."""
+        return self._pending.copy() if self._own[RETUNED] else None
 
-    # -- fail-safe ----------------------------------------------------------------------
-    def _revert_to_nominal(self) -> None:
-        """The ``"nominal"`` fallback: nominal gains and feedforward, no more estimation."""
-        self._abandoned = True
-        self._estimating = None
-        self.gains = np.array(self.feedback.gains)
-        self.tip_mass_model = self.arm.tip_mass
+    @property
+    def tip_mass_model(self) -> float:
+        """``m̂_n`` used by the feedforward [kg]."""
+        return float(self._own[TIP_MASS_MODEL])
 
-    def _rest(self, motor_angle: float, masses: np.ndarray) -> float:
-        """The rest mode's current; the references report the angle the motor is held at."""
-        current = self.guard.rest_current(self.motor_loop, motor_angle, masses)
-        rest = self.guard.rest_angle
-        if rest is not None:
-            self._motor_reference = self._feedforward = self._tip_reference = rest
-        return current
-
-    # -- the outer loop -----------------------------------------------------------------
-    def _outer(self, t: float, masses: np.ndarray) -> None:
-        if self._previous_masses is not None:
-            self._velocity = (masses - self._previous_masses) / self.outer_period  # (17)
-        self._previous_masses = masses.copy()
-        s = self.settings
-        at_rest = bool(np.max(np.abs(masses - self.initial)) <= s.rest_position_tolerance)
-        before = self.supervisor.phase
-        phase = self.supervisor.update(
-            t, estimator_done=self._abandoned or (self.estimator is not None and self.estimator.done),
-            at_initial_rest=at_rest)
-        if phase != before and phase == Phase.RETURN:
-            self._retune(t)
-        if phase not in (Phase.IDENTIFY, Phase.MOVE):
-            rest = self.target if phase == Phase.HOLD else self.initial
-            self._tip_reference = rest
-            n = self.arm.n
-            error = np.concatenate([rest - masses, -self._velocity])
-            self._feedforward = rest
-            self._motor_reference = rest + float(self.gains[:2 * n] @ error)
-
-    def _retune(self, t: float) -> None:
-        if self._abandoned or self.estimator is None:
-            return  # the "nominal" fallback: nothing to retune to
-        estimate = self.estimator.estimate
-        if estimate is not None:
-            self.gains = self.retuned_gains_for(estimate)
-            self.retuned_gains = self.gains.copy()
-            self.tip_mass_model = estimate
-        # rejected: keep the nominal tuning, and say so
-        self.guard.record(t, *self.estimate_event(estimate, self.estimator.rejected))
+    def service(self) -> None:
+        """The gains for the just released estimate (the kernel then resumes)."""
+        self._pending[:] = self.retuned_gains_for(self.estimator.estimate)
+        self._own[PENDING_READY] = 1.0
 
     def retuned_gains_for(self, estimate: float) -> np.ndarray:
         """The feedback gains the ``retune_method`` gives for a tip-mass ``estimate`` [kg]."""
@@ -295,3 +269,136 @@ class GeneralController(GuardReport):
             return "estimate-released", f"{estimate * 1e3:.4g} g; gains retuned ({self.retune_method})"
         return "estimate-rejected", (f"{rejected}; nominal tuning kept "
                                      f"({self.arm.tip_mass * 1e3:.4g} g)")
+
+
+@jit
+def _rest(d, s, own, motor_angle, masses):
+    """The rest mode's current; the references report the angle the motor is held at."""
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    current = guard_rest_current(gd, gs, part(d, D_MOTOR), part(s, S_MOTOR), motor_angle, masses)
+    if gs[HAS_REST_ANGLE] != 0.0:
+        own[MOTOR_REFERENCE] = own[FEEDFORWARD] = own[TIP_REFERENCE] = gs[REST_ANGLE]
+    return current
+
+
+@jit
+def _finish(d, s, own, current, log):
+    """Signals of the sample (phase, running estimate) and the kernel's result."""
+    own[PHASE_SIGNAL] = part(s, S_SUPERVISOR)[PHASE]
+    if part(d, D_OWN)[ADAPTIVE] != 0.0:
+        e = part(part(s, S_ESTIMATOR), S_SCALARS)
+        own[RUNNING_ESTIMATE] = e[RUNNING] if e[HAS_RUNNING] != 0.0 else math.nan
+    return current, log_status(log)
+
+
+@jit
+def _outer(d, s, own, log, t, masses):
+    """The outer loop at its sample: velocities (17), the supervisor, and in the phases
+    with feedback ``θmr = θr + Λ1 (θr − Θ) − Λ2 Θ'`` (13) about the rest position."""
+    own_d = part(d, D_OWN)
+    n = masses.size
+    previous, velocity = part(s, S_PREVIOUS), part(s, S_VELOCITY)
+    if own[HAS_PREVIOUS] != 0.0:
+        for i in range(n):
+            velocity[i] = (masses[i] - previous[i]) / own_d[OUTER_PERIOD]          # (17)
+    previous[:] = masses
+    own[HAS_PREVIOUS] = 1.0
+    sd, ss = part(d, D_SUPERVISOR), part(s, S_SUPERVISOR)
+    deviation = 0.0
+    for i in range(n):
+        deviation = max(deviation, abs(masses[i] - own_d[INITIAL]))
+    es = part(s, S_ESTIMATOR)
+    done = own[ABANDONED] != 0.0 or (own_d[ADAPTIVE] != 0.0 and estimator_done(es))
+    before = int(ss[PHASE])
+    phase = supervisor_update(sd, ss, t, done, deviation <= sd[REST_TOLERANCE])
+    if phase != before and phase == RETURN and own[ABANDONED] == 0.0 and own_d[ADAPTIVE] != 0.0:
+        e = part(es, S_SCALARS)
+        if e[HAS_ESTIMATE] != 0.0:                                    # retune (5.2.2)
+            part(s, S_GAINS)[:] = part(s, S_PENDING)
+            own[RETUNED] = 1.0
+            own[TIP_MASS_MODEL] = e[ESTIMATE]
+        # rejected: the nominal tuning is kept, and said so
+        log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+    if phase != IDENTIFY and phase != MOVE:
+        rest = own_d[TARGET] if phase == HOLD else own_d[INITIAL]
+        gains = part(s, S_GAINS)
+        total = 0.0
+        for i in range(n):
+            total += gains[i] * (rest - masses[i])
+        for i in range(n):
+            total += gains[n + i] * (-velocity[i])
+        own[TIP_REFERENCE] = rest
+        own[FEEDFORWARD] = rest
+        own[MOTOR_REFERENCE] = rest + total
+
+
+@jit
+def general_step(d, s, log, t, motor_angle, masses):
+    """One inner sample of Figs. 5 / 8: ``(current [A], status)``.
+
+    1. the guard screens ``(θm, Θ)``;
+    2. adaptive, up to phase 1: (18) is fed; when it releases an estimate the kernel
+       returns :data:`~flexarm.control.controller.STATUS_PYTHON` for the retuned gains
+       and, called again, resumes here;
+    3. every ``outer_ratio`` samples the outer loop (supervisor, feedback (13));
+    4. in the open-loop phases the feedforward (21) with the tip-mass model, at the
+       inner rate;
+    5. the motor loop (4)."""
+    own_d = part(d, D_OWN)
+    own = part(s, S_OWN)
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    ss = part(s, S_SUPERVISOR)
+    if own[RESUME] != 0.0:  # the second call for the sample after the retuning
+        own[RESUME] = 0.0
+        clean = own[CLEAN] != 0.0
+        if not clean:
+            screened = guard_screened(gd, gs)
+            motor_angle, masses = screened[0], screened[1:]
+    else:
+        clean = guard_screen(gd, gs, log, t, motor_angle, masses)
+        if not clean:
+            screened = guard_screened(gd, gs)
+            motor_angle, masses = screened[0], screened[1:]
+            if gs[MODE] == MODE_REST:
+                own[COUNT] += 1.0
+                return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
+            if gs[READY] == 0.0:
+                own[COUNT] += 1.0
+                return _finish(d, s, own, 0.0, log)  # no value to hold yet: at rest before the motion
+            if gs[MODE] == MODE_NOMINAL and own[ABANDONED] == 0.0:
+                # the "nominal" fallback: nominal gains and feedforward, no more estimation
+                own[ABANDONED] = 1.0
+                own[ESTIMATING] = 0.0
+                part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
+                own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
+        if own[ESTIMATING] != 0.0 and ss[PHASE] <= IDENTIFY:
+            es = part(s, S_ESTIMATOR)
+            estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
+            e = part(es, S_SCALARS)
+            if e[HAS_ESTIMATE] != 0.0 and e[RELEASED_AT] == t and own[PENDING_READY] == 0.0:
+                own[RESUME] = 1.0
+                own[CLEAN] = 1.0 if clean else 0.0
+                return 0.0, STATUS_PYTHON | log_status(log)
+    if int(own[COUNT]) % int(own_d[OUTER_RATIO]) == 0:
+        _outer(d, s, own, log, t, masses)
+    phase = ss[PHASE]
+    if phase == IDENTIFY or phase == MOVE:  # open loop at the inner rate
+        k = min(int(np.rint((t - ss[PHASE_START]) / own_d[PERIOD])), int(own_d[LAST_INDEX]))
+        m = own[TIP_MASS_MODEL]
+        own[TIP_REFERENCE] = part(d, D_TIP)[k]
+        own[FEEDFORWARD] = part(d, D_FREE)[k] + m * part(d, D_COEFFICIENT)[k]            # (21)
+        own[MOTOR_REFERENCE] = part(d, D_COMMAND_FREE)[k] + m * part(d, D_COMMAND_COEFFICIENT)[k]
+    own[COUNT] += 1.0
+    motor_reference = own[MOTOR_REFERENCE]
+    if not math.isfinite(motor_reference):
+        guard_output_failed(gd, gs, log, t, 0, motor_reference, clean)
+        return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
+    current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
+                              masses)
+    if not math.isfinite(current):
+        guard_output_failed(gd, gs, log, t, 1, current, clean)
+        current = _rest(d, s, own, motor_angle, masses)
+    return _finish(d, s, own, current, log)
+
+
+GeneralController.kernel = staticmethod(general_step)

@@ -8,7 +8,7 @@ Channels
     ``c = 0`` the motor angle ``θm``; ``c = 1 … n`` the mass angles ``θ1 … θn``
     (``θn`` the tip). Event texts call them ``motor``, ``mass1`` … ``massN``.
 
-The rule (exactly as implemented; the compiled path mirrors it)
+The rule (exactly as implemented, in the compiled block :func:`guard_screen`)
     With ``L = max_speed · period`` (computed once, in that order, in floating point),
     ``g_c`` the channel's last good value and ``k_c`` the number of samples since it
     (``k_c = 1`` when the previous sample of the channel was good), the sample ``x_c``
@@ -85,15 +85,37 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
+from ..jit import jit
+from .motor_loop import motor_loop_reset, motor_loop_step
 
-__all__ = ["SafetySettings", "MeasurementGuard", "GuardReport", "FALLBACKS", "NORMAL", "NOMINAL", "REST"]
+__all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST",
+           "guard_screen", "guard_output_failed", "guard_rest_current", "guard_reset",
+           "guard_screened", "log_estimate", "log_status", "EventLog"]
 
 FALLBACKS = ("rest", "nominal")
 
-#: Modes of the guard.
+#: Modes of the guard (names; the compiled block codes them 0, 1, 2).
 NORMAL = "normal"
 NOMINAL = "nominal"
 REST = "rest"
+MODES = (NORMAL, NOMINAL, REST)
+MODE_NORMAL, MODE_NOMINAL, MODE_REST = 0, 1, 2
+
+# design array
+LIMIT, MAX_BAD, FALLBACK_NOMINAL, CHANNELS = range(4)
+# state array: scalars, then five arrays of one value per channel (motor, mass1 … massN)
+(MODE, BAD_SAMPLES, CONSECUTIVE, MOTOR_CONSECUTIVE, SLOW, READY, MOTOR_GOOD, REST_ANGLE,
+ HAS_REST_ANGLE, FALLBACK_TIME, LOOP_IDLE, SPARE1, SPARE2) = range(13)
+GOOD = 13  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
+
+# event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
+BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
+EVENT_NAMES = {BAD_SAMPLE: "bad-sample", FALLBACK: "fallback",
+               NON_FINITE_OUTPUT: "non-finite-output", ESTIMATE_RELEASED: "estimate-released",
+               ESTIMATE_REJECTED: "estimate-rejected"}
+# why a fallback happened
+WHY_MOTOR, WHY_BAD, WHY_MOTOR_REFERENCE, WHY_CURRENT = 0, 1, 2, 3
+_OUTPUTS = ("motor reference", "current")
 
 
 @dataclass(frozen=True)
@@ -147,6 +169,277 @@ class SafetySettings:
             object.__setattr__(self, "mass_range", (low, high))
 
 
+def _state_size(channels: int) -> int:
+    return GOOD + 5 * channels
+
+
+@jit
+def _offsets(d):
+    """``(channels, good, has_good, gaps, channel_bad, screened)`` offsets in the state."""
+    c = int(d[CHANNELS])
+    return c, GOOD, GOOD + c, GOOD + 2 * c, GOOD + 3 * c, GOOD + 4 * c
+
+
+@jit
+def log_row(log):
+    """The next free row of an event log (its index), or -1 if the log is full (the
+    event is then counted as lost)."""
+    count = int(log[0, 0])
+    if count + 1 >= log.shape[0]:
+        log[0, 1] += 1
+        return -1
+    log[0, 0] = count + 1
+    row = count + 1
+    log[row, :] = np.nan
+    return row
+
+
+@jit
+def guard_reset(d, s):
+    """Forget the last good values, the counters, the mode (the event log is the
+    owner's)."""
+    s[:] = 0.0
+    s[SLOW] = 1.0
+    s[FALLBACK_TIME] = np.nan
+    s[REST_ANGLE] = np.nan
+    c, good, has_good, gaps, bad, screened = _offsets(d)
+    for i in range(c):
+        s[gaps + i] = 1.0
+        s[screened + i] = np.nan
+
+
+@jit
+def _fall_back(d, s, log, t, mode, why, count):
+    c, good, has_good, gaps, bad, screened = _offsets(d)
+    s[MODE] = mode
+    if math.isnan(s[FALLBACK_TIME]):
+        s[FALLBACK_TIME] = t
+    row = log_row(log)
+    if mode == MODE_REST:
+        if s[MOTOR_GOOD] != 0.0 and s[has_good] != 0.0:
+            s[REST_ANGLE] = s[good]
+            s[HAS_REST_ANGLE] = 1.0
+        else:
+            s[HAS_REST_ANGLE] = 0.0
+            s[LOOP_IDLE] = 1.0
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, FALLBACK, mode, why
+        log[row, 4] = count
+        log[row, 5] = s[REST_ANGLE] if (mode == MODE_REST and s[HAS_REST_ANGLE] != 0.0) else np.nan
+    s[SLOW] = 1.0
+
+
+@jit
+def _screen_slowly(d, s, log, t, motor_angle, masses):
+    c, good, has_good, gaps, channel_bad, screened = _offsets(d)
+    limit = d[LIMIT]
+    any_bad = False
+    motor_bad = False
+    row = -1
+    for ch in range(c):
+        value = motor_angle if ch == 0 else masses[ch - 1]
+        if s[has_good + ch] == 0.0:
+            ok = math.isfinite(value)
+        else:
+            ok = math.isfinite(value) and not abs(value - s[good + ch]) > limit * s[gaps + ch]
+        if ok:
+            s[good + ch] = value
+            s[has_good + ch] = 1.0
+            s[gaps + ch] = 1.0
+        else:
+            if not any_bad:
+                any_bad = True
+                motor_bad = ch == 0
+                row = log_row(log)
+                if row >= 0:
+                    log[row, 0], log[row, 1] = t, BAD_SAMPLE
+                    for other in range(c):
+                        log[row, 2 + 3 * other] = 0.0
+            if s[has_good + ch] != 0.0:
+                s[gaps + ch] += 1.0
+            s[channel_bad + ch] += 1.0
+            if row >= 0:  # (bad, read, held) of the channel
+                log[row, 2 + 3 * ch] = 1.0
+                log[row, 3 + 3 * ch] = value
+                log[row, 4 + 3 * ch] = s[good + ch] if s[has_good + ch] != 0.0 else np.nan
+    if any_bad:
+        s[BAD_SAMPLES] += 1.0
+        s[CONSECUTIVE] += 1.0
+        s[MOTOR_CONSECUTIVE] = s[MOTOR_CONSECUTIVE] + 1.0 if motor_bad else 0.0
+    else:
+        s[CONSECUTIVE] = 0.0
+        s[MOTOR_CONSECUTIVE] = 0.0
+    s[MOTOR_GOOD] = 0.0 if motor_bad else 1.0
+    ready = True
+    for ch in range(c):
+        if s[has_good + ch] == 0.0:
+            ready = False
+    s[READY] = 1.0 if ready else 0.0
+    motor = s[good] if s[has_good] != 0.0 else np.nan
+    s[screened] = motor
+    for ch in range(1, c):
+        # a mass without any good value yet: the undeflected beam, θi = θm (or NaN)
+        s[screened + ch] = s[good + ch] if s[has_good + ch] != 0.0 else motor
+    if s[MODE] != MODE_REST:
+        if s[MOTOR_CONSECUTIVE] >= d[MAX_BAD]:
+            _fall_back(d, s, log, t, MODE_REST, WHY_MOTOR, s[MOTOR_CONSECUTIVE])
+        elif s[MODE] == MODE_NORMAL and s[CONSECUTIVE] >= d[MAX_BAD]:
+            mode = MODE_NOMINAL if d[FALLBACK_NOMINAL] != 0.0 else MODE_REST
+            _fall_back(d, s, log, t, mode, WHY_BAD, s[CONSECUTIVE])
+    slow = s[MODE] == MODE_REST or not ready
+    for ch in range(c):
+        if s[gaps + ch] > 1.0:
+            slow = True
+    s[SLOW] = 1.0 if slow else 0.0
+    return False
+
+
+@jit
+def guard_screen(d, s, log, t, motor_angle, masses):
+    """Screen one sample by the rule of the module docstring.
+
+    Returns True if every channel is good and the guard needs no attention (the caller
+    uses its own values); False: use the screened values (state part ``SCREENED``:
+    good values as measured, bad ones held) and look at the mode and ``READY``. Bad
+    samples and fallbacks are written to ``log``."""
+    if s[SLOW] == 0.0:
+        c, good, has_good, gaps, channel_bad, screened = _offsets(d)
+        limit = d[LIMIT]
+        ok = abs(motor_angle - s[good]) <= limit
+        if ok:
+            for i in range(c - 1):
+                if not abs(masses[i] - s[good + 1 + i]) <= limit:
+                    ok = False
+                    break
+        if ok:
+            s[good] = motor_angle
+            for i in range(c - 1):
+                s[good + 1 + i] = masses[i]
+            return True
+    return _screen_slowly(d, s, log, t, motor_angle, masses)
+
+
+@jit
+def guard_output_failed(d, s, log, t, what, value, clean):
+    """A non-finite internal value (``what``: 0 the motor reference, 1 the current) was
+    not used: record it and latch the rest mode (the inner loop starts afresh)."""
+    if clean:
+        s[MOTOR_GOOD] = 1.0
+        s[READY] = 1.0
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, NON_FINITE_OUTPUT, what, value
+    if s[MODE] != MODE_REST:
+        _fall_back(d, s, log, t, MODE_REST, WHY_MOTOR_REFERENCE + what, 0.0)
+    s[LOOP_IDLE] = 1.0
+
+
+@jit
+def guard_rest_current(d, s, motor_design, motor_state, motor_angle, masses):
+    """Current [A] of the rest mode: the inner loop holding the motor at the rest angle.
+
+    ``motor_angle`` and ``masses`` are the screened sample. While the motor channel is
+    bad the current is 0 A; when it reads again (or after a non-finite output) the inner
+    loop restarts and holds the motor where it then is."""
+    if s[MOTOR_GOOD] == 0.0:
+        s[LOOP_IDLE] = 1.0
+        return 0.0
+    if s[LOOP_IDLE] != 0.0 or s[HAS_REST_ANGLE] == 0.0:
+        motor_loop_reset(motor_state)
+        s[REST_ANGLE] = motor_angle
+        s[HAS_REST_ANGLE] = 1.0
+        s[LOOP_IDLE] = 0.0
+    current = motor_loop_step(motor_design, motor_state, s[REST_ANGLE], motor_angle, masses)
+    return current if math.isfinite(current) else 0.0
+
+
+@jit
+def guard_screened(d, s):
+    """The screened sample ``(θm, θ1 … θn)`` of the last :func:`guard_screen` that
+    returned False (a view)."""
+    c = int(d[CHANNELS])
+    return s[GOOD + 4 * c:GOOD + 5 * c]
+
+
+@jit
+def log_estimate(log, t, released, estimate, reason, value):
+    """Record the release (``estimate`` [kg]) or the rejection (``reason`` code of
+    :data:`flexarm.adapt.payload_estimator.REJECTIONS`, offending ``value``) of the
+    payload estimate."""
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0] = t
+        if released:
+            log[row, 1], log[row, 2] = ESTIMATE_RELEASED, estimate
+        else:
+            log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_REJECTED, reason, value
+
+
+@jit
+def log_status(log):
+    """1 (:data:`flexarm.control.controller.STATUS_LOG`) when the log is half full."""
+    return 1 if 2 * log[0, 0] >= log.shape[0] - 1 else 0
+
+
+class EventLog:
+    """The numeric event log a compiled controller writes, and its texts.
+
+    ``array`` has a first row ``(rows written, rows lost)`` and one row per event
+    ``(t, kind, data…)``; :meth:`drain` turns the rows into ``(time, kind, detail)``
+    and empties the array.
+    """
+
+    def __init__(self, n: int, capacity: int = 256) -> None:
+        self.channels = ["motor"] + [f"mass{i}" for i in range(1, n + 1)]
+        self.array = np.zeros((capacity + 1, max(6, 2 + 3 * (n + 1))))
+
+    @property
+    def pending(self) -> int:
+        return int(self.array[0, 0])
+
+    def drain(self, estimate_text=None) -> list[tuple[float, str, str]]:
+        """The events written since the last drain, as texts. ``estimate_text(kind,
+        row)`` gives ``(kind, detail)`` of the estimate events (the controller's)."""
+        a = self.array
+        count = int(a[0, 0])
+        lost = int(a[0, 1])
+        events = []
+        for row in a[1:1 + count].tolist():
+            kind = int(row[1])
+            if kind in (ESTIMATE_RELEASED, ESTIMATE_REJECTED):
+                events.append((row[0], *estimate_text(kind, row)))
+            else:
+                events.append((row[0], EVENT_NAMES[kind], self.detail(kind, row)))
+        if lost:
+            events.append((events[-1][0] if events else math.nan, "events-lost",
+                           f"{lost} events not recorded (the log was full)"))
+        a[0, 0] = a[0, 1] = 0.0
+        return events
+
+    def detail(self, kind: int, row: list) -> str:
+        """The text of a guard event."""
+        if kind == BAD_SAMPLE:
+            parts = []
+            for c, name in enumerate(self.channels):
+                if row[2 + 3 * c] == 1.0:
+                    held = row[4 + 3 * c]
+                    kept = "nothing to hold" if math.isnan(held) else f"held {held:.6g}"
+                    parts.append(f"{name} read {row[3 + 3 * c]!r}, {kept}")
+            return "; ".join(parts)
+        if kind == NON_FINITE_OUTPUT:
+            return (f"{_OUTPUTS[int(row[2])]} was {row[3]!r}; not used, the motor is "
+                    "brought to rest")
+        mode, why, count = int(row[2]), int(row[3]), int(row[4])
+        reason = (f"{count} bad motor-encoder samples in a row", f"{count} bad samples in a row",
+                  "non-finite motor reference", "non-finite current")[why]
+        if mode == MODE_REST:
+            rest = row[5]
+            held = ("0 A while the encoder is bad, then the motor held where it is"
+                    if math.isnan(rest) else f"the motor held at {rest:.6g} rad")
+            return f"rest: {reason}; {held}"
+        return f"nominal: {reason}; nominal tuning, running on held values"
+
+
 class MeasurementGuard:
     """The screening rule and the fail-safe state of one controller.
 
@@ -171,8 +464,11 @@ class MeasurementGuard:
         The motor angle the rest mode holds [rad] (``None`` before it has one).
     fallback_time
         Time of the first fallback [s], or ``None``.
+    parameters, state
+        The arrays of the compiled block (views of a controller's arrays once it holds
+        the guard: :meth:`bind`).
 
-    The next three describe the last sample for which :meth:`screen` returned ``False``:
+    The next four describe the last sample for which :meth:`screen` returned ``False``:
 
     motor_angle, mass_angles
         The screened sample: good values as measured, bad ones held; a channel without
@@ -190,33 +486,89 @@ class MeasurementGuard:
         self.settings = settings
         self.period = float(period)
         self.n = int(n)
-        self._limit = settings.max_speed * self.period  # L = max_speed · period
-        self._max_bad = settings.max_bad_samples
-        self._shape = (self.n,)
-        self._names = ["motor"] + [f"mass{i}" for i in range(1, self.n + 1)]
+        d = np.empty(4)
+        d[LIMIT] = settings.max_speed * self.period  # L = max_speed · period
+        d[MAX_BAD] = settings.max_bad_samples
+        d[FALLBACK_NOMINAL] = settings.fallback == "nominal"
+        d[CHANNELS] = self.n + 1
+        self.parameters = d
+        self.state = np.zeros(_state_size(self.n + 1))
+        self.log = EventLog(self.n)
+        #: ``(kind, row) -> (kind, detail)`` of estimate events (set by the controller).
+        self.estimate_text = None
+        self._events: list[tuple[float, str, str]] = []
         self.reset()
+
+    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
+        """Hold the design and state in the given arrays (views of a controller's arrays),
+        copying the current values into them."""
+        parameters[:] = self.parameters
+        state[:] = self.state
+        self.parameters, self.state = parameters, state
 
     def reset(self) -> None:
         """Forget the last good values, the counters, the mode and the events."""
-        self._good: list | None = None       # g_c, or None before the first sample
-        self._gaps = [1] * (self.n + 1)      # k_c
-        self._slow = True                     # first sample, some k_c > 1, a channel
-        #                                       without g_c, or the rest mode
-        self.mode = NORMAL
-        self.bad_samples = 0
-        self.channel_bad_samples = [0] * (self.n + 1)
-        self.consecutive = 0
-        self.motor_consecutive = 0
-        self.events: list[tuple[float, str, str]] = []
-        self.motor_angle = math.nan
-        self.mass_angles = np.full(self.n, math.nan)
-        self.ready = False
-        self.motor_good = False
-        self.rest_angle: float | None = None
-        self.fallback_time: float | None = None
-        self._loop_idle = False
+        guard_reset(self.parameters, self.state)
+        self._events = []
+        self.log.array[0, :2] = 0.0
 
-    # -- screening ----------------------------------------------------------------------
+    # -- what the state says --------------------------------------------------------------
+    def _part(self, k: int) -> np.ndarray:
+        c = self.n + 1
+        return self.state[GOOD + k * c:GOOD + (k + 1) * c]
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        if self.log.pending or self.log.array[0, 1]:
+            self._events.extend(self.log.drain(self.estimate_text))
+        return self._events
+
+    @property
+    def mode(self) -> str:
+        return MODES[int(self.state[MODE])]
+
+    @property
+    def bad_samples(self) -> int:
+        return int(self.state[BAD_SAMPLES])
+
+    @property
+    def consecutive(self) -> int:
+        return int(self.state[CONSECUTIVE])
+
+    @property
+    def motor_consecutive(self) -> int:
+        return int(self.state[MOTOR_CONSECUTIVE])
+
+    @property
+    def channel_bad_samples(self) -> list[int]:
+        return [int(v) for v in self._part(3)]
+
+    @property
+    def motor_angle(self) -> float:
+        return float(self._part(4)[0])
+
+    @property
+    def mass_angles(self) -> np.ndarray:
+        return self._part(4)[1:].copy()
+
+    @property
+    def ready(self) -> bool:
+        return bool(self.state[READY])
+
+    @property
+    def motor_good(self) -> bool:
+        return bool(self.state[MOTOR_GOOD])
+
+    @property
+    def rest_angle(self) -> float | None:
+        return float(self.state[REST_ANGLE]) if self.state[HAS_REST_ANGLE] else None
+
+    @property
+    def fallback_time(self) -> float | None:
+        value = float(self.state[FALLBACK_TIME])
+        return None if math.isnan(value) else value
+
+    # -- the block from Python ----------------------------------------------------------
     def screen(self, t: float, motor_angle: float, masses: np.ndarray) -> bool:
         """Screen one sample; ``True`` if every channel is good and the guard is not at
         rest (the caller then uses its own ``motor_angle`` and ``masses`` unchanged).
@@ -230,147 +582,22 @@ class MeasurementGuard:
             If ``masses`` does not hold ``n`` angles (a caller's error, not a
             measurement fault).
         """
-        if masses.shape != self._shape:
+        masses = np.asarray(masses, dtype=float)
+        if masses.shape != (self.n,):
             raise SimulationError(f"mass_angles: expected {self.n} angles, got shape {masses.shape}")
-        values = masses.tolist()
-        good = self._good
-        if not self._slow:
-            limit = self._limit
-            if abs(motor_angle - good[0]) <= limit:
-                i = 1
-                for value in values:
-                    if not abs(value - good[i]) <= limit:
-                        break
-                    i += 1
-                else:
-                    good[0] = motor_angle
-                    good[1:] = values
-                    return True
-        return self._screen_slowly(t, motor_angle, values)
-
-    def _screen_slowly(self, t: float, motor_angle: float, values: list) -> bool:
-        channels = [motor_angle] + values
-        good = self._good
-        first = good is None
-        if first:
-            good = self._good = [None] * (self.n + 1)
-        gaps = self._gaps
-        limit = self._limit
-        bad = []
-        for c, value in enumerate(channels):
-            last = good[c]
-            if last is None:
-                ok = math.isfinite(value)
-            else:
-                ok = math.isfinite(value) and not abs(value - last) > limit * gaps[c]
-            if ok:
-                good[c] = value
-                gaps[c] = 1
-            else:
-                if last is not None:
-                    gaps[c] += 1
-                bad.append(c)
-                self.channel_bad_samples[c] += 1
-        if bad:
-            self.bad_samples += 1
-            self.consecutive += 1
-            self.motor_consecutive = self.motor_consecutive + 1 if bad[0] == 0 else 0
-            self.events.append((float(t), "bad-sample", self._describe_bad(channels, bad)))
-        else:
-            self.consecutive = 0
-            self.motor_consecutive = 0
-        self.motor_good = not bad or bad[0] != 0
-        self.ready = all(value is not None for value in good)
-        motor = good[0]
-        self.motor_angle = math.nan if motor is None else motor
-        # a mass without any good value yet: the undeflected beam, θi = θm (or NaN)
-        self.mass_angles = np.array([self.motor_angle if value is None else value
-                                     for value in good[1:]], dtype=float)
-        if self.mode != REST:
-            if self.motor_consecutive >= self._max_bad:
-                self._fall_back(t, REST, f"{self.motor_consecutive} bad motor-encoder samples in a row")
-            elif self.mode == NORMAL and self.consecutive >= self._max_bad:
-                self._fall_back(t, REST if self.settings.fallback == "rest" else NOMINAL,
-                                f"{self.consecutive} bad samples in a row")
-        self._slow = self.mode == REST or not self.ready or any(k > 1 for k in gaps)
-        return False
-
-    def _describe_bad(self, channels: list, bad: list) -> str:
-        parts = []
-        for c in bad:
-            held = self._good[c]
-            kept = "nothing to hold" if held is None else f"held {held:.6g}"
-            parts.append(f"{self._names[c]} read {channels[c]!r}, {kept}")
-        return "; ".join(parts)
-
-    # -- fallback -----------------------------------------------------------------------
-    def _fall_back(self, t: float, mode: str, why: str) -> None:
-        self.mode = mode
-        if self.fallback_time is None:
-            self.fallback_time = float(t)
-        if mode == REST:
-            if self.motor_good and self._good is not None:
-                self.rest_angle = self._good[0]
-                held = f"the motor held at {self.rest_angle:.6g} rad"
-            else:
-                self.rest_angle = None
-                self._loop_idle = True
-                held = "0 A while the encoder is bad, then the motor held where it is"
-            self.events.append((float(t), "fallback", f"rest: {why}; {held}"))
-        else:
-            self.events.append((float(t), "fallback", f"nominal: {why}; nominal tuning, "
-                                                      "running on held values"))
-        self._slow = True
+        return bool(guard_screen(self.parameters, self.state, self.log.array, float(t),
+                                 float(motor_angle), masses))
 
     def output_failed(self, t: float, what: str, value: float, *, clean: bool) -> None:
-        """Record a non-finite internal value (``what``) and latch the rest mode.
-
-        ``clean``: :meth:`screen` returned ``True`` for this sample (every channel good).
-        The inner loop is reset before it runs the rest mode.
-        """
-        if clean:
-            self.motor_good = self.ready = True
-        self.events.append((float(t), "non-finite-output",
-                            f"{what} was {value!r}; not used, the motor is brought to rest"))
-        if self.mode != REST:
-            self._fall_back(t, REST, f"non-finite {what}")
-        self._loop_idle = True  # the inner loop starts afresh, where the motor is
-
-    def record(self, t: float, kind: str, detail: str) -> None:
-        """Append an event (used by the controllers for estimator events)."""
-        self.events.append((float(t), kind, detail))
+        """Record a non-finite internal value (``what``: ``"motor reference"`` or
+        ``"current"``) and latch the rest mode. ``clean``: :meth:`screen` returned
+        ``True`` for this sample."""
+        guard_output_failed(self.parameters, self.state, self.log.array, float(t),
+                            _OUTPUTS.index(what), float(value), bool(clean))
 
     def rest_current(self, motor_loop, motor_angle: float, masses: np.ndarray) -> float:
-        """Current [A] of the rest mode: the inner loop holding the motor at
-        :attr:`rest_angle`.
-
-        ``motor_angle`` and ``masses`` are the screened sample. While the motor channel
-        is bad the current is 0 A; when it reads again (or after a non-finite output)
-        the inner loop is reset and holds the motor where it then is — not at an angle
-        it has coasted away from.
-        """
-        if not self.motor_good:
-            self._loop_idle = True
-            return 0.0
-        if self._loop_idle or self.rest_angle is None:
-            motor_loop.reset()
-            self.rest_angle = float(motor_angle)
-            self._loop_idle = False
-        current = motor_loop.step(self.rest_angle, motor_angle, masses)
-        return current if math.isfinite(current) else 0.0
-
-
-class GuardReport:
-    """What a guarded controller (``self.guard``) reports: ``events``, ``bad_samples``."""
-
-    guard: MeasurementGuard
-
-    @property
-    def events(self) -> list[tuple[float, str, str]]:
-        """``(time, kind, detail)`` of every fail-safe event since ``reset()``."""
-        return list(self.guard.events)
-
-    @property
-    def bad_samples(self) -> int:
-        """Samples with at least one bad channel since ``reset()``."""
-        return self.guard.bad_samples
+        """Current [A] of the rest mode for the screened sample (see
+        :func:`guard_rest_current`), through ``motor_loop``."""
+        return guard_rest_current(self.parameters, self.state, motor_loop.parameters,
+                                  motor_loop.state, float(motor_angle),
+                                  np.asarray(masses, dtype=float))

@@ -24,6 +24,9 @@ last good angle (``tip_reference`` and ``motor_reference`` then report that angl
 ``"nominal"``: the gain ``m̂_n`` returns to the nominal tip mass and the estimator
 stops. The released or rejected estimate is recorded as an event; ``events`` and
 ``bad_samples`` report what happened since ``reset()``.
+
+The whole step is the compiled block :func:`minimum_phase_step` (guard, estimator (19),
+law (7), ``Gc``, motor loop), which ``step()`` and the simulator both call.
 """
 
 from __future__ import annotations
@@ -34,15 +37,29 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ..adapt.payload_estimator import PayloadEstimator
+from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
+                                       REJECTED_VALUE, RUNNING, S_SCALARS, PayloadEstimator,
+                                       estimator_done, estimator_update)
 from ..errors import DesignError, describe
+from ..jit import jit, part
 from ..model.arm import Arm
-from .discrete import DiscreteFilter
-from .guard import NOMINAL, REST, GuardReport, MeasurementGuard, SafetySettings
-from .motor_loop import MotorLoop
-from .profiles import ParabolicProfile
+from .controller import (D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_GUARD, S_MOTOR,
+                         S_OWN, Controller)
+from .discrete import DiscreteFilter, filter_step
+from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
+                    MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
+                    guard_screen, guard_screened, log_estimate, log_status)
+from .motor_loop import MotorLoop, motor_loop_step
+from .profiles import ParabolicProfile, parabolic_at
 
-__all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController"]
+__all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController", "minimum_phase_step"]
+
+# own design scalars; parts after the common ones
+ADAPTIVE, NOMINAL_MASS, ROW_B = range(3)
+D_PROFILE, D_GC_B, D_GC_A, D_ROW_A = range(5, 9)
+# own state scalars (the signals among them); parts after the common ones
+GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE = range(7)
+S_GC_Z = 4
 
 
 @dataclass(frozen=True)
@@ -82,7 +99,7 @@ def _lead_from_tustin(gain: float, zero: float, pole: float, period: float) -> L
 PAPER_TIP_PD = _lead_from_tustin(3281.25, 0.987, 0.74, 0.003)
 
 
-class MinimumPhaseController(GuardReport):
+class MinimumPhaseController(Controller):
     """Nominal or adaptive controller of Figs. 4 and 10 (inner loop included).
 
     Implements the controller interface: ``period``, ``reset()``,
@@ -110,6 +127,9 @@ class MinimumPhaseController(GuardReport):
         ``None``: the defaults.
     """
 
+    kind = 0
+    SIGNALS = ("tip_reference", "motor_reference", "eta", "gain_kg", "payload_estimate_kg")
+
     def __init__(self, arm: Arm, profile: ParabolicProfile, motor_loop: MotorLoop, *,
                  pd: LeadPD = PAPER_TIP_PD, adaptive: bool = False,
                  estimator: PayloadEstimator | None = None, settle_time: float = 1.0,
@@ -134,84 +154,44 @@ class MinimumPhaseController(GuardReport):
         self.minimum_duration = profile.end + 0.3
         beam = arm.beam
         self._nominal_mass = arm.tip_mass
-        self._row_a = np.array(beam.stiffness[-1])
-        self._row_b = float(beam.input[-1])
-        if abs(self._row_b) < 1e-12 * np.max(np.abs(self._row_a)):
+        row_a = np.array(beam.stiffness[-1])
+        row_b = float(beam.input[-1])
+        if abs(row_b) < 1e-12 * np.max(np.abs(row_a)):
             raise DesignError("arm: EI*C_n*B is zero; the law (7) cannot be formed")
         self.gc = pd.discrete(self.period)
-        self._gc = DiscreteFilter.from_tf(self.gc)
+        gc = DiscreteFilter.from_tf(self.gc)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
+        own = np.zeros(3)
+        own[ADAPTIVE], own[NOMINAL_MASS], own[ROW_B] = self.adaptive, self._nominal_mass, row_b
+        self._assemble(own, np.zeros(7),
+                       design_parts=(profile.parameters, gc.b, gc.a, row_a),
+                       state_parts=(np.zeros(gc.b.size - 1),),
+                       signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, ETA, GAIN, RUNNING_ESTIMATE))
+        self._gc_state = part(self.state_array, S_GC_Z)
         self.reset()
 
     def reset(self) -> None:
         self.motor_loop.reset()
-        self._gc.reset()
+        self._gc_state[:] = 0.0
         if self.estimator is not None:
             self.estimator.reset()
         self.guard.reset()
-        self._estimating = self.estimator  # None once the estimate is released or rejected
-        self._reverted = False             # the "nominal" fallback has been applied
-        self.gain = self._nominal_mass  # m̂_n in Fig. 4
-        self._signals = {"tip_reference": self.profile.initial, "motor_reference": 0.0,
-                         "eta": 0.0, "gain_kg": self.gain, "payload_estimate_kg": math.nan}
+        own = self._own
+        own[:] = 0.0
+        own[GAIN] = self._nominal_mass  # m̂_n in Fig. 4
+        own[ESTIMATING] = self.estimator is not None
+        own[TIP_REFERENCE] = self.profile.initial
+        own[RUNNING_ESTIMATE] = math.nan
 
     @property
-    def payload_estimate(self) -> float | None:
-        """The released tip-mass estimate [kg], or ``None``."""
-        return None if self.estimator is None else self.estimator.estimate
+    def gain(self) -> float:
+        """``m̂_n`` of Fig. 4 in force [kg]."""
+        return float(self._own[GAIN])
 
-    def signals(self) -> dict[str, float]:
-        """Internal signals of the last ``step`` (for logging)."""
-        return dict(self._signals)
-
-    def step(self, t: float, motor_angle: float, mass_angles) -> float:
-        """Current [A] to apply at the next sample.
-
-        Never raises on bad measurements (see the module docstring); the current is
-        always finite and within the inner loop's current limit.
-        """
-        masses = np.asarray(mass_angles, dtype=float)
-        clean = self.guard.screen(t, motor_angle, masses)
-        if not clean:
-            guard = self.guard
-            if guard.mode == REST:
-                return self._rest(guard.motor_angle, guard.mass_angles)
-            if not guard.ready:
-                return 0.0  # no value to hold yet: the arm rests before the motion
-            if guard.mode == NOMINAL and not self._reverted:
-                self._revert_to_nominal()
-            motor_angle, masses = guard.motor_angle, guard.mass_angles
-        estimator = self._estimating
-        if estimator is not None:
-            estimator.update(t, motor_angle, masses)
-            if estimator.estimate is not None:
-                self.gain = estimator.estimate  # 5.2.1: retune m̂_n
-            if estimator.done:
-                self._estimation_done(t)
-        reference = self.profile.evaluate(t, 0)
-        acceleration = self.profile.evaluate(t, 2)
-        eta = self.gain * (acceleration + self._gc.step(reference - masses[-1]))
-        motor_reference = (eta - float(self._row_a @ masses)) / self._row_b  # (7)
-        if not math.isfinite(motor_reference):
-            self.guard.output_failed(t, "motor reference", motor_reference, clean=clean)
-            return self._rest(motor_angle, masses)
-        current = self.motor_loop.step(motor_reference, motor_angle, masses)
-        running = None if self.estimator is None else self.estimator.running
-        self._signals = {"tip_reference": reference, "motor_reference": motor_reference,
-                         "eta": eta, "gain_kg": self.gain,
-                         "payload_estimate_kg": math.nan if running is None else running}
-        if not math.isfinite(current):
-            self.guard.output_failed(t, "current", current, clean=clean)
-            return self._rest(motor_angle, masses)
-        return current
-
-    # -- fail-safe ----------------------------------------------------------------------
-    def _estimation_done(self, t: float) -> None:
-        """Report the released or rejected estimate; stop feeding the estimator."""
-        estimator = self._estimating
-        self._estimating = None
-        self.guard.record(t, *self.estimate_event(estimator.estimate, estimator.rejected))
+    @gain.setter
+    def gain(self, value: float) -> None:
+        self._own[GAIN] = value
 
     def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the estimate is released or
@@ -221,20 +201,86 @@ class MinimumPhaseController(GuardReport):
         return "estimate-rejected", (f"{rejected}; nominal tuning kept "
                                      f"({self._nominal_mass * 1e3:.4g} g)")
 
-    def _revert_to_nominal(self) -> None:
-        """The ``"nominal"`` fallback: the nominal gain, no more estimation."""
-        self._reverted = True
-        self._estimating = None
-        self.gain = self._nominal_mass
 
-    def _rest(self, motor_angle: float, masses: np.ndarray) -> float:
-        """The rest mode's current; the signals report the angle the motor is held at."""
-        guard = self.guard
-        current = guard.rest_current(self.motor_loop, motor_angle, masses)
-        rest = guard.rest_angle
-        hold = self._signals["tip_reference"] if rest is None else rest
-        running = None if self.estimator is None else self.estimator.running
-        self._signals = {"tip_reference": hold, "motor_reference": hold, "eta": 0.0,
-                         "gain_kg": self.gain,
-                         "payload_estimate_kg": math.nan if running is None else running}
-        return current
+@jit
+def _rest(d, s, own, motor_angle, masses):
+    """The rest mode's current; the signals report the angle the motor is held at."""
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    current = guard_rest_current(gd, gs, part(d, D_MOTOR), part(s, S_MOTOR), motor_angle, masses)
+    if gs[HAS_REST_ANGLE] != 0.0:
+        own[TIP_REFERENCE] = gs[REST_ANGLE]
+    own[MOTOR_REFERENCE] = own[TIP_REFERENCE]
+    own[ETA] = 0.0
+    return current
+
+
+@jit
+def _running(d, s, own):
+    if part(d, D_OWN)[ADAPTIVE] != 0.0:
+        e = part(part(s, S_ESTIMATOR), S_SCALARS)
+        own[RUNNING_ESTIMATE] = e[RUNNING] if e[HAS_RUNNING] != 0.0 else math.nan
+
+
+@jit
+def minimum_phase_step(d, s, log, t, motor_angle, masses):
+    """One sample of Figs. 4 / 10: ``(current [A], status)``.
+
+    1. the guard screens ``(θm, Θ)`` (held values, or the fallback, on bad samples);
+    2. adaptive: (19) is fed; once released, ``m̂_n`` is the estimate (5.2.1);
+    3. ``η = m̂_n (Pp'' + Gc(z)(Pp − θn))`` and the law (7)
+       ``θmr = (η − EI·C_n A Θ)/(EI·C_n B)``;
+    4. the motor loop (4) turns ``θmr`` into the current.
+    A non-finite internal value is never used: the guard brings the motor to rest."""
+    own_d = part(d, D_OWN)
+    own = part(s, S_OWN)
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
+    if not clean:
+        screened = guard_screened(gd, gs)
+        motor_angle, masses = screened[0], screened[1:]
+        if gs[MODE] == MODE_REST:
+            current = _rest(d, s, own, motor_angle, masses)
+            _running(d, s, own)
+            return current, log_status(log)
+        if gs[READY] == 0.0:
+            return 0.0, log_status(log)  # no value to hold yet: the arm rests before the motion
+        if gs[MODE] == MODE_NOMINAL and own[REVERTED] == 0.0:
+            own[REVERTED] = 1.0  # the "nominal" fallback: the nominal gain, no more estimation
+            own[ESTIMATING] = 0.0
+            own[GAIN] = own_d[NOMINAL_MASS]
+    if own[ESTIMATING] != 0.0:
+        es = part(s, S_ESTIMATOR)
+        estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
+        e = part(es, S_SCALARS)
+        if e[HAS_ESTIMATE] != 0.0:
+            own[GAIN] = e[ESTIMATE]  # 5.2.1: retune m̂_n
+        if estimator_done(es):
+            own[ESTIMATING] = 0.0
+            log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+    profile = part(d, D_PROFILE)
+    reference = parabolic_at(profile, t, 0)
+    acceleration = parabolic_at(profile, t, 2)
+    n = masses.size
+    y = filter_step(part(d, D_GC_B), part(d, D_GC_A), part(s, S_GC_Z), reference - masses[n - 1])
+    eta = own[GAIN] * (acceleration + y)
+    row_a = part(d, D_ROW_A)
+    total = 0.0
+    for i in range(n):
+        total += row_a[i] * masses[i]
+    motor_reference = (eta - total) / own_d[ROW_B]                            # (7)
+    if not math.isfinite(motor_reference):
+        guard_output_failed(gd, gs, log, t, 0, motor_reference, clean)
+        current = _rest(d, s, own, motor_angle, masses)
+        _running(d, s, own)
+        return current, log_status(log)
+    current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
+                              masses)
+    own[TIP_REFERENCE], own[MOTOR_REFERENCE], own[ETA] = reference, motor_reference, eta
+    _running(d, s, own)
+    if not math.isfinite(current):
+        guard_output_failed(gd, gs, log, t, 1, current, clean)
+        current = _rest(d, s, own, motor_angle, masses)
+    return current, log_status(log)
+
+
+MinimumPhaseController.kernel = staticmethod(minimum_phase_step)

@@ -16,6 +16,12 @@ the velocity has no sign; flexarm then uses the sign of the current the loop dem
 so that the compensation helps the motor break away in the direction it is asked to go
 (``friction_sign="velocity-or-demand"``, the default); ``"velocity"`` applies no
 Coulomb compensation at rest.
+
+The loop is the compiled block :func:`motor_loop_step` over two arrays: the frozen
+design ``d`` (layout ``A0 … USE_DEMAND``, then the ``n`` coupling coefficients ``H`` from
+index ``H``) and the state ``s`` (layout ``PREVIOUS_MOTOR … COMPENSATION``).
+:class:`MotorLoop` packs them and calls the block; the controllers call the same block
+from their own compiled steps.
 """
 
 from __future__ import annotations
@@ -27,9 +33,17 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe
+from ..jit import jit
 from ..model.arm import Arm
 
-__all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP"]
+__all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP", "motor_loop_step",
+           "motor_loop_reset"]
+
+# design array d: the compensators, the constants of (4), then H (n values)
+A0, A1, B0, B1, K, CF, H_MOTOR, LIMIT, USE_DEMAND, H = range(10)
+# state array s
+PREVIOUS_MOTOR, HAS_PREVIOUS, PREVIOUS_W, COMPENSATION = range(4)
+STATE_SIZE = 4
 
 _FRICTION_SIGNS = ("velocity-or-demand", "velocity")
 
@@ -80,6 +94,45 @@ class MotorLoopDesign:
 PAPER_MOTOR_LOOP = MotorLoopDesign(a0=17.442, a1=-2.442, b0=6.667, b1=-5.667, period=0.003)
 
 
+@jit
+def motor_loop_step(d, s, motor_reference, motor_angle, masses):
+    """One sample of Fig. 3 with the compensation (4): the current [A] for this sample
+    (applied at the next), limited to the amplifier's current.
+
+    ``w[k] = θmr − B(z)·θm``, ``i = A(z)·w + (H Θ + h θm ± CF)/K``; the sign of ``CF``
+    is that of the backward difference (17) of ``θm``, or at rest that of the demand
+    when ``d[USE_DEMAND]``. Inputs must be finite (the callers check)."""
+    previous = motor_angle if s[HAS_PREVIOUS] == 0.0 else s[PREVIOUS_MOTOR]
+    w = motor_reference - (d[B0] * motor_angle + d[B1] * previous)
+    demand = d[A0] * w + d[A1] * s[PREVIOUS_W]
+    s[PREVIOUS_W] = w
+    s[PREVIOUS_MOTOR] = motor_angle
+    s[HAS_PREVIOUS] = 1.0
+    velocity = motor_angle - previous  # sign of (17); T > 0 does not change it
+    if velocity != 0.0:
+        sign = 1.0 if velocity > 0 else -1.0
+    elif d[USE_DEMAND] != 0.0 and demand != 0.0:
+        sign = 1.0 if demand > 0 else -1.0
+    else:
+        sign = 0.0
+    coupling = d[H_MOTOR] * motor_angle
+    for i in range(masses.size):
+        coupling += d[H + i] * masses[i]
+    compensation = (coupling + sign * d[CF]) / d[K]
+    s[COMPENSATION] = compensation
+    current = demand + compensation
+    return min(max(current, -d[LIMIT]), d[LIMIT])
+
+
+@jit
+def motor_loop_reset(s):
+    """Forget the previous sample (the loop starts afresh)."""
+    s[PREVIOUS_MOTOR] = 0.0
+    s[HAS_PREVIOUS] = 0.0
+    s[PREVIOUS_W] = 0.0
+    s[COMPENSATION] = 0.0
+
+
 class MotorLoop:
     """Stateful inner loop: ``step(θmr, θm, Θ) -> current`` once per ``design.period``.
 
@@ -94,6 +147,12 @@ class MotorLoop:
         ``"velocity-or-demand"`` (default) or ``"velocity"``; see the module docstring.
     compensate_friction, compensate_coupling
         Switch the two terms of (4) on or off.
+
+    Attributes
+    ----------
+    parameters, state
+        The arrays of :func:`motor_loop_step` (a controller may hold them as views into
+        its own arrays: :meth:`bind`).
     """
 
     def __init__(self, arm: Arm, design: MotorLoopDesign = PAPER_MOTOR_LOOP, *,
@@ -105,18 +164,38 @@ class MotorLoop:
             )
         self.design = design
         self.period = design.period
-        self._k = arm.motor.torque_constant
-        self._cf = arm.motor.coulomb_friction if compensate_friction else 0.0
-        self._h = np.array(arm.beam.coupling) if compensate_coupling else np.zeros(arm.n)
-        self._h_motor = arm.beam.coupling_motor if compensate_coupling else 0.0
-        self._limit = arm.motor.current_limit
-        self._use_demand = friction_sign == "velocity-or-demand"
-        self.reset()
+        self.n = arm.n
+        coupling = np.array(arm.beam.coupling) if compensate_coupling else np.zeros(arm.n)
+        d = np.empty(H + arm.n)
+        d[A0], d[A1], d[B0], d[B1] = design.a0, design.a1, design.b0, design.b1
+        d[K] = arm.motor.torque_constant
+        d[CF] = arm.motor.coulomb_friction if compensate_friction else 0.0
+        d[H_MOTOR] = arm.beam.coupling_motor if compensate_coupling else 0.0
+        d[LIMIT] = arm.motor.current_limit
+        d[USE_DEMAND] = 1.0 if friction_sign == "velocity-or-demand" else 0.0
+        d[H:] = coupling
+        self.parameters = d
+        self.state = np.zeros(STATE_SIZE)
+
+    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
+        """Hold the design and state in the given arrays (views of a controller's arrays),
+        copying the current values into them."""
+        parameters[:] = self.parameters
+        state[:] = self.state
+        self.parameters, self.state = parameters, state
+
+    @property
+    def current_limit(self) -> float:
+        """The amplifier's current limit [A]."""
+        return float(self.parameters[LIMIT])
+
+    @property
+    def last_compensation(self) -> float:
+        """The compensation (4) of the last step [A]."""
+        return float(self.state[COMPENSATION])
 
     def reset(self) -> None:
-        self._previous_motor: float | None = None
-        self._previous_w = 0.0
-        self.last_compensation = 0.0
+        motor_loop_reset(self.state)
 
     def step(self, motor_reference: float, motor_angle: float, mass_angles) -> float:
         """Current [A] for this sample (to be applied at the next one).
@@ -125,31 +204,15 @@ class MotorLoop:
         ------
         SimulationError
             If an input is not finite: a non-finite current must never reach the
-            amplifier (holding the last good sample is the fail-safe of a later issue).
+            amplifier (the controllers' guard holds the last good sample instead).
         """
-        d = self.design
         masses = np.asarray(mass_angles, dtype=float)
-        if masses.shape != self._h.shape:
-            raise SimulationError(f"mass_angles: expected {self._h.size} angles, got shape {masses.shape}")
+        if masses.shape != (self.n,):
+            raise SimulationError(f"mass_angles: expected {self.n} angles, got shape {masses.shape}")
         if not (math.isfinite(motor_reference) and math.isfinite(motor_angle)
                 and np.all(np.isfinite(masses))):
             raise SimulationError(
                 f"motor loop: non-finite input (motor_reference={motor_reference!r}, "
                 f"motor_angle={motor_angle!r}, mass_angles={masses.tolist()!r}); expected finite angles in rad")
-        previous = motor_angle if self._previous_motor is None else self._previous_motor
-        w = motor_reference - (d.b0 * motor_angle + d.b1 * previous)
-        demand = d.a0 * w + d.a1 * self._previous_w
-        self._previous_w = w
-        self._previous_motor = motor_angle
-        velocity = motor_angle - previous  # sign of (17); T > 0 does not change it
-        if velocity != 0.0:
-            sign = 1.0 if velocity > 0 else -1.0
-        elif self._use_demand and demand != 0.0:
-            sign = 1.0 if demand > 0 else -1.0
-        else:
-            sign = 0.0
-        coupling = float(self._h @ masses) + self._h_motor * motor_angle
-        compensation = (coupling + sign * self._cf) / self._k
-        self.last_compensation = compensation
-        current = demand + compensation
-        return min(max(current, -self._limit), self._limit)
+        return motor_loop_step(self.parameters, self.state, float(motor_reference),
+                               float(motor_angle), masses)

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, DesignTypeError, describe, finite_number
+from ..jit import jit
 
-__all__ = ["ParabolicProfile"]
+__all__ = ["ParabolicProfile", "parabolic_at"]
 
 
 class _RestToRest:
@@ -93,57 +94,60 @@ class ParabolicProfile(_RestToRest):
         """``a = 4·distance/duration²`` [rad/s²]."""
         return 4.0 * self.distance / self.duration**2
 
+    @property
+    def parameters(self) -> np.ndarray:
+        """``(start, duration, initial, distance)`` for :func:`parabolic_at`."""
+        return np.array([self.start, self.duration, self.initial, self.distance], dtype=float)
+
     def evaluate(self, t, order: int = 0):
         """``d^order Pp / dt^order`` at ``t`` (scalar or array); orders 0–4.
 
         From ``end`` on the profile is at rest exactly: position ``final``, every
-        derivative 0. A Python number takes a scalar path (what a controller's ``step()``
-        calls, 10× faster) with the same arithmetic as the array path, bit for bit.
+        derivative 0. Scalars and arrays go through the same compiled
+        :func:`parabolic_at` (what a controller's ``step()`` runs).
         """
         self._check_order(order)
         self._check_time(t)
+        p = self.parameters
         if type(t) in (float, int):
-            return self._evaluate_scalar(float(t), order)
+            return parabolic_at(p, float(t), order)
         times = np.asarray(t, dtype=float)
-        raw = times - self.start
-        tau = np.clip(raw, 0.0, self.duration)
-        half = 0.5 * self.duration
-        a = self.acceleration_level
-        first = tau <= half
-        late = tau - half
-        done = times >= self.end
-        if order == 0:
-            out = np.where(first, 0.5 * a * (tau * tau),
-                           0.5 * a * (half * half) + a * half * late - 0.5 * a * (late * late))
-            out = np.where(done, self.final, self.initial + out)
-        elif order == 1:
-            out = np.where(done, 0.0, np.where(first, a * tau, a * half - a * late))
-        elif order == 2:
-            out = np.where((raw < 0) | (raw >= self.duration) | done, 0.0,
-                           np.where(raw < half, a, -a))
-        else:  # impulses at the switches: zero almost everywhere
-            out = np.zeros_like(tau)
+        out = _parabolic_many(p, np.ascontiguousarray(times.ravel()), order).reshape(times.shape)
         return float(out) if np.ndim(out) == 0 else out
 
-    def _evaluate_scalar(self, t: float, order: int) -> float:
-        raw = t - self.start
-        if t >= self.end:
-            return self.final if order == 0 else 0.0
-        tau = min(max(raw, 0.0), self.duration)
-        half = 0.5 * self.duration
-        a = self.acceleration_level
-        late = tau - half
-        if order == 0:
-            if tau <= half:
-                return self.initial + 0.5 * a * (tau * tau)
-            return self.initial + (0.5 * a * (half * half) + a * half * late - 0.5 * a * (late * late))
-        if order == 1:
-            return a * tau if tau <= half else a * half - a * late
-        if order == 2:
-            if raw < 0 or raw >= self.duration:
-                return 0.0
-            return a if raw < half else -a
-        return 0.0
+
+@jit
+def parabolic_at(p, t, order):
+    """``d^order Pp/dt^order`` of the parabolic profile ``p = (start, duration, initial,
+    distance)`` at ``t``: acceleration ``±a``, ``a = 4·distance/duration²``, switching at
+    half time; at rest exactly from the end on."""
+    start, duration, initial, distance = p[0], p[1], p[2], p[3]
+    if t >= start + duration:
+        return initial + distance if order == 0 else 0.0
+    raw = t - start
+    tau = min(max(raw, 0.0), duration)
+    half = 0.5 * duration
+    a = 4.0 * distance / duration**2
+    late = tau - half
+    if order == 0:
+        if tau <= half:
+            return initial + 0.5 * a * (tau * tau)
+        return initial + (0.5 * a * (half * half) + a * half * late - 0.5 * a * (late * late))
+    if order == 1:
+        return a * tau if tau <= half else a * half - a * late
+    if order == 2:
+        if raw < 0 or raw >= duration:
+            return 0.0
+        return a if raw < half else -a
+    return 0.0  # impulses at the switches: zero almost everywhere
+
+
+@jit
+def _parabolic_many(p, times, order):
+    out = np.empty(times.size)
+    for i in range(times.size):
+        out[i] = parabolic_at(p, times[i], order)
+    return out
 
 
 # -- quasi-parabolic profile (section 4.2.1, Fig. 6) -------------------------------------

@@ -41,6 +41,11 @@ fault                        effect
 Plant faults (the last three) take effect at the first sample instant ``t_k ≥ start``
 (``start = 0``: from the beginning): the plant is rebuilt for the changed arm and the
 state — angles, velocities and the friction regime — carries over unchanged.
+
+The sensor faults are the compiled block :func:`sensor_faults` over the tables of a
+:class:`FaultInjector` (one row per fault); the simulator's loop calls it after the
+sensors, every sample. The random draws of a noise burst are taken beforehand from the
+fault's generator, in the order a draw per active sample would take them.
 """
 
 from __future__ import annotations
@@ -53,11 +58,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SimulationError, describe, positive_number
+from ..jit import jit
 from ..model.arm import Arm
 
 __all__ = ["Fault", "SensorDropout", "NoiseBurst", "StuckSensor", "SensorGlitch",
            "EncoderQuantisation", "SampleJitter", "FrictionScale", "PayloadChange",
-           "AmplifierSaturation", "FaultInjector", "check_faults", "CHANNELS"]
+           "AmplifierSaturation", "FaultInjector", "check_faults", "CHANNELS", "sensor_faults"]
 
 #: Channel names besides ``"mass1"`` … ``"massN"``.
 CHANNELS = ("motor", "tip", "masses", "all")
@@ -341,8 +347,18 @@ def _indices(fault: _SensorFault, n: int, position: int) -> list[int]:
     return [index]
 
 
+# sensor-fault table: one row per fault
+KIND, START, END, VALUE, DRAWS_AT, WIDTH = range(6)
+DROPOUT, BURST, GLITCH, STUCK, QUANTISE = range(5)
+_KINDS = {SensorDropout: DROPOUT, NoiseBurst: BURST, SensorGlitch: GLITCH, StuckSensor: STUCK,
+          EncoderQuantisation: QUANTISE}
+# fault state: one row per fault: (draws used, stuck now, the stuck values per channel)
+USED, HOLDING, HELD = range(3)
+
+
 class FaultInjector:
-    """The faults of one run, with their state (used by :func:`~flexarm.sim.simulate`).
+    """The faults of one run, as the tables of :func:`sensor_faults`, the sample instants
+    and the plant changes (used by :func:`~flexarm.sim.simulate`).
 
     Parameters
     ----------
@@ -357,66 +373,112 @@ class FaultInjector:
     seed
         The run's seed; each fault ``i`` that draws random numbers uses the generator
         of ``SeedSequence(seed).spawn(len(faults))[i]``.
+
+    Attributes
+    ----------
+    times
+        The true sample instants [s] (jittered with a :class:`SampleJitter`).
+    jitter
+        The :class:`SampleJitter`, or ``None``.
+    table, channels, state, draws
+        The arrays of :func:`sensor_faults`.
+    changes
+        ``(k, [faults])``: the plant faults that take effect at sample ``k``, in order.
     """
 
     def __init__(self, faults, *, n: int, period: float, steps: int, seed) -> None:
         self.faults = check_faults(faults)
         children = np.random.SeedSequence(seed).spawn(len(self.faults)) if self.faults else []
-        self._sensor = []
-        self._plant = []
+        sensor = []
+        plant = []
         self.jitter: SampleJitter | None = None
         nominal = np.arange(steps + 1) * period
         self.times = nominal
+        rngs = []
         for i, fault in enumerate(self.faults):
             rng = np.random.default_rng(children[i])
             if isinstance(fault, _SensorFault):
-                self._sensor.append([fault, _indices(fault, n, i), rng, None])
+                sensor.append((fault, _indices(fault, n, i)))
+                rngs.append(rng)
             elif isinstance(fault, _PlantFault):
-                self._plant.append(fault)
+                plant.append(fault)
             else:  # SampleJitter
                 self.jitter = fault
                 delta = rng.uniform(-fault.fraction * period, fault.fraction * period, steps + 1)
                 delta[0] = 0.0
                 self.times = nominal + delta
-        self._pending = sorted(self._plant, key=lambda f: f.start)  # stable: list order kept
+        channels = n + 1
+        self.table = np.zeros((max(len(sensor), 1), 6))
+        self.channels = np.zeros((max(len(sensor), 1), channels))
+        self.state = np.zeros((max(len(sensor), 1), HELD + channels))
+        draws = []
+        offset = 0
+        for row, ((fault, indices), rng) in enumerate(zip(sensor, rngs)):
+            end = math.inf if fault.duration is None else fault.start + fault.duration
+            value = {SensorDropout: 0.0, StuckSensor: 0.0}.get(type(fault))
+            if value is None:
+                value = {NoiseBurst: "std", SensorGlitch: "offset",
+                         EncoderQuantisation: "resolution"}[type(fault)]
+                value = getattr(fault, value)
+            self.table[row] = (_KINDS[type(fault)], fault.start, end, value, offset, len(indices))
+            self.channels[row, indices] = 1.0
+            if isinstance(fault, NoiseBurst):
+                active = int(np.count_nonzero((self.times >= fault.start - _EPS)
+                                              & (self.times < end - _EPS)))
+                draws.append(rng.standard_normal((active, len(indices))).ravel())
+                offset += draws[-1].size
+        self.sensor_count = len(sensor)
+        self.draws = np.concatenate(draws) if draws else np.zeros(1)
+        changes: dict[int, list] = {}
+        for fault in sorted(plant, key=lambda f: f.start):  # stable: list order kept
+            k = int(np.searchsorted(self.times + _EPS, fault.start, side="left"))
+            if k <= steps:
+                changes.setdefault(k, []).append(fault)
+        self.changes = sorted(changes.items())
 
     @property
     def has_sensor_faults(self) -> bool:
-        return bool(self._sensor)
-
-    def plant_change(self, t: float, arm: Arm) -> Arm | None:
-        """The actual arm from sample instant ``t`` on, if a plant fault starts by then."""
-        changed = None
-        while self._pending and self._pending[0].start <= t + _EPS:
-            changed = self._pending.pop(0).apply(arm if changed is None else changed)
-        return changed
+        return self.sensor_count > 0
 
     def measure(self, t: float, motor: float, masses: np.ndarray) -> tuple[float, np.ndarray]:
         """What the faulty sensors deliver at the true sample instant ``t``."""
-        values = [motor] + masses.tolist()
-        for entry in self._sensor:
-            fault, indices, rng, stuck = entry
-            if not fault.active(t):
-                if isinstance(fault, StuckSensor):
-                    entry[3] = None  # released: a later window would freeze afresh
+        values = np.concatenate([[motor], masses]).astype(float)
+        sensor_faults(self.table[:self.sensor_count], self.channels, self.state, self.draws,
+                      float(t), values)
+        return float(values[0]), values[1:].copy()
+
+
+@jit
+def sensor_faults(table, channels, state, draws, t, values):
+    """Apply the sensor faults of ``table`` (in order) to ``values = (θm, θ1 … θn)``
+    measured at the true instant ``t``, in place."""
+    for f in range(table.shape[0]):
+        row = table[f]
+        kind = int(row[KIND])
+        active = row[START] - 1e-9 <= t < row[END] - 1e-9
+        if not active:
+            if kind == STUCK:
+                state[f, HOLDING] = 0.0  # released: a later window freezes afresh
+            continue
+        if kind == STUCK and state[f, HOLDING] == 0.0:
+            state[f, HOLDING] = 1.0
+            for c in range(values.size):
+                state[f, HELD + c] = values[c]
+        used = int(state[f, USED])
+        j = 0
+        for c in range(values.size):
+            if channels[f, c] == 0.0:
                 continue
-            if isinstance(fault, SensorDropout):
-                for i in indices:
-                    values[i] = math.nan
-            elif isinstance(fault, NoiseBurst):
-                noise = rng.standard_normal(len(indices))
-                for i, e in zip(indices, noise.tolist()):
-                    values[i] += fault.std * e
-            elif isinstance(fault, SensorGlitch):
-                for i in indices:
-                    values[i] += fault.offset
-            elif isinstance(fault, StuckSensor):
-                if stuck is None:
-                    entry[3] = stuck = [values[i] for i in indices]
-                for i, value in zip(indices, stuck):
-                    values[i] = value
-            else:  # EncoderQuantisation
-                r = fault.resolution
-                for i in indices:
-                    values[i] = r * round(values[i] / r) if math.isfinite(values[i]) else values[i]
-        return values[0], np.array(values[1:], dtype=float)
+            if kind == DROPOUT:
+                values[c] = np.nan
+            elif kind == BURST:
+                values[c] += row[VALUE] * draws[int(row[DRAWS_AT]) + used * int(row[WIDTH]) + j]
+            elif kind == GLITCH:
+                values[c] += row[VALUE]
+            elif kind == STUCK:
+                values[c] = state[f, HELD + c]
+            elif math.isfinite(values[c]):  # QUANTISE
+                values[c] = row[VALUE] * np.rint(values[c] / row[VALUE])
+            j += 1
+        if kind == BURST:
+            state[f, USED] = used + 1

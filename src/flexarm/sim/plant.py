@@ -23,26 +23,46 @@ most ``0.05/ρ`` (for the paper's arms the first bound rules), so the solution i
 accurate to about 1e-9 rad (see the tests) for any arm.
 
 The current is limited by the amplifier's saturation before it acts.
+
+Compiled blocks (:mod:`flexarm.jit`): :func:`advance` integrates one sample interval.
+With the friction regime unchanged over the interval, its ``m`` steps are one affine map
+``x ← P x + q u`` (``P = T^m``, :func:`plant_tables`); whether the regime is unchanged at
+the end of every step is checked exactly with precomputed rows (the ``m`` step-end
+velocities, or drive torques, are linear in ``x``), with a margin. An interval that fails
+the check is integrated step by step, events located by :func:`first_root`. Composing
+changes rounding only (about 1e-15 rad).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SimulationError, describe
+from ..jit import jit
 from ..model.arm import Arm
 
-__all__ = ["Plant", "PlantState", "STICK", "SLIP"]
+__all__ = ["Plant", "PlantState", "PlantTables", "STICK", "SLIP", "EVENT_KINDS", "advance",
+           "first_root", "plant_tables"]
 
 STICK = 0
 SLIP = 1
 MAX_STEPS_PER_INTERVAL = 20_000
+#: Friction events as logged by the kernels (code 0, 1, 2).
+EVENT_KINDS = ("stick", "slip+", "slip-")
+_MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
 
-_ORDER = 4
-_FACTORIALS = np.array([math.factorial(k) for k in range(_ORDER + 1)], dtype=float)
+#: What the kernels know of a plant for sample intervals of ``period``.
+PlantTables = namedtuple("PlantTables", [
+    "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
+    "composed", "p_slip", "q_slip", "rows_v", "rv", "p_stick", "rows_tau", "margin_v",
+    "margin_tau", "t_slip", "s_slip", "t_stick"])
+
+#: Scratch arrays of the plant kernels (allocated once per run).
+Work = namedtuple("Work", ["rows", "x1", "poly", "y"])
 
 
 @dataclass
@@ -59,6 +79,400 @@ class PlantState:
 
     def copy(self) -> "PlantState":
         return PlantState(self.x.copy(), self.mode, self.direction)
+
+
+# ---------------------------------------------------------------------------------------
+# kernels
+# ---------------------------------------------------------------------------------------
+@jit
+def _dot(a, b):
+    total = 0.0
+    for i in range(a.size):
+        total += a[i] * b[i]
+    return total
+
+
+@jit
+def _coefficients(pt, x, mode, direction, current, rows):
+    """``rows[k] = F^{k-1}(F x + g)/k!`` (row 0 = x), so that ``x(t) = Σ_k t^k rows[k]``;
+    each row is computed from the previous one."""
+    f = pt.f_slip if mode == 1 else pt.f_stick
+    size = x.size
+    for i in range(size):
+        rows[0, i] = x[i]
+    for i in range(size):
+        rows[1, i] = _dot(f[i], x)
+    if mode == 1:
+        rows[1, 1] += (pt.k * current - direction * pt.cf) / pt.j
+    factorial = 1.0
+    for order in range(2, 5):
+        previous = factorial
+        factorial *= order
+        for i in range(size):
+            total = 0.0
+            for j in range(size):
+                total += f[i, j] * rows[order - 1, j]
+            rows[order, i] = total * previous / factorial
+
+
+@jit
+def _evaluate(rows, tau, out):
+    """``out = Σ_k tau^k rows[k]`` by Horner."""
+    size = out.size
+    for i in range(size):
+        total = rows[4, i]
+        for order in range(3, -1, -1):
+            total = total * tau + rows[order, i]
+        out[i] = total
+
+
+@jit
+def _horner(p, degree, t):
+    total = 0.0
+    for i in range(degree, -1, -1):
+        total = total * t + p[i]
+    return total
+
+
+@jit
+def _bisect(p, dp, degree, a, b, fa):
+    """The root of ``p`` on ``[a, b]`` where ``p`` is monotone and ``p(a)``, ``p(b)``
+    have opposite signs: Newton steps (derivative ``dp``) kept inside the bracket,
+    bisection when they leave it, to the last bit."""
+    x = 0.5 * (a + b)
+    for _ in range(100):
+        fx = _horner(p, degree, x)
+        if fx == 0.0:
+            return x
+        if (fx > 0.0) == (fa > 0.0):
+            a, fa = x, fx
+        else:
+            b = x
+        slope = _horner(dp, degree - 1, x) if degree > 0 else 0.0
+        step = fx / slope if slope != 0.0 else np.inf
+        candidate = x - step
+        if not (a < candidate < b):
+            candidate = 0.5 * (a + b)
+        if candidate == x or b - a <= 4e-16 * max(abs(a), abs(b)):
+            break
+        x = candidate
+    fa_ = _horner(p, degree, a)
+    fb_ = _horner(p, degree, b)
+    return a if abs(fa_) <= abs(fb_) else b
+
+
+@jit
+def real_roots(p, lo, hi, roots):
+    """Real roots of ``Σ p_k t^k`` (degree ≤ 4) in ``[lo, hi]``, ascending, into ``roots``;
+    returns their number (none for the zero polynomial).
+
+    Works up the derivative chain: the roots of ``p^(d+1)`` split ``[lo, hi]`` into
+    pieces on which ``p^(d)`` is monotone, each holding at most one root (bisected to
+    the last bit). Tested against ``numpy.roots``; 0.7 µs instead of its 5 µs.
+    """
+    chain = np.zeros((5, 5))  # chain[d] = coefficients of the d-th derivative
+    for k in range(5):
+        chain[0, k] = p[k]
+    for d in range(1, 5):
+        for k in range(5 - d):
+            chain[d, k] = chain[d - 1, k + 1] * (k + 1)
+    breaks = np.empty(6)
+    found = np.empty(5)
+    count = 0  # roots of chain[d + 1] in (lo, hi), ascending
+    for d in range(3, -1, -1):
+        degree = 4 - d
+        coefficients = chain[d]
+        zero = True
+        for k in range(degree + 1):
+            if coefficients[k] != 0.0:
+                zero = False
+        if zero:  # p^(d) ≡ 0: p^(d-1) is constant, monotone everywhere
+            count = 0
+            continue
+        nbreak = 0
+        breaks[nbreak] = lo
+        nbreak += 1
+        for i in range(count):
+            if lo < found[i] < hi:
+                breaks[nbreak] = found[i]
+                nbreak += 1
+        breaks[nbreak] = hi
+        nbreak += 1
+        new = 0
+        for i in range(nbreak - 1):
+            a, b = breaks[i], breaks[i + 1]
+            fa = _horner(coefficients, degree, a)
+            fb = _horner(coefficients, degree, b)
+            if fa == 0.0:
+                root = a
+            elif fb == 0.0:
+                root = b
+            elif (fa > 0.0) != (fb > 0.0):
+                root = _bisect(coefficients, chain[d + 1], degree, a, b, fa)
+            else:
+                continue
+            if new == 0 or root > roots[new - 1]:
+                roots[new] = root
+                new += 1
+        for i in range(new):
+            found[i] = roots[i]
+        count = new
+    return count
+
+
+@jit
+def first_root(poly, h):
+    """Smallest ``t`` in ``[0, h]`` with ``Σ poly_k t^k = 0``, or ``-1`` for none
+    (roots within ``1e-9·h`` before zero count as zero: the event happens at the step's
+    start)."""
+    roots = np.empty(5)
+    count = real_roots(poly, -1e-9 * h, h * (1 + 1e-12), roots)
+    if count == 0:
+        return -1.0
+    return max(roots[0], 0.0)
+
+
+@jit
+def _log(events, counts, t, mode, direction):
+    n = counts[0]
+    if n < events.shape[0]:
+        events[n, 0] = t
+        events[n, 1] = 0.0 if mode == 0 else (1.0 if direction > 0 else 2.0)
+    counts[0] = n + 1
+
+
+@jit
+def _substep(pt, x, regime, current, h, t, events, counts, work, maps):
+    """One integration step of length ``h`` from ``x`` with friction events located.
+
+    ``regime = (mode, direction)`` is updated; ``maps``: ``pt.t_slip``/``pt.t_stick`` are
+    the step maps for this ``h``. Returns False after more than 8 transitions in the
+    step (the caller reports it)."""
+    rows, x1, poly = work.rows, work.x1, work.poly
+    remaining = h
+    for _ in range(8):
+        if regime[0] == 0:
+            tau = pt.k * current + _dot(pt.drive, x)
+            if abs(tau) > pt.cs:
+                regime[0], regime[1] = 1, (1 if tau > 0 else -1)
+                x[1] = 0.0
+                _log(events, counts, t + h - remaining, regime[0], regime[1])
+                continue
+        if maps and remaining == h:  # a whole step: the step's affine map (same polynomial)
+            if regime[0] == 1:
+                u = (pt.k * current - regime[1] * pt.cf) / pt.j
+                for i in range(x.size):
+                    x1[i] = _dot(pt.t_slip[i], x) + pt.s_slip[i] * u
+            else:
+                for i in range(x.size):
+                    x1[i] = _dot(pt.t_stick[i], x)
+        else:
+            _coefficients(pt, x, regime[0], regime[1], current, rows)
+            _evaluate(rows, remaining, x1)
+        if regime[0] == 1:
+            if x1[1] * regime[1] > 0.0:
+                x[:] = x1
+                return True
+            _coefficients(pt, x, regime[0], regime[1], current, rows)
+            for order in range(5):
+                poly[order] = rows[order, 1]
+        else:
+            tau1 = pt.k * current + _dot(pt.drive, x1)
+            if abs(tau1) <= pt.cs:
+                x[:] = x1
+                return True
+            _coefficients(pt, x, regime[0], regime[1], current, rows)
+            sign = 1.0 if tau1 > 0 else -1.0
+            for order in range(5):
+                poly[order] = _dot(rows[order], pt.drive)
+            poly[0] += pt.k * current - sign * pt.cs
+        t_event = first_root(poly, remaining)
+        if t_event < 0.0:  # the velocity (torque) exactly reaches its limit at the end
+            t_event = remaining
+        _evaluate(rows, t_event, x)
+        remaining -= t_event
+        if regime[0] == 1:
+            old_mode, old_direction = regime[0], regime[1]
+            tau = pt.k * current + _dot(pt.drive, x)
+            x[1] = 0.0
+            if abs(tau) > pt.cs:  # at zero velocity: stick or slip from the drive torque
+                regime[0], regime[1] = 1, (1 if tau > 0 else -1)
+            else:
+                regime[0], regime[1] = 0, 0
+            if regime[0] != old_mode or regime[1] != old_direction:
+                _log(events, counts, t + h - remaining, regime[0], regime[1])
+            elif t_event <= 1e-9 * h:
+                # at rest and pushed on the same way: no event after all, the velocity
+                # only touched zero — integrate the rest of the step
+                _coefficients(pt, x, regime[0], regime[1], current, rows)
+                _evaluate(rows, remaining, x1)
+                x[:] = x1
+                return True
+        else:
+            tau = pt.k * current + _dot(pt.drive, x)
+            regime[0], regime[1] = 1, (1 if tau > 0 else -1)
+            x[1] = 0.0
+            _log(events, counts, t + h - remaining, regime[0], regime[1])
+        if remaining <= 1e-15:
+            return True
+    return False
+
+
+@jit
+def _rows_hold(rows, x, count, scale, offset, d, limit):
+    """True if ``d·(rows[i]·x + offset[i]·scale) > limit`` for the first ``count`` rows
+    (``d = 0``: ``|rows[i]·x + scale| < limit`` instead)."""
+    size = x.size
+    for i in range(count):
+        total = 0.0
+        for j in range(size):
+            total += rows[i, j] * x[j]
+        if d == 0:
+            if abs(total + scale) >= limit:
+                return False
+        elif d * (total + offset[i] * scale) <= limit:
+            return False
+    return True
+
+
+@jit
+def _affine(matrix, x, vector, scale, y):
+    """``x ← matrix·x + vector·scale`` (``y`` scratch)."""
+    size = x.size
+    for i in range(size):
+        total = 0.0
+        for j in range(size):
+            total += matrix[i, j] * x[j]
+        y[i] = total + vector[i] * scale
+    for i in range(size):
+        x[i] = y[i]
+
+
+@jit
+def _stepwise(pt, x, regime, current, t0, events, counts, work):
+    """The interval's ``pt.steps`` steps one by one; only a step with an event is
+    integrated by :func:`_substep` (the others by the step's affine map)."""
+    t = t0
+    size = x.size
+    x1 = work.x1
+    torque = pt.k * current
+    for _ in range(pt.steps):
+        quiet = False
+        if regime[0] == 1:
+            u = (torque - regime[1] * pt.cf) / pt.j
+            for i in range(size):
+                x1[i] = _dot(pt.t_slip[i], x) + pt.s_slip[i] * u
+            quiet = x1[1] * regime[1] > 0.0
+        elif abs(torque + _dot(pt.drive, x)) <= pt.cs:
+            for i in range(size):
+                x1[i] = _dot(pt.t_stick[i], x)
+            quiet = abs(torque + _dot(pt.drive, x1)) <= pt.cs
+        if quiet:
+            for i in range(size):
+                x[i] = x1[i]
+        elif not _substep(pt, x, regime, current, pt.h, t, events, counts, work, True):
+            return False
+        t += pt.h
+    return True
+
+
+@jit
+def advance(pt, x, regime, current, t0, events, counts, work):
+    """Integrate ``x`` in place over one sample interval of the tables' period with the
+    commanded ``current`` (saturated by the amplifier first).
+
+    ``regime = (mode, direction)``; friction events are appended to ``events`` (rows
+    ``(time, code)``, codes of :data:`EVENT_KINDS`; ``counts[0]`` their number, which may
+    exceed the buffer). Returns False after more than 8 transitions in one step."""
+    current = min(max(current, -pt.limit), pt.limit)
+    if pt.composed:
+        if regime[0] == 1:
+            d = regime[1]
+            u = (pt.k * current - d * pt.cf) / pt.j
+            if _rows_hold(pt.rows_v, x, pt.steps, u, pt.rv, d, pt.margin_v):
+                _affine(pt.p_slip, x, pt.q_slip, u, work.y)
+                return True
+        elif _rows_hold(pt.rows_tau, x, pt.steps + 1, pt.k * current, pt.rv, 0,
+                        pt.cs - pt.margin_tau):
+            _affine(pt.p_stick, x, pt.q_slip, 0.0, work.y)
+            return True
+    return _stepwise(pt, x, regime, current, t0, events, counts, work)
+
+
+@jit
+def advance_by(pt, x, regime, current, duration, t0, events, counts, work):
+    """:func:`advance` over an interval of any ``duration`` [s] (e.g. a jittered sample):
+    equal steps no longer than ``pt.max_step``, each integrated from its polynomial."""
+    current = min(max(current, -pt.limit), pt.limit)
+    steps = max(1, int(math.ceil(duration / pt.max_step - 1e-9)))
+    h = duration / steps
+    t = t0
+    for _ in range(steps):
+        if not _substep(pt, x, regime, current, h, t, events, counts, work, False):
+            return False
+        t += h
+    return True
+
+
+@jit
+def work_arrays(size):
+    """Scratch arrays of the plant kernels for a state of ``size``."""
+    return Work(np.empty((5, size)), np.empty(size), np.empty(5), np.empty(size))
+
+
+# ---------------------------------------------------------------------------------------
+# tables and the Python face
+# ---------------------------------------------------------------------------------------
+def _taylor_maps(f: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """``T`` and ``S`` with one step ``x ← T x + S g`` (order-4 Taylor)."""
+    size = f.shape[0]
+    t = np.eye(size)
+    s = np.zeros((size, size))
+    power = np.eye(size)  # F^{k-1}
+    factorial = 1.0
+    for k in range(1, 5):
+        factorial *= k
+        s += h**k / factorial * power
+        power = power @ f
+        t += h**k / factorial * power
+    return t, s
+
+
+def plant_tables(plant: "Plant", period: float) -> PlantTables:
+    """The kernels' description of ``plant`` for sample intervals of ``period`` [s]."""
+    steps = plant.steps_per(period)
+    h = period / steps
+    size = 2 * plant.n + 2
+    f_stick, f_slip = plant._f
+    composed = steps * size <= _MAX_COMPOSED
+    t_slip, s_slip = _taylor_maps(f_slip, h)
+    t_stick, _ = _taylor_maps(f_stick, h)
+    s = s_slip[:, 1]
+    if composed:
+        rows_v = np.empty((steps, size))
+        rv = np.empty(steps)
+        rows_tau = np.empty((steps + 1, size))
+        p, q = np.eye(size), np.zeros(size)
+        p_st = np.eye(size)
+        rows_tau[0] = plant._drive
+        for i in range(steps):
+            p, q = t_slip @ p, t_slip @ q + s
+            rows_v[i], rv[i] = p[1], q[1]
+            p_st = t_stick @ p_st
+            rows_tau[i + 1] = plant._drive @ p_st
+    else:
+        p = rows_v = rows_tau = p_st = np.zeros((1, 1))
+        q, rv = np.zeros(1), np.zeros(1)
+    scale = max(1.0, float(np.max(np.abs(f_slip))))
+    c = np.ascontiguousarray
+    return PlantTables(
+        f_stick=c(f_stick), f_slip=c(f_slip), drive=c(plant._drive),
+        k=float(plant._k), j=float(plant._j), cf=float(plant._cf), cs=float(plant._cs),
+        limit=float(plant._limit), steps=int(steps), h=float(h), max_step=float(plant.max_step),
+        composed=bool(composed), p_slip=c(p), q_slip=c(q), rows_v=c(rows_v), rv=c(rv),
+        p_stick=c(p_st), rows_tau=c(rows_tau), margin_v=1e-9 * scale * 1e-3,
+        margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=c(t_slip), s_slip=c(s),
+        t_stick=c(t_stick))
 
 
 class Plant:
@@ -82,27 +496,17 @@ class Plant:
         n = arm.n
         self.n = n
         motor, beam = arm.motor, arm.beam
-        a, b = arm.beam_matrices()
-        size = 2 * n + 2
-        f = np.zeros((size, size))
-        f[0, 1] = 1.0
-        f[1, 1] = -motor.viscous_friction / motor.inertia
-        f[1, 0] = -beam.coupling_motor / motor.inertia
-        f[1, 2:2 + n] = -beam.coupling / motor.inertia
-        f[2:2 + n, 2 + n:] = np.eye(n)
-        f[2 + n:, 2:2 + n] = a
-        f[2 + n:, 0] = b
+        f, g = arm.plant_matrices()
         f_stick = f.copy()
         f_stick[0, :] = 0.0
         f_stick[1, :] = 0.0
         self._f = (f_stick, f)
+        self._g = g
         # drive torque τ(x, i) = K i − H Θ − h θm  =  K i + c·x
-        c = np.zeros(size)
+        c = np.zeros(2 * n + 2)
         c[0] = -beam.coupling_motor
         c[2:2 + n] = -beam.coupling
         self._drive = c
-        self._velocity = np.zeros(size)
-        self._velocity[1] = 1.0
         self._j = motor.inertia
         self._k = motor.torque_constant
         self._cf = motor.coulomb_friction
@@ -114,17 +518,34 @@ class Plant:
         self.spectral_radius = radius
         if radius > 0:
             self.max_step = min(self.max_step, 0.05 / radius)
+        self._tables: dict[float, PlantTables] = {}
+        self._work = None
 
     def linear_matrices(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(F, g)`` of the sliding plant without Coulomb friction, ``x' = F x + g i``.
+        """``(F, g)`` of the sliding plant without Coulomb friction, ``x' = F x + g i``
+        (:meth:`flexarm.model.Arm.plant_matrices`)."""
+        return self._f[SLIP].copy(), self._g.copy()
 
-        With the motor turning (or ``CF = 0``) the plant is linear; this is the matrix the
-        integrator uses while slipping, and the one :mod:`flexarm.control.sampled_loop`
-        discretises.
-        """
-        g = np.zeros(2 * self.n + 2)
-        g[1] = self._k / self._j
-        return self._f[SLIP].copy(), g
+    def steps_per(self, duration: float) -> int:
+        """Integration steps in an interval of ``duration`` [s]."""
+        steps = max(1, math.ceil(duration / self.max_step - 1e-9))
+        if steps > MAX_STEPS_PER_INTERVAL:
+            raise SimulationError(
+                f"arm {self.arm.name!r}: its fastest mode ({self.spectral_radius:.3g} rad/s) needs "
+                f"{steps} integration steps per {duration * 1e3:g} ms sample, more than "
+                f"{MAX_STEPS_PER_INTERVAL}; expected a physically plausible arm (check tiny "
+                "masses or very many lumps)")
+        return steps
+
+    def tables(self, period: float) -> PlantTables:
+        """:class:`PlantTables` for sample intervals of ``period`` [s] (cached)."""
+        key = float(period)
+        tables = self._tables.get(key)
+        if tables is None:
+            if len(self._tables) >= 4:
+                self._tables.clear()
+            tables = self._tables[key] = plant_tables(self, key)
+        return tables
 
     # -- state helpers ----------------------------------------------------------------
     def initial_state(self, motor_angle: float = 0.0, mass_angles=None) -> PlantState:
@@ -143,38 +564,6 @@ class Plant:
         return self._k * current + float(self._drive @ x)
 
     # -- integration ------------------------------------------------------------------
-    def _coefficients(self, state: PlantState, current: float) -> np.ndarray:
-        """Rows ``v_k / k!`` so that ``x(t) = Σ_k t^k · row_k`` (row 0 = x0)."""
-        f = self._f[state.mode]
-        g = np.zeros_like(state.x)
-        if state.mode == SLIP:
-            g[1] = (self._k * current - state.direction * self._cf) / self._j
-        rows = np.empty((_ORDER + 1, state.x.size))
-        rows[0] = state.x
-        v = f @ state.x + g
-        for k in range(1, _ORDER + 1):
-            rows[k] = v / _FACTORIALS[k]
-            v = f @ v
-        return rows
-
-    @staticmethod
-    def _first_root(poly: np.ndarray, h: float) -> float | None:
-        """Smallest ``t`` in ``[0, h]`` with ``Σ poly_k t^k = 0`` (roots within
-        ``1e-9·h`` of zero count as zero: the event happens at the step's start)."""
-        roots = np.roots(poly[::-1])
-        real = roots[np.abs(roots.imag) <= 1e-9 * (1.0 + np.abs(roots.real))].real
-        real = real[(real > -1e-9 * h) & (real <= h * (1 + 1e-12))]
-        return max(float(real.min()), 0.0) if real.size else None
-
-    def _settle_at_rest(self, state: PlantState, current: float) -> None:
-        """At zero motor velocity choose stick or slip from the drive torque."""
-        tau = self.drive_torque(state.x, current)
-        state.x[1] = 0.0
-        if abs(tau) > self._cs:
-            state.mode, state.direction = SLIP, (1 if tau > 0 else -1)
-        else:
-            state.mode, state.direction = STICK, 0
-
     def advance(self, state: PlantState, current: float, duration: float,
                 events: list | None = None, t0: float = 0.0) -> None:
         """Integrate ``state`` in place over ``duration`` [s] with constant ``current``.
@@ -182,81 +571,25 @@ class Plant:
         ``current`` is saturated by the amplifier first. Friction transitions are
         appended to ``events`` as ``(time, "stick" | "slip+" | "slip-")`` if given.
         """
-        current = self.saturate(current)
-        steps = max(1, math.ceil(duration / self.max_step - 1e-9))
-        if steps > MAX_STEPS_PER_INTERVAL:
-            raise SimulationError(
-                f"arm {self.arm.name!r}: its fastest mode ({self.spectral_radius:.3g} rad/s) needs "
-                f"{steps} integration steps per {duration * 1e3:g} ms sample, more than "
-                f"{MAX_STEPS_PER_INTERVAL}; expected a physically plausible arm (check tiny "
-                "masses or very many lumps)")
-        h = duration / steps
-        t = t0
-        for _ in range(steps):
-            self._step(state, current, h, events, t)
-            t += h
-
-    def _step(self, state: PlantState, current: float, h: float, events, t: float) -> None:
-        remaining = h
-        for _ in range(8):  # a few friction events at most inside one short step
-            if state.mode == STICK:
-                tau = self.drive_torque(state.x, current)
-                if abs(tau) > self._cs:
-                    self._switch(state, SLIP, 1 if tau > 0 else -1, events, t + h - remaining)
-                    continue
-            rows = self._coefficients(state, current)
-            powers = remaining ** np.arange(_ORDER + 1)
-            x1 = powers @ rows
-            if state.mode == SLIP:
-                w1 = x1[1] * state.direction
-                if w1 > 0.0:
-                    state.x = x1
-                    return
-                poly = rows @ self._velocity
-                t_event = self._first_root(poly, remaining)
-                if t_event is None:  # velocity exactly reaches 0 at the end
-                    t_event = remaining
-            else:
-                tau1 = self._k * current + float(self._drive @ x1)
-                if abs(tau1) <= self._cs:
-                    state.x = x1
-                    return
-                sign = 1.0 if tau1 > 0 else -1.0
-                poly = rows @ self._drive
-                poly[0] += self._k * current - sign * self._cs
-                t_event = self._first_root(poly, remaining)
-                if t_event is None:
-                    t_event = remaining
-            state.x = (t_event ** np.arange(_ORDER + 1)) @ rows
-            remaining -= t_event
-            if state.mode == SLIP:
-                old = (state.mode, state.direction)
-                self._settle_at_rest(state, current)
-                if (state.mode, state.direction) != old:
-                    self._log(events, t + h - remaining, state)
-                elif t_event <= 1e-9 * h:
-                    # at rest and pushed on the same way: no event after all, the
-                    # velocity only touched zero — integrate the rest of the step
-                    state.x = ((remaining) ** np.arange(_ORDER + 1)) @ self._coefficients(state, current)
-                    return
-            else:
-                tau = self.drive_torque(state.x, current)
-                self._switch(state, SLIP, 1 if tau > 0 else -1, events, t + h - remaining)
-            if remaining <= 1e-15:
-                return
-        raise SimulationError(
-            f"friction model: more than 8 stick/slip transitions in one step at t={t:.6f} s; "
-            "reduce max_step"
-        )
-
-    def _switch(self, state: PlantState, mode: int, direction: int, events, t: float) -> None:
-        state.mode, state.direction = mode, direction
-        if mode == SLIP:
-            state.x[1] = 0.0
-        self._log(events, t, state)
-
-    @staticmethod
-    def _log(events, t: float, state: PlantState) -> None:
+        pt = self.tables(duration)
+        if self._work is None:
+            self._work = work_arrays(2 * self.n + 2)
+        x = np.ascontiguousarray(state.x, dtype=float)
+        regime = np.array([state.mode, state.direction], dtype=np.int64)
+        buffer = np.empty((8 * pt.steps + 8, 2))
+        counts = np.zeros(1, dtype=np.int64)
+        ok = advance(pt, x, regime, float(current), float(t0), buffer, counts, self._work)
+        state.x = x
+        state.mode, state.direction = int(regime[0]), int(regime[1])
+        if not ok:
+            raise SimulationError(f"friction model: more than 8 stick/slip transitions in one "
+                                  f"step near t={t0:.6f} s; reduce max_step")
         if events is not None:
-            kind = "stick" if state.mode == STICK else ("slip+" if state.direction > 0 else "slip-")
-            events.append((t, kind))
+            events.extend(friction_events(buffer, int(counts[0])))
+
+
+def friction_events(buffer: np.ndarray, count: int) -> list[tuple[float, str]]:
+    """The kernels' event rows as ``(time, "stick" | "slip+" | "slip-")``."""
+    count = min(count, buffer.shape[0])
+    return list(zip(buffer[:count, 0].tolist(),
+                    [EVENT_KINDS[code] for code in buffer[:count, 1].astype(int).tolist()]))

@@ -3,8 +3,12 @@
 Each measured angle is ``quantise(true + noise)``: Gaussian white noise of standard
 deviation ``*_noise`` [rad], drawn from the simulator's seeded
 ``numpy.random.Generator``, then rounding to the resolution ``*_resolution`` [rad]
-(0 = analog). The paper gives neither level (PAPER-NOTES §6); the defaults are a
+(0 = analog). The paper gives neither level (docs/simulator.md); the defaults are a
 10 000-count-per-turn encoder on the motor and 0.1 mrad of noise on the mass angles.
+
+The compiled block :func:`measure` reads the plant's state with the draws of one sample
+(motor first, then the masses); :meth:`Sensors.draws` takes every sample's draws from
+the seeded generator at once, in the same order as one ``measure`` per sample would.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SimulationError, describe
+from ..jit import jit
 
-__all__ = ["Sensors"]
+__all__ = ["Sensors", "measure"]
 
 
 def _non_negative(name: str, value: float) -> float:
@@ -47,17 +52,53 @@ class Sensors:
         """Exact measurements: no noise, no quantisation."""
         return cls(motor_resolution=0.0, motor_noise=0.0, mass_resolution=0.0, mass_noise=0.0)
 
-    @staticmethod
-    def _quantise(value, resolution: float):
-        return value if resolution == 0.0 else resolution * np.round(np.asarray(value) / resolution)
+    @property
+    def parameters(self) -> np.ndarray:
+        """``(motor_resolution, motor_noise, mass_resolution, mass_noise)`` for
+        :func:`measure`."""
+        return np.array([self.motor_resolution, self.motor_noise, self.mass_resolution,
+                         self.mass_noise])
+
+    def draws(self, rng: np.random.Generator, samples: int, n: int) -> np.ndarray:
+        """The standard normal draws of ``samples`` samples, shape ``(samples, columns)``:
+        one column for the motor if it is noisy, then ``n`` for the masses if they are."""
+        columns = (1 if self.motor_noise else 0) + (n if self.mass_noise else 0)
+        if columns == 0:
+            return np.zeros((samples, 1))
+        return rng.standard_normal((samples, columns))
 
     def measure(self, rng: np.random.Generator, motor_angle: float,
                 mass_angles: np.ndarray) -> tuple[float, np.ndarray]:
-        """Measured ``(θm, Θ)`` for the true angles."""
-        motor = motor_angle
-        if self.motor_noise:
-            motor = motor + self.motor_noise * rng.standard_normal()
+        """Measured ``(θm, Θ)`` for the true angles, drawing from ``rng``."""
         masses = np.array(mass_angles, dtype=float)
-        if self.mass_noise:
-            masses = masses + self.mass_noise * rng.standard_normal(masses.shape)
-        return float(self._quantise(motor, self.motor_resolution)), self._quantise(masses, self.mass_resolution)
+        x = np.concatenate([[motor_angle, 0.0], masses])
+        out = np.empty(masses.size)
+        motor = measure(self.parameters, x, self.draws(rng, 1, masses.size)[0], out)
+        return motor, out
+
+
+@jit
+def _quantise(value, resolution):
+    return value if resolution == 0.0 else resolution * np.rint(value / resolution)
+
+
+@jit
+def measure(parameters, x, draws, masses):
+    """Sensors reading the plant state ``x = (θm, ωm, Θ, …)`` with one sample's standard
+    normal ``draws`` (motor first if it is noisy, then the masses): writes the measured
+    mass angles into ``masses`` and returns the measured motor angle [rad].
+
+    ``parameters = (motor_resolution, motor_noise, mass_resolution, mass_noise)``."""
+    motor_resolution, motor_noise = parameters[0], parameters[1]
+    mass_resolution, mass_noise = parameters[2], parameters[3]
+    column = 0
+    motor = x[0]
+    if motor_noise != 0.0:
+        motor = motor + motor_noise * draws[0]
+        column = 1
+    for i in range(masses.size):
+        value = x[2 + i]
+        if mass_noise != 0.0:
+            value = value + mass_noise * draws[column + i]
+        masses[i] = _quantise(value, mass_resolution)
+    return _quantise(motor, motor_resolution)

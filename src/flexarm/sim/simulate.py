@@ -20,6 +20,13 @@ Faults (:mod:`flexarm.sim.faults`) are injected with ``faults=[...]``: sensor fa
 change what ``step()`` is given, plant faults change the actual arm mid-run, jitter
 moves the sample instants. Without faults the loop computes exactly what it computes
 with ``faults=()`` — the same random draws in the same order.
+
+One loop, compiled. For flexarm's controllers (:class:`~flexarm.control.controller.Controller`)
+the whole loop — sensors, faults, the controller's own compiled step (the very kernel
+``ctrl.step()`` calls), the plant — runs in :func:`_loop`; it returns to Python only
+where Python is needed (a retuning, a plant fault, a full log) and resumes. Any other
+object with ``period``, ``reset()`` and ``step()`` runs in a Python loop around the same
+sensor, fault and plant kernels.
 """
 
 from __future__ import annotations
@@ -27,13 +34,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from collections import namedtuple
+
 import numpy as np
 
+from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, Controller)
+from ..control.general import general_step
+from ..control.minimum_phase import minimum_phase_step
 from ..errors import SimulationError, describe
+from ..jit import jit, part
 from ..model.arm import Arm
-from .faults import FaultInjector, check_faults
-from .plant import STICK, Plant
-from .sensors import Sensors
+from .faults import FaultInjector, check_faults, sensor_faults
+from .plant import STICK, Plant, advance, advance_by, friction_events, work_arrays
+from .sensors import Sensors, measure
 
 __all__ = ["SimulationResult", "simulate", "run_length"]
 
@@ -142,9 +155,10 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         The actual arm (true payload). The controller was designed from its own
         (nominal) model and never sees this one.
     controller
-        Any object with ``period``, ``reset()`` and ``step(t, motor_angle,
-        mass_angles) -> current``. Optional: ``signals() -> dict`` of floats recorded
-        each sample, ``payload_estimate``, and ``horizon`` (default duration [s]).
+        A flexarm controller (:func:`flexarm.build_controller`), or any object with
+        ``period``, ``reset()`` and ``step(t, motor_angle, mass_angles) -> current``.
+        Optional: ``signals() -> dict`` of floats recorded each sample,
+        ``payload_estimate``, ``events`` and ``horizon`` (default duration [s]).
     duration
         Simulated time [s]; defaults to ``controller.horizon``.
     seed
@@ -161,74 +175,226 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     """
     period, duration = run_length(controller, duration)
     sensors = Sensors() if sensors is None else sensors
+    if not isinstance(sensors, Sensors):
+        raise SimulationError(f"sensors: expected a flexarm.sim.Sensors, got {describe(sensors)}")
     faults = check_faults(faults)
     rng = np.random.default_rng(seed)
     plant = Plant(arm, max_step=max_step)
     state = plant.initial_state(initial_motor_angle)
     steps = int(round(duration / period))
     n = arm.n
-
-    t = np.arange(steps + 1) * period
-    injector = None
-    clock = t  # the instants the controller believes it samples at
-    if faults:
-        injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
-        t = injector.times
-        jitter = injector.jitter is not None
-        sensor_faults = injector.has_sensor_faults
-        actual = arm
-    motor = np.empty(steps + 1)
-    velocity = np.empty(steps + 1)
-    masses = np.empty((steps + 1, n))
-    measured_motor = np.empty(steps + 1)
-    measured_masses = np.empty((steps + 1, n))
-    applied = np.empty(steps + 1)
-    command = np.empty(steps + 1)
-    stuck = np.empty(steps + 1, dtype=bool)
-    signals: dict[str, list[float]] = {}
-    events: list = []
-    report = getattr(controller, "signals", None)
-
+    draws = sensors.draws(rng, steps + 1, n)
+    injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
+    clock = np.arange(steps + 1) * period  # the instants the controller believes it samples at
+    run = _Run(arm=arm, plant=plant, tables=plant.tables(period), period=period, steps=steps,
+               sensors=sensors.parameters, draws=draws, injector=injector, clock=clock,
+               times=injector.times if injector.jitter is not None else clock,
+               x=state.x.copy(), regime=np.array([state.mode, state.direction], dtype=np.int64),
+               out=_outputs(steps, n, len(getattr(controller, "SIGNALS", ()))),
+               events=np.empty((16 * steps + 64, 2)), event_count=np.zeros(1, dtype=np.int64),
+               max_step=max_step)
     controller.reset()
-    held = 0.0  # nothing computed yet: the amplifier starts at zero
-    for k in range(steps + 1):
-        if injector is not None:
-            changed = injector.plant_change(float(t[k]), actual)
-            if changed is not None:  # the state carries over to the changed arm
-                actual = changed
-                plant = Plant(actual, max_step=max_step)
-        x = state.x
-        motor[k], velocity[k] = x[0], x[1]
-        masses[k] = x[2:2 + n]
-        stuck[k] = state.mode == STICK
-        m_motor, m_masses = sensors.measure(rng, x[0], x[2:2 + n])
-        if injector is not None and sensor_faults:
-            m_motor, m_masses = injector.measure(float(t[k]), m_motor, m_masses)
-        measured_motor[k], measured_masses[k] = m_motor, m_masses
-        current = float(controller.step(float(clock[k]), m_motor, m_masses.copy()))
-        if not math.isfinite(current):
-            raise SimulationError(
-                f"controller.step returned {describe(current)} at t={t[k]:.4f} s; expected a finite current in A"
-            )
-        command[k] = current
-        applied[k] = plant.saturate(held)
-        if report is not None:
-            for name, value in report().items():
-                signals.setdefault(name, []).append(value)
-        if k < steps:
-            if injector is not None and jitter:
-                plant.advance(state, held, float(t[k + 1] - t[k]), events, float(t[k]))
-            else:
-                plant.advance(state, held, period, events, float(t[k]))
-        held = current
-
+    if isinstance(controller, Controller):
+        signals = _run_compiled(run, controller)
+    else:
+        signals = _run_python(run, controller)
+    out = run.out
     return SimulationResult(
-        arm=arm, period=period, seed=seed, t=t, motor_angle=motor, motor_velocity=velocity,
-        mass_angles=masses, measured_motor_angle=measured_motor,
-        measured_mass_angles=measured_masses, current=applied, current_command=command,
-        stuck=stuck,
-        signals={name: np.asarray(values, dtype=float) for name, values in signals.items()},
-        events=tuple(events), payload_estimate=getattr(controller, "payload_estimate", None),
+        arm=arm, period=period, seed=seed, t=run.times.copy(), motor_angle=out.motor,
+        motor_velocity=out.velocity, mass_angles=out.masses,
+        measured_motor_angle=out.measured_motor, measured_mass_angles=out.measured_masses,
+        current=out.applied, current_command=out.command, stuck=out.stuck, signals=signals,
+        events=tuple(friction_events(run.events, int(run.event_count[0]))),
+        payload_estimate=getattr(controller, "payload_estimate", None),
         controller_events=tuple(tuple(event) for event in getattr(controller, "events", ())),
         faults=faults,
     )
+
+
+# ---------------------------------------------------------------------------------------
+# the run's arrays, and the two drivers
+# ---------------------------------------------------------------------------------------
+Outputs = namedtuple("Outputs", [
+    "motor", "velocity", "masses", "measured_motor", "measured_masses", "applied", "command",
+    "stuck", "signals"])
+
+
+def _outputs(steps: int, n: int, signals: int) -> Outputs:
+    size = steps + 1
+    return Outputs(motor=np.empty(size), velocity=np.empty(size), masses=np.empty((size, n)),
+                   measured_motor=np.empty(size), measured_masses=np.empty((size, n)),
+                   applied=np.empty(size), command=np.empty(size),
+                   stuck=np.empty(size, dtype=np.bool_), signals=np.empty((size, max(signals, 1))))
+
+
+class _Run:
+    """The arrays and the plant of one run (mutable: plant faults replace the plant)."""
+
+    def __init__(self, **fields) -> None:
+        self.__dict__.update(fields)
+        self.loop = np.zeros(3)  # (next sample, mid-sample, current held)
+        self.changes = list(self.injector.changes)
+
+    def next_change(self) -> int:
+        return self.changes[0][0] if self.changes else self.steps + 1
+
+    def change_plant(self) -> None:
+        """Apply the plant faults due at this sample: the state carries over."""
+        _, due = self.changes.pop(0)
+        for fault in due:
+            self.arm = fault.apply(self.arm)
+        self.plant = Plant(self.arm, max_step=self.max_step)
+        self.tables = self.plant.tables(self.period)
+
+    def grow_events(self) -> None:
+        self.events = np.concatenate([self.events, np.empty_like(self.events)])
+
+
+# loop status
+_DONE, _PAUSE_PYTHON, _PAUSE_PLANT, _PAUSE_LOG, _PAUSE_EVENTS, _FRICTION_STORM = range(6)
+
+
+def _run_compiled(run: _Run, controller: Controller) -> dict:
+    inj = run.injector
+    table = inj.table[:inj.sensor_count]
+    while True:
+        status = _loop(controller.kind, controller.design_array, controller.state_array,
+                       controller.guard.log.array, run.tables, run.sensors, run.draws,
+                       run.times, run.clock, inj.jitter is not None, run.x, run.regime, table,
+                       inj.channels, inj.state, inj.draws, run.next_change(), run.loop, run.out,
+                       run.events, run.event_count, work_arrays(run.x.size))
+        if status == _DONE:
+            break
+        if status == _PAUSE_PYTHON:
+            controller.service()
+        elif status == _PAUSE_PLANT:
+            run.change_plant()
+        elif status == _PAUSE_LOG:
+            controller.guard.events  # noqa: B018 - reading drains the log into Python
+        elif status == _PAUSE_EVENTS:
+            run.grow_events()
+        else:
+            _storm(run)
+    return {name: run.out.signals[:, i].copy() for i, name in enumerate(controller.SIGNALS)}
+
+
+def _storm(run: _Run):
+    k = int(run.loop[0])
+    raise SimulationError(f"friction model: more than 8 stick/slip transitions in one step "
+                          f"near t={run.times[k]:.6f} s; reduce max_step")
+
+
+@jit
+def _controller_step(kind, d, s, log, t, motor_angle, masses):
+    if kind == 0:
+        return minimum_phase_step(d, s, log, t, motor_angle, masses)
+    return general_step(d, s, log, t, motor_angle, masses)
+
+
+@jit
+def _sample(out, k, x, regime, sensors, draws, table, channels, fault_state, fault_draws, t,
+            values):
+    """Record the plant at sample ``k`` and measure it (into ``values``: θm, then Θ)."""
+    n = out.masses.shape[1]
+    out.motor[k] = x[0]
+    out.velocity[k] = x[1]
+    for i in range(n):
+        out.masses[k, i] = x[2 + i]
+    out.stuck[k] = regime[0] == 0
+    values[0] = measure(sensors, x, draws[k], values[1:])
+    if table.shape[0]:
+        sensor_faults(table, channels, fault_state, fault_draws, t, values)
+    out.measured_motor[k] = values[0]
+    for i in range(n):
+        out.measured_masses[k, i] = values[1 + i]
+
+
+@jit
+def _interval(pt, k, x, regime, held, times, jitter, events, counts, work):
+    """Apply the held current over ``[t_k, t_{k+1})``: False on a friction storm."""
+    if jitter:
+        return advance_by(pt, x, regime, held, times[k + 1] - times[k], times[k], events,
+                          counts, work)
+    return advance(pt, x, regime, held, times[k], events, counts, work)
+
+
+@jit
+def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, table,
+          channels, fault_state, fault_draws, change_at, loop, out, events, counts, work):
+    """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel;
+    returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
+    steps = times.size - 1
+    n = out.masses.shape[1]
+    values = np.empty(n + 1)
+    signal_index = part(d, D_SIGNALS)
+    own = part(s, S_OWN)
+    for k in range(int(loop[0]), steps + 1):
+        if loop[1] != 0.0:  # resume the sample the controller paused in
+            loop[1] = 0.0
+            values[0] = out.measured_motor[k]
+            for i in range(n):
+                values[1 + i] = out.measured_masses[k, i]
+        else:
+            if k == change_at:
+                loop[0] = k
+                return _PAUSE_PLANT
+            if counts[0] + 8 * pt.steps + 8 > events.shape[0]:
+                loop[0] = k
+                return _PAUSE_EVENTS
+            _sample(out, k, x, regime, sensors, draws, table, channels, fault_state,
+                    fault_draws, times[k], values)
+        current, status = _controller_step(kind, d, s, log, clock[k], values[0], values[1:])
+        if status & STATUS_PYTHON:
+            loop[0], loop[1] = k, 1.0
+            return _PAUSE_PYTHON
+        held = loop[2]
+        out.command[k] = current
+        out.applied[k] = min(max(held, -pt.limit), pt.limit)
+        for j in range(signal_index.size):
+            out.signals[k, j] = own[int(signal_index[j])]
+        if k < steps and not _interval(pt, k, x, regime, held, times, jitter, events, counts,
+                                       work):
+            loop[0] = k
+            return _FRICTION_STORM
+        loop[2] = current
+        if status & STATUS_LOG:
+            loop[0] = k + 1
+            return _PAUSE_LOG
+    loop[0] = steps + 1
+    return _DONE
+
+
+def _run_python(run: _Run, controller) -> dict:
+    """The same loop around a controller that is a Python object."""
+    steps, n = run.steps, run.arm.n
+    out = run.out
+    inj = run.injector
+    table = inj.table[:inj.sensor_count]
+    values = np.empty(n + 1)
+    work = work_arrays(run.x.size)
+    report = getattr(controller, "signals", None)
+    signals: dict[str, list[float]] = {}
+    held = 0.0  # nothing computed yet: the amplifier starts at zero
+    jitter = run.injector.jitter is not None
+    for k in range(steps + 1):
+        if k == run.next_change():
+            run.change_plant()
+        if run.event_count[0] + 8 * run.tables.steps + 8 > run.events.shape[0]:
+            run.grow_events()
+        _sample(out, k, run.x, run.regime, run.sensors, run.draws, table, inj.channels,
+                inj.state, inj.draws, float(run.times[k]), values)
+        current = float(controller.step(float(run.clock[k]), float(values[0]), values[1:].copy()))
+        if not math.isfinite(current):
+            raise SimulationError(f"controller.step returned {describe(current)} at "
+                                  f"t={run.times[k]:.4f} s; expected a finite current in A")
+        out.command[k] = current
+        out.applied[k] = run.plant.saturate(held)
+        if report is not None:
+            for name, value in report().items():
+                signals.setdefault(name, []).append(value)
+        if k < steps and not _interval(run.tables, k, run.x, run.regime, held, run.times, jitter,
+                                       run.events, run.event_count, work):
+            run.loop[0] = k
+            _storm(run)
+        held = current
+    return {name: np.asarray(values, dtype=float) for name, values in signals.items()}

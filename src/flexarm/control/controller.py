@@ -1,0 +1,147 @@
+"""What every flexarm controller is: a thin Python face over one compiled step.
+
+A controller is built from blocks — the motor loop (Fig. 3), the measurement guard
+(:mod:`flexarm.control.guard`), optionally a payload estimator (5.1) and the general
+scheme's supervisor (6.2.3) — plus its own tip law. At construction each block's frozen
+design and mutable state are packed (:func:`flexarm.jit.pack`) into **one design array
+and one state array** for the whole controller; the block objects keep views into them,
+so ``ctrl.estimator.running`` or ``ctrl.guard.mode`` always read what the compiled step
+wrote.
+
+``step(t, θm, Θ)`` is one call of the controller's compiled kernel with those arrays
+and the event log; the simulator's compiled loop calls the very same kernel. The kernel
+returns ``(current, status)``: status :data:`STATUS_LOG` asks for the event log to be
+read (it is half full), :data:`STATUS_PYTHON` for work that needs Python (a retuning
+that calls python-control): :meth:`Controller.service` does it and the kernel is called
+again for the same sample, which it resumes where it stopped.
+
+The base class owns what both controllers share: the guard and its events, the
+fail-safe output (a finite current within the amplifier's limit, whatever happens), the
+calling convention, ``reset()``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import SimulationError
+from ..jit import pack
+from .guard import ESTIMATE_RELEASED, MeasurementGuard
+
+__all__ = ["Controller", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
+           "D_ESTIMATOR", "D_SIGNALS", "S_OWN", "S_MOTOR", "S_GUARD", "S_ESTIMATOR"]
+
+#: Kernel status bits.
+STATUS_LOG = 1
+STATUS_PYTHON = 2
+
+# parts every controller's design and state arrays begin with
+D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS = range(5)
+S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR = range(4)
+
+
+class Controller:
+    """Base of the controllers: ``period``, ``reset()``, ``step()``, ``signals()``,
+    ``payload_estimate``, ``events``, ``bad_samples``.
+
+    Subclasses set ``kernel`` (their compiled step), ``kind`` (its code in the
+    simulator's dispatch), ``SIGNALS`` (names of ``signals()``) and call
+    :meth:`_assemble` once their blocks exist.
+    """
+
+    kernel = None
+    kind = -1
+    SIGNALS: tuple[str, ...] = ()
+    guard: MeasurementGuard
+
+    def _assemble(self, own_design, own_state, design_parts=(), state_parts=(),
+                  signal_indices=()) -> tuple[list, list]:
+        """Pack the blocks into the controller's two arrays and bind the blocks to their
+        views. Returns the views of the design and state parts (own, motor loop, guard,
+        estimator, signal indices, then ``design_parts`` / ``state_parts``)."""
+        estimator = self.estimator
+        empty = np.zeros(0)
+        design, dviews = pack(own_design, self.motor_loop.parameters, self.guard.parameters,
+                              empty if estimator is None else estimator.parameters,
+                              np.asarray(signal_indices, dtype=float), *design_parts)
+        state, sviews = pack(own_state, self.motor_loop.state, self.guard.state,
+                             empty if estimator is None else estimator.state, *state_parts)
+        self.motor_loop.bind(dviews[D_MOTOR], sviews[S_MOTOR])
+        self.guard.bind(dviews[D_GUARD], sviews[S_GUARD])
+        if estimator is not None:
+            estimator.bind(dviews[D_ESTIMATOR], sviews[S_ESTIMATOR])
+        self.guard.estimate_text = self._estimate_text
+        self.design_array, self.state_array = design, state
+        self._own = sviews[S_OWN]
+        self._signal_indices = [int(i) for i in signal_indices]
+        self._shape = (self.arm.n,)
+        return dviews, sviews
+
+    # -- the interface ------------------------------------------------------------------
+    def step(self, t: float, motor_angle: float, mass_angles) -> float:
+        """Current [A] to apply at the next sample, from the measured angles at ``t``.
+
+        Never raises on bad measurements (see :mod:`flexarm.control.guard`); the current
+        is always finite and within the motor's current limit.
+
+        Raises
+        ------
+        SimulationError
+            If ``mass_angles`` does not hold ``n`` angles (a caller's error).
+        """
+        masses = np.asarray(mass_angles, dtype=float)
+        if masses.shape != self._shape:
+            raise SimulationError(f"mass_angles: expected {self._shape[0]} angles, got shape {masses.shape}")
+        t = float(t)
+        motor_angle = float(motor_angle)
+        current, status = self.kernel(self.design_array, self.state_array, self.guard.log.array,
+                                      t, motor_angle, masses)
+        while status:
+            if status & STATUS_LOG:
+                self.guard.events  # noqa: B018 - reading drains the log into Python
+            if not status & STATUS_PYTHON:
+                break
+            self.service()
+            current, status = self.kernel(self.design_array, self.state_array,
+                                          self.guard.log.array, t, motor_angle, masses)
+        return current
+
+    def service(self) -> None:
+        """Do the work the kernel asked Python for (:data:`STATUS_PYTHON`)."""
+        raise NotImplementedError
+
+    def signals(self) -> dict[str, float]:
+        """Internal signals of the last ``step`` (for logging)."""
+        own = self._own
+        return {name: float(own[i]) for name, i in zip(self.SIGNALS, self._signal_indices)}
+
+    @property
+    def payload_estimate(self) -> float | None:
+        """The released tip-mass estimate [kg], or ``None``."""
+        return None if self.estimator is None else self.estimator.estimate
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """``(time, kind, detail)`` of every fail-safe and estimate event since
+        ``reset()``."""
+        return list(self.guard.events)
+
+    @property
+    def bad_samples(self) -> int:
+        """Samples with at least one bad channel since ``reset()``."""
+        return self.guard.bad_samples
+
+    # -- events ---------------------------------------------------------------------------
+    def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
+        if kind == ESTIMATE_RELEASED:
+            return self.estimate_event(row[2], None)
+        reason = self.estimator.rejection(("", "inconsistent", "no-motion", "range")[int(row[2])],
+                                          None if math.isnan(row[3]) else row[3])
+        return self.estimate_event(None, reason)
+
+    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
+        """``(kind, detail)`` of the event recorded when the estimate is released or
+        rejected."""
+        raise NotImplementedError
