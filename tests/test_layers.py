@@ -66,9 +66,6 @@ KNOWN_LAYER_VIOLATIONS: dict[str, str] = {}
 #: fixed its test passes, fails as XPASS, and its entry must go). Both come from
 #: third-party packages the arm-side layers import at module level.
 KNOWN_HEAVY_IMPORTS = {
-    "dask": "pint >= 0.24 imports dask.base on `import pint` whenever dask is installed "
-            "(pint/compat.py: HAS_DASK = find_spec('dask')); `import pint` is at module "
-            "level in src/flexarm/units.py, imported by src/flexarm/model/arm_file.py",
     "matplotlib": "python-control imports matplotlib.pyplot on `import control` "
                   "(control/timeplot.py); `import control` is at module level in "
                   "src/flexarm/model/arm.py, src/flexarm/control/{motor_loop,minimum_phase,"
@@ -78,10 +75,7 @@ KNOWN_HEAVY_IMPORTS = {
 
 #: Why the arm-side import still loads flexarm modules above control/adapt (strict xfail;
 #: "" once fixed).
-KNOWN_HIGHER_LAYER_IMPORTS = (
-    "src/flexarm/__init__.py imports flexarm.sim.sensors and flexarm.sim.simulate (and "
-    "flexarm.control.design) eagerly, and Python runs it for any `import flexarm.model`: "
-    "the arm side loads flexarm.sim.*; re-export lazily (module __getattr__) to fix")
+KNOWN_HIGHER_LAYER_IMPORTS = ""
 
 
 # -- which module is in which layer --------------------------------------------------------

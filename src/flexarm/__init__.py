@@ -11,18 +11,35 @@ Part III* (CMU-RI-TR-89-15, 1989). SI units throughout.
 The controllers and the simulator share one compiled implementation of every block of
 the closed loop (numba, cached on disk): ``ctrl.step()`` on a real arm runs the kernel
 every simulation runs.
+
+The names below are imported when first used, so that ``import flexarm.control`` on an
+arm's computer loads the model and the controllers, not the simulator.
 """
 
-from .control.design import build_controller
-from .control.guard import SafetySettings
+from importlib import import_module
+
 from .errors import FlexarmError
-from .model.arm import Arm, Beam, Maneuver, Motor
-from .model.presets import load_arm
-from .sim.sensors import Sensors
-from .sim.simulate import SimulationResult, simulate
 
 __version__ = "0.1.0"
 
+_EXPORTS = {
+    "Arm": "model.arm", "Beam": "model.arm", "Maneuver": "model.arm", "Motor": "model.arm",
+    "load_arm": "model.presets", "build_controller": "control.design",
+    "SafetySettings": "control.guard", "Sensors": "sim.sensors",
+    "SimulationResult": "sim.simulate", "simulate": "sim.simulate",
+}
+
 __all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "SafetySettings", "Sensors",
-           "SimulationResult",
-           "build_controller", "load_arm", "simulate", "__version__"]
+           "SimulationResult", "build_controller", "load_arm", "simulate", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'flexarm' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -12,8 +12,6 @@ import numbers
 import re
 from functools import lru_cache
 
-import pint
-
 from .errors import UnitError, UnitTypeError, describe
 
 __all__ = ["parse_quantity"]
@@ -25,8 +23,19 @@ _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:na
 
 
 @lru_cache(maxsize=1)
-def _registry() -> pint.UnitRegistry:
+def _registry():
+    """pint's unit registry, built on first use: pint is imported only when a quantity
+    with units is parsed (it imports dask when dask is installed, which the arm side
+    must not load)."""
+    import pint
+
     return pint.UnitRegistry()
+
+
+def _dimensionality_error() -> type:
+    import pint
+
+    return pint.DimensionalityError
 
 
 @lru_cache(maxsize=64)
@@ -97,7 +106,7 @@ def parse_quantity(value: str | float | int, unit: str, *, field: str) -> float:
         else:
             try:
                 number = float(quantity.to(_target(unit)).magnitude)
-            except pint.DimensionalityError:
+            except _dimensionality_error():
                 raise UnitError(
                     f"{field}: {describe(value)} has units of {quantity.dimensionality}, "
                     f"expected a quantity convertible to {unit}"

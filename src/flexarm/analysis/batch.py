@@ -33,7 +33,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Iterable, Sequence
 
-from ..errors import FlexarmError, describe, positive_number
+from ..errors import FlexarmError, FlexarmValueError, describe, positive_number
 
 __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_frame",
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
@@ -53,7 +53,7 @@ _FINITE_FIELDS = ("rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad
                   "max_current_A", "duration_s")
 
 
-class ScenarioError(FlexarmError):
+class ScenarioError(FlexarmValueError):
     """A scenario (or a batch/sweep setting) is invalid."""
 
 
