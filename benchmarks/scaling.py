@@ -1,12 +1,14 @@
-"""Benchmark (d): how the cost of a compiled run grows with the number of masses
-(n = 1…20, a uniform beam lumped into n masses, nominal controller) and with the
-simulated time (two-mass arm, nominal controller held at rest after the move).
+"""Benchmark (d): how the cost of a run (``flexarm.simulate``, the compiled loop) grows
+with the number of masses (n = 1…20, a uniform beam lumped into n masses, nominal
+controller) and with the simulated time (two-mass arm, nominal controller held at rest
+after the move).
 
 For each n (1…12 by default; ``--masses 15,20`` for more — the design alone then takes
 minutes: the feedforward's exact polynomials and the inner-loop preview solve grow
 fast with n): the design time (``build_controller``: feedforward polynomials, LQR, inner-
 loop preview), the plant's integration steps per 3 ms sample (``0.05/ρ(F)`` rules for
-stiff chains), and the compiled run's wall time per simulated second.
+stiff chains; ``Plant(arm).tables(period).steps``), and the run's wall time per
+simulated second (best of 5).
 
     .venv/bin/python benchmarks/scaling.py
 """
@@ -19,7 +21,6 @@ from flexarm.errors import FlexarmError
 from flexarm.model.arm import Arm, Maneuver
 from flexarm.model.geometry import lumped_distributed_beam
 from flexarm.model.presets import paper_motor
-from flexarm.sim.compiled import plant_tables, simulate_compiled
 from flexarm.sim.plant import Plant
 
 REPEAT = 5
@@ -39,6 +40,7 @@ def chain(n: int) -> Arm:
 
 
 def masses_table(masses) -> None:
+    flexarm.simulate(chain(1), flexarm.build_controller(chain(1), "nominal"))  # imports, kernels
     print(f"{'n':>3s} {'design s':>9s} {'steps/sample':>13s} {'run ms':>9s} {'wall ms per sim s':>18s}")
     for n in masses:
         arm = chain(n)
@@ -49,10 +51,10 @@ def masses_table(masses) -> None:
         except FlexarmError as exc:
             print(f"{n:3d} design failed: {exc}")
             continue
-        steps = plant_tables(Plant(arm), ctrl.period).steps
+        steps = Plant(arm).tables(ctrl.period).steps
         duration = 2.0
-        simulate_compiled(arm, ctrl, duration=duration, fallback=False)
-        wall = best(lambda: simulate_compiled(arm, ctrl, duration=duration, fallback=False))
+        flexarm.simulate(arm, ctrl, duration=duration)
+        wall = best(lambda: flexarm.simulate(arm, ctrl, duration=duration))
         print(f"{n:3d} {design:9.3f} {steps:13d} {wall * 1e3:9.2f} {wall / duration * 1e3:18.3f}")
 
 
@@ -61,8 +63,8 @@ def time_table() -> None:
     ctrl = flexarm.build_controller(nominal, "nominal")
     print(f"{'sim s':>7s} {'run ms':>9s} {'wall ms per sim s':>18s}")
     for duration in (1.0, 2.0, 5.0, 10.0, 30.0, 100.0):
-        simulate_compiled(nominal, ctrl, duration=duration, fallback=False)
-        wall = best(lambda: simulate_compiled(nominal, ctrl, duration=duration, fallback=False))
+        flexarm.simulate(nominal, ctrl, duration=duration)
+        wall = best(lambda: flexarm.simulate(nominal, ctrl, duration=duration))
         print(f"{duration:7.0f} {wall * 1e3:9.2f} {wall / duration * 1e3:18.3f}")
 
 

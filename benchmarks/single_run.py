@@ -1,34 +1,59 @@
 """Benchmark (a): one two-mass adaptive experiment (133 g tip, 4.9 s simulated) run by
 
-- the compiled path (``flexarm.sim.compiled.simulate_compiled``),
-- the reference path (``flexarm.simulate``),
+- ``flexarm.simulate`` — one compiled loop calling the controller's own kernel;
 - the loop a python-control user writes today: a Python controller every 3 ms and
   ``scipy.integrate.solve_ivp`` over each interval with ``CF·sign(ω)`` friction
   (python-control cannot interconnect a continuous plant with a sampled controller),
 
-in the same process, as wall times and ratios. The controller design (``build_controller``,
-the same object for all three) is not timed; it is printed separately.
+as wall times, × real time and the ratio. The controller design (``build_controller``,
+the same object for both) is done beforehand and not timed.
 
-    .venv/bin/python benchmarks/single_run.py [--repeat N]
+The per-run **Python overhead** is the wall time of a run minus the time spent inside
+the compiled loop ``flexarm.sim.simulate._loop`` (timed by wrapping it here, in the
+benchmark only). It is printed with the cost of one empty ``_loop`` call (numba's
+dispatch and argument unboxing, counted inside the loop time) and a cProfile summary of
+``--profile-runs`` runs (top 15 by cumulative time, then by own time).
+
+    .venv/bin/python benchmarks/single_run.py [--repeat N] [--profile-runs N]
 """
 
 import argparse
+import cProfile
+import importlib
+import io
+import pstats
 import time
-import timeit
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 import flexarm
-from flexarm.sim.compiled import simulate_compiled
 from flexarm.sim.plant import Plant
 
+# the module (``flexarm.sim.simulate`` as an attribute is the function it exports)
+S = importlib.import_module("flexarm.sim.simulate")
+
 DURATION = 4.9  # s: the adaptive experiment's horizon
+PAYLOAD = 0.133  # kg
 
 
-def best_of(function, repeat: int) -> float:
-    """Shortest wall time of ``repeat`` calls [s]."""
-    return min(timeit.repeat(function, number=1, repeat=repeat))
+class TimedLoop:
+    """Wraps ``S._loop``: accumulates the wall time of its calls."""
+
+    def __init__(self, original) -> None:
+        self.original = original
+        self.seconds = 0.0
+        self.calls = 0
+
+    def __call__(self, *args):
+        start = time.perf_counter()
+        status = self.original(*args)
+        self.seconds += time.perf_counter() - start
+        self.calls += 1
+        return status
+
+    def reset(self) -> None:
+        self.seconds, self.calls = 0.0, 0
 
 
 def solve_ivp_loop(actual, ctrl, duration: float) -> None:
@@ -54,32 +79,109 @@ def solve_ivp_loop(actual, ctrl, duration: float) -> None:
         held = current
 
 
+def empty_loop_call(actual, ctrl, repeat: int = 2000) -> float:
+    """Median wall time [s] of a ``_loop`` call that returns at once (its resume index
+    past the last sample): numba's dispatch and the unboxing of its 22 arguments."""
+    captured = {}
+    original = S._loop
+
+    def capture(*args):
+        captured["args"] = args
+        return original(*args)
+
+    S._loop = capture
+    try:
+        flexarm.simulate(actual, ctrl, seed=0)
+    finally:
+        S._loop = original
+    args = list(captured["args"])
+    loop = args[17].copy()
+    loop[:] = (args[7].size, 0.0, 0.0)  # resume after the last sample: nothing to do
+    args[17] = loop
+    times = np.empty(repeat)
+    for i in range(repeat):
+        start = time.perf_counter()
+        original(*args)
+        times[i] = time.perf_counter() - start
+    return float(np.median(times))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--repeat", type=int, default=200, help="timed runs (default 200)")
+    parser.add_argument("--profile-runs", type=int, default=50, help="runs under cProfile (default 50)")
+    parser.add_argument("--solve-ivp-seconds", type=float, default=1.0,
+                        help="simulated seconds of the solve_ivp loop (default 1)")
     args = parser.parse_args()
+
     nominal = flexarm.load_arm("two-mass")
     start = time.perf_counter()
     ctrl = flexarm.build_controller(nominal, "adaptive")
     design = time.perf_counter() - start
-    actual = nominal.with_tip_mass(0.133)
+    actual = nominal.with_tip_mass(PAYLOAD)
     start = time.perf_counter()
-    simulate_compiled(actual, ctrl, seed=0, fallback=False)  # loads (or compiles) the kernels
+    first_result = flexarm.simulate(actual, ctrl, seed=0)  # loads (or compiles) the kernels
     first = time.perf_counter() - start
-    compiled = best_of(lambda: simulate_compiled(actual, ctrl, seed=0, fallback=False), args.repeat)
-    reference = best_of(lambda: flexarm.simulate(actual, ctrl, seed=0), max(1, args.repeat // 10))
-    naive_duration = 1.0  # enough to measure it; per simulated second below
-    naive = best_of(lambda: solve_ivp_loop(actual, ctrl, naive_duration), 1)
-    per_s = {"compiled": compiled / DURATION, "reference": reference / DURATION,
-             "solve_ivp loop": naive / naive_duration}
-    print(f"design (build_controller, not timed below): {design:.3f} s; "
-          f"first compiled call (kernels loaded or compiled): {first:.2f} s")
-    print(f"{'implementation':16s} {'wall s per sim s':>18s} {'x real time':>12s} {'vs compiled':>12s}")
-    for name, cost in per_s.items():
-        print(f"{name:16s} {cost:18.6f} {1 / cost:12.0f} {cost / per_s['compiled']:12.0f}")
-    print(f"compiled: one {DURATION} s run in {compiled * 1e3:.2f} ms (best of {args.repeat}); "
-          f"{per_s['solve_ivp loop'] / per_s['compiled']:.0f}x the solve_ivp loop, "
-          f"{per_s['reference'] / per_s['compiled']:.0f}x the reference path")
+    assert first_result.t.size == int(round(DURATION / ctrl.period)) + 1
+
+    timed = TimedLoop(S._loop)
+    S._loop = timed
+    try:
+        for _ in range(5):  # warm caches
+            flexarm.simulate(actual, ctrl, seed=0)
+        walls, loops, calls = np.empty(args.repeat), np.empty(args.repeat), 0
+        for i in range(args.repeat):
+            timed.reset()
+            start = time.perf_counter()
+            flexarm.simulate(actual, ctrl, seed=0)
+            walls[i] = time.perf_counter() - start
+            loops[i] = timed.seconds
+            calls = timed.calls
+        overhead = walls - loops
+
+        profiler = cProfile.Profile()
+        profiler.enable()
+        for _ in range(args.profile_runs):
+            flexarm.simulate(actual, ctrl, seed=0)
+        profiler.disable()
+    finally:
+        S._loop = timed.original
+    empty = empty_loop_call(actual, ctrl)
+
+    start = time.perf_counter()
+    solve_ivp_loop(actual, ctrl, args.solve_ivp_seconds)
+    naive = (time.perf_counter() - start) / args.solve_ivp_seconds
+
+    result = first_result
+    print(f"two-mass adaptive, {PAYLOAD * 1e3:.0f} g tip, {DURATION} s simulated "
+          f"({result.t.size} samples, {len(result.events)} friction events, estimate "
+          f"{result.payload_estimate * 1e3:.1f} g)")
+    print(f"design (build_controller, not timed below): {design * 1e3:.1f} ms; first "
+          f"simulate() in this process (kernels loaded or compiled): {first:.3f} s")
+    median, best = float(np.median(walls)), float(walls.min())
+    print(f"flexarm.simulate: median {median * 1e3:.3f} ms, best {best * 1e3:.3f} ms "
+          f"of {args.repeat} runs -> {DURATION / median:.0f}x real time (median), "
+          f"{DURATION / best:.0f}x (best)")
+    print(f"  inside the compiled loop (_loop, {calls} call(s) per run): median "
+          f"{np.median(loops) * 1e3:.3f} ms; of it one empty _loop call (dispatch + "
+          f"unboxing) costs {empty * 1e6:.1f} us")
+    print(f"  per-run Python overhead (wall - loop): median {np.median(overhead) * 1e3:.3f} ms, "
+          f"min {overhead.min() * 1e3:.3f} ms, p90 {np.percentile(overhead, 90) * 1e3:.3f} ms")
+    print(f"solve_ivp loop: {naive:.4f} wall s per simulated s -> {1 / naive:.1f}x real time; "
+          f"flexarm.simulate is {naive * DURATION / median:.0f}x faster (median)")
+
+    for order in ("cumulative", "tottime"):
+        text = io.StringIO()
+        stats = pstats.Stats(profiler, stream=text)
+        stats.sort_stats(order).print_stats(15)
+        print(f"\ncProfile of {args.profile_runs} runs, top 15 by {order} time "
+              f"(the profiler inflates Python-side costs):")
+        lines = text.getvalue().splitlines()
+        body = [line for line in lines if line.strip()]
+        start_at = next(i for i, line in enumerate(body) if "ncalls" in line)
+        print("  " + body[0].strip())
+        for line in body[start_at:]:
+            print(line)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,117 @@
+"""Benchmark: the cost of getting a controller, and of the first compile.
+
+- **warm** ``flexarm.build_controller(flexarm.load_arm(preset), kind)`` for both presets
+  and both kinds: median (and min, max) of ``--repeat`` builds in a process that has
+  already built one (imports done, kernels loaded);
+- **cold compile**: a subprocess with ``NUMBA_CACHE_DIR`` set to a fresh temporary
+  directory (nothing cached: every kernel is compiled) that imports flexarm, builds the
+  two-mass adaptive controller and simulates once — its wall time is the first-ever
+  compile in a fresh environment; then a second subprocess with the same cache
+  directory (the kernels loaded from the cache), and a third that builds and runs the
+  other three controllers there (what they compile on top of the first one). Each
+  child reports its parts: ``import flexarm`` (lazy), the first ``load_arm`` (which
+  imports python-control, scipy, matplotlib: about 1.5–2.5 s), ``build_controller``
+  and ``simulate``.
+
+    .venv/bin/python benchmarks/build_controller.py [--repeat N] [--no-cold]
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import flexarm
+
+ARMS = ("single-mass", "two-mass")
+KINDS = ("nominal", "adaptive")
+
+CHILD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import flexarm
+t1 = time.perf_counter()
+out = {"import": t1 - t0, "runs": []}
+for item in sys.argv[1:]:
+    arm_name, kind = item.split(":")
+    s = time.perf_counter()
+    arm = flexarm.load_arm(arm_name)
+    a = time.perf_counter()
+    ctrl = flexarm.build_controller(arm, kind)
+    b = time.perf_counter()
+    flexarm.simulate(arm, ctrl, seed=0)
+    r = time.perf_counter()
+    out["runs"].append({"controller": item, "load_arm": a - s, "build": b - a, "simulate": r - b})
+out["total"] = time.perf_counter() - t0
+print(json.dumps(out))
+"""
+
+
+def child(cache: str, items: list[str]) -> tuple[float, dict]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache,
+               OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", CHILD, *items], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    wall = time.perf_counter() - start
+    return wall, json.loads(out.strip().splitlines()[-1])
+
+
+def describe(wall: float, r: dict) -> str:
+    runs = "; ".join(f"{x['controller']}: load_arm {x['load_arm']:.2f} s, build "
+                     f"{x['build']:.2f} s, simulate {x['simulate']:.2f} s" for x in r["runs"])
+    return f"{wall:6.2f} s wall (import flexarm {r['import']:.2f} s; {runs})"
+
+
+def cache_files(cache: str) -> tuple[int, float]:
+    count, size = 0, 0
+    for root, _, files in os.walk(cache):
+        for name in files:
+            count += 1
+            size += os.path.getsize(os.path.join(root, name))
+    return count, size / 1e6
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20, help="warm builds per controller (default 20)")
+    parser.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocesses")
+    args = parser.parse_args()
+
+    print(f"warm build_controller(load_arm(preset), kind), {args.repeat} builds each:")
+    print(f"  {'arm':12s} {'kind':9s} {'median ms':>10s} {'min ms':>8s} {'max ms':>8s}")
+    for arm_name in ARMS:
+        for kind in KINDS:
+            flexarm.build_controller(flexarm.load_arm(arm_name), kind)  # imports, kernels
+            times = np.empty(args.repeat)
+            for i in range(args.repeat):
+                start = time.perf_counter()
+                flexarm.build_controller(flexarm.load_arm(arm_name), kind)
+                times[i] = time.perf_counter() - start
+            print(f"  {arm_name:12s} {kind:9s} {np.median(times) * 1e3:10.1f} "
+                  f"{times.min() * 1e3:8.1f} {times.max() * 1e3:8.1f}")
+
+    if args.no_cold:
+        return
+    others = ["single-mass:nominal", "single-mass:adaptive", "two-mass:nominal"]
+    with tempfile.TemporaryDirectory(prefix="flexarm-numba-") as cache:
+        wall, r = child(cache, ["two-mass:adaptive"])
+        count, size = cache_files(cache)
+        print(f"cold: fresh NUMBA_CACHE_DIR, import + build two-mass adaptive + simulate once: "
+              f"{describe(wall, r)}; {count} cache files, {size:.1f} MB written")
+        wall, r = child(cache, ["two-mass:adaptive"])
+        print(f"cached: same NUMBA_CACHE_DIR, same work: {describe(wall, r)}")
+        wall, r = child(cache, others)
+        print(f"then the other three controllers in that cache dir (what they add): "
+              f"{describe(wall, r)}")
+        wall, r = child(cache, others)
+        print(f"and again, all cached: {describe(wall, r)}")
+
+
+if __name__ == "__main__":
+    main()
