@@ -37,6 +37,43 @@ def test_pole_placement_gains_at_133g(two_mass, nominal):
     assert gains == pytest.approx([0.7034, 3.2225, 0.0559, 0.5258], abs=1e-4)
 
 
+@pytest.mark.parametrize("arm_name, masses", [
+    ("two-mass", [0.018, 0.054, 0.133, 0.162, 0.5]),
+    ("examples/three-mass.toml", [0.02, 0.06, 0.2]),
+])
+def test_placed_gains_agree_with_python_control(arm_name, masses):
+    """Ackermann's closed form (the fast path of ``place_gains``) against
+    ``control.place`` (Tits–Yang), an independent implementation."""
+    import control
+
+    import flexarm
+
+    arm = flexarm.load_arm(arm_name)
+    design = closed_loop_poles(arm, flexarm.build_controller(arm, "nominal").feedback.gains)
+    for mass in masses:
+        heavy = arm.with_tip_mass(mass)
+        a, b = heavy.state_matrices()
+        expected = np.ravel(control.place(a, b[:, None], design))
+        np.testing.assert_allclose(place_gains(heavy, design), expected, rtol=1e-7, atol=1e-10)
+
+
+def test_ill_conditioned_placement_still_places_the_poles():
+    """A 12-lump beam: Ackermann's controllability matrix is beyond double precision;
+    ``place_gains`` must still return gains that place the poles."""
+    import dataclasses
+
+    import flexarm
+    from flexarm.model.geometry import lumped_distributed_beam
+
+    beam, _ = lumped_distributed_beam(0.5, 0.1, 0.12, 0.054, 12)
+    arm = dataclasses.replace(flexarm.load_arm("single-mass"), beam=beam)
+    a, b = arm.state_matrices()
+    target = np.sort_complex(np.linalg.eigvals(a)) * 1.0 - 1.0  # shifted left by 1 s⁻¹
+    gains = place_gains(arm, target)
+    placed = np.linalg.eigvals(a - b[:, None] * gains[None, :])
+    assert np.max(pole_deviation(placed, target)) < 1e-5
+
+
 def test_law_formula_general_n():
     gains = np.array([0.1, 0.2, 0.3, 1.0, 2.0, 3.0])   # n = 3
     out = adaptive_law(gains, 2.0)

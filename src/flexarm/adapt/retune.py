@@ -112,6 +112,14 @@ def adaptive_law(gains, rho: float) -> np.ndarray:
 def place_gains(arm: Arm, poles) -> np.ndarray:
     """Gains ``Λ`` with ``eig(A − BΛ) = poles`` for the state equation (14) of ``arm``.
 
+    For the single input of (14) the closed-loop characteristic polynomial is affine in
+    ``Λ`` — "a system of linear equations" (5.2.2) — whose solution in closed form is
+    Ackermann's formula ``Λ = e_2nᵀ C⁻¹ p(A)`` (``C`` the controllability matrix, ``p``
+    the target polynomial): tens of µs. Its result is checked (the placed polynomial
+    within 1e-6, coefficient by coefficient); where the controllability matrix is too
+    ill-conditioned for that (many lumps) :func:`control.place` (Kautsky–Nichols /
+    Tits–Yang) is used instead.
+
     Parameters
     ----------
     arm
@@ -125,15 +133,44 @@ def place_gains(arm: Arm, poles) -> np.ndarray:
         raise DesignError(f"poles: expected {2 * arm.n} numbers, got {describe(poles)}") from None
     if target.size != 2 * arm.n or not np.all(np.isfinite(target)):
         raise DesignError(f"poles: expected {2 * arm.n} finite poles, got {describe(np.asarray(poles).tolist())}")
-    sys = arm.state_space()
+    a, b = arm.state_matrices()
+    wanted = np.real(np.poly(target))
+    gains = _ackermann(a, b, wanted)
+    if gains is not None:
+        placed = np.real(np.poly(a - b[:, None] * gains[None, :]))
+        if np.all(np.abs(placed - wanted) <= 1e-6 * np.abs(wanted) + 1e-12):
+            return gains
     try:
-        gains = control.place(sys.A, sys.B, target)
+        gains = control.place(a, b[:, None], target)
     except Exception as exc:  # scipy/python-control raise ValueError and others
         raise DesignError(f"poles: cannot place {describe(target.round(6).tolist())} ({exc})") from None
     return np.asarray(gains, dtype=float).ravel()
 
 
-def retune(arm_nominal: Arm, gains, estimated_tip_mass: float, method: str = "law") -> np.ndarray:
+def _ackermann(a: np.ndarray, b: np.ndarray, polynomial: np.ndarray) -> np.ndarray | None:
+    """``e_lastᵀ C⁻¹ p(A)`` for the monic ``polynomial`` (descending powers), or None if
+    the controllability matrix is singular."""
+    size = b.size
+    controllability = np.empty((size, size))
+    column = b
+    for k in range(size):
+        controllability[:, k] = column
+        column = a @ column
+    value = np.zeros((size, size))
+    for coefficient in polynomial:  # p(A) by Horner
+        value = value @ a + coefficient * np.eye(size)
+    last = np.zeros(size)
+    last[-1] = 1.0
+    try:
+        row = np.linalg.solve(controllability.T, last)
+    except np.linalg.LinAlgError:
+        return None
+    gains = row @ value
+    return gains if np.all(np.isfinite(gains)) else None
+
+
+def retune(arm_nominal: Arm, gains, estimated_tip_mass: float, method: str = "law", *,
+           target_poles=None) -> np.ndarray:
     """Feedback gains for the estimated tip mass (section 5.2.2 / 6.2.3).
 
     Parameters
@@ -148,6 +185,9 @@ def retune(arm_nominal: Arm, gains, estimated_tip_mass: float, method: str = "la
         ``"law"``: (35)–(36) with ``ρ = m̂_n/m_n``. ``"poles"``: place the closed-loop
         poles of (14) for ``arm_nominal.with_tip_mass(m̂_n)`` at those of the nominal
         design.
+    target_poles
+        ``"poles"``: the poles to place, if already known (default: those of the
+        nominal design, :func:`~flexarm.control.feedback.closed_loop_poles`).
 
     Returns
     -------
@@ -160,7 +200,7 @@ def retune(arm_nominal: Arm, gains, estimated_tip_mass: float, method: str = "la
     mass = _ratio(estimated_tip_mass, "estimated_tip_mass")
     if method == "law":
         return adaptive_law(values, mass / arm_nominal.tip_mass)
-    target = closed_loop_poles(arm_nominal, values)
+    target = closed_loop_poles(arm_nominal, values) if target_poles is None else target_poles
     return place_gains(arm_nominal.with_tip_mass(mass), target)
 
 

@@ -1,12 +1,26 @@
-"""Controllers: the inner motor loop, tip loops, profiles and automatic design."""
+"""Controllers: the inner motor loop, tip loops, profiles and automatic design.
 
-from .design import CONTROLLER_KINDS, build_controller
-from .discrete import DiscreteFilter
-from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
-from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
-from .motor_loop_design import MotorLoopResult, design_motor_loop
-from .profiles import ParabolicProfile
+Names are imported on first use (``flexarm.adapt`` and ``flexarm.control`` use each
+other's modules, so neither package imports the other's eagerly).
+"""
 
-__all__ = ["CONTROLLER_KINDS", "build_controller", "DiscreteFilter", "PAPER_TIP_PD", "LeadPD",
-           "MinimumPhaseController", "PAPER_MOTOR_LOOP", "MotorLoop", "MotorLoopDesign",
-           "ParabolicProfile", "MotorLoopResult", "design_motor_loop"]
+from importlib import import_module
+
+_EXPORTS = {
+    "CONTROLLER_KINDS": "design", "build_controller": "design", "DiscreteFilter": "discrete",
+    "PAPER_TIP_PD": "minimum_phase", "LeadPD": "minimum_phase",
+    "MinimumPhaseController": "minimum_phase", "PAPER_MOTOR_LOOP": "motor_loop",
+    "MotorLoop": "motor_loop", "MotorLoopDesign": "motor_loop",
+    "MotorLoopResult": "motor_loop_design", "design_motor_loop": "motor_loop_design",
+    "ParabolicProfile": "profiles",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'flexarm.control' has no attribute {name!r}")

@@ -57,8 +57,8 @@ def closed_loop_matrix(arm: Arm, gains) -> np.ndarray:
         ``Λ = (Λ1, Λ2)``: ``n`` position gains then ``n`` velocity gains [rad/rad, s].
     """
     values = _gains(arm, gains)
-    sys = arm.state_space()
-    return np.asarray(sys.A) - np.asarray(sys.B) @ values[None, :]
+    a, b = arm.state_matrices()
+    return a - b[:, None] @ values[None, :]
 
 
 def closed_loop_poles(arm: Arm, gains) -> np.ndarray:

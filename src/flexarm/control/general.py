@@ -55,7 +55,7 @@ from ..jit import jit, part
 from ..model.arm import Arm
 from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR,
                          S_GUARD, S_MOTOR, S_OWN, Controller)
-from .feedback import FeedbackDesign
+from .feedback import FeedbackDesign, closed_loop_poles
 from .feedforward import Feedforward
 from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
@@ -146,6 +146,7 @@ class GeneralController(Controller):
         self.outer_period = outer_ratio * self.period
         self.feedback = feedback
         self.target_poles = np.asarray(feedback.poles if target_poles is None else target_poles)
+        self._design_poles = closed_loop_poles(arm, feedback.gains)  # kept by retune="poles"
         self.adaptive = bool(adaptive)
         self.estimator = estimator if adaptive else None
         self.retune_method = retune_method
@@ -261,7 +262,8 @@ class GeneralController(Controller):
                 self.arm.with_tip_mass(estimate), self.feedback.gains,
                 design=self.motor_loop.design, target_poles=self.target_poles,
                 outer_ratio=self.outer_ratio)
-        return retune(self.arm, self.feedback.gains, estimate, method=self.retune_method)
+        return retune(self.arm, self.feedback.gains, estimate, method=self.retune_method,
+                      target_poles=self._design_poles)
 
     def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the tuning switches."""

@@ -512,14 +512,20 @@ class Arm:
         """True when ``g_n(s)`` has no zero in the open right half-plane."""
         return self.non_minimum_phase_zeros().size == 0
 
-    def state_space(self) -> control.StateSpace:
-        """State equation (14): ``x = (Θ, Θ')``, input ``θm``, outputs ``Θ``."""
+    def state_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` of the state equation (14), ``x' = A x + B θm`` with
+        ``x = (Θ, Θ')``: ``A = [[0, I], [M⁻¹EI·A, 0]]``, ``B = (0, M⁻¹EI·B)`` (a vector)."""
         n = self.n
         a, b = self.beam_matrices()
         big_a = np.block([[np.zeros((n, n)), np.eye(n)], [a, np.zeros((n, n))]])
-        big_b = np.concatenate([np.zeros(n), b])[:, None]
+        return big_a, np.concatenate([np.zeros(n), b])
+
+    def state_space(self) -> control.StateSpace:
+        """State equation (14): ``x = (Θ, Θ')``, input ``θm``, outputs ``Θ``."""
+        n = self.n
+        big_a, big_b = self.state_matrices()
         big_c = np.hstack([np.eye(n), np.zeros((n, n))])
-        return control.ss(big_a, big_b, big_c, np.zeros((n, 1)))
+        return control.ss(big_a, big_b[:, None], big_c, np.zeros((n, 1)))
 
     def coupling_torque(self, mass_angles, motor_angle: float) -> float:
         """Coupling torque (3), ``Ct = H Θ + h_{n+1} θm`` [N·m]."""
