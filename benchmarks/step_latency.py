@@ -95,10 +95,12 @@ def along_run(ctrl, arm, payload: float, passes: int) -> tuple[dict, float, dict
     for k in range(steps):
         step(clock[k], motors[k], masses[k])
     mean = (perf() - start) / steps * 1e6
-    slowest = int(np.argmax(np.median(times, axis=0)))
+    per_sample = np.median(times, axis=0)
+    slowest = int(np.argmax(per_sample))
     info = {"samples": steps, "max_current_difference": agree,
             "estimate": result.payload_estimate, "events": [e[1] for e in result.controller_events],
-            "slowest_sample": slowest, "slowest_t": float(clock[slowest])}
+            "slowest_sample": slowest, "slowest_t": float(clock[slowest]),
+            "slowest_us": float(per_sample[slowest]) * 1e6}
     return stats(times.ravel()), mean, info
 
 
@@ -152,7 +154,8 @@ def main() -> None:
                          f"{'-' if estimate is None else f'{estimate * 1e3:.1f} g'}, controller "
                          f"events {info['events'] or '-'}; currents equal the run's to "
                          f"{info['max_current_difference']:.1e} A; slowest sample (median over "
-                         f"passes) k={info['slowest_sample']} (t={info['slowest_t']:.3f} s)")
+                         f"passes) k={info['slowest_sample']} (t={info['slowest_t']:.3f} s): "
+                         f"{info['slowest_us']:.1f} us")
     for note in notes:
         print("  " + note)
     if not args.no_fresh:
