@@ -16,10 +16,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["jit", "pack", "part"]
+__all__ = ["jit", "inline", "pack", "part"]
 
 #: ``numba.njit(cache=True, error_model="numpy")``.
 jit = numba.njit(cache=True, error_model="numpy")
+#: The same, inlined into its callers (numba IR inlining): for the few-line helpers on
+#: every sample's path, whose call would cost more than their work.
+inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
 # ---------------------------------------------------------------------------------------
@@ -48,7 +51,7 @@ def pack(*parts) -> tuple[np.ndarray, list[np.ndarray]]:
     return out, views
 
 
-@jit
+@inline
 def part(a, i):
     """Part ``i`` of an array made by :func:`pack` (a view)."""
     return a[int(a[2 * i]):int(a[2 * i + 1])]

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from ..errors import DesignError, describe
-from ..jit import jit, pack, part
+from ..jit import inline, jit, pack, part
 from ..model.arm import Arm
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
@@ -253,7 +253,7 @@ def estimator_reset(state):
     part(state, S_SCALARS)[RUNNING] = math.nan
 
 
-@jit
+@inline
 def estimator_done(state):
     """True once the estimate has been released or rejected."""
     s = part(state, S_SCALARS)

@@ -10,7 +10,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, describe
-from ..jit import jit
+from ..jit import inline, jit
 
 __all__ = ["DiscreteFilter", "filter_step"]
 
@@ -65,7 +65,7 @@ class DiscreteFilter:
         return float(self.b.sum() / self.a.sum())
 
 
-@jit
+@inline
 def filter_step(b, a, z, u):
     """One sample of ``(b0 + b1 z⁻¹ + …)/(1 + a1 z⁻¹ + …)`` in direct form II transposed
     (state ``z``, one shorter than ``b`` and ``a``): returns ``y`` and updates ``z``."""

@@ -51,7 +51,7 @@ from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN
                                 REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
                                 supervisor_update)
 from ..errors import DesignError, describe
-from ..jit import jit, part
+from ..jit import inline, jit, part
 from ..model.arm import Arm
 from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR,
                          S_GUARD, S_MOTOR, S_OWN, Controller)
@@ -283,7 +283,7 @@ def _rest(d, s, own, motor_angle, masses):
     return current
 
 
-@jit
+@inline
 def _finish(d, s, own, current, log):
     """Signals of the sample (phase, running estimate) and the kernel's result."""
     own[PHASE_SIGNAL] = part(s, S_SUPERVISOR)[PHASE]

@@ -85,7 +85,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
-from ..jit import jit
+from ..jit import inline, jit
 from .motor_loop import motor_loop_reset, motor_loop_step
 
 __all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST",
@@ -294,7 +294,7 @@ def _screen_slowly(d, s, log, t, motor_angle, masses):
     return False
 
 
-@jit
+@inline
 def guard_screen(d, s, log, t, motor_angle, masses):
     """Screen one sample by the rule of the module docstring.
 
@@ -353,7 +353,7 @@ def guard_rest_current(d, s, motor_design, motor_state, motor_angle, masses):
     return current if math.isfinite(current) else 0.0
 
 
-@jit
+@inline
 def guard_screened(d, s):
     """The screened sample ``(θm, θ1 … θn)`` of the last :func:`guard_screen` that
     returned False (a view)."""
@@ -375,7 +375,7 @@ def log_estimate(log, t, released, estimate, reason, value):
             log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_REJECTED, reason, value
 
 
-@jit
+@inline
 def log_status(log):
     """1 (:data:`flexarm.control.controller.STATUS_LOG`) when the log is half full."""
     return 1 if 2 * log[0, 0] >= log.shape[0] - 1 else 0

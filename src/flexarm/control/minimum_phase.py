@@ -41,7 +41,7 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
                                        REJECTED_VALUE, RUNNING, S_SCALARS, PayloadEstimator,
                                        estimator_done, estimator_update)
 from ..errors import DesignError, describe
-from ..jit import jit, part
+from ..jit import inline, jit, part
 from ..model.arm import Arm
 from .controller import (D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_GUARD, S_MOTOR,
                          S_OWN, Controller)
@@ -214,7 +214,7 @@ def _rest(d, s, own, motor_angle, masses):
     return current
 
 
-@jit
+@inline
 def _running(d, s, own):
     if part(d, D_OWN)[ADAPTIVE] != 0.0:
         e = part(part(s, S_ESTIMATOR), S_SCALARS)

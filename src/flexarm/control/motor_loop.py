@@ -33,7 +33,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe
-from ..jit import jit
+from ..jit import inline, jit
 from ..model.arm import Arm
 
 __all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP", "motor_loop_step",
@@ -94,7 +94,7 @@ class MotorLoopDesign:
 PAPER_MOTOR_LOOP = MotorLoopDesign(a0=17.442, a1=-2.442, b0=6.667, b1=-5.667, period=0.003)
 
 
-@jit
+@inline
 def motor_loop_step(d, s, motor_reference, motor_angle, masses):
     """One sample of Fig. 3 with the compensation (4): the current [A] for this sample
     (applied at the next), limited to the amplifier's current.

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, DesignTypeError, describe, finite_number
-from ..jit import jit
+from ..jit import inline, jit
 
 __all__ = ["ParabolicProfile", "parabolic_at"]
 
@@ -116,7 +116,7 @@ class ParabolicProfile(_RestToRest):
         return float(out) if np.ndim(out) == 0 else out
 
 
-@jit
+@inline
 def parabolic_at(p, t, order):
     """``d^order Pp/dt^order`` of the parabolic profile ``p = (start, duration, initial,
     distance)`` at ``t``: acceleration ``±a``, ``a = 4·distance/duration²``, switching at

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SimulationError, describe
-from ..jit import jit
+from ..jit import inline, jit
 from ..model.arm import Arm
 
 __all__ = ["Plant", "PlantState", "PlantTables", "STICK", "SLIP", "EVENT_KINDS", "advance",
@@ -84,7 +84,7 @@ class PlantState:
 # ---------------------------------------------------------------------------------------
 # kernels
 # ---------------------------------------------------------------------------------------
-@jit
+@inline
 def _dot(a, b):
     total = 0.0
     for i in range(a.size):
@@ -115,7 +115,7 @@ def _coefficients(pt, x, mode, direction, current, rows):
             rows[order, i] = total * previous / factorial
 
 
-@jit
+@inline
 def _evaluate(rows, tau, out):
     """``out = Σ_k tau^k rows[k]`` by Horner."""
     size = out.size
@@ -126,7 +126,7 @@ def _evaluate(rows, tau, out):
         out[i] = total
 
 
-@jit
+@inline
 def _horner(p, degree, t):
     total = 0.0
     for i in range(degree, -1, -1):
@@ -232,7 +232,7 @@ def first_root(poly, h):
     return max(roots[0], 0.0)
 
 
-@jit
+@inline
 def _log(events, counts, t, mode, direction):
     n = counts[0]
     if n < events.shape[0]:
@@ -318,7 +318,7 @@ def _substep(pt, x, regime, current, h, t, events, counts, work, maps):
     return False
 
 
-@jit
+@inline
 def _rows_hold(rows, x, count, scale, offset, d, limit):
     """True if ``d·(rows[i]·x + offset[i]·scale) > limit`` for the first ``count`` rows
     (``d = 0``: ``|rows[i]·x + scale| < limit`` instead)."""
@@ -335,7 +335,7 @@ def _rows_hold(rows, x, count, scale, offset, d, limit):
     return True
 
 
-@jit
+@inline
 def _affine(matrix, x, vector, scale, y):
     """``x ← matrix·x + vector·scale`` (``y`` scratch)."""
     size = x.size
@@ -376,7 +376,7 @@ def _stepwise(pt, x, regime, current, t0, events, counts, work):
     return True
 
 
-@jit
+@inline
 def advance(pt, x, regime, current, t0, events, counts, work):
     """Integrate ``x`` in place over one sample interval of the tables' period with the
     commanded ``current`` (saturated by the amplifier first).

@@ -42,7 +42,7 @@ from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, C
 from ..control.general import general_step
 from ..control.minimum_phase import minimum_phase_step
 from ..errors import SimulationError, describe
-from ..jit import jit, part
+from ..jit import inline, jit, part
 from ..model.arm import Arm
 from .faults import FaultInjector, check_faults, sensor_faults
 from .plant import STICK, Plant, advance, advance_by, friction_events, work_arrays
@@ -284,14 +284,14 @@ def _storm(run: _Run):
                           f"near t={run.times[k]:.6f} s; reduce max_step")
 
 
-@jit
+@inline
 def _controller_step(kind, d, s, log, t, motor_angle, masses):
     if kind == 0:
         return minimum_phase_step(d, s, log, t, motor_angle, masses)
     return general_step(d, s, log, t, motor_angle, masses)
 
 
-@jit
+@inline
 def _sample(out, k, x, regime, sensors, draws, table, channels, fault_state, fault_draws, t,
             values):
     """Record the plant at sample ``k`` and measure it (into ``values``: θm, then Θ)."""
@@ -309,7 +309,7 @@ def _sample(out, k, x, regime, sensors, draws, table, channels, fault_state, fau
         out.measured_masses[k, i] = values[1 + i]
 
 
-@jit
+@inline
 def _interval(pt, k, x, regime, held, times, jitter, events, counts, work):
     """Apply the held current over ``[t_k, t_{k+1})``: False on a friction storm."""
     if jitter:
