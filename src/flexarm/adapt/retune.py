@@ -133,7 +133,11 @@ def place_gains(arm: Arm, poles) -> np.ndarray:
         raise DesignError(f"poles: expected {2 * arm.n} numbers, got {describe(poles)}") from None
     if target.size != 2 * arm.n or not np.all(np.isfinite(target)):
         raise DesignError(f"poles: expected {2 * arm.n} finite poles, got {describe(np.asarray(poles).tolist())}")
-    a, b = arm.state_matrices()
+    return _place(*arm.state_matrices(), target)
+
+
+def _place(a: np.ndarray, b: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """:func:`place_gains` on the matrices of (14)."""
     wanted = np.real(np.poly(target))
     gains = _ackermann(a, b, wanted)
     if gains is not None:
@@ -201,7 +205,7 @@ def retune(arm_nominal: Arm, gains, estimated_tip_mass: float, method: str = "la
     if method == "law":
         return adaptive_law(values, mass / arm_nominal.tip_mass)
     target = closed_loop_poles(arm_nominal, values) if target_poles is None else target_poles
-    return place_gains(arm_nominal.with_tip_mass(mass), target)
+    return _place(*arm_nominal.state_matrices(tip_mass=mass), np.asarray(target, dtype=complex))
 
 
 def pole_deviation(poles, reference) -> np.ndarray:

@@ -390,9 +390,15 @@ class Arm:
         return dataclasses.replace(self, motor=motor)
 
     # -- linear beam dynamics ---------------------------------------------------------
-    def beam_matrices(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(M⁻¹·EI·A, M⁻¹·EI·B)``: ``Θ'' = M⁻¹EI·A Θ + M⁻¹EI·B θm`` [s⁻²]."""
+    def beam_matrices(self, tip_mass: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(M⁻¹·EI·A, M⁻¹·EI·B)``: ``Θ'' = M⁻¹EI·A Θ + M⁻¹EI·B θm`` [s⁻²].
+
+        ``tip_mass``: those of the arm carrying this tip mass [kg] instead (only ``M``
+        depends on it), as ``with_tip_mass(tip_mass).beam_matrices()`` without building
+        the arm."""
         inv_m = 1.0 / self.beam.masses
+        if tip_mass is not None:
+            inv_m[-1] = 1.0 / tip_mass
         return inv_m[:, None] * self.beam.stiffness, inv_m * self.beam.input
 
     def plant_matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -512,11 +518,12 @@ class Arm:
         """True when ``g_n(s)`` has no zero in the open right half-plane."""
         return self.non_minimum_phase_zeros().size == 0
 
-    def state_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+    def state_matrices(self, tip_mass: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(A, B)`` of the state equation (14), ``x' = A x + B θm`` with
-        ``x = (Θ, Θ')``: ``A = [[0, I], [M⁻¹EI·A, 0]]``, ``B = (0, M⁻¹EI·B)`` (a vector)."""
+        ``x = (Θ, Θ')``: ``A = [[0, I], [M⁻¹EI·A, 0]]``, ``B = (0, M⁻¹EI·B)`` (a vector);
+        ``tip_mass`` as for :meth:`beam_matrices`."""
         n = self.n
-        a, b = self.beam_matrices()
+        a, b = self.beam_matrices(tip_mass)
         big_a = np.block([[np.zeros((n, n)), np.eye(n)], [a, np.zeros((n, n))]])
         return big_a, np.concatenate([np.zeros(n), b])
 

@@ -423,7 +423,8 @@ def work_arrays(size):
 # ---------------------------------------------------------------------------------------
 # tables and the Python face
 # ---------------------------------------------------------------------------------------
-def _taylor_maps(f: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+@jit
+def _taylor_maps(f, h):
     """``T`` and ``S`` with one step ``x ← T x + S g`` (order-4 Taylor)."""
     size = f.shape[0]
     t = np.eye(size)
@@ -438,41 +439,50 @@ def _taylor_maps(f: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     return t, s
 
 
+@jit
+def _compose(t_slip, s, t_stick, drive, steps):
+    """The interval's maps ``P = T^m``, ``q`` (slip) and ``T_stick^m``, and the rows
+    giving the motor velocity (slip) or drive torque (stick) at every step's end."""
+    size = s.size
+    rows_v = np.empty((steps, size))
+    rv = np.empty(steps)
+    rows_tau = np.empty((steps + 1, size))
+    p, q = np.eye(size), np.zeros(size)
+    p_stick = np.eye(size)
+    rows_tau[0] = drive
+    for i in range(steps):
+        p, q = t_slip @ p, t_slip @ q + s
+        rows_v[i], rv[i] = p[1], q[1]
+        p_stick = t_stick @ p_stick
+        rows_tau[i + 1] = drive @ p_stick
+    return p, q, rows_v, rv, p_stick, rows_tau
+
+
 def plant_tables(plant: "Plant", period: float) -> PlantTables:
     """The kernels' description of ``plant`` for sample intervals of ``period`` [s]."""
     steps = plant.steps_per(period)
     h = period / steps
     size = 2 * plant.n + 2
-    f_stick, f_slip = plant._f
+    f_stick, f_slip = (np.ascontiguousarray(m) for m in plant._f)
     composed = steps * size <= _MAX_COMPOSED
     t_slip, s_slip = _taylor_maps(f_slip, h)
     t_stick, _ = _taylor_maps(f_stick, h)
-    s = s_slip[:, 1]
+    s = np.ascontiguousarray(s_slip[:, 1])
+    drive = np.ascontiguousarray(plant._drive)
     if composed:
-        rows_v = np.empty((steps, size))
-        rv = np.empty(steps)
-        rows_tau = np.empty((steps + 1, size))
-        p, q = np.eye(size), np.zeros(size)
-        p_st = np.eye(size)
-        rows_tau[0] = plant._drive
-        for i in range(steps):
-            p, q = t_slip @ p, t_slip @ q + s
-            rows_v[i], rv[i] = p[1], q[1]
-            p_st = t_stick @ p_st
-            rows_tau[i + 1] = plant._drive @ p_st
+        p, q, rows_v, rv, p_st, rows_tau = _compose(t_slip, s, t_stick, drive, steps)
     else:
         p = rows_v = rows_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
     scale = max(1.0, float(np.max(np.abs(f_slip))))
-    c = np.ascontiguousarray
     return PlantTables(
-        f_stick=c(f_stick), f_slip=c(f_slip), drive=c(plant._drive),
+        f_stick=f_stick, f_slip=f_slip, drive=drive,
         k=float(plant._k), j=float(plant._j), cf=float(plant._cf), cs=float(plant._cs),
         limit=float(plant._limit), steps=int(steps), h=float(h), max_step=float(plant.max_step),
-        composed=bool(composed), p_slip=c(p), q_slip=c(q), rows_v=c(rows_v), rv=c(rv),
-        p_stick=c(p_st), rows_tau=c(rows_tau), margin_v=1e-9 * scale * 1e-3,
-        margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=c(t_slip), s_slip=c(s),
-        t_stick=c(t_stick))
+        composed=bool(composed), p_slip=p, q_slip=q, rows_v=rows_v, rv=rv,
+        p_stick=p_st, rows_tau=rows_tau, margin_v=1e-9 * scale * 1e-3,
+        margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip, s_slip=s,
+        t_stick=t_stick)
 
 
 class Plant:
