@@ -226,7 +226,7 @@ def main() -> None:
 
     timed = TimedLoop(S._loop)
     S._loop = timed
-    service = TimedLoop(ctrl.service)  # the retuning, which needs Python
+    service = TimedLoop(ctrl.service)  # the retuning on the estimate, done in Python
     ctrl.service = service
     try:
         for _ in range(5):  # warm caches
@@ -281,8 +281,8 @@ def main() -> None:
           f"{(np.median(loops) - breakdown['plant'] - breakdown['controller']) * 1e3:.3f} ms")
     print(f"  per-run Python overhead (wall - loop): median {np.median(overhead) * 1e3:.3f} ms, "
           f"min {overhead.min() * 1e3:.3f} ms, p90 {np.percentile(overhead, 90) * 1e3:.3f} ms")
-    print(f"    of it the retuning (controller.service: python-control pole placement on the "
-          f"estimate) median {np.median(services) * 1e3:.3f} ms; the rest "
+    print(f"    of it the retuning on the estimate (controller.service, in Python) median "
+          f"{np.median(services) * 1e3:.3f} ms; the rest "
           f"{np.median(overhead - services) * 1e3:.3f} ms; alone: "
           + ", ".join(f"{name} {value * 1e3:.3f} ms" for name, value in pieces.items()))
     print(f"solve_ivp loop: {naive:.4f} wall s per simulated s -> {1 / naive:.1f}x real time; "
