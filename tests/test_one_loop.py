@@ -263,3 +263,16 @@ def test_numba_disable_jit_runs_the_same_code_as_plain_python(tmp_path):
     (plain, plain_estimate), (compiled, compiled_estimate) = outputs
     assert_allclose(plain, compiled, rtol=0, atol=1e-9)
     assert plain_estimate == pytest.approx(compiled_estimate, rel=1e-12)
+
+
+def test_the_kernel_cache_is_keyed_by_every_source_of_the_package():
+    """numba keys a cached function by its own file; a block inlined or called from
+    another file would go stale after an edit. flexarm's kernels carry the hash of the
+    whole package instead."""
+    from flexarm import jit
+    from flexarm.control.general import general_step
+    from flexarm.control.minimum_phase import minimum_phase_step
+
+    assert jit._stamp() == jit._STAMP and len(jit._STAMP) == 64
+    for kernel in (minimum_phase_step, general_step):
+        assert kernel._cache._impl.locator.get_source_stamp() == jit._STAMP

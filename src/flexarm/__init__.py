@@ -16,9 +16,8 @@ The names below are imported when first used, so that ``import flexarm.control``
 arm's computer loads the model and the controllers, not the simulator.
 """
 
-from importlib import import_module
-
 from .errors import FlexarmError
+from .lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -33,12 +32,7 @@ __all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "SafetySettings",
            "SimulationResult", "build_controller", "load_arm", "simulate", "__version__"]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'flexarm' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 
 def __dir__():

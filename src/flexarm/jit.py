@@ -9,14 +9,68 @@ by zero gives ``inf``/``NaN`` as in numpy, never an exception).
 ``NUMBA_DISABLE_JIT=1`` in the environment turns every block back into the plain
 Python function it is written as (for debugging and coverage); results are the same to
 rounding.
+
+The on-disk cache is keyed by **all** of flexarm's sources. numba itself keys a cached
+function by its own file only, but a kernel compiled into another (a block called or
+inlined by a controller's step, a layout constant) is frozen into the caller's cache:
+after an edit of ``guard.py`` the cached ``minimum_phase_step`` would still run the old
+guard. :func:`_stamp` (a hash of every ``.py`` file of the package, computed once at
+import) replaces numba's per-file stamp for flexarm's functions, so any edit recompiles
+every kernel once.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+
 import numba
 import numpy as np
+from numba.core import caching
 
-__all__ = ["jit", "inline", "pack", "part"]
+__all__ = ["jit", "inline", "pack", "part", "Block"]
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _stamp() -> str:
+    """SHA-256 of the package's Python sources (paths and contents)."""
+    digest = hashlib.sha256()
+    for root, dirs, files in os.walk(_PACKAGE):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(root, name)
+                digest.update(os.path.relpath(path, _PACKAGE).encode())
+                with open(path, "rb") as source:
+                    digest.update(source.read())
+    return digest.hexdigest()
+
+
+_STAMP = _stamp()
+
+
+class _PackageStamp:
+    """Locator mixin: flexarm's functions only, stamped with the whole package."""
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not os.path.abspath(py_file).startswith(_PACKAGE + os.sep):
+            return None
+        return super().from_function(py_func, py_file)
+
+    def get_source_stamp(self):
+        return _STAMP
+
+
+def _stamped(locator: type) -> type:
+    return type(f"Flexarm{locator.__name__}", (_PackageStamp, locator), {})
+
+
+# numba tries the locators in order: the same three file-backed ones, stamped, first
+caching.CacheImpl._locator_classes[:0] = [
+    _stamped(caching.UserProvidedCacheLocator), _stamped(caching.InTreeCacheLocator),
+    _stamped(caching.UserWideCacheLocator)]
 
 #: ``numba.njit(cache=True, error_model="numpy")``.
 jit = numba.njit(cache=True, error_model="numpy")
@@ -55,3 +109,18 @@ def pack(*parts) -> tuple[np.ndarray, list[np.ndarray]]:
 def part(a, i):
     """Part ``i`` of an array made by :func:`pack` (a view)."""
     return a[int(a[2 * i]):int(a[2 * i + 1])]
+
+
+class Block:
+    """The Python face of a compiled block: its frozen design ``parameters`` and its
+    mutable ``state``, two float arrays the block's kernels take."""
+
+    parameters: np.ndarray
+    state: np.ndarray
+
+    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
+        """Hold the design and state in the given arrays (views of a controller's packed
+        arrays), copying the current values into them."""
+        parameters[:] = self.parameters
+        state[:] = self.state
+        self.parameters, self.state = parameters, state

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from ..errors import DesignError, describe
-from ..jit import inline, jit, pack, part
+from ..jit import Block, inline, jit, pack, part
 from ..model.arm import Arm
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
@@ -73,7 +73,7 @@ D_SCALARS, D_ROW_A, D_FIT = range(3)
 S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
 
 
-class PayloadEstimator:
+class PayloadEstimator(Block):
     """Estimate the tip mass ``m_n`` on line from the measured angles.
 
     Parameters
@@ -176,13 +176,6 @@ class PayloadEstimator:
                              np.zeros(unknowns), np.zeros(consistency_samples),
                              np.zeros(3 * unknowns + unknowns * unknowns))
         self.reset()
-
-    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
-        """Hold the design and state in the given arrays (views of a controller's arrays),
-        copying the current values into them."""
-        parameters[:] = self.parameters
-        state[:] = self.state
-        self.parameters, self.state = parameters, state
 
     def reset(self) -> None:
         """Forget everything; ready for a new motion."""

@@ -29,7 +29,7 @@ from enum import IntEnum
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
-from ..jit import jit
+from ..jit import Block, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
            "supervisor_reset"]
@@ -90,7 +90,7 @@ class SupervisorSettings:
                                                            error=DesignError, allow_zero=True))
 
 
-class FourPhaseSupervisor:
+class FourPhaseSupervisor(Block):
     """State machine of the four-phase experiment.
 
     Parameters
@@ -120,13 +120,6 @@ class FourPhaseSupervisor:
         self.parameters = d
         self.state = np.zeros(STATE_SIZE)
         self.reset()
-
-    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
-        """Hold the design and state in the given arrays (views of a controller's arrays),
-        copying the current values into them."""
-        parameters[:] = self.parameters
-        state[:] = self.state
-        self.parameters, self.state = parameters, state
 
     def reset(self) -> None:
         supervisor_reset(self.state)

@@ -4,7 +4,7 @@ Names are imported on first use (``flexarm.adapt`` and ``flexarm.control`` use e
 other's modules, so neither package imports the other's eagerly).
 """
 
-from importlib import import_module
+from ..lazy import lazy_exports
 
 _EXPORTS = {
     "CONTROLLER_KINDS": "design", "build_controller": "design", "DiscreteFilter": "discrete",
@@ -18,9 +18,4 @@ _EXPORTS = {
 __all__ = list(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'flexarm.control' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, globals(), _EXPORTS)

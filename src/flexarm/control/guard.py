@@ -59,22 +59,11 @@ Events
     held), ``"fallback"``, ``"non-finite-output"``, and, recorded by adaptive
     controllers, ``"estimate-released"`` and ``"estimate-rejected"``.
 
-Default ``max_speed`` = 2000 rad/s
-    Per-sample speeds measured in the simulations (seed 0, default sensors): every
-    stable run of the paper's experiments stays below 33 rad/s (motor and masses); the
-    runs that diverge by design (Fig. 14's nominal controller at 15.73 g, the two-mass
-    nominal controller at 18 g) reach 560 rad/s, about the motor's no-load speed at the
-    3 A limit, ``K·i_max/V = 539`` rad/s; a 5 g tip on the single-mass arm under the
-    nominal controller swings at 1200 rad/s. 2000 rad/s (6 rad per 3 ms sample) leaves
-    every one of those runs untouched — a diverging run must show up as unstable, not
-    be hidden by the guard — and still rejects gross faults (a counter that wraps, a
-    garbled word). On a real arm under a working controller a far tighter bound, e.g.
-    50 rad/s for the paper's arms, also rejects smaller glitches.
-
-Default ``max_bad_samples`` = 20
-    60 ms at the paper's 3 ms: a 30 ms dropout (10–11 samples) is held through; a
-    third of the single-mass arm's clamped period (0.95 s) and 40 % of the two-mass
-    arm's second mode (0.16 s) is as long as the tip loop should run blind.
+Defaults
+    ``max_speed`` = 2000 rad/s leaves every run of the paper's experiments untouched,
+    diverging ones included (a diverging run must show up as unstable, not be hidden by
+    the guard), and still rejects gross faults; ``max_bad_samples`` = 20 is 60 ms at
+    3 ms. The measurements behind both are in docs/robustness.md.
 """
 
 from __future__ import annotations
@@ -85,7 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
-from ..jit import inline, jit
+from ..jit import Block, inline, jit
 from .motor_loop import motor_loop_reset, motor_loop_step
 
 __all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST",
@@ -105,8 +94,8 @@ MODE_NORMAL, MODE_NOMINAL, MODE_REST = 0, 1, 2
 LIMIT, MAX_BAD, FALLBACK_NOMINAL, CHANNELS = range(4)
 # state array: scalars, then five arrays of one value per channel (motor, mass1 … massN)
 (MODE, BAD_SAMPLES, CONSECUTIVE, MOTOR_CONSECUTIVE, SLOW, READY, MOTOR_GOOD, REST_ANGLE,
- HAS_REST_ANGLE, FALLBACK_TIME, LOOP_IDLE, SPARE1, SPARE2) = range(13)
-GOOD = 13  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
+ HAS_REST_ANGLE, FALLBACK_TIME, LOOP_IDLE) = range(11)
+GOOD = 11  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
 
 # event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
@@ -440,7 +429,7 @@ class EventLog:
         return f"nominal: {reason}; nominal tuning, running on held values"
 
 
-class MeasurementGuard:
+class MeasurementGuard(Block):
     """The screening rule and the fail-safe state of one controller.
 
     Parameters
@@ -498,13 +487,6 @@ class MeasurementGuard:
         self.estimate_text = None
         self._events: list[tuple[float, str, str]] = []
         self.reset()
-
-    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
-        """Hold the design and state in the given arrays (views of a controller's arrays),
-        copying the current values into them."""
-        parameters[:] = self.parameters
-        state[:] = self.state
-        self.parameters, self.state = parameters, state
 
     def reset(self) -> None:
         """Forget the last good values, the counters, the mode and the events."""
@@ -587,17 +569,3 @@ class MeasurementGuard:
             raise SimulationError(f"mass_angles: expected {self.n} angles, got shape {masses.shape}")
         return bool(guard_screen(self.parameters, self.state, self.log.array, float(t),
                                  float(motor_angle), masses))
-
-    def output_failed(self, t: float, what: str, value: float, *, clean: bool) -> None:
-        """Record a non-finite internal value (``what``: ``"motor reference"`` or
-        ``"current"``) and latch the rest mode. ``clean``: :meth:`screen` returned
-        ``True`` for this sample."""
-        guard_output_failed(self.parameters, self.state, self.log.array, float(t),
-                            _OUTPUTS.index(what), float(value), bool(clean))
-
-    def rest_current(self, motor_loop, motor_angle: float, masses: np.ndarray) -> float:
-        """Current [A] of the rest mode for the screened sample (see
-        :func:`guard_rest_current`), through ``motor_loop``."""
-        return guard_rest_current(self.parameters, self.state, motor_loop.parameters,
-                                  motor_loop.state, float(motor_angle),
-                                  np.asarray(masses, dtype=float))

@@ -33,7 +33,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe
-from ..jit import inline, jit
+from ..jit import Block, inline, jit
 from ..model.arm import Arm
 
 __all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP", "motor_loop_step",
@@ -133,7 +133,7 @@ def motor_loop_reset(s):
     s[COMPENSATION] = 0.0
 
 
-class MotorLoop:
+class MotorLoop(Block):
     """Stateful inner loop: ``step(θmr, θm, Θ) -> current`` once per ``design.period``.
 
     Parameters
@@ -177,22 +177,10 @@ class MotorLoop:
         self.parameters = d
         self.state = np.zeros(STATE_SIZE)
 
-    def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
-        """Hold the design and state in the given arrays (views of a controller's arrays),
-        copying the current values into them."""
-        parameters[:] = self.parameters
-        state[:] = self.state
-        self.parameters, self.state = parameters, state
-
     @property
     def current_limit(self) -> float:
         """The amplifier's current limit [A]."""
         return float(self.parameters[LIMIT])
-
-    @property
-    def last_compensation(self) -> float:
-        """The compensation (4) of the last step [A]."""
-        return float(self.state[COMPENSATION])
 
     def reset(self) -> None:
         motor_loop_reset(self.state)

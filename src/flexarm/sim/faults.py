@@ -436,17 +436,6 @@ class FaultInjector:
                 changes.setdefault(k, []).append(fault)
         self.changes = sorted(changes.items())
 
-    @property
-    def has_sensor_faults(self) -> bool:
-        return self.sensor_count > 0
-
-    def measure(self, t: float, motor: float, masses: np.ndarray) -> tuple[float, np.ndarray]:
-        """What the faulty sensors deliver at the true sample instant ``t``."""
-        values = np.concatenate([[motor], masses]).astype(float)
-        sensor_faults(self.table[:self.sensor_count], self.channels, self.state, self.draws,
-                      float(t), values)
-        return float(values[0]), values[1:].copy()
-
 
 @jit
 def sensor_faults(table, channels, state, draws, t, values):
