@@ -276,3 +276,21 @@ def test_the_kernel_cache_is_keyed_by_every_source_of_the_package():
     assert jit._stamp() == jit._STAMP and len(jit._STAMP) == 64
     for kernel in (minimum_phase_step, general_step):
         assert kernel._cache._impl.locator.get_source_stamp() == jit._STAMP
+
+
+@pytest.mark.parametrize("arm_name", ["single-mass", "two-mass"])
+def test_a_copied_or_pickled_controller_keeps_its_blocks_on_its_arrays(arm_name):
+    """Copies (``copy.deepcopy``, pickling for a worker process) would leave the blocks
+    with copies of their views; the controller points them back at its arrays."""
+    import copy
+    import pickle
+
+    arm = flexarm.load_arm(arm_name)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    heavy = arm.with_tip_mass(0.133)
+    expected = flexarm.simulate(heavy, ctrl, seed=5)
+    for twin in (copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
+        result = flexarm.simulate(heavy, twin, seed=5)
+        assert_array_equal(result.current_command, expected.current_command)
+        assert twin.estimator.estimate == twin.payload_estimate == expected.payload_estimate
+        assert twin.guard.bad_samples == 0 and np.shares_memory(twin.guard.state, twin.state_array)

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 from numba.core import caching
 
-__all__ = ["jit", "inline", "pack", "part", "Block"]
+__all__ = ["jit", "inline", "pack", "part", "view", "Block"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -120,7 +120,10 @@ class Block:
 
     def bind(self, parameters: np.ndarray, state: np.ndarray) -> None:
         """Hold the design and state in the given arrays (views of a controller's packed
-        arrays), copying the current values into them."""
-        parameters[:] = self.parameters
-        state[:] = self.state
+        arrays, which already hold the values)."""
         self.parameters, self.state = parameters, state
+
+
+def view(a: np.ndarray, i: int) -> np.ndarray:
+    """:func:`part` from Python: part ``i`` of a packed array, as a view."""
+    return a[int(a[2 * i]):int(a[2 * i + 1])]

@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..errors import SimulationError
-from ..jit import pack
+from ..jit import pack, view
 from .guard import ESTIMATE_RELEASED, MeasurementGuard
 
 __all__ = ["Controller", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
@@ -57,27 +57,36 @@ class Controller:
     guard: MeasurementGuard
 
     def _assemble(self, own_design, own_state, design_parts=(), state_parts=(),
-                  signal_indices=()) -> tuple[list, list]:
-        """Pack the blocks into the controller's two arrays and bind the blocks to their
-        views. Returns the views of the design and state parts (own, motor loop, guard,
-        estimator, signal indices, then ``design_parts`` / ``state_parts``)."""
+                  signal_indices=()) -> None:
+        """Pack the blocks into the controller's two arrays (own part, motor loop, guard,
+        estimator, signal indices, then ``design_parts`` / ``state_parts``) and point
+        the blocks at their views."""
         estimator = self.estimator
         empty = np.zeros(0)
-        design, dviews = pack(own_design, self.motor_loop.parameters, self.guard.parameters,
-                              empty if estimator is None else estimator.parameters,
-                              np.asarray(signal_indices, dtype=float), *design_parts)
-        state, sviews = pack(own_state, self.motor_loop.state, self.guard.state,
-                             empty if estimator is None else estimator.state, *state_parts)
-        self.motor_loop.bind(dviews[D_MOTOR], sviews[S_MOTOR])
-        self.guard.bind(dviews[D_GUARD], sviews[S_GUARD])
-        if estimator is not None:
-            estimator.bind(dviews[D_ESTIMATOR], sviews[S_ESTIMATOR])
-        self.guard.estimate_text = self._estimate_text
-        self.design_array, self.state_array = design, state
-        self._own = sviews[S_OWN]
+        self.design_array, _ = pack(own_design, self.motor_loop.parameters,
+                                    self.guard.parameters,
+                                    empty if estimator is None else estimator.parameters,
+                                    np.asarray(signal_indices, dtype=float), *design_parts)
+        self.state_array, _ = pack(own_state, self.motor_loop.state, self.guard.state,
+                                   empty if estimator is None else estimator.state, *state_parts)
         self._signal_indices = [int(i) for i in signal_indices]
         self._shape = (self.arm.n,)
-        return dviews, sviews
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Point the blocks at their parts of the packed arrays (after packing, and after
+        unpickling or copying, which would otherwise leave them with copies)."""
+        d, s = self.design_array, self.state_array
+        self.motor_loop.bind(view(d, D_MOTOR), view(s, S_MOTOR))
+        self.guard.bind(view(d, D_GUARD), view(s, S_GUARD))
+        if self.estimator is not None:
+            self.estimator.bind(view(d, D_ESTIMATOR), view(s, S_ESTIMATOR))
+        self.guard.estimate_text = self._estimate_text
+        self._own = view(s, S_OWN)
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # -- the interface ------------------------------------------------------------------
     def step(self, t: float, motor_angle: float, mass_angles) -> float:

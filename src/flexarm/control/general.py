@@ -51,7 +51,7 @@ from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN
                                 REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
                                 supervisor_update)
 from ..errors import DesignError, describe
-from ..jit import inline, jit, part
+from ..jit import inline, jit, part, view
 from ..model.arm import Arm
 from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR,
                          S_GUARD, S_MOTOR, S_OWN, Controller)
@@ -190,7 +190,7 @@ class GeneralController(Controller):
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
         ff = self.feedforward
         n = arm.n
-        _, views = self._assemble(
+        self._assemble(
             own, np.zeros(16),
             design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
                           ff.payload_coefficient, self._command_free, self._command_coefficient,
@@ -199,10 +199,13 @@ class GeneralController(Controller):
                          np.zeros(n)),
             signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, FEEDFORWARD, PHASE_SIGNAL,
                             TIP_MASS_MODEL, RUNNING_ESTIMATE))
-        self.supervisor.bind(part(self.design_array, D_SUPERVISOR), views[S_SUPERVISOR])
-        self._gains = views[S_GAINS]
-        self._pending = views[S_PENDING]
         self.reset()
+
+    def _bind_views(self) -> None:
+        super()._bind_views()
+        d, s = self.design_array, self.state_array
+        self.supervisor.bind(view(d, D_SUPERVISOR), view(s, S_SUPERVISOR))
+        self._gains, self._pending = view(s, S_GAINS), view(s, S_PENDING)
 
     # -- interface ----------------------------------------------------------------------
     kind = 1
@@ -224,8 +227,8 @@ class GeneralController(Controller):
         own[ESTIMATING] = self.estimator is not None
         own[RUNNING_ESTIMATE] = math.nan
         own[PHASE_SIGNAL] = float(Phase.REST)
-        part(self.state_array, S_PREVIOUS)[:] = 0.0
-        part(self.state_array, S_VELOCITY)[:] = 0.0
+        view(self.state_array, S_PREVIOUS)[:] = 0.0
+        view(self.state_array, S_VELOCITY)[:] = 0.0
 
     @property
     def phase(self) -> Phase:

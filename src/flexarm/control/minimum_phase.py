@@ -41,7 +41,7 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
                                        REJECTED_VALUE, RUNNING, S_SCALARS, PayloadEstimator,
                                        estimator_done, estimator_update)
 from ..errors import DesignError, describe
-from ..jit import inline, jit, part
+from ..jit import inline, jit, part, view
 from ..model.arm import Arm
 from .controller import (D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_GUARD, S_MOTOR,
                          S_OWN, Controller)
@@ -168,8 +168,11 @@ class MinimumPhaseController(Controller):
                        design_parts=(profile.parameters, gc.b, gc.a, row_a),
                        state_parts=(np.zeros(gc.b.size - 1),),
                        signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, ETA, GAIN, RUNNING_ESTIMATE))
-        self._gc_state = part(self.state_array, S_GC_Z)
         self.reset()
+
+    def _bind_views(self) -> None:
+        super()._bind_views()
+        self._gc_state = view(self.state_array, S_GC_Z)
 
     def reset(self) -> None:
         self.motor_loop.reset()

@@ -370,6 +370,16 @@ class Arm:
                              f"one of {', '.join(CONTROLLER_OPTION_KEYS)}")
         object.__setattr__(self, "controller_options", MappingProxyType(dict(self.controller_options)))
 
+    def __getstate__(self) -> dict:
+        """Picklable (the read-only options mapping travels as a dict)."""
+        state = dict(self.__dict__)
+        state["controller_options"] = dict(self.controller_options)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "controller_options", MappingProxyType(state["controller_options"]))
+
     # -- basic properties -------------------------------------------------------------
     @property
     def n(self) -> int:
