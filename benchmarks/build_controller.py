@@ -13,7 +13,11 @@
   imports python-control, scipy, matplotlib: about 1.5–2.5 s), ``build_controller``
   and ``simulate``.
 
-    .venv/bin/python benchmarks/build_controller.py [--repeat N] [--no-cold]
+With ``--compile-profile``, one more cold subprocess records numba's compile events
+(``numba.core.event``) and prints the 15 kernels with the most compile time of their own
+(exclusive: minus the kernels compiled inside theirs) and inclusive.
+
+    .venv/bin/python benchmarks/build_controller.py [--repeat N] [--no-cold] [--compile-profile]
 """
 
 import argparse
@@ -52,6 +56,51 @@ print(json.dumps(out))
 """
 
 
+PROFILE_CHILD = r"""
+import json, sys, time
+from collections import defaultdict
+from numba.core import event
+t0 = time.perf_counter()
+import flexarm
+with event.install_recorder("numba:compile") as recorder:
+    arm = flexarm.load_arm("two-mass")
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    flexarm.simulate(arm, ctrl, seed=0)
+total = time.perf_counter() - t0
+exclusive, inclusive, count, stack = defaultdict(float), defaultdict(float), defaultdict(int), []
+for stamp, ev in recorder.buffer:
+    f = ev.data["dispatcher"].py_func
+    name = f"{f.__module__}.{f.__qualname__}"
+    if ev.is_start:
+        stack.append([name, stamp, 0.0])
+        continue
+    name, start, inner = stack.pop()
+    span = stamp - start
+    if not any(frame[0] == name for frame in stack):
+        inclusive[name] += span
+    exclusive[name] += span - inner
+    count[name] += 1
+    if stack:
+        stack[-1][2] += span
+top = sorted(((v, inclusive[k], count[k], k) for k, v in exclusive.items()), reverse=True)
+print(json.dumps({"total": total, "compile": sum(exclusive.values()), "top": top[:15]}))
+"""
+
+
+def compile_profile() -> None:
+    with tempfile.TemporaryDirectory(prefix="flexarm-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache,
+                   OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+        out = subprocess.run([sys.executable, "-c", PROFILE_CHILD], env=env, check=True,
+                             capture_output=True, text=True).stdout
+    r = json.loads(out.strip().splitlines()[-1])
+    print(f"compile profile (cold, two-mass adaptive): {r['total']:.1f} s in the process, "
+          f"{r['compile']:.1f} s in numba compiles")
+    print(f"  {'own s':>7s} {'incl. s':>8s} {'sigs':>4s}  kernel")
+    for own, inclusive, count, name in r["top"]:
+        print(f"  {own:7.2f} {inclusive:8.2f} {count:4d}  {name}")
+
+
 def child(cache: str, items: list[str]) -> tuple[float, dict]:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache,
                OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
@@ -81,6 +130,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=20, help="warm builds per controller (default 20)")
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocesses")
+    parser.add_argument("--compile-profile", action="store_true",
+                        help="also profile a cold compile by kernel")
     args = parser.parse_args()
 
     print(f"warm build_controller(load_arm(preset), kind), {args.repeat} builds each:")
@@ -96,21 +147,22 @@ def main() -> None:
             print(f"  {arm_name:12s} {kind:9s} {np.median(times) * 1e3:10.1f} "
                   f"{times.min() * 1e3:8.1f} {times.max() * 1e3:8.1f}")
 
-    if args.no_cold:
-        return
-    others = ["single-mass:nominal", "single-mass:adaptive", "two-mass:nominal"]
-    with tempfile.TemporaryDirectory(prefix="flexarm-numba-") as cache:
-        wall, r = child(cache, ["two-mass:adaptive"])
-        count, size = cache_files(cache)
-        print(f"cold: fresh NUMBA_CACHE_DIR, import + build two-mass adaptive + simulate once: "
-              f"{describe(wall, r)}; {count} cache files, {size:.1f} MB written")
-        wall, r = child(cache, ["two-mass:adaptive"])
-        print(f"cached: same NUMBA_CACHE_DIR, same work: {describe(wall, r)}")
-        wall, r = child(cache, others)
-        print(f"then the other three controllers in that cache dir (what they add): "
-              f"{describe(wall, r)}")
-        wall, r = child(cache, others)
-        print(f"and again, all cached: {describe(wall, r)}")
+    if not args.no_cold:
+        others = ["single-mass:nominal", "single-mass:adaptive", "two-mass:nominal"]
+        with tempfile.TemporaryDirectory(prefix="flexarm-numba-") as cache:
+            wall, r = child(cache, ["two-mass:adaptive"])
+            count, size = cache_files(cache)
+            print(f"cold: fresh NUMBA_CACHE_DIR, import + build two-mass adaptive + simulate once: "
+                  f"{describe(wall, r)}; {count} cache files, {size:.1f} MB written")
+            wall, r = child(cache, ["two-mass:adaptive"])
+            print(f"cached: same NUMBA_CACHE_DIR, same work: {describe(wall, r)}")
+            wall, r = child(cache, others)
+            print(f"then the other three controllers in that cache dir (what they add): "
+                  f"{describe(wall, r)}")
+            wall, r = child(cache, others)
+            print(f"and again, all cached: {describe(wall, r)}")
+    if args.compile_profile:
+        compile_profile()
 
 
 if __name__ == "__main__":
