@@ -308,18 +308,40 @@ def test_general_scheme_reports_released_and_inconsistent_estimates(two_mass):
     ctrl = _design("two-mass", "adaptive")
     result = flexarm.simulate(two_mass.with_tip_mass(0.133), ctrl, duration=0.5)
     (t, kind, detail), = result.controller_events
-    assert kind == "estimate-released" and detail.endswith("g; gains retuned (poles)")
+    assert kind == "estimate-released" and detail.endswith("; gains retuned (poles)")
     assert abs(float(detail.split(" g")[0]) / 133 - 1) < 0.15
-    # 10 mrad of extra noise on the mass sensors during the identification: (18) never
-    # settles within ±3 % and is rejected at 0.3 s after the start
-    result = flexarm.simulate(two_mass.with_tip_mass(0.133), ctrl, duration=0.5,
+    spread = float(detail.split("± ")[1].split(" %")[0]) / 100
+    assert spread == pytest.approx(result.payload_estimate_std / result.payload_estimate, rel=0.05)
+    # the paper's (18), 10 mrad of extra noise on the mass sensors during the
+    # identification: it never settles within ±3 % and is rejected 0.3 s after the start
+    paper = flexarm.build_controller(two_mass, "adaptive", estimator="acceleration",
+                                     regression="mass", max_uncertainty=0.0)
+    result = flexarm.simulate(two_mass.with_tip_mass(0.133), paper, duration=0.5,
                               faults=[NoiseBurst("masses", 0.1, 0.3, 1e-2)])
     (t, kind, detail), = result.controller_events
     assert kind == "estimate-rejected" and detail.startswith("not consistent within 0.3 s")
     assert t == pytest.approx(0.4, abs=PERIOD)
     assert detail.endswith("; nominal tuning kept (54 g)")
-    assert_array_equal(ctrl.gains, ctrl.feedback.gains)
+    assert_array_equal(paper.gains, paper.feedback.gains)
     assert result.payload_estimate is None
+
+
+def test_an_uncertain_estimate_is_refused_not_released(two_mass):
+    """8 mrad of noise on the tip during the identification: the default (19) fit
+    settles, but its standard deviation stays above 5 % — rejected as uncertain at 0.3 s,
+    the nominal tuning kept. Without the check the same data release an estimate."""
+    burst = [NoiseBurst("tip", 0.1, 0.3, 8e-3)]
+    unchecked = flexarm.build_controller(two_mass, "adaptive", max_uncertainty=0.0)
+    released = flexarm.simulate(two_mass.with_tip_mass(0.133), unchecked, duration=0.5,
+                                faults=burst)
+    assert released.payload_estimate is not None
+    ctrl = _design("two-mass", "adaptive")
+    result = flexarm.simulate(two_mass.with_tip_mass(0.133), ctrl, duration=0.5, faults=burst)
+    (t, kind, detail), = result.controller_events
+    assert kind == "estimate-rejected" and detail.startswith("not certain within 0.3 s")
+    assert "exceeds the 5 % allowed" in detail
+    assert result.payload_estimate is None and result.payload_estimate_std is None
+    assert_array_equal(ctrl.gains, ctrl.feedback.gains)
 
 
 def test_events_are_cleared_by_reset(single_mass):

@@ -265,17 +265,25 @@ def test_numba_disable_jit_runs_the_same_code_as_plain_python(tmp_path):
     assert plain_estimate == pytest.approx(compiled_estimate, rel=1e-12)
 
 
-def test_the_kernel_cache_is_keyed_by_every_source_of_the_package():
+def test_the_kernel_cache_is_keyed_by_every_source_of_the_package(tmp_path):
     """numba keys a cached function by its own file; a block inlined or called from
     another file would go stale after an edit. flexarm's kernels carry the hash of the
-    whole package instead."""
+    whole package instead, which any edit of any module changes."""
+    import shutil
+
     from flexarm import jit
     from flexarm.control.general import general_step
     from flexarm.control.minimum_phase import minimum_phase_step
 
-    assert jit._stamp() == jit._STAMP and len(jit._STAMP) == 64
     for kernel in (minimum_phase_step, general_step):
         assert kernel._cache._impl.locator.get_source_stamp() == jit._STAMP
+    copy = tmp_path / "flexarm"
+    shutil.copytree(jit._PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    before = jit._stamp(str(copy))
+    assert jit._stamp(str(copy)) == before and len(before) == 64
+    guard = copy / "control" / "guard.py"
+    guard.write_text(guard.read_text() + "\n# an edit\n")
+    assert jit._stamp(str(copy)) != before
 
 
 @pytest.mark.parametrize("arm_name", ["single-mass", "two-mass"])

@@ -33,15 +33,15 @@ __all__ = ["jit", "inline", "pack", "part", "view", "Block"]
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
 
-def _stamp() -> str:
-    """SHA-256 of the package's Python sources (paths and contents)."""
+def _stamp(package: str = _PACKAGE) -> str:
+    """SHA-256 of the Python sources below ``package`` (paths and contents)."""
     digest = hashlib.sha256()
-    for root, dirs, files in os.walk(_PACKAGE):
+    for root, dirs, files in os.walk(package):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
         for name in sorted(files):
             if name.endswith(".py"):
                 path = os.path.join(root, name)
-                digest.update(os.path.relpath(path, _PACKAGE).encode())
+                digest.update(os.path.relpath(path, package).encode())
                 with open(path, "rb") as source:
                     digest.update(source.read())
     return digest.hexdigest()

@@ -17,6 +17,25 @@ sensor noise) does not bias the estimate. A constant calibration offset in ``f``
 the sensitivity the paper reports; ``subtract_rest_force=True`` removes it by averaging
 ``f`` over ``rest_samples`` samples before ``t0`` (right only if the arm is then at rest).
 
+Which side the noise stands on (``regression``). Written as the paper writes it, each
+relation has the tip signal (``θn``, ``θn'``, ``θn''``) as the *regressor* of the mass;
+the tip sensor's noise then enters the regressor and least squares is attenuated
+towards zero (errors in variables): at 1 mrad of noise (19) comes out about half the
+true mass on the single-mass arm. ``regression="compliance"`` (the default) fits the
+same relation solved for ``1/m`` — ``θn = (1/m)·∫∫f + θ0 + v0 (t − t0)`` — so that the
+noisy tip signal is the *regressand*, where noise causes no bias, and the regressor is
+the twice-integrated force, whose noise the integration averages away;
+``regression="mass"`` is the paper's form. Measured comparison: docs/estimation.md.
+
+Uncertainty. From the fit's residuals and its conditioning the estimator computes the
+standard deviation of the running estimate (``σ² (XᵀX)⁻¹``, relative to the estimate:
+:attr:`PayloadEstimator.uncertainty`). It assumes white residuals, true for (19) on a
+noisy tip sensor; the low-pass filter of the other two methods colours them, and their
+uncertainty is then optimistic. With ``max_uncertainty > 0`` an estimate is released
+only once that relative standard deviation is within it; otherwise identification goes
+on, and at ``max_time`` the estimate is rejected as uncertain — the controller keeps its
+nominal tuning rather than retune to a misleading value.
+
 For ``"acceleration"`` and ``"intermediate"`` every signal is first low-pass filtered
 (first order, ``filter_cutoff`` rad/s, 100 in the paper) — all alike, so the relation
 still holds — and the tip derivative comes from a least-squares parabola over the last
@@ -28,9 +47,10 @@ after ``t0`` (0.15 s in the paper, for (19) on the single-mass arm). With
 it is released at the first sample, no earlier than ``release_after``, at which the
 running estimate has stayed within ``±consistency_tolerance`` (relative) of its current
 value over the last ``consistency_samples`` samples; if that has not happened by
-``max_time`` after ``t0`` the estimate is rejected as inconsistent. Either way a
-released value must be finite and within ``mass_range``, else it is rejected,
-``estimate`` stays ``None`` and the controller keeps its nominal tuning.
+``max_time`` after ``t0`` the estimate is rejected as inconsistent. Either rule also
+waits for the uncertainty (above). A released value must be finite and within
+``mass_range``, else it is rejected, ``estimate`` stays ``None`` and the controller
+keeps its nominal tuning.
 
 The estimator is the compiled block :func:`estimator_update` over a design array and a
 state array (packed by :func:`flexarm.jit.pack`; layouts below); the controllers call it
@@ -52,24 +72,27 @@ __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
 RELEASE_RULES = ("time", "consistent")
-#: Reasons of a rejection, by code (1, 2, 3).
-REJECTIONS = ("", "inconsistent", "no-motion", "range")
+#: Which side of the relation the noisy tip signal stands on (see the module docstring).
+REGRESSIONS = ("compliance", "mass")
+#: Reasons of a rejection, by code (1 … 4).
+REJECTIONS = ("", "inconsistent", "no-motion", "range", "uncertain")
 
 # number of unknowns: the mass plus the nuisance initial conditions
 _UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1}
 DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION = 0, 1, 2
 _METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTERMEDIATE,
                  "acceleration": ACCELERATION}
-REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE = 0, 1, 2, 3
+REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTAIN = 0, 1, 2, 3, 4
 
 # design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
- CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, ALPHA, UNKNOWNS) = range(15)
+ CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, ALPHA, UNKNOWNS, COMPLIANCE,
+ MAX_UNCERTAINTY) = range(17)
 D_SCALARS, D_ROW_A, D_FIT = range(3)
 # state: part 0 the scalars below, then the arrays
 (ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
  REJECTED, REJECTED_VALUE, STARTED, HAS_FILTERED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
- HISTORY_N) = range(18)
+ HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY) = range(21)
 S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
 
 
@@ -103,7 +126,13 @@ class PayloadEstimator(Block):
         ``"time"`` or ``"consistent"`` (see the module docstring).
     consistency_samples, consistency_tolerance, max_time
         The consistency criterion: samples, relative band, and the time after
-        ``start`` [s] by which it must be met.
+        ``start`` [s] by which it (and the uncertainty) must be met.
+    regression
+        ``"compliance"`` (solve for ``1/m``, the noisy tip signal on the left; default)
+        or ``"mass"`` (the paper's form); see the module docstring.
+    max_uncertainty
+        Largest relative standard deviation of a released estimate (default 0.05);
+        0: released by the rule alone, however uncertain (the paper's behaviour).
 
     Attributes
     ----------
@@ -118,7 +147,8 @@ class PayloadEstimator(Block):
                  mass_range: tuple[float, float] | None = None,
                  subtract_rest_force: bool = False, rest_samples: int = 16,
                  release: str = "time", consistency_samples: int = 10,
-                 consistency_tolerance: float = 0.03, max_time: float = 0.4) -> None:
+                 consistency_tolerance: float = 0.03, max_time: float = 0.4,
+                 regression: str = "compliance", max_uncertainty: float = 0.05) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -136,6 +166,13 @@ class PayloadEstimator(Block):
         for name, value in (("consistency_tolerance", consistency_tolerance), ("max_time", max_time)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"estimator.{name}: expected a positive number, got {describe(value)}")
+        if regression not in REGRESSIONS:
+            raise DesignError(f"estimator.regression: expected one of {', '.join(REGRESSIONS)}, "
+                              f"got {describe(regression)}")
+        if not (isinstance(max_uncertainty, (int, float)) and not isinstance(max_uncertainty, bool)
+                and math.isfinite(max_uncertainty) and max_uncertainty >= 0):
+            raise DesignError(f"estimator.max_uncertainty: expected a relative standard deviation "
+                              f">= 0 (0: no check), got {describe(max_uncertainty)}")
         if mass_range is None:
             mass_range = (arm.tip_mass / 20.0, arm.tip_mass * 20.0)
         low, high = (float(v) for v in mass_range)
@@ -152,9 +189,13 @@ class PayloadEstimator(Block):
         self.consistency_samples = consistency_samples
         self.consistency_tolerance = float(consistency_tolerance)
         self.max_time = float(max_time)
+        self.regression = regression
+        self.max_uncertainty = float(max_uncertainty)
         self.n = arm.n
         unknowns = _UNKNOWNS[method]
-        scalars = np.zeros(15)
+        scalars = np.zeros(17)
+        scalars[COMPLIANCE] = regression == "compliance"
+        scalars[MAX_UNCERTAINTY] = self.max_uncertainty
         scalars[METHOD] = _METHOD_CODES[method]
         scalars[PERIOD], scalars[START] = self.period, self.start
         scalars[RELEASE_AFTER] = self.release_after
@@ -171,10 +212,10 @@ class PayloadEstimator(Block):
         tau = (np.arange(window) - (window - 1) / 2) * period
         fit = np.linalg.pinv(np.vander(tau, 3, increasing=True))
         self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit)
-        self.state, _ = pack(np.zeros(18), np.zeros(arm.n + 1), np.zeros(max(int(rest_samples), 1)),
+        self.state, _ = pack(np.zeros(21), np.zeros(arm.n + 1), np.zeros(max(int(rest_samples), 1)),
                              np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
                              np.zeros(unknowns), np.zeros(consistency_samples),
-                             np.zeros(3 * unknowns + unknowns * unknowns))
+                             np.zeros(7 * unknowns + 2 * unknowns * unknowns))
         self.reset()
 
     def reset(self) -> None:
@@ -194,6 +235,18 @@ class PayloadEstimator(Block):
     def running(self) -> float | None:
         """The least-squares estimate so far [kg], or ``None``."""
         return self._scalar(RUNNING) if self._scalar(HAS_RUNNING) else None
+
+    @property
+    def uncertainty(self) -> float | None:
+        """Relative standard deviation of the running estimate, from the fit's residuals
+        and conditioning (``std/estimate``), or ``None``."""
+        return self._scalar(UNCERTAINTY) if self._scalar(HAS_RUNNING) else None
+
+    @property
+    def estimate_std(self) -> float | None:
+        """Standard deviation of the released estimate [kg], or ``None``."""
+        estimate = self.estimate
+        return None if estimate is None else estimate * self._scalar(UNCERTAINTY)
 
     @property
     def released_at(self) -> float | None:
@@ -233,7 +286,11 @@ class PayloadEstimator(Block):
         if reason == "range":
             low, high = self.mass_range
             return f"estimate {value:.4g} kg outside the physical range [{low:.4g}, {high:.4g}] kg"
-        raise DesignError(f"reason: expected inconsistent, no-motion or range, got {describe(reason)}")
+        if reason == "uncertain":
+            return (f"not certain within {self.max_time:g} s: the estimate's standard deviation "
+                    f"{100 * value:.3g} % exceeds the {100 * self.max_uncertainty:g} % allowed")
+        raise DesignError(f"reason: expected inconsistent, no-motion, range or uncertain, "
+                          f"got {describe(reason)}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -328,30 +385,43 @@ def _first_unknown(m, r, u, x):
 
 
 @jit
-def _solve(u, normal, rhs, scratch):
-    """The mass from the normal equations (equilibrated, refused above a condition
-    number of 1e12): ``(value, ok)``."""
+def _solve(u, normal, rhs, target_squares, samples, scratch):
+    """The first unknown of the normal equations (equilibrated, refused above a condition
+    number of 1e12) and its variance from the residuals: ``(value, variance, ok)``."""
     for i in range(u):
         if not math.isfinite(rhs[i]):
-            return math.nan, False
+            return math.nan, math.nan, False
         for j in range(u):
             if not math.isfinite(normal[i * u + j]):
-                return math.nan, False
+                return math.nan, math.nan, False
     scale = scratch[:u]
     scaled_rhs = scratch[u:2 * u]
     x = scratch[2 * u:3 * u]
-    scaled = scratch[3 * u:3 * u + u * u].reshape((u, u))
+    unit = scratch[3 * u:4 * u]
+    y = scratch[4 * u:5 * u]
+    scaled = scratch[5 * u:5 * u + u * u].reshape((u, u))
+    copy = scratch[5 * u + u * u:5 * u + 2 * u * u].reshape((u, u))
     for i in range(u):
         scale[i] = math.sqrt(normal[i * u + i])
         if scale[i] == 0.0:
-            return math.nan, False
+            return math.nan, math.nan, False
     for i in range(u):
         scaled_rhs[i] = rhs[i] / scale[i]
+        unit[i] = 1.0 if i == 0 else 0.0
         for j in range(u):
             scaled[i, j] = normal[i * u + j] / (scale[i] * scale[j])
+            copy[i, j] = scaled[i, j]
     if _condition(scaled, u) > 1e12:
-        return math.nan, False
-    return _first_unknown(scaled, scaled_rhs, u, x) / scale[0], True
+        return math.nan, math.nan, False
+    _first_unknown(scaled, scaled_rhs, u, x)
+    # residual sum of squares at the optimum: Σy² − βᵀ Xᵀy (β = x / scale)
+    residual = target_squares
+    for i in range(u):
+        residual -= x[i] / scale[i] * rhs[i]
+    inverse00 = _first_unknown(copy, unit, u, y) / (scale[0] * scale[0])   # (XᵀX)⁻¹₀₀
+    dof = samples - u
+    variance = max(residual, 0.0) / dof * inverse00 if dof > 0 else math.inf
+    return x[0] / scale[0], variance, True
 
 
 @jit
@@ -392,12 +462,16 @@ def _accumulate(d, state, force, tip, elapsed):
             regressors[0], regressors[1] = c1, 1.0
         else:  # f = m·θn''                                          (18)
             regressors[0] = 2.0 * c2
+    if p[COMPLIANCE] != 0.0:  # the noisy tip signal to the left: fit 1/m
+        regressors[0], target = target, regressors[0]
     normal = part(state, S_NORMAL)
     rhs = part(state, S_RHS)
     for i in range(u):
         for j in range(u):
             normal[i * u + j] += regressors[i] * regressors[j]
         rhs[i] += regressors[i] * target
+    s[SAMPLES] += 1.0
+    s[TARGET_SQUARES] += target * target
 
 
 @jit
@@ -431,6 +505,15 @@ def _release(p, s, t):
         s[ESTIMATE] = value
         s[HAS_ESTIMATE] = 1.0
     s[RELEASED_AT] = t
+
+
+@jit
+def _certain(p, s):
+    """The running estimate's relative standard deviation is within the allowed one
+    (always, without a limit)."""
+    if p[MAX_UNCERTAINTY] == 0.0:
+        return True
+    return s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[MAX_UNCERTAINTY]
 
 
 @jit
@@ -490,10 +573,16 @@ def estimator_update(d, state, t, motor_angle, masses):
                 s[OFFSET] = force
         s[PREVIOUS_F] = force - s[OFFSET]
     _accumulate(d, state, force - s[OFFSET], tip, t - start)
-    running, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
-                         part(state, S_SCRATCH))
+    first, variance, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
+                                 s[TARGET_SQUARES], s[SAMPLES], part(state, S_SCRATCH))
+    if p[COMPLIANCE] != 0.0:  # m = 1/c, std(m)/m = std(c)/c
+        running = 1.0 / first if first != 0.0 else math.nan
+    else:
+        running = first
+    ok = ok and math.isfinite(running)
     s[RUNNING] = running
     s[HAS_RUNNING] = 1.0 if ok else 0.0
+    s[UNCERTAINTY] = math.sqrt(variance) / abs(first) if ok else math.inf
     history = part(state, S_HISTORY)
     samples = int(p[CONSISTENCY_SAMPLES])
     if s[HISTORY_N] < samples:  # oldest first; short, so shifted rather than a ring
@@ -504,11 +593,17 @@ def estimator_update(d, state, t, motor_angle, masses):
             history[i] = history[i + 1]
         history[samples - 1] = running if ok else math.nan
     elapsed = t - start
-    if p[TIME_RELEASE] != 0.0:
-        if elapsed >= p[RELEASE_AFTER] - 1e-12:
-            _release(p, s, t)
-    elif elapsed >= p[RELEASE_AFTER] - 1e-12 and _consistent(p, s, history):
-        _release(p, s, t)
+    if elapsed < p[RELEASE_AFTER] - 1e-12:
+        return
+    agreed = p[TIME_RELEASE] != 0.0 or _consistent(p, s, history)
+    if agreed and (_certain(p, s) or (p[TIME_RELEASE] != 0.0 and s[HAS_RUNNING] == 0.0)):
+        _release(p, s, t)  # (the time rule rejects "no motion" at once: waiting won't help)
     elif elapsed >= p[MAX_TIME] - 1e-12:
-        s[REJECTED] = REJECT_INCONSISTENT
+        if s[HAS_RUNNING] == 0.0:
+            s[REJECTED] = REJECT_NO_MOTION
+        elif not agreed:
+            s[REJECTED] = REJECT_INCONSISTENT
+        else:
+            s[REJECTED] = REJECT_UNCERTAIN
+            s[REJECTED_VALUE] = s[UNCERTAINTY]
         s[RELEASED_AT] = t

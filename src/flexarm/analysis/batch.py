@@ -45,7 +45,7 @@ METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad
 
 # Column order of every batch/sweep table: the run record, then the scenario's own fields.
 RECORD_COLUMNS = ("scenario_index", "experiment", "figure", "arm", "payload_kg", "controller",
-                  "payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
+                  "payload_estimate_kg", "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "seed", "duration_s",
                   "friction_scale", "mass_noise_rad", "wall_time_s", "error")
 
@@ -118,7 +118,8 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
     return {
         "experiment": "sweep", "figure": None, "arm": scenario.arm,
         "payload_kg": scenario.payload_kg, "controller": scenario.controller,
-        "payload_estimate_kg": None, "rms_tip_error_rad": math.nan,
+        "payload_estimate_kg": None, "payload_estimate_std_kg": None,
+        "rms_tip_error_rad": math.nan,
         "max_tip_error_rad": math.nan, "final_tip_error_rad": math.nan,
         "max_current_A": math.nan, "stable": False, "seed": scenario.seed,
         "duration_s": math.nan, "friction_scale": scenario.friction_scale,

@@ -38,7 +38,7 @@ MOVE_PHASE = 3
 
 RUN_RECORD_FIELDS = (
     "experiment", "figure", "arm", "payload_kg", "controller", "payload_estimate_kg",
-    "rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad", "max_current_A",
+    "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad", "max_current_A",
     "stable", "seed", "duration_s",
 )
 
@@ -122,6 +122,8 @@ def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
         "payload_kg": result.arm.tip_mass,
         "controller": controller,
         "payload_estimate_kg": None if estimate is None else float(estimate),
+        "payload_estimate_std_kg": (None if result.payload_estimate_std is None
+                                    else float(result.payload_estimate_std)),
         "rms_tip_error_rad": metrics.rms_tip_error_rad,
         "max_tip_error_rad": metrics.max_tip_error_rad,
         "final_tip_error_rad": metrics.final_tip_error_rad,

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
 from ..jit import pack, view
 from .guard import ESTIMATE_RELEASED, MeasurementGuard
@@ -132,6 +133,12 @@ class Controller:
         return None if self.estimator is None else self.estimator.estimate
 
     @property
+    def payload_estimate_std(self) -> float | None:
+        """Standard deviation of the released estimate [kg] (from the fit's residuals),
+        or ``None``."""
+        return None if self.estimator is None else self.estimator.estimate_std
+
+    @property
     def events(self) -> list[tuple[float, str, str]]:
         """``(time, kind, detail)`` of every fail-safe and estimate event since
         ``reset()``."""
@@ -145,12 +152,18 @@ class Controller:
     # -- events ---------------------------------------------------------------------------
     def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
         if kind == ESTIMATE_RELEASED:
-            return self.estimate_event(row[2], None)
-        reason = self.estimator.rejection(("", "inconsistent", "no-motion", "range")[int(row[2])],
+            return self.estimate_event(row[2], None, row[3])
+        reason = self.estimator.rejection(REJECTIONS[int(row[2])],
                                           None if math.isnan(row[3]) else row[3])
         return self.estimate_event(None, reason)
 
-    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
-        """``(kind, detail)`` of the event recorded when the estimate is released or
-        rejected."""
+    def estimate_event(self, estimate: float | None, rejected: str | None,
+                       uncertainty: float = math.nan) -> tuple[str, str]:
+        """``(kind, detail)`` of the event recorded when the estimate is released (with
+        its relative standard deviation ``uncertainty``) or rejected."""
         raise NotImplementedError
+
+    @staticmethod
+    def _estimate_text_of(estimate: float, uncertainty: float) -> str:
+        spread = "" if not math.isfinite(uncertainty) else f" ± {100 * uncertainty:.2g} %"
+        return f"{estimate * 1e3:.4g} g{spread}"

@@ -26,6 +26,7 @@ FEEDBACK_KINDS = ("lqr", "sampled")
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
                      estimator: str | None = None, release_after: float = 0.15,
+                     regression: str = "compliance", max_uncertainty: float = 0.05,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
@@ -52,8 +53,17 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         Time after the motion included in the controller's ``horizon`` [s].
     estimator
         Payload estimator of 5.1: ``"double-integration"`` (19), ``"acceleration"`` (18)
-        or ``"intermediate"``. Default: the paper's choices, (19) for minimum-phase arms
-        and (18) for the general scheme.
+        or ``"intermediate"``. Default: (19) for both schemes — the paper used (18) for
+        the general scheme, but measured under sensor noise (19) is the most accurate
+        (docs/estimation.md).
+    regression, max_uncertainty
+        How the estimator fits its relation and when it may release
+        (:class:`~flexarm.adapt.payload_estimator.PayloadEstimator`): ``"compliance"``
+        (the noisy tip signal on the left, unbiased under noise; default) or ``"mass"``
+        (the paper's form, biased low under noise); an estimate whose relative standard
+        deviation exceeds ``max_uncertainty`` (default 5 %) is not released, and is
+        rejected if still so at the end of the identification (0: no check, the paper's
+        release at ``release_after``).
     release_after
         Identification time after the motion starts [s] (0.15 in the paper); for the
         general scheme the earliest release of a *consistent* (18) estimate.
@@ -114,7 +124,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
     general = not arm.is_minimum_phase()
     if estimator is None:
-        estimator = "acceleration" if general else "double-integration"
+        estimator = "double-integration"
     if estimator not in ESTIMATOR_METHODS:
         raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(estimator)}")
     maneuver = maneuver if maneuver is not None else arm.maneuver
@@ -135,13 +145,15 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
                         feedback=feedback,
                         max_identification_time=max_identification_time, supervisor=supervisor,
-                        safety=safety)
+                        safety=safety, estimation={"regression": regression,
+                                                   "max_uncertainty": max_uncertainty})
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
-                                   release_after=release_after, mass_range=safety.mass_range)
+                                   release_after=release_after, mass_range=safety.mass_range,
+                                   regression=regression, max_uncertainty=max_uncertainty)
     return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
                                   estimator=payload, settle_time=settle_time, safety=safety)
 
@@ -156,7 +168,8 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
              initial_angle: float, settle_time: float, estimator: str, release_after: float,
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
              retune: str, feedback: str, max_identification_time: float,
-             supervisor: SupervisorSettings | None, safety: SafetySettings) -> GeneralController:
+             supervisor: SupervisorSettings | None, safety: SafetySettings,
+             estimation: dict) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
@@ -171,7 +184,8 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, release="consistent",
-                                   max_time=max_identification_time, mass_range=safety.mass_range)
+                                   max_time=max_identification_time, mass_range=safety.mass_range,
+                                   **estimation)
     return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
-                                       REJECTED_VALUE, RELEASED_AT, RUNNING, S_SCALARS,
+                                       REJECTED_VALUE, UNCERTAINTY, RELEASED_AT, RUNNING, S_SCALARS,
                                        PayloadEstimator, estimator_done, estimator_update)
 from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
@@ -268,10 +268,12 @@ class GeneralController(Controller):
         return retune(self.arm, self.feedback.gains, estimate, method=self.retune_method,
                       target_poles=self._design_poles)
 
-    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
+    def estimate_event(self, estimate: float | None, rejected: str | None,
+                       uncertainty: float = math.nan) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the tuning switches."""
         if estimate is not None:
-            return "estimate-released", f"{estimate * 1e3:.4g} g; gains retuned ({self.retune_method})"
+            return ("estimate-released", f"{self._estimate_text_of(estimate, uncertainty)}; "
+                                         f"gains retuned ({self.retune_method})")
         return "estimate-rejected", (f"{rejected}; nominal tuning kept "
                                      f"({self.arm.tip_mass * 1e3:.4g} g)")
 
@@ -323,7 +325,8 @@ def _outer(d, s, own, log, t, masses):
             own[RETUNED] = 1.0
             own[TIP_MASS_MODEL] = e[ESTIMATE]
         # rejected: the nominal tuning is kept, and said so
-        log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+        log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED],
+                     e[UNCERTAINTY] if e[HAS_ESTIMATE] != 0.0 else e[REJECTED_VALUE])
     if phase != IDENTIFY and phase != MOVE:
         rest = own_d[TARGET] if phase == HOLD else own_d[INITIAL]
         gains = part(s, S_GAINS)

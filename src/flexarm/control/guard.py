@@ -352,14 +352,14 @@ def guard_screened(d, s):
 
 @jit
 def log_estimate(log, t, released, estimate, reason, value):
-    """Record the release (``estimate`` [kg]) or the rejection (``reason`` code of
-    :data:`flexarm.adapt.payload_estimator.REJECTIONS`, offending ``value``) of the
-    payload estimate."""
+    """Record the release (``estimate`` [kg], ``value`` its relative standard deviation)
+    or the rejection (``reason`` code of :data:`flexarm.adapt.payload_estimator.REJECTIONS`,
+    offending ``value``) of the payload estimate."""
     row = log_row(log)
     if row >= 0:
         log[row, 0] = t
         if released:
-            log[row, 1], log[row, 2] = ESTIMATE_RELEASED, estimate
+            log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_RELEASED, estimate, value
         else:
             log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_REJECTED, reason, value
 

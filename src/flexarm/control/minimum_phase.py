@@ -38,7 +38,7 @@ import control
 import numpy as np
 
 from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
-                                       REJECTED_VALUE, RUNNING, S_SCALARS, PayloadEstimator,
+                                       REJECTED_VALUE, UNCERTAINTY, RUNNING, S_SCALARS, PayloadEstimator,
                                        estimator_done, estimator_update)
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
@@ -196,11 +196,13 @@ class MinimumPhaseController(Controller):
     def gain(self, value: float) -> None:
         self._own[GAIN] = value
 
-    def estimate_event(self, estimate: float | None, rejected: str | None) -> tuple[str, str]:
+    def estimate_event(self, estimate: float | None, rejected: str | None,
+                       uncertainty: float = math.nan) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the estimate is released or
         rejected."""
         if estimate is not None:
-            return "estimate-released", f"{estimate * 1e3:.4g} g; gain m̂_n retuned"
+            return ("estimate-released",
+                    f"{self._estimate_text_of(estimate, uncertainty)}; gain m̂_n retuned")
         return "estimate-rejected", (f"{rejected}; nominal tuning kept "
                                      f"({self._nominal_mass * 1e3:.4g} g)")
 
@@ -259,7 +261,8 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
             own[GAIN] = e[ESTIMATE]  # 5.2.1: retune m̂_n
         if estimator_done(es):
             own[ESTIMATING] = 0.0
-            log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+            log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED],
+                     e[UNCERTAINTY] if e[HAS_ESTIMATE] != 0.0 else e[REJECTED_VALUE])
     profile = part(d, D_PROFILE)
     reference = parabolic_at(profile, t, 0)
     acceleration = parabolic_at(profile, t, 2)

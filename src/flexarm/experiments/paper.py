@@ -93,6 +93,14 @@ SINGLE_MASS_RANGE = tuple(Run(None, m, "adaptive") for m in (0.018, 0.030, 0.090
 
 Progress = Callable[[int, int, str], None]
 
+#: The paper's estimation (section 6): (19) on the single-mass arm, (18) on the two-mass
+#: arm, each relation solved for the mass and the estimate released at the end of the
+#: identification whatever its spread — not flexarm's defaults (docs/estimation.md).
+PAPER_ESTIMATION = {
+    "single-mass": {"estimator": "double-integration", "regression": "mass", "max_uncertainty": 0.0},
+    "two-mass": {"estimator": "acceleration", "regression": "mass", "max_uncertainty": 0.0},
+}
+
 
 def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
                    progress: Progress | None, experiment: str, output: ExperimentOutput,
@@ -100,12 +108,13 @@ def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
     """Simulate ``runs``; every run lasts as long as the longest controller horizon, so
     nominal and adaptive runs are judged over the same time."""
     nominal = load_arm(arm_name)
-    duration = max(build_controller(nominal, kind).horizon for kind in {r.controller for r in runs})
+    duration = max(build_controller(nominal, kind, **PAPER_ESTIMATION[arm_name]).horizon
+                   for kind in {r.controller for r in runs})
     for index, run in enumerate(runs):
         label = f"{arm_name}: {run.controller} controller, payload {run.payload_kg * 1e3:g} g"
         if progress is not None:
             progress(offset + index, total, label)
-        controller = build_controller(nominal, run.controller)
+        controller = build_controller(nominal, run.controller, **PAPER_ESTIMATION[arm_name])
         result = simulate(nominal.with_tip_mass(run.payload_kg), controller, seed=seed,
                           sensors=sensors, duration=duration)
         output.results.append((run, result))

@@ -79,6 +79,8 @@ class SimulationResult:
         Friction transitions ``(time, "stick" | "slip+" | "slip-")``.
     payload_estimate
         The controller's ``payload_estimate`` at the end of the run [kg], or ``None``.
+    payload_estimate_std
+        Its standard deviation from the fit (``payload_estimate_std``) [kg], or ``None``.
     controller_events
         The controller's fail-safe events ``(time, kind, detail)`` (its ``events``
         attribute at the end of the run; see :mod:`flexarm.control.guard`), e.g.
@@ -102,6 +104,7 @@ class SimulationResult:
     signals: dict = field(default_factory=dict)
     events: tuple = ()
     payload_estimate: float | None = None
+    payload_estimate_std: float | None = None
     controller_events: tuple = ()
     faults: tuple = ()
 
@@ -206,6 +209,7 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         current=out.applied, current_command=out.command, stuck=out.stuck, signals=signals,
         events=tuple(friction_events(run.events, int(run.event_count[0]))),
         payload_estimate=getattr(controller, "payload_estimate", None),
+        payload_estimate_std=getattr(controller, "payload_estimate_std", None),
         controller_events=tuple(tuple(event) for event in getattr(controller, "events", ())),
         faults=faults,
     )
