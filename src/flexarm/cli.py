@@ -3,6 +3,9 @@
     flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
+                         [--log FILE.csv|FILE.parquet]
+    flexarm estimate ARM LOG [--estimator double-integration|acceleration|intermediate]
+                         [--start Q] [--release-after Q] [--json FILE] [--plot FILE]
     flexarm design ARM [--json FILE]
     flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
@@ -19,8 +22,10 @@ print one line on stderr and exit with status 2; Python warnings (e.g. a
 Output files are never left behind looking complete by a command that failed: their
 destinations are checked before any simulation (the folder must exist or be creatable,
 and be writable), each file is written to a temporary file beside its destination and
-renamed into place, and ``simulate --json X --plot Y`` moves both only once both were
-written. ``flexarm sweep`` limits: see :func:`flexarm.analysis.sweep.cmd_sweep`.
+renamed into place, and ``simulate --json X --plot Y --log Z`` (``estimate --json X
+--plot Y``) moves them only once all were written. ``flexarm sweep`` limits: see
+:func:`flexarm.analysis.sweep.cmd_sweep`. Run logs (``simulate --log``, the LOG of
+``flexarm estimate``): :mod:`flexarm.analysis.run_log` and ``docs/run-logs.md``.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ __all__ = ["main"]
 
 REPRODUCIBLE = ("single-mass", "two-mass", "all")
 _PLOT_FORMATS = (".png", ".pdf", ".svg")
+_LOG_FORMATS = (".csv", ".parquet")
+_ESTIMATORS = ("double-integration", "acceleration", "intermediate")
 MAX_DURATION = 600.0  # s of simulated time per run
 
 
@@ -129,26 +136,82 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
-def _cmd_simulate(args) -> int:
-    from .analysis.metrics import run_record
-    from .control.design import build_controller
-    from .model.presets import load_arm
-    from .report.figures import save_figure, tip_response_figure
-    from .sim.sensors import Sensors
-    from .sim.simulate import simulate
+def _stage(path: Path, field: str, write) -> Path:
+    """Write an output to a temporary file beside ``path`` with ``write(tmp)``; the caller
+    moves it into place (:func:`_commit`). Nothing is left behind if writing fails."""
+    staged = temporary_beside(path, field)
+    try:
+        write(staged)
+    except BaseException as exc:
+        staged.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise write_error(field, path, exc) from None
+        raise
+    return staged
 
+
+def _commit(json_path: Path | None, json_text: str, staged: list[tuple[Path, Path, str]]) -> None:
+    """Write the JSON file, then move every ``(temporary, destination, field)`` of
+    ``staged`` into place; if any step fails, the outputs already placed are removed and
+    no temporary file is left."""
+    placed: list[Path] = []
+    try:
+        if json_path is not None:
+            write_atomic(json_path, json_text)
+            placed.append(json_path)
+        for tmp, destination, field in staged:
+            try:
+                os.replace(tmp, destination)
+            except OSError as exc:
+                raise write_error(field, destination, exc) from None
+            placed.append(destination)
+    except BaseException:
+        for path in placed:
+            path.unlink(missing_ok=True)
+        raise
+    finally:
+        for tmp, _, _ in staged:
+            tmp.unlink(missing_ok=True)  # gone already once moved into place
+
+
+def _check_outputs(args, *, log: bool = False) -> tuple[Path | None, Path | None, Path | None]:
+    """``(json, plot, log)`` destinations of a command, checked before any work: a plot
+    has an image suffix, a log ``.csv`` or ``.parquet``; each can be written; no two are
+    the same file."""
     plot = Path(args.plot) if args.plot else None
     json_path = Path(args.json) if args.json else None
+    log_path = Path(args.log) if log and args.log else None
     if plot is not None and plot.suffix.lower() not in _PLOT_FORMATS:
         raise FlexarmValueError(f"--plot: {args.plot!r} has no supported image suffix; expected one of "
-                           f"{', '.join(_PLOT_FORMATS)}")
+                                f"{', '.join(_PLOT_FORMATS)}")
+    if log_path is not None and log_path.suffix.lower() not in _LOG_FORMATS:
+        raise FlexarmValueError(f"--log: {args.log!r} has no supported suffix; expected one of "
+                                f"{', '.join(_LOG_FORMATS)}")
     if json_path is not None:
         check_destination(json_path, "--json")
     if plot is not None:
         check_destination(plot, "--plot")
         if json_path is not None and plot.resolve() == json_path.resolve():
             raise FlexarmValueError(f"--plot: {args.plot!r} is also the --json file; expected two "
-                               "different paths")
+                                    "different paths")
+    if log_path is not None:
+        check_destination(log_path, "--log")
+        for other, name in ((json_path, "--json"), (plot, "--plot")):
+            if other is not None and log_path.resolve() == other.resolve():
+                raise FlexarmValueError(f"--log: {args.log!r} is also the {name} file; expected "
+                                        "different paths")
+    return json_path, plot, log_path
+
+
+def _cmd_simulate(args) -> int:
+    from .analysis.metrics import run_record
+    from .control.design import build_controller
+    from .model.presets import load_arm
+    from .report.figures import tip_response_figure
+    from .sim.sensors import Sensors
+    from .sim.simulate import simulate
+
+    json_path, plot, log_path = _check_outputs(args, log=True)
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
     if payload <= 0:
@@ -174,40 +237,145 @@ def _cmd_simulate(args) -> int:
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
     for key, value in record.items():
         print(f"{key:22s} {value}")
-    # The figure goes to a temporary file first; the run record is written, then the
-    # figure moved into place: a failure leaves neither output (nor a temporary file).
-    drawn = None
-    if plot is not None:
-        fig = tip_response_figure([(args.controller, result)],
-                                  title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
-                                        f"{args.controller} controller")
-        try:
-            drawn = temporary_beside(plot, "--plot")
-            save_figure(fig, drawn)
-        except BaseException as exc:
-            import matplotlib.pyplot as plt
-
-            plt.close(fig)
-            if drawn is not None:
-                drawn.unlink(missing_ok=True)
-            if isinstance(exc, OSError):
-                raise write_error("--plot", plot, exc) from None
-            raise
+    # The figure and the log go to temporary files first; the run record is written, then
+    # they are moved into place: a failure leaves none of the outputs (nor a temporary file).
+    staged: list[tuple[Path, Path, str]] = []
     try:
-        if json_path is not None:
-            write_atomic(json_path, json.dumps(_json_ready(record), indent=2) + "\n")
-        if drawn is not None:
-            try:
-                os.replace(drawn, plot)
-            except BaseException as exc:
-                if json_path is not None:
-                    json_path.unlink(missing_ok=True)
-                if isinstance(exc, OSError):
-                    raise write_error("--plot", plot, exc) from None
-                raise
+        if plot is not None:
+            fig = tip_response_figure([(args.controller, result)],
+                                      title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
+                                            f"{args.controller} controller")
+            staged.append((_stage(plot, "--plot", lambda tmp: _save_figure(fig, tmp)), plot, "--plot"))
+        if log_path is not None:
+            from .analysis.run_log import write_run_log
+
+            staged.append((_stage(log_path, "--log", lambda tmp: write_run_log(result, tmp)),
+                           log_path, "--log"))
+    except BaseException:
+        for tmp, _, _ in staged:
+            tmp.unlink(missing_ok=True)
+        raise
+    _commit(json_path, json.dumps(_json_ready(record), indent=2) + "\n", staged)
+    return 0
+
+
+def _save_figure(fig, path: Path) -> None:
+    """``flexarm.report.figures.save_figure`` (looked up at the call: tests replace it),
+    closing the figure whatever happens."""
+    import matplotlib.pyplot as plt
+
+    from .report import figures
+
+    try:
+        figures.save_figure(fig, path)
     finally:
-        if drawn is not None:
-            drawn.unlink(missing_ok=True)  # gone already once moved into place
+        plt.close(fig)
+
+
+_EQUATIONS = {"double-integration": "(19)", "acceleration": "(18)", "intermediate": ""}
+
+
+def _release_rule(settings: dict) -> str:
+    """The release rule of an estimator (its :func:`~flexarm.analysis.run_log.estimator_settings`)
+    in words."""
+    method = settings.get("method", "?")
+    words = f"{method} {_EQUATIONS.get(method, '')}".strip()
+    if "start" in settings:
+        words += f", motion starting at {settings['start']:g} s"
+    after = settings.get("release_after")
+    if settings.get("release") == "time" and after is not None:
+        words += f", released {after:g} s after the start"
+    elif settings.get("release") == "consistent" and after is not None:
+        words += f", released once consistent, no earlier than {after:g} s after the start"
+        if "max_time" in settings:
+            words += f" and at the latest {settings['max_time']:g} s after it"
+    return words
+
+
+def _trace_lines(outcome, rows: int = 25) -> list[str]:
+    """The running-estimate trace as a short table (every k-th sample and the last)."""
+    count = outcome.t.size
+    if count == 0:
+        return ["running estimate: no sample at or after the motion's start"]
+    every = max(1, math.ceil(count / rows))
+    picked = list(range(0, count, every))
+    if picked[-1] != count - 1:
+        picked.append(count - 1)
+    note = ("every sample" if every == 1 else
+            f"one sample in {every}, and the last; --json has all {count}")
+    lines = [f"running estimate ({note}):", f"  {'t [s]':>9s}  {'estimate [g]':>12s}"]
+    for k in picked:
+        value = outcome.running[k]
+        text = f"{value * 1e3:12.4f}" if math.isfinite(value) else f"{'-':>12s}"
+        lines.append(f"  {outcome.t[k]:9.4f}  {text}")
+    return lines
+
+
+def _cmd_estimate(args) -> int:
+    from .analysis.run_log import (estimate_figure, estimate_from_log, estimator_settings,
+                                   offline_estimator, read_run_log)
+    from .model.presets import load_arm
+
+    json_path, plot, _ = _check_outputs(args)
+    arm = load_arm(args.arm)
+    options = {}
+    if args.start is not None:
+        options["start"] = parse_quantity(args.start, "s", field="--start")
+    if args.release_after is not None:
+        options["release_after"] = parse_quantity(args.release_after, "s", field="--release-after")
+        if options["release_after"] <= 0:
+            raise FlexarmValueError(f"--release-after: expected a time > 0, got {args.release_after!r}")
+    estimator, period = offline_estimator(arm, estimator=args.estimator, **options)
+    settings = estimator_settings(estimator)
+    start = settings.get("start")
+    log = read_run_log(args.log, arm.n, period=period)
+    logged_arm = log.metadata.get("arm")
+    if isinstance(logged_arm, str) and logged_arm != arm.name:
+        warnings.warn(f"{args.log}: the log's metadata names the arm {logged_arm!r}; "
+                      f"estimating for {arm.name!r}", stacklevel=1)
+    if start is not None and log.t[0] > start + 0.5 * period:
+        warnings.warn(f"{args.log}: the log starts at {log.t[0]:g} s, after the motion's start "
+                      f"{start:g} s (--start): the estimator misses the start of the motion",
+                      stacklevel=1)
+    outcome = estimate_from_log(estimator, log)
+    print(f"{'arm':16s} {arm.name}")
+    print(f"{'log':16s} {args.log} ({len(log)} samples every {period:g} s, "
+          f"t = {log.t[0]:g} … {log.t[-1]:g} s)")
+    print(f"{'estimator':16s} {_release_rule(settings)}")
+    if outcome.status == "released":
+        print(f"{'estimate':16s} {outcome.estimate * 1e3:.4f} g ({outcome.estimate!r} kg)")
+        print(f"{'released at':16s} {outcome.released_at:g} s (after {outcome.samples} samples)")
+    elif outcome.status == "rejected":
+        print(f"{'estimate':16s} none: rejected at {outcome.rejected_at:g} s, {outcome.rejected}")
+    else:
+        print(f"{'estimate':16s} none: the log ends at {log.t[-1]:g} s, before the estimator "
+              "released or rejected an estimate")
+    logged = log.metadata.get("payload_estimate_kg")
+    if isinstance(logged, float) and outcome.estimate is not None:
+        print(f"{'run estimate':16s} {logged!r} kg (from the log's metadata; relative difference "
+              f"{outcome.estimate / logged - 1:.3g})")
+    print("\n".join(_trace_lines(outcome)))
+    report = {
+        "arm": arm.name, "log": str(args.log), "samples": len(log), "period_s": period,
+        "estimator": settings, "status": outcome.status,
+        "estimate_kg": outcome.estimate,
+        "estimate_g": None if outcome.estimate is None else outcome.estimate * 1e3,
+        "released_at_s": outcome.released_at, "rejected_at_s": outcome.rejected_at,
+        "rejected": outcome.rejected, "samples_used": outcome.samples,
+        "trace": {"t_s": outcome.t.tolist(), "running_estimate_kg": outcome.running.tolist()},
+    }
+    staged: list[tuple[Path, Path, str]] = []
+    if plot is not None:
+        true_mass = log.metadata.get("tip_mass_kg")
+        mass_range = settings.get("mass_range")
+        method = settings.get("method", "")
+        fig = estimate_figure(outcome, start=start,
+                              mass_range=None if mass_range is None else tuple(mass_range),
+                              true_mass=true_mass if isinstance(true_mass, float) else None,
+                              title=f"{arm.name} arm: {method} {_EQUATIONS.get(method, '')} "
+                                    f"estimate from {Path(args.log).name}")
+        staged.append((_stage(plot, "--plot", lambda tmp: fig.savefig(tmp, dpi=110)), plot, "--plot"))
+    _commit(json_path, json.dumps(_json_ready(report), indent=2) + "\n", staged)
     return 0
 
 
@@ -283,7 +451,21 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", help="simulated time (e.g. 2s); default: motion + 1 s")
     sim.add_argument("--json", help="write the run record to this JSON file")
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
+    sim.add_argument("--log", help="write the run's time series (what the controller read) to "
+                     "this .csv or .parquet file")
     sim.set_defaults(func=_cmd_simulate)
+    est = sub.add_parser("estimate", help="estimate the payload offline from a run log")
+    est.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    est.add_argument("log", help="run log (.csv or .parquet), e.g. from simulate --log")
+    est.add_argument("--estimator", choices=_ESTIMATORS,
+                     help="estimator of 5.1 (default: the adaptive controller's for the arm)")
+    est.add_argument("--start", help="time the motion starts (e.g. 0.1s); default: the "
+                     "controller's (0.1 s)")
+    est.add_argument("--release-after", help="identification time after the start (e.g. 150ms); "
+                     "default: the controller's (0.15 s)")
+    est.add_argument("--json", help="write the estimate and its trace to this JSON file")
+    est.add_argument("--plot", help="write a figure of the running estimate to this PNG file")
+    est.set_defaults(func=_cmd_estimate)
     des = sub.add_parser("design", help="design the controller for an arm and report it")
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     des.add_argument("--json", help="write the design report to this JSON file")
