@@ -43,3 +43,61 @@ def test_the_papers_form_is_biased_low_under_the_same_noise(arm_name, payload):
     assert errors.mean() < -0.02
     if arm_name == "single-mass":
         assert errors.mean() < -0.4              # measured −52 %
+
+
+@pytest.mark.parametrize("arm_name, payload, offset", [
+    ("single-mass", 0.142, 2e-3), ("two-mass", 0.133, (2e-3, 0.0)), ("two-mass", 0.133, (0.0, 2e-3))])
+def test_a_calibration_offset_of_2_mrad_keeps_released_estimates_within_15_percent(
+        arm_name, payload, offset):
+    """Issue 11's target with 1 mrad of noise on top: every released estimate within
+    15 % (measured: −7 % … +5 %); none is released far off."""
+    nominal = flexarm.load_arm(arm_name)
+    ctrl = flexarm.build_controller(nominal, "adaptive")
+    sensors = flexarm.Sensors(mass_noise=1e-3, mass_offset=offset)
+    released = 0
+    for seed in range(5):
+        result = flexarm.simulate(nominal.with_tip_mass(payload), ctrl, seed=seed,
+                                  sensors=sensors, duration=ctrl.minimum_duration)
+        assert np.all(np.abs(result.measured_mass_angles - result.mass_angles
+                             - np.asarray(offset)).max(axis=0) < 6e-3)   # the offset is there
+        if result.payload_estimate is not None:
+            released += 1
+            assert abs(result.payload_estimate / payload - 1) < 0.15
+    assert released >= 4
+
+
+def test_the_calibration_offset_fault_equals_the_sensor_offset(single_mass):
+    """``CalibrationOffset`` (a fault from ``start`` on) and ``Sensors(mass_offset=…)``
+    (a property of the sensor) are the same offset when the fault starts at 0 (an analog
+    encoder: a quantised one turns the last bit of difference into µrad)."""
+    from flexarm.sim import CalibrationOffset
+
+    ctrl = flexarm.build_controller(single_mass, "adaptive")
+    a = flexarm.simulate(single_mass, ctrl, seed=1,
+                         sensors=flexarm.Sensors(motor_resolution=0.0, mass_offset=2e-3))
+    b = flexarm.simulate(single_mass, ctrl, seed=1, sensors=flexarm.Sensors(motor_resolution=0.0),
+                         faults=[CalibrationOffset("tip", 2e-3)])
+    np.testing.assert_allclose(a.measured_mass_angles, b.measured_mass_angles, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.current_command, b.current_command, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("offset, message", [
+    ("2mrad", "sensors.mass_offset: expected a finite angle in rad, or one per mass, got '2mrad'"),
+    (float("nan"), "sensors.mass_offset: expected a finite angle in rad, or one per mass, got nan"),
+    (True, "sensors.mass_offset: expected a finite angle in rad, or one per mass, got True"),
+])
+def test_bad_calibration_offsets_are_named(offset, message):
+    from flexarm.errors import SimulationError
+
+    with pytest.raises(SimulationError) as caught:
+        flexarm.Sensors(mass_offset=offset)
+    assert str(caught.value) == message
+
+
+def test_one_offset_per_mass_or_one_for_all(two_mass):
+    from flexarm.errors import SimulationError
+
+    ctrl = flexarm.build_controller(two_mass, "nominal")
+    with pytest.raises(SimulationError, match=r"^sensors.mass_offset: expected one offset, or 2 "
+                                              r"\(one per mass\), got 3$"):
+        flexarm.simulate(two_mass, ctrl, sensors=flexarm.Sensors(mass_offset=(0.0, 0.0, 1e-3)))

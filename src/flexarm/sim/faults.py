@@ -24,6 +24,8 @@ fault                        effect
                              sample (``duration=None``: to the end of the run)
 :class:`SensorGlitch`        ``offset`` [rad] added in the window (a jump; e.g. an
                              encoder counter wrapping)
+:class:`CalibrationOffset`   ``offset`` [rad] added from ``start`` to the end (a sensor
+                             zeroed wrong)
 :class:`EncoderQuantisation` the channels rounded to ``resolution`` [rad] from ``start``
 :class:`SampleJitter`        sample ``k`` is taken at ``k·T + δ_k``, ``δ_k`` uniform in
                              ``±fraction·T`` (``δ_0 = 0``); the controller still believes
@@ -62,8 +64,8 @@ from ..jit import jit
 from ..model.arm import Arm
 
 __all__ = ["Fault", "SensorDropout", "NoiseBurst", "StuckSensor", "SensorGlitch",
-           "EncoderQuantisation", "SampleJitter", "FrictionScale", "PayloadChange",
-           "AmplifierSaturation", "FaultInjector", "check_faults", "CHANNELS", "sensor_faults"]
+           "EncoderQuantisation", "CalibrationOffset", "SampleJitter", "FrictionScale",
+           "PayloadChange", "AmplifierSaturation", "FaultInjector", "check_faults", "CHANNELS", "sensor_faults"]
 
 #: Channel names besides ``"mass1"`` … ``"massN"``.
 CHANNELS = ("motor", "tip", "masses", "all")
@@ -183,16 +185,38 @@ class SensorGlitch(_SensorFault):
 
     def __post_init__(self) -> None:
         self._check_window()
+        self._check_offset("SensorGlitch")
+
+    def _check_offset(self, owner: str) -> None:
         value = self.offset
         if (isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
                 or not math.isfinite(value) or value == 0):
-            raise SimulationError(f"SensorGlitch.offset: expected a finite non-zero angle in rad, "
+            raise SimulationError(f"{owner}.offset: expected a finite non-zero angle in rad, "
                                   f"got {describe(value)}")
         object.__setattr__(self, "offset", float(value))
 
     @property
     def label(self) -> str:
         return f"glitch {self.offset:+.4g} rad ({self._window()})"
+
+
+@dataclass(frozen=True)
+class CalibrationOffset(_SensorFault):
+    """A constant ``offset`` [rad] (finite, non-zero) on ``channel`` from ``start`` [s] to
+    the end of the run: a sensor zeroed on a bent beam, a misaligned camera (5.1)."""
+
+    channel: str
+    offset: float
+    start: float = 0.0
+    duration: None = dataclasses.field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._check_window(duration_optional=True)
+        SensorGlitch._check_offset(self, "CalibrationOffset")
+
+    @property
+    def label(self) -> str:
+        return f"calibration offset {self.offset * 1e3:+.4g} mrad ({self._window()})"
 
 
 @dataclass(frozen=True)
@@ -351,7 +375,7 @@ def _indices(fault: _SensorFault, n: int, position: int) -> list[int]:
 KIND, START, END, VALUE, DRAWS_AT, WIDTH = range(6)
 DROPOUT, BURST, GLITCH, STUCK, QUANTISE = range(5)
 _KINDS = {SensorDropout: DROPOUT, NoiseBurst: BURST, SensorGlitch: GLITCH, StuckSensor: STUCK,
-          EncoderQuantisation: QUANTISE}
+          EncoderQuantisation: QUANTISE, CalibrationOffset: GLITCH}
 # fault state: one row per fault: (draws used, stuck now, the stuck values per channel)
 USED, HOLDING, HELD = range(3)
 
@@ -417,7 +441,7 @@ class FaultInjector:
             end = math.inf if fault.duration is None else fault.start + fault.duration
             value = {SensorDropout: 0.0, StuckSensor: 0.0}.get(type(fault))
             if value is None:
-                value = {NoiseBurst: "std", SensorGlitch: "offset",
+                value = {NoiseBurst: "std", SensorGlitch: "offset", CalibrationOffset: "offset",
                          EncoderQuantisation: "resolution"}[type(fault)]
                 value = getattr(fault, value)
             self.table[row] = (_KINDS[type(fault)], fault.start, end, value, offset, len(indices))

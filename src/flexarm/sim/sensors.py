@@ -1,7 +1,9 @@
 """Sensor models: motor encoder and mass-angle sensors (strain gauges / Selspot).
 
-Each measured angle is ``quantise(true + noise)``: Gaussian white noise of standard
-deviation ``*_noise`` [rad], drawn from the simulator's seeded
+Each measured angle is ``quantise(true + offset + noise)``: a constant calibration
+offset (mass angles only, ``mass_offset`` [rad]: one value for every mass or one per
+mass — a sensor zeroed on a slightly bent beam, a camera's misalignment), Gaussian white
+noise of standard deviation ``*_noise`` [rad], drawn from the simulator's seeded
 ``numpy.random.Generator``, then rounding to the resolution ``*_resolution`` [rad]
 (0 = analog). The paper gives neither level (docs/simulator.md); the defaults are a
 10 000-count-per-turn encoder on the motor and 0.1 mrad of noise on the mass angles.
@@ -36,28 +38,43 @@ def _non_negative(name: str, value: float) -> float:
 
 @dataclass(frozen=True)
 class Sensors:
-    """Noise and quantisation of the measured angles [rad]."""
+    """Noise, quantisation and calibration offsets of the measured angles [rad]."""
 
     motor_resolution: float = 2 * math.pi / 10000
     motor_noise: float = 0.0
     mass_resolution: float = 0.0
     mass_noise: float = 1e-4
+    mass_offset: float | tuple = 0.0
 
     def __post_init__(self) -> None:
         for name in ("motor_resolution", "motor_noise", "mass_resolution", "mass_noise"):
             object.__setattr__(self, name, _non_negative(f"sensors.{name}", getattr(self, name)))
+        offsets = np.atleast_1d(np.asarray(self.mass_offset, dtype=object))
+        try:
+            values = tuple(float(v) for v in offsets)
+        except (TypeError, ValueError):
+            values = ()
+        if (offsets.ndim != 1 or not values or any(isinstance(v, (bool, str)) for v in offsets)
+                or not all(math.isfinite(v) for v in values)):
+            raise SimulationError(f"sensors.mass_offset: expected a finite angle in rad, or one "
+                                  f"per mass, got {describe(self.mass_offset)}")
+        object.__setattr__(self, "mass_offset", values[0] if np.ndim(self.mass_offset) == 0 else values)
 
     @classmethod
     def ideal(cls) -> "Sensors":
         """Exact measurements: no noise, no quantisation."""
         return cls(motor_resolution=0.0, motor_noise=0.0, mass_resolution=0.0, mass_noise=0.0)
 
-    @property
-    def parameters(self) -> np.ndarray:
-        """``(motor_resolution, motor_noise, mass_resolution, mass_noise)`` for
-        :func:`measure`."""
-        return np.array([self.motor_resolution, self.motor_noise, self.mass_resolution,
-                         self.mass_noise])
+    def parameters(self, n: int) -> np.ndarray:
+        """``(motor_resolution, motor_noise, mass_resolution, mass_noise, offset_1 …
+        offset_n)`` for :func:`measure` on an arm of ``n`` masses."""
+        offsets = np.broadcast_to(np.asarray(self.mass_offset, dtype=float), (n,)) \
+            if np.ndim(self.mass_offset) == 0 or len(self.mass_offset) == n else None
+        if offsets is None:
+            raise SimulationError(f"sensors.mass_offset: expected one offset, or {n} (one per "
+                                  f"mass), got {len(self.mass_offset)}")
+        return np.concatenate([[self.motor_resolution, self.motor_noise, self.mass_resolution,
+                                self.mass_noise], offsets])
 
     def draws(self, rng: np.random.Generator, samples: int, n: int) -> np.ndarray:
         """The standard normal draws of ``samples`` samples, shape ``(samples, columns)``:
@@ -73,7 +90,7 @@ class Sensors:
         masses = np.array(mass_angles, dtype=float)
         x = np.concatenate([[motor_angle, 0.0], masses])
         out = np.empty(masses.size)
-        motor = measure(self.parameters, x, self.draws(rng, 1, masses.size)[0], out)
+        motor = measure(self.parameters(masses.size), x, self.draws(rng, 1, masses.size)[0], out)
         return motor, out
 
 
@@ -88,7 +105,7 @@ def measure(parameters, x, draws, masses):
     normal ``draws`` (motor first if it is noisy, then the masses): writes the measured
     mass angles into ``masses`` and returns the measured motor angle [rad].
 
-    ``parameters = (motor_resolution, motor_noise, mass_resolution, mass_noise)``."""
+    ``parameters = (motor_resolution, motor_noise, mass_resolution, mass_noise, offsets…)``."""
     motor_resolution, motor_noise = parameters[0], parameters[1]
     mass_resolution, mass_noise = parameters[2], parameters[3]
     column = 0
@@ -97,7 +114,7 @@ def measure(parameters, x, draws, masses):
         motor = motor + motor_noise * draws[0]
         column = 1
     for i in range(masses.size):
-        value = x[2 + i]
+        value = x[2 + i] + parameters[4 + i]
         if mass_noise != 0.0:
             value = value + mass_noise * draws[column + i]
         masses[i] = _quantise(value, mass_resolution)

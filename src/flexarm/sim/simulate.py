@@ -190,7 +190,7 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
     clock = np.arange(steps + 1) * period  # the instants the controller believes it samples at
     run = _Run(arm=arm, plant=plant, tables=plant.tables(period), period=period, steps=steps,
-               sensors=sensors.parameters, draws=draws, injector=injector, clock=clock,
+               sensors=sensors.parameters(n), draws=draws, injector=injector, clock=clock,
                times=injector.times if injector.jitter is not None else clock,
                x=state.x.copy(), regime=np.array([state.mode, state.direction], dtype=np.int64),
                out=_outputs(steps, n, len(getattr(controller, "SIGNALS", ()))),
