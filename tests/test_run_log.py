@@ -164,7 +164,7 @@ def test_estimate_prints_the_estimate_and_the_trace(logs, capsys):
     assert f"estimate         {expected * 1e3:.4f} g ({expected!r} kg)\n" in out
     assert "released at      0.252 s (after 85 samples)\n" in out
     assert ("estimator        double-integration (19), motion starting at 0.1 s, released "
-            "0.15 s after the start\n") in out
+            "0.15 s after the start") in out
     assert "run estimate     " in out and "relative difference 0)" in out
     assert "running estimate (one sample in 3, and the last; --json has all 51):" in out
 

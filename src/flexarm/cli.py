@@ -289,6 +289,9 @@ def _release_rule(settings: dict) -> str:
         words += f", released once consistent, no earlier than {after:g} s after the start"
         if "max_time" in settings:
             words += f" and at the latest {settings['max_time']:g} s after it"
+    uncertainty = settings.get("max_uncertainty")
+    if isinstance(uncertainty, float) and uncertainty > 0:
+        words += f", if its standard deviation is within {100 * uncertainty:g} %"
     return words
 
 
