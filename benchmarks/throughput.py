@@ -18,10 +18,17 @@ arm, the cached nominal design (once per worker process), the run, the run recor
   as ``scheduler=``), and the CLI ``flexarm sweep ... --no-progress --out …parquet`` as a
   subprocess (wall time as a user sees it, and its own summary line).
 
+``--profile N``: a cProfile summary (top 15 by cumulative and by own time) of ``run_chunk``
+over N scenarios spread over the grid, in this process, warm — what one run costs in a
+worker.
+
     .venv/bin/python benchmarks/throughput.py [--payloads P] [--workers 1,2] [--no-dask] [--no-cli]
+                                              [--profile N]
 """
 
 import argparse
+import cProfile
+import io
 import json
 import logging
 import math
@@ -32,6 +39,7 @@ import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
+import pstats
 from pathlib import Path
 
 from flexarm.analysis.batch import records_frame, run_batch, run_chunk
@@ -123,6 +131,29 @@ def dask_steady(items, workers: int):
         cluster.close()
 
 
+def profile(items) -> None:
+    run_chunk(items[:4])  # kernels loaded, both designs cached
+    start = time.perf_counter()
+    records = run_chunk(items)
+    wall = time.perf_counter() - start
+    simulated = sum(r["duration_s"] for r in records)
+    print(f"run_chunk of {len(items)} scenarios, warm, no profiler: {wall:.3f} s, "
+          f"{wall / len(items) * 1e3:.2f} ms per run, {simulated / wall:.0f} sim s per wall s")
+    profiler = cProfile.Profile()
+    profiler.enable()
+    run_chunk(items)
+    profiler.disable()
+    for order in ("cumulative", "tottime"):
+        text = io.StringIO()
+        pstats.Stats(profiler, stream=text).sort_stats(order).print_stats(15)
+        body = [x for x in text.getvalue().splitlines() if x.strip()]
+        start_at = next(i for i, x in enumerate(body) if "ncalls" in x)
+        print(f"\ncProfile, top 15 by {order} time (the profiler inflates Python-side costs):")
+        print("  " + body[0].strip())
+        for x in body[start_at:]:
+            print(x)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--payloads", type=int, default=500,
@@ -130,7 +161,13 @@ def main() -> None:
     parser.add_argument("--workers", default="1,2", help="comma list (default 1,2)")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask steady state")
     parser.add_argument("--no-cli", action="store_true", help="skip the flexarm sweep CLI")
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="only profile run_chunk over N scenarios of the grid (warm)")
     args = parser.parse_args()
+    if args.profile:
+        items = scenarios(args.payloads)
+        profile(items[::max(1, len(items) // args.profile)][:args.profile])
+        return
     items = scenarios(args.payloads)
     worker_counts = [int(w) for w in args.workers.split(",")]
     env = dict(os.environ, OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
