@@ -323,16 +323,25 @@ class QuasiParabolicProfile(_RestToRest):
         time = np.asarray(t, dtype=float)
         tau = time - self.start
         before, after = time <= self.start, time >= self.end
-        index = np.clip(np.searchsorted(knots, tau, side="right") - 1, 0, table.shape[0] - 1)
-        x = np.clip(tau, 0.0, self.duration) - knots[index]
+        # the move is point-symmetric about its middle: the second half is evaluated as
+        # the mirror of the first, Pp(T − s) = final − (Pp(s) − initial), so that it
+        # reaches the target as exactly (and as monotonically) as the first half leaves
+        # the start, instead of carrying the rounding accumulated over the pieces
+        clipped = np.clip(tau, 0.0, self.duration)
+        mirror = clipped > 0.5 * self.duration
+        local = np.where(mirror, self.duration - clipped, clipped)
+        index = np.clip(np.searchsorted(knots, local, side="right") - 1, 0, table.shape[0] - 1)
+        x = local - knots[index]
         coefficients = table[index]
         out = np.zeros(np.shape(x))
         for k in range(table.shape[1] - 1, -1, -1):  # Horner, vectorised over samples
             out = out * x + coefficients[..., k]
         if order == 0:
+            out = np.where(mirror, self.distance - out, out)
             out = np.where(before, 0.0, out) + self.initial
             out = np.where(after, self.final, out)
-        else:
+        else:  # d^k/dt^k of final − g(T − t) is (−1)^(k+1) g^(k)(T − t)
+            out = np.where(mirror, (-1.0) ** (order + 1) * out, out)
             out = np.where(before | after, 0.0, out)
         return float(out) if np.ndim(out) == 0 else out
 
