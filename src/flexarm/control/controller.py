@@ -32,15 +32,16 @@ from ..jit import pack, view
 from .guard import ESTIMATE_RELEASED, MeasurementGuard
 
 __all__ = ["Controller", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
-           "D_ESTIMATOR", "D_SIGNALS", "S_OWN", "S_MOTOR", "S_GUARD", "S_ESTIMATOR"]
+           "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
+           "S_ESTIMATOR", "S_FILTER"]
 
 #: Kernel status bits.
 STATUS_LOG = 1
 STATUS_PYTHON = 2
 
 # parts every controller's design and state arrays begin with
-D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS = range(5)
-S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR = range(4)
+D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
+S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
 
 
 class Controller:
@@ -67,9 +68,11 @@ class Controller:
         self.design_array, _ = pack(own_design, self.motor_loop.parameters,
                                     self.guard.parameters,
                                     empty if estimator is None else estimator.parameters,
-                                    np.asarray(signal_indices, dtype=float), *design_parts)
+                                    np.asarray(signal_indices, dtype=float),
+                                    self.measurement_filter.parameters, *design_parts)
         self.state_array, _ = pack(own_state, self.motor_loop.state, self.guard.state,
-                                   empty if estimator is None else estimator.state, *state_parts)
+                                   empty if estimator is None else estimator.state,
+                                   self.measurement_filter.state, *state_parts)
         self._signal_indices = [int(i) for i in signal_indices]
         self._shape = (self.arm.n,)
         self._bind_views()
@@ -82,6 +85,7 @@ class Controller:
         self.guard.bind(view(d, D_GUARD), view(s, S_GUARD))
         if self.estimator is not None:
             self.estimator.bind(view(d, D_ESTIMATOR), view(s, S_ESTIMATOR))
+        self.measurement_filter.bind(view(d, D_FILTER), view(s, S_FILTER))
         self.guard.estimate_text = self._estimate_text
         self._own = view(s, S_OWN)
 

@@ -27,6 +27,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
                      estimator: str | None = None, release_after: float = 0.15,
                      regression: str = "compliance", max_uncertainty: float = 0.05,
+                     measurement_filter: float | None = None,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
@@ -64,6 +65,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         deviation exceeds ``max_uncertainty`` (default 5 %) is not released, and is
         rejected if still so at the end of the identification (0: no check, the paper's
         release at ``release_after``).
+    measurement_filter
+        Corner frequency [rad/s] of a first-order low-pass filter of the measured angles
+        before the tip loop and the estimator use them (the paper filtered its camera at
+        100 rad/s; :mod:`~flexarm.control.measurement_filter`), or ``None``.
     release_after
         Identification time after the motion starts [s] (0.15 in the paper); for the
         general scheme the earliest release of a *consistent* (18) estimate.
@@ -146,7 +151,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         feedback=feedback,
                         max_identification_time=max_identification_time, supervisor=supervisor,
                         safety=safety, estimation={"regression": regression,
-                                                   "max_uncertainty": max_uncertainty})
+                                                   "max_uncertainty": max_uncertainty},
+                        measurement_filter=measurement_filter)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
@@ -155,7 +161,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                                    release_after=release_after, mass_range=safety.mass_range,
                                    regression=regression, max_uncertainty=max_uncertainty)
     return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
-                                  estimator=payload, settle_time=settle_time, safety=safety)
+                                  estimator=payload, settle_time=settle_time, safety=safety,
+                                  measurement_filter=measurement_filter)
 
 
 def default_state_weight(n: int):
@@ -169,7 +176,7 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
              retune: str, feedback: str, max_identification_time: float,
              supervisor: SupervisorSettings | None, safety: SafetySettings,
-             estimation: dict) -> GeneralController:
+             estimation: dict, measurement_filter: float | None) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
@@ -189,4 +196,5 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,
-                             target_poles=lqr.poles, safety=safety)
+                             target_poles=lqr.poles, safety=safety,
+                             measurement_filter=measurement_filter)

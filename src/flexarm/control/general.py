@@ -53,13 +53,14 @@ from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
-from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR,
-                         S_GUARD, S_MOTOR, S_OWN, Controller)
+from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN,
+                         S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, Controller)
 from .feedback import FeedbackDesign, closed_loop_poles
 from .feedforward import Feedforward
 from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
                     guard_screen, guard_screened, log_estimate, log_status)
+from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
@@ -70,12 +71,12 @@ __all__ = ["GeneralController", "general_step"]
 # own design scalars; parts after the common ones
 ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX = range(8)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
- D_NOMINAL_GAINS) = range(5, 12)
+ D_NOMINAL_GAINS) = range(6, 13)
 # own state scalars (the signals among them); parts after the common ones
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY) = range(14)
-S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(4, 9)
+S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 
 
 class GeneralController(Controller):
@@ -122,6 +123,10 @@ class GeneralController(Controller):
     safety
         Measurement screening and fallback (:class:`~flexarm.control.guard.SafetySettings`);
         ``None``: the defaults.
+    measurement_filter
+        Corner frequency [rad/s] of the low-pass filter of the measured angles used by the
+        outer loop and the estimator (:mod:`~flexarm.control.measurement_filter`; the
+        paper's: 100), or ``None``.
     """
 
     def __init__(self, arm: Arm, profile: QuasiParabolicProfile, motor_loop: MotorLoop,
@@ -129,7 +134,8 @@ class GeneralController(Controller):
                  adaptive: bool = False, estimator: PayloadEstimator | None = None,
                  retune_method: str = "poles", supervisor: SupervisorSettings | None = None,
                  hold_time: float = 1.0, motor_loop_preview: float | None = 0.1,
-                 target_poles=None, safety: SafetySettings | None = None) -> None:
+                 target_poles=None, safety: SafetySettings | None = None,
+                 measurement_filter: float | None = None) -> None:
         if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
             raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
         if retune_method not in RETUNE_METHODS + ("sampled",):
@@ -181,6 +187,7 @@ class GeneralController(Controller):
             self.estimator.release_after if self.adaptive else 0.0)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
+        self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
         self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
                                               motion_time=self.profile.duration,
                                               adaptive=self.adaptive)
@@ -214,6 +221,7 @@ class GeneralController(Controller):
 
     def reset(self) -> None:
         self.motor_loop.reset()
+        self.measurement_filter.reset()
         if self.estimator is not None:
             self.estimator.reset()
         self.supervisor.reset()
@@ -379,7 +387,7 @@ def general_step(d, s, log, t, motor_angle, masses):
                 own[ESTIMATING] = 0.0
                 part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
                 own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
-        if own[ESTIMATING] != 0.0 and ss[PHASE] <= IDENTIFY:
+        if own[ESTIMATING] != 0.0 and ss[PHASE] <= IDENTIFY:  # raw angles: white residuals
             es = part(s, S_ESTIMATOR)
             estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
             e = part(es, S_SCALARS)
@@ -387,6 +395,8 @@ def general_step(d, s, log, t, motor_angle, masses):
                 own[RESUME] = 1.0
                 own[CLEAN] = 1.0 if clean else 0.0
                 return 0.0, STATUS_PYTHON | log_status(log)
+    # the outer loop and the compensation use the filtered angles
+    masses = filter_measurements(part(d, D_FILTER), part(s, S_FILTER), motor_angle, masses)[1:]
     if int(own[COUNT]) % int(own_d[OUTER_RATIO]) == 0:
         _outer(d, s, own, log, t, masses)
     phase = ss[PHASE]

@@ -43,12 +43,13 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
-from .controller import (D_ESTIMATOR, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_GUARD, S_MOTOR,
-                         S_OWN, Controller)
+from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_FILTER,
+                         S_GUARD, S_MOTOR, S_OWN, Controller)
 from .discrete import DiscreteFilter, filter_step
 from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
                     guard_screen, guard_screened, log_estimate, log_status)
+from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_loop import MotorLoop, motor_loop_step
 from .profiles import ParabolicProfile, parabolic_at
 
@@ -56,10 +57,10 @@ __all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController", "minimum_phase_st
 
 # own design scalars; parts after the common ones
 ADAPTIVE, NOMINAL_MASS, ROW_B = range(3)
-D_PROFILE, D_GC_B, D_GC_A, D_ROW_A = range(5, 9)
+D_PROFILE, D_GC_B, D_GC_A, D_ROW_A = range(6, 10)
 # own state scalars (the signals among them); parts after the common ones
 GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE = range(7)
-S_GC_Z = 4
+S_GC_Z = 5
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,10 @@ class MinimumPhaseController(Controller):
     safety
         Measurement screening and fallback (:class:`~flexarm.control.guard.SafetySettings`);
         ``None``: the defaults.
+    measurement_filter
+        Corner frequency [rad/s] of the low-pass filter of the measured angles used by the
+        tip law and the estimator (:mod:`~flexarm.control.measurement_filter`; the
+        paper's: 100), or ``None``.
     """
 
     kind = 0
@@ -133,7 +138,8 @@ class MinimumPhaseController(Controller):
     def __init__(self, arm: Arm, profile: ParabolicProfile, motor_loop: MotorLoop, *,
                  pd: LeadPD = PAPER_TIP_PD, adaptive: bool = False,
                  estimator: PayloadEstimator | None = None, settle_time: float = 1.0,
-                 safety: SafetySettings | None = None) -> None:
+                 safety: SafetySettings | None = None,
+                 measurement_filter: float | None = None) -> None:
         if not arm.is_minimum_phase():
             raise DesignError(
                 f"arm {arm.name!r}: the tip transfer function has right half-plane zeros "
@@ -162,6 +168,7 @@ class MinimumPhaseController(Controller):
         gc = DiscreteFilter.from_tf(self.gc)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
+        self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
         own = np.zeros(3)
         own[ADAPTIVE], own[NOMINAL_MASS], own[ROW_B] = self.adaptive, self._nominal_mass, row_b
         self._assemble(own, np.zeros(7),
@@ -176,6 +183,7 @@ class MinimumPhaseController(Controller):
 
     def reset(self) -> None:
         self.motor_loop.reset()
+        self.measurement_filter.reset()
         self._gc_state[:] = 0.0
         if self.estimator is not None:
             self.estimator.reset()
@@ -253,7 +261,7 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
             own[REVERTED] = 1.0  # the "nominal" fallback: the nominal gain, no more estimation
             own[ESTIMATING] = 0.0
             own[GAIN] = own_d[NOMINAL_MASS]
-    if own[ESTIMATING] != 0.0:
+    if own[ESTIMATING] != 0.0:  # the estimator takes the raw angles (white residuals)
         es = part(s, S_ESTIMATOR)
         estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
         e = part(es, S_SCALARS)
@@ -263,6 +271,8 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
             own[ESTIMATING] = 0.0
             log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED],
                      e[UNCERTAINTY] if e[HAS_ESTIMATE] != 0.0 else e[REJECTED_VALUE])
+    # the tip law and the compensation use the filtered angles
+    masses = filter_measurements(part(d, D_FILTER), part(s, S_FILTER), motor_angle, masses)[1:]
     profile = part(d, D_PROFILE)
     reference = parabolic_at(profile, t, 0)
     acceleration = parabolic_at(profile, t, 2)
