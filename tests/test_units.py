@@ -28,3 +28,48 @@ def test_parse_quantity(text, unit, expected):
 def test_bad_quantities_name_field_value_and_expectation(text, message, error):
     with pytest.raises(error, match=message):
         parse_quantity(text, "kg", field="--payload")
+
+
+# -- issue 16: bare numbers and ambiguous unit symbols ----------------------------------------
+@pytest.mark.parametrize("text, unit, message", [
+    ("133", "kg", "--x: '133' has no unit; expected a mass such as '133 g' or '0.133 kg'"),
+    ("5", "rad", "--x: '5' has no unit; expected an angle such as '5 mrad' or '0.005 rad'"),
+    ("2", "s", "--x: '2' has no unit; expected a time such as '2 s' or '2000 ms'"),
+    (133, "kg", "--x: '133' has no unit"),
+])
+def test_a_bare_number_is_refused_where_a_unit_is_required(text, unit, message):
+    with pytest.raises(UnitError) as caught:
+        parse_quantity(text, unit, field="--x", require_unit=True)
+    assert str(caught.value).startswith(message)
+
+
+@pytest.mark.parametrize("text", ["0", 0, "0.0", " 0 "])
+def test_a_bare_zero_needs_no_unit(text):
+    assert parse_quantity(text, "rad", field="--x", require_unit=True) == 0.0
+
+
+def test_bare_numbers_stay_si_by_default_and_nan_is_still_not_finite():
+    assert parse_quantity("133", "kg", field="x") == 133.0  # arm files, Python callers
+    with pytest.raises(UnitError, match="expected a finite quantity"):
+        parse_quantity("nan", "kg", field="x", require_unit=True)
+
+
+@pytest.mark.parametrize("text, token, reading", [
+    ("133gr", "gr", "grain"), ("0.1 kgr", "kgr", "kilograin"), ("2 dr", "dr", "dram"),
+    ("5 ct", "ct", "carat"), ("5 g*gr/g", "gr", "grain"),
+])
+@pytest.mark.parametrize("require_unit", [False, True])
+def test_ambiguous_unit_symbols_are_refused(text, token, reading, require_unit):
+    with pytest.raises(UnitError) as caught:
+        parse_quantity(text, "kg", field="--payload", require_unit=require_unit)
+    message = str(caught.value)
+    assert message.startswith(f"--payload: '{text}': the unit '{token}' is ambiguous (read as {reading}")
+    assert "write 'g' for grams" in message
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("1 grain", 64.79891e-6), ("1 dram", 1.7718452e-3), ("1 carat", 2e-4), ("1 oz", 28.349523e-3),
+    ("133 g", 0.133), ("1 mg", 1e-6),
+])
+def test_spelled_out_units_and_ounces_are_accepted(text, expected):
+    assert_allclose(parse_quantity(text, "kg", field="x", require_unit=True), expected, rtol=1e-6)
