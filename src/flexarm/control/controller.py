@@ -23,6 +23,7 @@ calling convention, ``reset()``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from ..errors import SimulationError
 from ..jit import pack, view
 from .guard import ESTIMATE_RELEASED, MeasurementGuard
 
-__all__ = ["Controller", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
+__all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
            "S_ESTIMATOR", "S_FILTER"]
 
@@ -42,6 +43,21 @@ STATUS_PYTHON = 2
 # parts every controller's design and state arrays begin with
 D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
 S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
+
+
+class Event(NamedTuple):
+    """One fail-safe or estimate event of a controller (:attr:`Controller.events`).
+
+    A named tuple: ``time, kind, detail = event`` and ``event == (time, kind, detail)``
+    keep working.
+    """
+
+    time: float
+    """Sample instant of the event [s]."""
+    kind: str
+    """What happened, e.g. ``"bad-sample"``, ``"fallback"``, ``"estimate-released"``."""
+    detail: str
+    """A human-readable description."""
 
 
 class Controller:
@@ -93,6 +109,19 @@ class Controller:
         self.__dict__.update(state)
         self._bind_views()
 
+    def __repr__(self) -> str:
+        arm = getattr(self, "arm", None)
+        name = getattr(arm, "name", None)
+        kind = "adaptive" if getattr(self, "adaptive", False) else "nominal"
+        period = getattr(self, "period", None)
+        parts = [repr(name) if name is not None else "no arm", kind]
+        if isinstance(period, (int, float)) and math.isfinite(period):
+            parts.append(f"period {period * 1e3:.4g} ms")
+            outer = getattr(self, "outer_period", None)
+            if isinstance(outer, (int, float)) and math.isfinite(outer) and outer != period:
+                parts.append(f"outer loop {outer * 1e3:.4g} ms")
+        return f"<{type(self).__name__} {', '.join(parts)}>"
+
     # -- the interface ------------------------------------------------------------------
     def step(self, t: float, motor_angle: float, mass_angles) -> float:
         """Current [A] to apply at the next sample, from the measured angles at ``t``.
@@ -143,10 +172,10 @@ class Controller:
         return None if self.estimator is None else self.estimator.estimate_std
 
     @property
-    def events(self) -> list[tuple[float, str, str]]:
-        """``(time, kind, detail)`` of every fail-safe and estimate event since
-        ``reset()``."""
-        return list(self.guard.events)
+    def events(self) -> list[Event]:
+        """Every fail-safe and estimate event since ``reset()``, each an
+        :class:`Event` ``(time, kind, detail)``."""
+        return [Event(*event) for event in self.guard.events]
 
     @property
     def bad_samples(self) -> int:

@@ -380,6 +380,17 @@ class Arm:
         self.__dict__.update(state)
         object.__setattr__(self, "controller_options", MappingProxyType(state["controller_options"]))
 
+    def __repr__(self) -> str:
+        """Name, number of masses, tip mass and phase, e.g. ``<Arm 'two-mass': 2 masses,
+        tip mass 54 g (payload included), non-minimum phase>``."""
+        try:
+            phase = "minimum phase" if self.is_minimum_phase() else "non-minimum phase"
+        except Exception:  # a repr never raises
+            phase = "phase unknown"
+        masses = f"{self.n} mass" + ("" if self.n == 1 else "es")
+        return (f"<Arm {self.name!r}: {masses}, tip mass {self.tip_mass * 1e3:.4g} g "
+                f"(payload included), {phase}>")
+
     # -- basic properties -------------------------------------------------------------
     @property
     def n(self) -> int:

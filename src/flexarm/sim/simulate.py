@@ -130,6 +130,88 @@ class SimulationResult:
         """``θnr − θn`` [rad]."""
         return self.tip_reference - self.tip_angle
 
+    def __repr__(self) -> str:
+        """A one-line summary (the arrays are in the attributes and :meth:`to_dataframe`)."""
+        samples = int(np.size(self.t))
+        duration = float(self.t[-1] - self.t[0]) if samples > 1 else 0.0
+        parts = [f"tip mass {self.arm.tip_mass * 1e3:.4g} g (payload included)",
+                 f"{duration:.4g} s", f"{samples} samples at {self.period * 1e3:.4g} ms",
+                 f"seed {self.seed}"]
+        if self.payload_estimate is None:
+            parts.append("no estimate")
+        else:
+            estimate = f"estimate {self.payload_estimate * 1e3:.4g} g"
+            std = self.payload_estimate_std
+            if std is not None and math.isfinite(std):
+                estimate += f" ± {std * 1e3:.2g} g"
+            parts.append(estimate)
+        parts.append(self._count(len(self.events), "friction event"))
+        parts.append(self._count(len(self.controller_events), "controller event"))
+        if self.faults:
+            parts.append(self._count(len(self.faults), "fault"))
+        return f"<SimulationResult {self.arm.name!r}: {', '.join(parts)}>"
+
+    def to_dataframe(self):
+        """Every sampled signal as a ``pandas.DataFrame``, one row per sample, the unit in
+        each column's name.
+
+        Columns: ``t_s``; the true plant ``motor_angle_rad``,
+        ``motor_velocity_rad_per_s``, ``mass1_angle_rad`` … ``massN_angle_rad`` (base to
+        tip); what the sensors delivered, ``measured_motor_angle_rad``,
+        ``measured_mass1_angle_rad`` …; ``current_A`` (applied, after saturation),
+        ``current_command_A`` (returned by the controller), ``stuck`` (bool); then each
+        controller signal, with its unit where known (``tip_reference`` →
+        ``tip_reference_rad``; names that already end in a unit, such as
+        ``payload_estimate_kg``, are kept; ``phase`` is a code, no unit).
+
+        ``attrs`` holds ``arm``, ``period_s``, ``seed``, ``tip_mass_kg``,
+        ``payload_estimate_kg`` and ``payload_estimate_std_kg``.
+        """
+        import pandas as pd
+
+        columns: dict[str, np.ndarray] = {"t_s": np.asarray(self.t, dtype=float),
+                                          "motor_angle_rad": np.asarray(self.motor_angle, dtype=float),
+                                          "motor_velocity_rad_per_s":
+                                              np.asarray(self.motor_velocity, dtype=float)}
+        masses = np.asarray(self.mass_angles, dtype=float).reshape(len(self.t), -1)
+        measured = np.asarray(self.measured_mass_angles, dtype=float).reshape(len(self.t), -1)
+        for i in range(masses.shape[1]):
+            columns[f"mass{i + 1}_angle_rad"] = masses[:, i]
+        columns["measured_motor_angle_rad"] = np.asarray(self.measured_motor_angle, dtype=float)
+        for i in range(measured.shape[1]):
+            columns[f"measured_mass{i + 1}_angle_rad"] = measured[:, i]
+        columns["current_A"] = np.asarray(self.current, dtype=float)
+        columns["current_command_A"] = np.asarray(self.current_command, dtype=float)
+        columns["stuck"] = np.asarray(self.stuck, dtype=bool)
+        for name, values in self.signals.items():
+            column = self._signal_column(name)
+            if column in columns:  # never overwrite a plant signal
+                column = f"signal_{column}"
+            columns[column] = np.asarray(values, dtype=float)
+        frame = pd.DataFrame(columns)
+        frame.attrs.update(arm=self.arm.name, period_s=float(self.period), seed=self.seed,
+                           tip_mass_kg=float(self.arm.tip_mass),
+                           payload_estimate_kg=self.payload_estimate,
+                           payload_estimate_std_kg=self.payload_estimate_std)
+        return frame
+
+    #: Units of the controllers' signals whose names carry none (``Controller.SIGNALS``).
+    _SIGNAL_UNITS = {"tip_reference": "rad", "motor_reference": "rad",
+                     "motor_feedforward": "rad", "eta": "kg_rad_per_s2"}
+    _UNIT_SUFFIXES = ("_rad", "_kg", "_A", "_s", "_rad_per_s", "_rad_per_s2", "_N_m")
+
+    @classmethod
+    def _signal_column(cls, name: str) -> str:
+        """The column name of controller signal ``name``: with its unit where known."""
+        if name.endswith(cls._UNIT_SUFFIXES):
+            return name
+        unit = cls._SIGNAL_UNITS.get(name)
+        return name if unit is None else f"{name}_{unit}"
+
+    @staticmethod
+    def _count(number: int, noun: str) -> str:
+        return f"{number} {noun}" + ("" if number == 1 else "s")
+
 
 def run_length(controller, duration: float | None) -> tuple[float, float]:
     """``(period, duration)`` of a run: the controller's period and ``duration`` (default
