@@ -7,6 +7,7 @@ import dataclasses
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
 from ..adapt.retune import RETUNE_METHODS
 from ..adapt.supervisor import SupervisorSettings
+from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..model.arm import Arm, Maneuver
 from .feedback import closed_loop_poles, lqr_design
@@ -23,6 +24,7 @@ CONTROLLER_KINDS = ("nominal", "adaptive")
 FEEDBACK_KINDS = ("lqr", "sampled")
 
 
+@one_blas_thread
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
                      estimator: str | None = None, release_after: float = 0.15,

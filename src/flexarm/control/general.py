@@ -50,6 +50,7 @@ from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
                                 REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
                                 supervisor_update)
+from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
@@ -261,6 +262,7 @@ class GeneralController(Controller):
         """``m̂_n`` used by the feedforward [kg]."""
         return float(self._own[TIP_MASS_MODEL])
 
+    @one_blas_thread
     def service(self) -> None:
         """The gains for the just released estimate (the kernel then resumes)."""
         self._pending[:] = self.retuned_gains_for(self.estimator.estimate)
