@@ -14,7 +14,7 @@ from flexarm.analysis.batch import (RECORD_COLUMNS, Scenario, ScenarioError, run
                                     run_scenario)
 from flexarm.analysis.sweep import (add_sweep_command, default_chunk_size, parse_range,
                                     random_scenarios, read_sweep, run_sweep, scenario_grid,
-                                    sweep_map_figure, sweep_scatter_figure)
+                                    sweep_map_figure, sweep_scatter_figure, write_sweep)
 from flexarm.errors import FlexarmError, UnitError
 
 # wall_time_s is the only column allowed to differ between two executions
@@ -223,10 +223,35 @@ def test_run_sweep_local_cluster_matches_batch(scenarios, serial, tmp_path):
 
 
 def test_run_sweep_checks_arguments_before_starting(scenarios, tmp_path):
-    with pytest.raises(ScenarioError, match=r"out: expected the path of a \.parquet file"):
-        run_sweep(scenarios, out=tmp_path / "x.csv")
+    with pytest.raises(ScenarioError, match=r"out: expected the path of a \.parquet or \.csv file"):
+        run_sweep(scenarios, out=tmp_path / "x.json")
     with pytest.raises(ScenarioError, match="chunk_size: expected an integer >= 1"):
         run_sweep(scenarios, chunk_size=0)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".CSV"])
+def test_sweep_table_round_trip(serial, tmp_path, suffix):
+    path = tmp_path / f"table{suffix}"
+    write_sweep(serial, path, partial=True, total=9)
+    back = read_sweep(path)
+    assert back.attrs == {"partial": True, "completed": len(serial), "total": 9}
+    assert list(back.columns) == list(RECORD_COLUMNS)
+    # every float bit for bit, missing text None, the failed row's message intact
+    pd.testing.assert_frame_equal(back, serial, check_exact=True, check_dtype=False)
+    assert back["error"].notna().sum() == 1 and back["figure"].isna().all()
+    assert back["stable"].dtype == bool
+    if suffix.lower() == ".csv":
+        text = path.read_text(encoding="utf-8")
+        assert text.startswith('# flexarm.sweep: {"partial": true')
+        assert repr(float(serial["rms_tip_error_rad"].iloc[0])) in text  # full precision
+
+
+def test_run_sweep_writes_csv_without_scenarios(tmp_path):
+    out = tmp_path / "empty.csv"
+    run_sweep([], out=out, progress=False)
+    back = read_sweep(out)
+    assert len(back) == 0 and list(back.columns) == list(RECORD_COLUMNS)
+    assert back.attrs == {"partial": False, "completed": 0, "total": 0}
 
 
 # --------------------------------------------------------------------------- figure
@@ -290,7 +315,7 @@ def _cli_args(*argv):
     (["single-mass", "--payload", "54g", "--controller", "nominal,pid"], r"^--controller: "),
     (["single-mass", "--payload", "54g", "--seeds", "0"], r"^--seeds: expected an integer >= 1"),
     (["single-mass", "--payload", "54g", "--workers", "two"], r"^--workers: "),
-    (["single-mass", "--payload", "54g", "--out", "r.csv"], r"^--out: expected a \.parquet"),
+    (["single-mass", "--payload", "54g", "--out", "r.json"], r"^--out: expected a \.parquet or \.csv path"),
     (["single-mass", "--payload", "54g", "--plot", "m.gif"], r"^--plot: expected"),
     (["no-such-arm", "--payload", "54g"], r"^arm: unknown preset"),
     (["single-mass", "--payload", "54g", "--samples", "0"], r"^--samples: expected an integer >= 1"),

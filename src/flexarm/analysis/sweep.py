@@ -6,7 +6,7 @@
 - :func:`run_sweep` runs the scenarios on Dask — an embedded ``LocalCluster`` bound to
   127.0.0.1 with no dashboard, or an existing scheduler — in chunks, each chunk one task
   that calls :func:`~flexarm.analysis.batch.run_scenario` serially, and optionally
-  writes the table to Parquet;
+  writes the table to Parquet or CSV (:func:`write_sweep`; :func:`read_sweep` reads both);
 - :func:`sweep_map_figure` draws heat maps of the tracking error (reads the table only);
 - :func:`add_sweep_command` / :func:`cmd_sweep` wire ``flexarm sweep`` into the CLI.
 
@@ -34,7 +34,8 @@ from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
                     check_scenarios, check_workers, records_frame, run_chunk)
 
 __all__ = ["scenario_grid", "random_scenarios", "sweep_scatter_figure", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
-           "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY"]
+           "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY",
+           "write_sweep", "write_csv", "write_parquet", "SWEEP_SUFFIXES"]
 
 PARQUET_METADATA_KEY = b"flexarm.sweep"
 MIN_CHUNK = 4    # runs per task when there are enough of them
@@ -198,14 +199,39 @@ def default_chunk_size(n_scenarios: int, workers: int) -> int:
     return max(1, min(size, MAX_CHUNK))
 
 
+SWEEP_SUFFIXES = (".parquet", ".csv")
+"""The formats of a sweep table: Parquet, or CSV (floats written exactly: the shortest
+text that reads back to the same double)."""
+CSV_METADATA_PREFIX = "# flexarm.sweep: "
+"""First line of a CSV sweep table: this prefix, then the metadata as JSON."""
+
+
 def _check_out(out) -> Path | None:
     if out is None:
         return None
     if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
-        raise ScenarioError(f"out: expected the path of a .parquet file, got {describe(out)}")
+        raise ScenarioError(f"out: expected the path of a .parquet or .csv file, got {describe(out)}")
     path = Path(out)
-    if path.suffix.lower() != ".parquet":
-        raise ScenarioError(f"out: expected the path of a .parquet file, got {describe(str(out))}")
+    if path.suffix.lower() not in SWEEP_SUFFIXES:
+        raise ScenarioError(f"out: expected the path of a .parquet or .csv file, got {describe(str(out))}")
+    return path
+
+
+def _sweep_info(frame, *, partial: bool, total: int) -> dict:
+    return {"partial": bool(partial), "completed": int(len(frame)), "total": int(total)}
+
+
+def _write_atomic(path: Path, write) -> Path:
+    """``write(tmp)`` to a temporary file beside ``path``, then rename it to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -214,31 +240,103 @@ def write_parquet(frame, path: Path, *, partial: bool, total: int) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    info = {"partial": bool(partial), "completed": int(len(frame)), "total": int(total)}
+    info = _sweep_info(frame, partial=partial, total=total)
     table = pa.Table.from_pandas(frame, preserve_index=False)
     table = table.replace_schema_metadata({**(table.schema.metadata or {}),
                                            PARQUET_METADATA_KEY: json.dumps(info).encode()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    return _write_atomic(Path(path), lambda tmp: pq.write_table(table, tmp))
+
+
+def write_csv(frame, path: Path, *, partial: bool, total: int) -> Path:
+    """Write ``frame`` to ``path`` as CSV, atomically.
+
+    The first line is :data:`CSV_METADATA_PREFIX` and the metadata (partial, counts) as
+    JSON; then a header and one row per run. Floats are written in full precision
+    (``repr``: they read back bit for bit), a missing value as an empty field.
+    """
+    info = _sweep_info(frame, partial=partial, total=total)
+    text = CSV_METADATA_PREFIX + json.dumps(info) + "\n" + frame.to_csv(index=False,
+                                                                       lineterminator="\n")
+
+    def write(tmp):
+        with open(tmp, "w", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+
+    return _write_atomic(Path(path), write)
+
+
+def write_sweep(frame, path, *, partial: bool, total: int) -> Path:
+    """Write a sweep table to ``path``: Parquet or CSV by its suffix (:data:`SWEEP_SUFFIXES`)."""
+    path = Path(path)
+    if path.suffix.lower() == ".csv":
+        return write_csv(frame, path, partial=partial, total=total)
+    return write_parquet(frame, path, partial=partial, total=total)
+
+
+_CSV_TEXT = ("experiment", "figure", "arm", "controller", "error")
+_CSV_INTEGERS = ("scenario_index", "seed")
+_CSV_BOOLS = {"True": True, "False": False}
+
+
+def _csv_column(name: str, texts: list[str]):
+    """A column read from CSV text: text (empty → None), integers, bools, else floats
+    (parsed by Python's correctly rounded ``float``: bit for bit what was written)."""
+    import numpy as np
+
+    if name in _CSV_TEXT:
+        return np.array([t if t != "" else None for t in texts], dtype=object)
+    if name in _CSV_INTEGERS and all(texts):
+        return np.array([int(t) for t in texts], dtype=np.int64)
+    if name == "stable" and all(t in _CSV_BOOLS for t in texts):
+        return np.array([_CSV_BOOLS[t] for t in texts], dtype=bool)
     try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+        return np.array([float(t) if t != "" else math.nan for t in texts], dtype=float)
+    except ValueError:
+        return np.array([t if t != "" else None for t in texts], dtype=object)
+
+
+def _read_csv_sweep(path: Path):
+    import csv
+
+    import pandas as pd
+
+    with open(path, encoding="utf-8", newline="") as handle:
+        first = handle.readline()
+        info = {}
+        if first.startswith(CSV_METADATA_PREFIX):
+            try:
+                info = json.loads(first[len(CSV_METADATA_PREFIX):])
+            except ValueError:
+                raise ScenarioError(f"{path}: the first line is not valid sweep metadata: "
+                                    f"{first.strip()!r}") from None
+        else:
+            handle.seek(0)
+        rows = list(csv.reader(handle))
+    if not rows:
+        raise ScenarioError(f"{path}: no header line; expected a sweep table written by "
+                            "flexarm sweep --out")
+    header, body = rows[0], rows[1:]
+    for number, row in enumerate(body, start=1):
+        if len(row) != len(header):
+            raise ScenarioError(f"{path}: row {number} has {len(row)} fields; expected "
+                                f"{len(header)} (the header's)")
+    columns = {name: _csv_column(name, [row[i] for row in body]) for i, name in enumerate(header)}
+    return pd.DataFrame(columns, columns=header), info
 
 
 def read_sweep(path):
-    """Read a sweep table written by :func:`run_sweep`; ``attrs`` holds ``partial``,
-    ``completed`` and ``total``."""
+    """Read a sweep table written by :func:`run_sweep` (``.parquet`` or ``.csv``);
+    ``attrs`` holds ``partial``, ``completed`` and ``total``."""
     import pandas as pd
     import pyarrow.parquet as pq
 
-    frame = pd.read_parquet(path)
-    metadata = pq.read_schema(path).metadata or {}
-    info = json.loads(metadata.get(PARQUET_METADATA_KEY, b"{}"))
+    path = Path(path)
+    if path.suffix.lower() == ".csv":
+        frame, info = _read_csv_sweep(path)
+    else:
+        frame = pd.read_parquet(path)
+        metadata = pq.read_schema(path).metadata or {}
+        info = json.loads(metadata.get(PARQUET_METADATA_KEY, b"{}"))
     frame.attrs.update(info)
     return frame
 
@@ -288,7 +386,8 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
     progress
         Show a tqdm progress bar on stderr.
     out
-        A ``.parquet`` path: the table is written there (atomically).
+        A ``.parquet`` or ``.csv`` path: the table is written there (atomically; CSV
+        with the floats in full precision, see :func:`write_csv`).
 
     On ``KeyboardInterrupt`` the tasks not yet finished are cancelled, the finished runs
     are written to ``out`` (metadata ``partial: true``; the returned table would carry
@@ -305,7 +404,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         frame = records_frame([])
         frame.attrs.update(partial=False, completed=0, total=0)
         if path is not None:
-            write_parquet(frame, path, partial=False, total=0)
+            write_sweep(frame, path, partial=False, total=0)
         return frame
 
     from distributed import as_completed
@@ -348,7 +447,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
                 pass
             frame = _frame(done, total=len(items))
             if path is not None:
-                write_parquet(frame, path, partial=True, total=len(items))
+                write_sweep(frame, path, partial=True, total=len(items))
                 if progress:
                     print(f"\nflexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
                           f"{path} (partial)", file=sys.stderr, flush=True)
@@ -363,7 +462,7 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
                 cluster.close()
     frame = _frame(done, total=len(items))
     if path is not None:
-        write_parquet(frame, path, partial=False, total=len(items))
+        write_sweep(frame, path, partial=False, total=len(items))
     return frame
 
 
@@ -631,7 +730,7 @@ def add_sweep_command(subparsers):
                             "noise seed and every --controller")
     sweep.add_argument("--sample-seed", default="0",
                        help="seed of the random points (default 0)")
-    sweep.add_argument("--out", help="write the table to this .parquet file")
+    sweep.add_argument("--out", help="write the table to this .parquet or .csv file")
     sweep.add_argument("--plot", help="write heat maps of the RMS tip error to this PNG file")
     sweep.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port); "
                        "default: a local cluster on 127.0.0.1")
@@ -736,8 +835,8 @@ def cmd_sweep(args) -> int:
     workers = _count(args.workers, "--workers", maximum=MAX_WORKERS_PER_CORE * cores,
                      limit=f" ({MAX_WORKERS_PER_CORE} × the {cores} usable cores)")
     chunk_size = None if args.chunk_size is None else _count(args.chunk_size, "--chunk-size")
-    if args.out is not None and Path(args.out).suffix.lower() != ".parquet":
-        raise FlexarmValueError(f"--out: expected a .parquet path, got {args.out!r}")
+    if args.out is not None and Path(args.out).suffix.lower() not in SWEEP_SUFFIXES:
+        raise FlexarmValueError(f"--out: expected a .parquet or .csv path, got {args.out!r}")
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
         raise FlexarmValueError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
     out = None if args.out is None else check_destination(Path(args.out), "--out")
