@@ -9,6 +9,9 @@ analysis layer, and the analysis layer must not import it.
 - :func:`temporary_beside` makes the temporary file a writer fills before it is renamed
   onto its destination (``os.replace``), so a failed command leaves no half-written file;
 - :func:`write_atomic` writes a text file that way;
+- :func:`new_file_mode` is the mode a newly created file gets (``0o666 & ~umask``): the
+  temporary files are given it, so outputs come out as if created directly (``mkstemp``
+  alone would leave them ``0600``);
 - :func:`write_error` is the one-line error for a destination that cannot be written.
 
 Every error is a :class:`~flexarm.errors.FlexarmValueError` naming the option (``--plot``),
@@ -25,7 +28,26 @@ from pathlib import Path
 
 from .errors import FlexarmValueError
 
-__all__ = ["check_destination", "temporary_beside", "write_atomic", "write_error"]
+__all__ = ["check_destination", "new_file_mode", "temporary_beside", "write_atomic", "write_error"]
+
+
+def new_file_mode() -> int:
+    """``0o666 & ~umask``: the permissions of a file created now by ``open(..., "w")``.
+
+    The umask is read by setting it and setting it back (there is no other portable
+    way); the two calls are adjacent, so only a file created by another thread between
+    them could get a different mode.
+    """
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _give_new_file_mode(fd: int) -> None:
+    try:
+        os.fchmod(fd, new_file_mode())
+    except (AttributeError, OSError):  # no fchmod (Windows): keep mkstemp's mode
+        pass
 
 
 def write_error(field: str, path, exc: OSError) -> FlexarmValueError:
@@ -53,7 +75,9 @@ def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file beside it.
 
     The folder of ``path`` is created if missing. The temporary file is renamed onto
-    ``path`` only once completely written, and removed if writing fails.
+    ``path`` only once completely written, and removed if writing fails. The file gets
+    the mode of a newly created file (:func:`new_file_mode`), whatever the mode of a
+    file it replaces.
 
     Raises
     ------
@@ -67,6 +91,7 @@ def write_atomic(path: Path, text: str) -> None:
     except OSError as exc:
         raise FlexarmValueError(f"{path}: cannot write it ({exc.strerror or exc})") from None
     try:
+        _give_new_file_mode(fd)
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
         os.replace(tmp, path)
@@ -146,11 +171,7 @@ def temporary_beside(path: Path, field: str) -> Path:
     except OSError as exc:
         raise write_error(field, path, exc) from None
     try:
-        umask = os.umask(0o022)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-    except (AttributeError, OSError):  # no fchmod (Windows): keep mkstemp's mode
-        pass
+        _give_new_file_mode(fd)
     finally:
         os.close(fd)
     return Path(tmp)
