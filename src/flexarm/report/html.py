@@ -1,9 +1,17 @@
-"""One-page HTML report: figures, the paper's claims beside ours, and the run records."""
+"""One-page HTML report: figures, the paper's claims beside ours, and the run records.
+
+The page says what made it: the flexarm version, the date (UTC), the command (when
+given) and links to its data files (the run records' JSON and the figures), all
+relative to the page so that the folder can be moved as a whole.
+"""
 
 from __future__ import annotations
 
+import datetime
 import html
 from pathlib import Path
+
+from ..outputs import write_atomic
 
 __all__ = ["write_index"]
 
@@ -35,11 +43,41 @@ def _cell(value, scale) -> str:
     return html.escape(str(value))
 
 
+def _provenance(command: str | None, data_files: list[tuple[str, str]],
+                figures: list[tuple[str, str]], date: datetime.datetime | None) -> str:
+    from .. import __version__
+
+    when = (date or datetime.datetime.now(datetime.timezone.utc)).strftime("%Y-%m-%d %H:%M UTC")
+    made = f"Made by flexarm {html.escape(__version__)} on {html.escape(when)}"
+    if command:
+        made += f" with <code>{html.escape(command)}</code>"
+    links = [f"<a href='{html.escape(name)}'>{html.escape(name)}</a> ({html.escape(what)})"
+             for name, what in data_files]
+    links += [f"<a href='{html.escape(name)}'>{html.escape(name)}</a>" for name, _ in figures]
+    data = f"<p>Data files: {', '.join(links)}.</p>" if links else ""
+    return f"<p class='provenance'>{made}.</p>{data}"
+
+
 def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claims: list[dict],
-                records: list[dict], notes: list[str] = ()) -> Path:
-    """Write ``index.html``. ``figures`` are ``(file name, caption)`` relative to it."""
+                records: list[dict], notes: list[str] = (), command: str | None = None,
+                data_files: list[tuple[str, str]] = (),
+                date: datetime.datetime | None = None) -> Path:
+    """Write ``index.html`` (through a temporary file, with a new file's permissions).
+
+    Parameters
+    ----------
+    figures
+        ``(file name, caption)``, relative to the page; shown and linked.
+    data_files
+        ``(file name, description)`` of other files the page goes with (e.g.
+        ``("summary.json", "run records")``), linked.
+    command
+        The command line that made the page, shown with the flexarm version and
+        ``date`` (default: now, UTC).
+    """
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-             f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"]
+             f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>",
+             _provenance(command, list(data_files), figures, date)]
     for note in notes:
         parts.append(f"<p>{html.escape(note)}</p>")
     parts.append("<h2>The paper's claims beside ours</h2><table><tr><th>section</th><th>claim</th>"
@@ -63,5 +101,5 @@ def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claim
                  "the last sample, stability judged on the last 0.3 s (settled within 2 % of the "
                  "move, or its peak error over the last 0.15 s at most 0.8 times that over the 0.15 s before).</p></body></html>")
     path = Path(path)
-    path.write_text("\n".join(parts), encoding="utf-8")
+    write_atomic(path, "\n".join(parts))
     return path
