@@ -138,7 +138,7 @@ def test_simulate_options(workdir, capsys, args, needle):
     (["--payload", "54g", "--seeds", "0"], "--seeds: expected an integer >= 1, got '0'"),
     (["--payload", "54g", "--workers", "two"], "--workers: expected an integer >= 1, got 'two'"),
     (["--payload", "54g", "--chunk-size", "0"], "--chunk-size: expected an integer >= 1, got '0'"),
-    (["--payload", "54g", "--out", "table.csv"], "--out: expected a .parquet path, got 'table.csv'"),
+    (["--payload", "54g", "--out", "table.txt"], "--out: expected a .parquet or .csv path, got 'table.txt'"),
     (["--payload", "54g", "--plot", "map.txt"], "--plot: expected a .png, .pdf, .svg path, got 'map.txt'"),
     ([], "the following arguments are required: --payload"),
 ])
@@ -149,7 +149,7 @@ def test_sweep_options(workdir, capsys, args, needle):
 @pytest.mark.parametrize("args, needle", [
     (["reproduce", "sideways"], "argument experiment: invalid choice: 'sideways'"),
     (["reproduce", "single-mass", "--seed", "x"], "--seed"),
-    (["reproduce", "single-mass", "--out", "a_file"], "a_file: File exists"),
+    (["reproduce", "single-mass", "--out", "a_file"], "--out: cannot write into 'a_file': it is not a folder"),
     (["design", "good.toml", "--jsn", "x.json"], "unrecognized arguments: --jsn x.json"),
     (["simulate"], "the following arguments are required: arm"),
     (["frobnicate"], "invalid choice: 'frobnicate'"),
@@ -159,10 +159,9 @@ def test_reproduce_and_usage_errors(workdir, capsys, args, needle):
     _fails_with_one_line(workdir, capsys, args, needle)
 
 
-def test_unwritable_json_leaves_nothing_behind(workdir, capsys):
-    line = _fails_with_one_line(workdir, capsys, ["design", "good.toml", "--json", "a_file/design.json"],
-                                "a_file/design.json: cannot write it", stdout_empty=False)
-    assert line.endswith("(File exists)") or "Not a directory" in line
+def test_unwritable_json_is_refused_before_the_design(workdir, capsys):
+    _fails_with_one_line(workdir, capsys, ["design", "good.toml", "--json", "a_file/design.json"],
+                         "--json: cannot write 'a_file/design.json': 'a_file' is not a folder")
 
 
 # -- the installed command: a real process, no traceback ----------------------------------------
@@ -170,7 +169,7 @@ def test_unwritable_json_leaves_nothing_behind(workdir, capsys):
     (["simulate", "wrong_dimension.toml"], BAD_FILE_NEEDLES["wrong_dimension.toml"]),
     (["design", "deep.toml"], BAD_FILE_NEEDLES["deep.toml"]),
     (["sweep", "dotted.toml", "--payload", "54g"], BAD_FILE_NEEDLES["dotted.toml"]),
-    (["reproduce", "all", "--out", "a_file"], "a_file: File exists"),
+    (["reproduce", "all", "--out", "a_file"], "--out: cannot write into 'a_file': it is not a folder"),
 ])
 def test_installed_command(workdir, args, needle):
     script = Path(sys.executable).parent / "flexarm"

@@ -1,5 +1,7 @@
 """The ``flexarm`` command line.
 
+    flexarm --version
+    flexarm presets
     flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
@@ -15,15 +17,36 @@
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
-Quantities take units (``133g``, ``0.5mrad``, ``2 s``); a bare number is SI. Errors
-print one line on stderr and exit with status 2; Python warnings (e.g. a
-``ModelConsistencyWarning`` for an arm file) print one line each, ``flexarm: warning: ...``.
+Quantities take units (``133g``, ``0.5mrad``, ``2 s``). A bare number is refused
+(``--payload: '133' has no unit; expected a mass such as '133 g' or '0.133 kg'``; a bare
+``0`` is accepted), and so are the ambiguous symbols ``gr`` (pint's grain, not the gram),
+``dr`` (dram) and ``ct`` (carat): :mod:`flexarm.units`. (Arm files keep bare numbers as
+SI; ``flexarm sweep`` parses its own lists, see :mod:`flexarm.analysis.sweep`.)
+
+Plausibility (``simulate``): a payload below 1/20 or above 20 times the arm's nominal
+tip mass (the adaptive estimator's default range, outside which it rejects an estimate)
+and a sensor noise above :data:`NOISE_WARNING` (50 mrad) run with a one-line warning; a
+noise above :data:`MAX_NOISE` (1 rad) is refused. When the adaptive controller declines
+to adapt (the estimate is rejected: out of range, too uncertain, ...), ``simulate``
+prints why (``adaptation  declined at ... s: <reason>``). Human-readable output rounds
+floats to 6 significant digits; JSON files keep them in full.
+
+Errors print one line on stderr and exit with status 2; Python warnings (e.g. a
+``ModelConsistencyWarning`` for an arm file) and the plausibility warnings print one
+line each, ``flexarm: warning: ...``. Ctrl-C prints one line saying which files were
+written before it (``flexarm: interrupted; nothing written``) and exits with status 130
+(``sweep --out`` writes the finished runs, marked partial, and says so itself).
 
 Output files are never left behind looking complete by a command that failed: their
-destinations are checked before any simulation (the folder must exist or be creatable,
-and be writable), each file is written to a temporary file beside its destination and
-renamed into place, and ``simulate --json X --plot Y --log Z`` (``estimate --json X
---plot Y``) moves them only once all were written. ``flexarm sweep`` limits: see
+destinations are checked before any work, naming the option (the folder must exist or
+be creatable, and be writable: ``--json``, ``--plot``, ``--log``, ``faults --out``,
+``reproduce --out``), each file is written to a temporary file beside its destination
+and renamed into place with the permissions of a newly created file (the umask
+applied), and ``simulate --json X --plot Y --log Z`` (``estimate --json X --plot Y``)
+moves them only once all were written. ``reproduce`` into a folder holding outputs of
+an earlier ``reproduce`` removes those of its own files it did not rewrite (exactly
+:data:`REPRODUCE_OUTPUTS`: ``reproduce single-mass`` after ``reproduce all`` removes
+``fig15.png`` … ``fig20.png``), and nothing else. ``flexarm sweep`` limits: see
 :func:`flexarm.analysis.sweep.cmd_sweep`. Run logs (``simulate --log``, the LOG of
 ``flexarm estimate``): :mod:`flexarm.analysis.run_log` and ``docs/run-logs.md``.
 """
@@ -34,10 +57,12 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 import warnings
 from pathlib import Path
 
+from . import __version__
 from .errors import FlexarmError, FlexarmValueError
 from .outputs import check_destination, temporary_beside, write_atomic, write_error
 from .units import parse_quantity
@@ -49,6 +74,14 @@ _PLOT_FORMATS = (".png", ".pdf", ".svg")
 _LOG_FORMATS = (".csv", ".parquet")
 _ESTIMATORS = ("double-integration", "acceleration", "intermediate")
 MAX_DURATION = 600.0  # s of simulated time per run
+NOISE_WARNING = 0.05  # rad: a sensor noise above this runs with a warning
+MAX_NOISE = 1.0  # rad: a sensor noise above this is refused
+PAYLOAD_RATIO = 20.0  # a payload outside [nominal / 20, nominal * 20] runs with a warning
+#: every file ``reproduce`` writes; those it does not rewrite are removed from --out
+REPRODUCE_OUTPUTS = tuple(f"fig{n}.png" for n in range(11, 21)) + ("summary.json", "index.html")
+
+#: files written by the running command (for the Ctrl-C message)
+_written: list[Path] = []
 
 
 class _UsageError(Exception):
@@ -64,6 +97,28 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     """``warnings.showwarning`` for the CLI: one line, ``flexarm: warning: <message>``."""
     text = " ".join(str(message).splitlines()).strip() or category.__name__
     print(f"flexarm: warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+
+def _warn(text: str) -> None:
+    """One line on stderr, ``flexarm: warning: <text>`` (printed directly: Python's
+    warning registry would show a repeated message only once per process)."""
+    print(f"flexarm: warning: {text}", file=sys.stderr, flush=True)
+
+
+def _quantity(text: str, unit: str, field: str) -> float:
+    """A CLI quantity: units required (a bare number other than 0 is refused)."""
+    return parse_quantity(text, unit, field=field, require_unit=True)
+
+
+def _human(value) -> str:
+    """A value as printed for people: floats to 6 significant digits."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _grams(kg: float) -> str:
+    return f"{kg * 1e3:.4g} g"
 
 
 def _progress(index: int, total: int, label: str) -> None:
@@ -90,8 +145,15 @@ def _cmd_reproduce(args) -> int:
     from .report.html import write_index
 
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise FlexarmValueError(f"--out: cannot write into {args.out!r}: it is not a folder; "
+                                "expected a folder (created if missing)")
+    check_destination(out / "summary.json", "--out")
     names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error("--out", out, exc) from None
     records, claims, figures = [], [], []
     for name in names:
         output = EXPERIMENTS[name](seed=args.seed, progress=_progress)
@@ -102,6 +164,7 @@ def _cmd_reproduce(args) -> int:
                 runs = [(run.controller, result) for run, result in output.results if run.figure == figure]
                 fig = tip_response_figure(runs, title=f"Fig. {figure}: {caption}")
                 save_figure(fig, out / f"fig{figure}.png")
+                _written.append(out / f"fig{figure}.png")
                 figures.append((f"fig{figure}.png", f"Figure {figure}: {caption}"))
         if name == "two-mass":
             nominal = load_arm("two-mass")
@@ -121,19 +184,50 @@ def _cmd_reproduce(args) -> int:
             }
             for figure, fig in made.items():
                 save_figure(fig, out / f"fig{figure}.png")
+                _written.append(out / f"fig{figure}.png")
                 figures.append((f"fig{figure}.png", f"Figure {figure}: {TWO_MASS_CAPTIONS[figure]}"))
     summary = json.dumps(_json_ready(records), indent=2)
     write_atomic(out / "summary.json", summary + "\n")
+    _written.append(out / "summary.json")
     html_path = out / "index.html"
     write_index(html_path, title="flexarm — reproduction of Feliu, Rattan & Brown (1989), section 6",
                 figures=figures, claims=claims, records=records,
                 notes=[f"Seed {args.seed}. Plant: nonlinear motor with stick-slip Coulomb friction, "
-                       "3 A amplifier saturation, encoder quantisation and mass-angle sensor noise."])
+                       "3 A amplifier saturation, encoder quantisation and mass-angle sensor noise."],
+                command=_command_line(args),
+                data_files=[("summary.json", "one run record per simulated run")])
+    _written.append(html_path)
+    stale = _remove_stale(out, {name for name, _ in figures} | {"summary.json", "index.html"})
     for claim in claims:
         mark = "ok " if claim["holds"] else "NO "
         print(f"{mark} {claim['section']}: {claim['claim']} — paper: {claim['paper']}; ours: {claim['ours']}")
     print(f"wrote {len(figures)} figures, summary.json and index.html to {out}")
+    if stale:
+        print(f"removed {', '.join(stale)} from {out} (left by an earlier reproduce, not rewritten by this one)")
     return 0
+
+
+def _command_line(args) -> str:
+    """The command as typed (``flexarm reproduce all --out results``), for the report."""
+    argv = getattr(args, "argv", None)
+    return "flexarm " + shlex.join(argv) if argv is not None else "flexarm"
+
+
+def _remove_stale(out: Path, rewritten: set[str]) -> list[str]:
+    """Remove the files of :data:`REPRODUCE_OUTPUTS` in ``out`` not in ``rewritten``
+    (regular files with exactly those names; nothing else is touched). Returns their names."""
+    removed = []
+    for name in REPRODUCE_OUTPUTS:
+        path = out / name
+        if name in rewritten or path.is_symlink() or not path.is_file():
+            continue
+        try:
+            path.unlink()
+        except OSError as exc:
+            _warn(f"--out: could not remove the stale {path} ({exc.strerror or exc})")
+            continue
+        removed.append(name)
+    return removed
 
 
 def _stage(path: Path, field: str, write) -> Path:
@@ -165,6 +259,7 @@ def _commit(json_path: Path | None, json_text: str, staged: list[tuple[Path, Pat
             except OSError as exc:
                 raise write_error(field, destination, exc) from None
             placed.append(destination)
+        _written.extend(placed)
     except BaseException:
         for path in placed:
             path.unlink(missing_ok=True)
@@ -213,19 +308,36 @@ def _cmd_simulate(args) -> int:
 
     json_path, plot, log_path = _check_outputs(args, log=True)
     nominal = load_arm(args.arm)
-    payload = nominal.tip_mass if args.payload is None else parse_quantity(args.payload, "kg", field="--payload")
+    payload = nominal.tip_mass if args.payload is None else _quantity(args.payload, "kg", "--payload")
     if payload <= 0:
         raise FlexarmValueError(f"--payload: expected a mass > 0, got {args.payload!r}")
+    cautions = []  # printed once the run succeeded: an error stays one line
+    low, high = nominal.tip_mass / PAYLOAD_RATIO, nominal.tip_mass * PAYLOAD_RATIO
+    if not low <= payload <= high:
+        ratio = payload / nominal.tip_mass
+        times = f"{ratio:.3g} times" if ratio >= 1 else f"1/{1 / ratio:.3g} of"
+        cautions.append(
+            f"--payload: {_grams(payload)} is {times} the {nominal.name} arm's nominal tip mass "
+            f"({_grams(nominal.tip_mass)}), outside {_grams(low)} to {_grams(high)} (1/20 to 20 "
+            "times it, the adaptive estimator's range: an estimate outside it is rejected); "
+            "check the unit")
     sensors = Sensors()
     if args.noise is not None:
-        noise = parse_quantity(args.noise, "rad", field="--noise")
+        noise = _quantity(args.noise, "rad", "--noise")
         if noise < 0:
             raise FlexarmValueError(f"--noise: expected an angle >= 0, got {args.noise!r}")
+        if noise > MAX_NOISE:
+            raise FlexarmValueError(f"--noise: expected a sensor noise of at most {MAX_NOISE:g} rad "
+                                    f"(e.g. '0.1 mrad'), got {args.noise!r}")
+        if noise > NOISE_WARNING:
+            cautions.append(f"--noise: {noise * 1e3:.4g} mrad is a very noisy sensor (the default "
+                            f"is {sensors.mass_noise * 1e3:g} mrad; above {NOISE_WARNING * 1e3:g} "
+                            "mrad the tip loop mostly feeds back noise); check the unit")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
     controller = build_controller(nominal, args.controller)
     duration = None
     if args.duration is not None:
-        duration = parse_quantity(args.duration, "s", field="--duration")
+        duration = _quantity(args.duration, "s", "--duration")
         shortest = controller.minimum_duration
         if duration > MAX_DURATION:
             raise FlexarmValueError(f"--duration: expected at most {MAX_DURATION:g} s, got {args.duration!r}")
@@ -235,8 +347,14 @@ def _cmd_simulate(args) -> int:
     result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
                       sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
+    for caution in cautions:
+        _warn(caution)
+    width = max(22, *(len(key) + 1 for key in record))
     for key, value in record.items():
-        print(f"{key:22s} {value}")
+        print(f"{key:{width}s} {_human(value)}")
+    for t, kind, detail in result.controller_events:
+        if kind == "estimate-rejected":
+            print(f"{'adaptation':{width}s} declined at {t:.3f} s: {detail}")
     # The figure and the log go to temporary files first; the run record is written, then
     # they are moved into place: a failure leaves none of the outputs (nor a temporary file).
     staged: list[tuple[Path, Path, str]] = []
@@ -323,9 +441,9 @@ def _cmd_estimate(args) -> int:
     arm = load_arm(args.arm)
     options = {}
     if args.start is not None:
-        options["start"] = parse_quantity(args.start, "s", field="--start")
+        options["start"] = _quantity(args.start, "s", "--start")
     if args.release_after is not None:
-        options["release_after"] = parse_quantity(args.release_after, "s", field="--release-after")
+        options["release_after"] = _quantity(args.release_after, "s", "--release-after")
         if options["release_after"] <= 0:
             raise FlexarmValueError(f"--release-after: expected a time > 0, got {args.release_after!r}")
     estimator, period = offline_estimator(arm, estimator=args.estimator, **options)
@@ -387,12 +505,22 @@ def _cmd_design(args) -> int:
     from .control.design import build_controller
     from .model.presets import load_arm
 
+    json_path = None if not args.json else check_destination(Path(args.json), "--json")
     arm = load_arm(args.arm)
     report = design_report(arm, build_controller(arm, "adaptive"))
     print(format_report(report))
-    if args.json:
-        write_atomic(Path(args.json), json.dumps(_json_ready(report), indent=2) + "\n")
+    if json_path is not None:
+        _write_text(json_path, json.dumps(_json_ready(report), indent=2) + "\n", "--json")
     return 0
+
+
+def _write_text(path: Path, text: str, field: str) -> None:
+    """:func:`~flexarm.outputs.write_atomic`, an ``OSError`` naming ``field``."""
+    try:
+        write_atomic(path, text)
+    except OSError as exc:
+        raise write_error(field, path, exc) from None
+    _written.append(path)
 
 
 def _format_fault_table(table) -> str:
@@ -415,14 +543,47 @@ def _cmd_faults(args) -> int:
 
     if args.out is not None and Path(args.out).suffix.lower() != ".csv":
         raise FlexarmValueError(f"--out: expected a .csv path, got {args.out!r}")
+    out = None if args.out is None else check_destination(Path(args.out), "--out")
     arm = load_arm(args.arm)
     table = run_fault_set(arm, args.controller, seed=args.seed, progress=_progress)
     print(f"{arm.name} arm, {args.controller} controller, seed {args.seed}: "
           f"{int(table['stable'].sum())} of {len(table)} runs stable")
     print(_format_fault_table(table))
-    if args.out is not None:
-        write_atomic(Path(args.out), table.to_csv(index=False))
+    if out is not None:
+        _write_text(out, table.to_csv(index=False), "--out")
         print(f"wrote {args.out}")
+    return 0
+
+
+def _preset_description(name: str) -> str:
+    """The first sentence of a preset's arm file's opening comment, up to a parenthesis
+    (``The single-mass arm of section 6.1``); empty if there is none."""
+    from importlib import resources
+
+    from .model.presets import PRESETS
+
+    try:
+        text = (resources.files("flexarm.model.presets") / PRESETS[name]).read_text(encoding="utf-8")
+    except (OSError, KeyError):
+        return ""
+    first = next((line for line in text.splitlines() if line.strip()), "")
+    if not first.startswith("#"):
+        return ""
+    sentence = first.lstrip("# ").split(" (", 1)[0].split(". ", 1)[0].strip().rstrip(".,;")
+    return sentence[:1].lower() + sentence[1:]
+
+
+def _cmd_presets(args) -> int:
+    from .model.presets import PRESETS, load_arm
+
+    for name in PRESETS:
+        arm = load_arm(name)
+        phase = ("minimum phase (scheme 4.1)" if arm.is_minimum_phase()
+                 else "non-minimum phase (scheme 4.2)")
+        masses = f"{arm.n} mass" + ("" if arm.n == 1 else "es")
+        description = _preset_description(name)
+        print(f"{name:12s} {masses}, nominal tip mass {_grams(arm.tip_mass)}, {phase}"
+              + (f": {description}" if description else ""))
     return 0
 
 
@@ -439,19 +600,29 @@ def _seed(text: str) -> int:
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="flexarm", description="Adaptive control of single-link flexible arms "
                      "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).")
+    parser.add_argument("--version", action="version", version=f"flexarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    pre = sub.add_parser("presets", help="list the preset arms (masses, nominal tip mass, phase)")
+    pre.set_defaults(func=_cmd_presets)
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments (figures, summary, report)")
-    rep.add_argument("experiment", choices=REPRODUCIBLE)
-    rep.add_argument("--out", default="results", help="output folder (default: results)")
+    rep.add_argument("experiment", choices=REPRODUCIBLE,
+                     help="which experiments: single-mass (section 6.1, Figs. 11-14), two-mass "
+                          "(section 6.2, Figs. 15-20) or all")
+    rep.add_argument("--out", default="results", help="output folder (default: results); "
+                     "reproduce's own files there that this run does not rewrite are removed")
     rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     rep.set_defaults(func=_cmd_reproduce)
     sim = sub.add_parser("simulate", help="simulate one run and print its run record")
     sim.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
-    sim.add_argument("--payload", help="tip mass, payload included (e.g. 142g); default nominal")
-    sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
-    sim.add_argument("--seed", type=_seed, default=0)
-    sim.add_argument("--noise", help="std. dev. of the mass-angle sensor noise (e.g. 0.1mrad)")
-    sim.add_argument("--duration", help="simulated time (e.g. 2s); default: motion + 1 s")
+    sim.add_argument("--payload", help="tip mass, payload included, with its unit (e.g. 142g, "
+                     "0.2lb; a bare number is refused); default: the arm's nominal tip mass")
+    sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive",
+                     help="controller (default: adaptive)")
+    sim.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
+    sim.add_argument("--noise", help="std. dev. of the mass-angle sensor noise, with its unit "
+                     "(e.g. 0.1mrad; default 0.1 mrad; a warning above 50 mrad, at most 1 rad)")
+    sim.add_argument("--duration", help="simulated time, with its unit (e.g. 2s); default: "
+                     "motion + 1 s")
     sim.add_argument("--json", help="write the run record to this JSON file")
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
     sim.add_argument("--log", help="write the run's time series (what the controller read) to "
@@ -475,8 +646,9 @@ def _parser() -> argparse.ArgumentParser:
     des.set_defaults(func=_cmd_design)
     flt = sub.add_parser("faults", help="run the standard fault set on an arm and tabulate it")
     flt.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
-    flt.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive")
-    flt.add_argument("--seed", type=_seed, default=0)
+    flt.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive",
+                     help="controller (default: adaptive)")
+    flt.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     flt.add_argument("--out", help="write the whole table to this .csv file")
     flt.set_defaults(func=_cmd_faults)
     from .analysis.sweep import add_sweep_command
@@ -498,9 +670,18 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str] | None) -> int:
     """Parse ``argv``, run the command and turn its errors into one line on stderr."""
+    _written.clear()
+    args = None
+    sweep_out = None
     try:
+        argv = list(sys.argv[1:] if argv is None else argv)
         args = _parser().parse_args(argv)
+        args.argv = argv
+        if args.command == "sweep" and getattr(args, "out", None):
+            sweep_out = (Path(args.out), _signature(Path(args.out)))
         return args.func(args)
+    except SystemExit as exc:  # --version, --help
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except _UsageError as exc:
         print(f"flexarm: error: {exc}", file=sys.stderr)
         return 2
@@ -517,8 +698,34 @@ def _run(argv: list[str] | None) -> int:
               file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("flexarm: interrupted", file=sys.stderr)
+        line = _interrupted(args, sweep_out)
+        if line:
+            print(line, file=sys.stderr, flush=True)
         return 130
+
+
+def _signature(path: Path):
+    """What identifies the file at ``path`` now (None if there is none)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def _interrupted(args, sweep_out) -> str | None:
+    """The one line for Ctrl-C: which files were written before it (None when
+    ``flexarm sweep`` already said it wrote its partial table)."""
+    written = [p for p in _written if p.exists()]
+    if sweep_out is not None:
+        path, before = sweep_out
+        if _signature(path) not in (None, before):  # the sweep wrote its finished runs
+            if not getattr(args, "no_progress", False):
+                return None  # it said so itself, in one line
+            written.append(path)
+    if not written:
+        return "flexarm: interrupted; nothing written"
+    return f"flexarm: interrupted; wrote only {', '.join(str(p) for p in written)}"
 
 
 if __name__ == "__main__":
