@@ -18,8 +18,7 @@ arm's computer loads the model and the controllers, not the simulator.
 
 from .errors import FlexarmError
 from .lazy import lazy_exports
-
-__version__ = "0.1.0"
+from .version import __version__
 
 _EXPORTS = {
     "Arm": "model.arm", "Beam": "model.arm", "Maneuver": "model.arm", "Motor": "model.arm",
