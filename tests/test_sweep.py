@@ -187,17 +187,46 @@ def test_random_scenarios_are_reproducible_and_in_range():
 
 def test_sweep_scatter_figure(tmp_path):
     table = run_batch(random_scenarios("single-mass", ["nominal", "adaptive"], samples=3,
-                                       payloads=[0.01, 0.1], friction_scales=[1.0, 2.0]),
+                                       payloads=[0.03, 0.1], friction_scales=[1.0, 2.0]),
                       workers=1)
     figure = sweep_scatter_figure(table)
     axes = figure.axes
     assert [ax.get_title() for ax in axes[:2]] == ["nominal (3 runs)", "adaptive (3 runs)"]
     assert axes[0].get_xlabel() == "tip mass incl. payload [g]"
     assert axes[0].get_ylabel().endswith("[mrad]")
+    assert "clipped" not in figure.get_suptitle()
     figure.savefig(tmp_path / "scatter.png")
     assert (tmp_path / "scatter.png").stat().st_size > 10_000
     with pytest.raises(ScenarioError, match="empty"):
         sweep_scatter_figure(table.iloc[:0])
+
+
+def test_sweep_scatter_figure_marks_clipped_runs():
+    rows = [{"arm": "single-mass", "payload_kg": 0.02 + 0.01 * i, "controller": c,
+             "friction_scale": 1.0 + (i % 2), "stable": True, "error": None,
+             "rms_tip_error_rad": 1e-3 * (1 + i)} for i in range(10) for c in ("nominal", "adaptive")]
+    rows += [{"arm": "single-mass", "payload_kg": 0.01, "controller": "nominal",
+              "friction_scale": 1.0, "stable": False, "error": None, "rms_tip_error_rad": v}
+             for v in (8.0, 8.6, 9.0)]  # diverged: rad
+    rows.append({"arm": "single-mass", "payload_kg": 0.012, "controller": "nominal",
+                 "friction_scale": 1.0, "stable": False, "error": None,
+                 "rms_tip_error_rad": 0.02})  # unstable, but on the scale
+    rows.append({"arm": "single-mass", "payload_kg": 0.012, "controller": "adaptive",
+                 "friction_scale": 1.0, "stable": False, "error": "boom",
+                 "rms_tip_error_rad": math.nan})  # failed: no value, clipped too
+    figure = sweep_scatter_figure(pd.DataFrame(rows))
+    nominal, adaptive = figure.axes[:2]
+    clip = 10 * 10.0  # ten times the worst stable run [mrad]
+    labels = [t.get_text() for t in nominal.get_legend().get_texts()]
+    assert labels == ["stable (10)", "unstable or failed (1)",
+                      "unstable, off the scale: 3 clipped to 100 mrad, median 8.6 rad"]
+    assert [t.get_text() for t in adaptive.get_legend().get_texts()] == [
+        "stable (10)", "unstable, off the scale: 1 clipped to 100 mrad"]
+    clipped = nominal.collections[2]
+    assert clipped.get_paths() and np.allclose(clipped.get_offsets()[:, 1], clip)
+    assert nominal.get_title() == "nominal (14 runs, 3 clipped)"
+    assert "4 unstable runs clipped to 100 mrad" in figure.get_suptitle()
+    assert any(np.allclose(line.get_ydata(), clip) for line in nominal.get_lines())
 
 
 def test_run_batch_rejects_bad_input():
@@ -274,29 +303,49 @@ def test_sweep_map_figure_friction_axes(tmp_path):
     fig = sweep_map_figure(_synthetic((1.0, 2.0, 3.0), (1e-4,)))
     axes = [ax for ax in fig.axes if ax.get_title()]
     assert [ax.get_title() for ax in axes] == ["nominal controller", "adaptive controller"]
+    assert axes[0].get_ylabel() == "Coulomb friction scale\n[× nominal CF]"
+    assert axes[1].get_ylabel() == ""  # the panels share the y axis's meaning
     for ax in axes:
         assert ax.get_xlabel() == "payload (tip mass) [g]"
-        assert ax.get_ylabel() == "Coulomb friction scale [× nominal CF]"
         assert [t.get_text() for t in ax.get_xticklabels()] == ["20", "54", "142"]
     colorbar = [ax for ax in fig.axes if not ax.get_title()]
     assert len(colorbar) == 1 and "RMS tip error [mrad]" in colorbar[0].get_ylabel()
+    assert "stable cells only" in colorbar[0].get_ylabel()
     assert colorbar[0].get_yscale() == "log"
     hatched = [p for p in axes[0].patches if p.get_hatch()]
     assert len(hatched) == 3  # the unstable 20 g column, one cell per friction scale
+    assert all(p.get_fill() for p in hatched)  # grey, not the colour map's top colour
     assert not [p for p in axes[1].patches if p.get_hatch()]
+    # the colour scale spans the stable cells only: 10 rad is not its top
+    mesh = axes[0].collections[0]
+    assert mesh.norm.vmax == pytest.approx(1e-3 * 142 / 54 * 3.0 * 1e3)
+    assert np.ma.is_masked(mesh.get_array()[0])  # the unstable cell is not coloured
+    # its number is readable: on a white label, in rad
+    texts = {t.get_text(): t for t in axes[0].texts}
+    assert "10 rad" in texts and texts["10 rad"].get_bbox_patch() is not None
+    legend = fig.legends[0]
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert len(labels) == 1 and labels[0].startswith("unstable or failed, any seed (3 cells)")
+    assert legend.legend_handles[0].get_hatch() == "////"
     assert "payload × friction scale" in fig.get_suptitle()
     fig.savefig(tmp_path / "map.png", dpi=80)
     assert (tmp_path / "map.png").stat().st_size > 1000
+    # the title sits above every axis label (nothing overlaps it)
+    renderer = fig.canvas.get_renderer()
+    title = fig._suptitle.get_window_extent(renderer)
+    for ax in axes:
+        assert ax.get_tightbbox(renderer).y1 <= title.y0 + 1
 
 
 def test_sweep_map_figure_noise_and_single_row(serial):
     fig = sweep_map_figure(_synthetic((1.0,), (1e-4, 5e-4)))
-    assert fig.axes[0].get_ylabel() == "mass-angle sensor noise [mrad]"
+    assert fig.axes[0].get_ylabel() == "mass-angle sensor\nnoise [mrad]"
     assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["0.1", "0.5"]
     one_row = sweep_map_figure(serial[(serial["arm"] == "single-mass")
                                       & (serial["friction_scale"] == 1.0)])
     ax = one_row.axes[0]
     assert ax.get_xlabel() == "payload (tip mass) [g]" and ax.get_ylabel() == ""
+    assert not one_row.axes[0].patches and not one_row.legends  # all stable: no legend
     with pytest.raises(ScenarioError, match="expected runs of one arm"):
         sweep_map_figure(serial)
 
