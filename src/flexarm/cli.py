@@ -62,7 +62,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from . import __version__
+from .version import __version__
 from .errors import FlexarmError, FlexarmValueError
 from .outputs import check_destination, temporary_beside, write_atomic, write_error
 from .units import parse_quantity

@@ -45,7 +45,7 @@ def _cell(value, scale) -> str:
 
 def _provenance(command: str | None, data_files: list[tuple[str, str]],
                 figures: list[tuple[str, str]], date: datetime.datetime | None) -> str:
-    from .. import __version__
+    from ..version import __version__
 
     when = (date or datetime.datetime.now(datetime.timezone.utc)).strftime("%Y-%m-%d %H:%M UTC")
     made = f"Made by flexarm {html.escape(__version__)} on {html.escape(when)}"
