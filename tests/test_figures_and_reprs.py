@@ -103,3 +103,39 @@ def test_controller_events_are_named_tuples(single_mass):
     assert first == (time, kind, detail)             # equal to a plain tuple
     assert [tuple(e) for e in events] == list(result.controller_events)
     assert isinstance(first.time, float) and isinstance(first.kind, str)
+
+
+# --------------------------------------------------------------------------- paper figures
+
+def test_long_titles_are_two_deliberate_lines(single_run):
+    import matplotlib.pyplot as plt
+    from flexarm.report.figures import (SINGLE_MASS_CAPTIONS, TWO_MASS_CAPTIONS,
+                                        tip_response_figure)
+
+    _, result = single_run
+    for caption in (f"Fig. 14: {SINGLE_MASS_CAPTIONS[14]}", f"Fig. 17: {TWO_MASS_CAPTIONS[17]}"):
+        fig = tip_response_figure([("adaptive", result)], title=caption)
+        top = fig.axes[0]
+        lines = top.get_title().split("\n")
+        assert len(lines) == 2 and " ".join(lines) == caption
+        assert lines[1].startswith("with a payload of")  # broken between phrases
+        renderer = fig.canvas.get_renderer()
+        assert top.title.get_window_extent(renderer).width <= top.get_window_extent(renderer).width
+        plt.close(fig)
+    fig = tip_response_figure([("adaptive", result)], title="Fig. 11: short")
+    assert fig.axes[0].get_title() == "Fig. 11: short"
+    plt.close(fig)
+
+
+def test_run_title_says_tip_mass(single_run):
+    import matplotlib.pyplot as plt
+    from flexarm.report.figures import run_title, tip_response_figure
+
+    _, result = single_run
+    assert run_title(result, "adaptive") == ("single-mass arm, tip mass 142 g (payload included), "
+                                             "adaptive controller")
+    fig = tip_response_figure([("adaptive", result)])
+    assert fig.axes[0].get_title() == run_title(result, "adaptive")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any(label.startswith("adaptive controller (tip-mass estimate ") for label in labels)
+    plt.close(fig)

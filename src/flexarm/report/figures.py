@@ -6,7 +6,6 @@ mrad over seconds, with a second panel of the tracking error.
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -17,7 +16,7 @@ import numpy as np  # noqa: E402
 
 from ..sim.simulate import SimulationResult  # noqa: E402
 
-__all__ = ["tip_response_figure", "save_figure", "SINGLE_MASS_CAPTIONS", "TWO_MASS_CAPTIONS",
+__all__ = ["tip_response_figure", "run_title", "save_figure", "SINGLE_MASS_CAPTIONS", "TWO_MASS_CAPTIONS",
            "reference_figure", "feedforward_figure", "motor_tracking_figure"]
 
 SINGLE_MASS_CAPTIONS = {
@@ -48,8 +47,40 @@ _STYLE = {"nominal": {"color": "tab:red", "label": "nominal controller"},
 def _label(controller: str, result: SimulationResult) -> str:
     label = _STYLE[controller]["label"]
     if result.payload_estimate is not None:
-        label += f" (estimate {result.payload_estimate * 1e3:.1f} g)"
+        label += f" (tip-mass estimate {result.payload_estimate * 1e3:.1f} g)"
     return label
+
+
+def run_title(result: SimulationResult, controller: str) -> str:
+    """The title of a single run: arm, the actual *tip mass* (the tip lump, payload
+    included — for a distributed beam more than the file's ``tip_mass``, which is the
+    point mass alone) and the controller."""
+    return (f"{result.arm.name} arm, tip mass {result.arm.tip_mass * 1e3:.4g} g (payload "
+            f"included), {controller} controller")
+
+
+_TITLE_BREAKS = (" with ", " of ", ", ", ": ", " (")
+
+
+def _set_title(ax, title: str, *, fontsize: float = 10, pad: float = 6) -> None:
+    """``title`` on ``ax``: one line if it fits the axes' width, else two lines broken
+    at the phrase boundary nearest the middle (never a word cut by width alone)."""
+    fig = ax.figure
+    text = ax.set_title(title, fontsize=fontsize, pad=pad)
+    renderer = fig.canvas.get_renderer()
+    width = ax.get_window_extent(renderer).width
+    if "\n" in title or text.get_window_extent(renderer).width <= width:
+        return
+    cuts = [i for sep in _TITLE_BREAKS for i in range(len(title)) if title.startswith(sep, i)]
+    if not cuts:
+        cuts = [i for i, ch in enumerate(title) if ch == " "]
+    if not cuts:
+        return
+    cut = min(cuts, key=lambda i: abs(i - len(title) / 2))
+    head, tail = title[:cut].rstrip(), title[cut:].strip()
+    text.set_text(f"{head}\n{tail}")
+    if text.get_window_extent(renderer).width > width:
+        text.set_fontsize(fontsize * width / text.get_window_extent(renderer).width)
 
 
 def _shade_phases(axes, result: SimulationResult) -> None:
@@ -72,10 +103,12 @@ def _shade_phases(axes, result: SimulationResult) -> None:
                      ha="center", va="bottom", fontsize=8)
 
 
-def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
+def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str | None = None):
     """Tip angle vs reference (top) and tracking error (bottom) for one or more runs.
 
     ``runs`` is a list of ``(controller_name, result)``; all share one reference.
+    ``title`` defaults to :func:`run_title` of the first run; a title too wide for one
+    line is set on two, broken between phrases.
     A run that leaves the reference's range is clipped in the top panel and its error
     shown on a symmetric-log scale, so a diverging run does not hide the others.
     """
@@ -104,8 +137,8 @@ def tip_response_figure(runs: list[tuple[str, SimulationResult]], *, title: str)
     top.set_ylabel("tip angle [mrad]")
     top.legend(loc="upper left", fontsize=9)
     top.grid(alpha=0.3)
-    top.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10,
-                  pad=14 if "phase" in runs[0][1].signals else 6)
+    _set_title(top, run_title(runs[0][1], runs[0][0]) if title is None else title,
+               pad=14 if "phase" in runs[0][1].signals else 6)
     if diverged:
         bottom.set_yscale("symlog", linthresh=1.0)
         bottom.set_ylabel("tip error [mrad]\n(symmetric log)")
@@ -125,7 +158,7 @@ def _finish_single(fig, ax, *, title: str, ylabel: str, legend: str):
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(loc=legend, fontsize=9)
-    ax.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10)
+    _set_title(ax, title)
     fig.tight_layout()
     return fig
 
@@ -171,7 +204,7 @@ def motor_tracking_figure(result: SimulationResult, *, title: str):
     top.set_ylabel("motor angle [mrad]")
     top.legend(loc="upper left", fontsize=8)
     top.grid(alpha=0.3)
-    top.set_title("\n".join(textwrap.wrap(title, 90)), fontsize=10, pad=14)
+    _set_title(top, title, pad=14)
     bottom.set_ylabel("tracking error [mrad]")
     bottom.set_xlabel("time [s]")
     bottom.grid(alpha=0.3)
