@@ -317,3 +317,9 @@ def test_write_index_escapes_and_dates(tmp_path):
     page = path.read_text()
     assert "2024-05-01 12:00 UTC" in page and "&lt;x&gt;" in page and "<x>" not in page
     assert "href='a&lt;b&gt;.png'" in page and "run records" in page
+
+
+def test_top_level_help_states_the_unit_rule(capsys):
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "a bare number is refused (except 0)" in text and "gr (the grain, not the gram)" in text

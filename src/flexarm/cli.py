@@ -599,7 +599,11 @@ def _seed(text: str) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="flexarm", description="Adaptive control of single-link flexible arms "
-                     "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).")
+                     "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).",
+                     epilog="Quantities take their unit (133g, '0.2 lb', 0.5mrad, 1500ms): a bare "
+                     "number is refused (except 0), and so are the ambiguous symbols gr (the grain, "
+                     "not the gram), dr (dram) and ct (carat); write grain, dram, carat if meant. "
+                     "Errors: one line, status 2; Ctrl-C: one line, status 130.")
     parser.add_argument("--version", action="version", version=f"flexarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     pre = sub.add_parser("presets", help="list the preset arms (masses, nominal tip mass, phase)")
@@ -633,7 +637,7 @@ def _parser() -> argparse.ArgumentParser:
     est.add_argument("log", help="run log (.csv or .parquet), e.g. from simulate --log")
     est.add_argument("--estimator", choices=_ESTIMATORS,
                      help="estimator of 5.1 (default: the adaptive controller's for the arm)")
-    est.add_argument("--start", help="time the motion starts (e.g. 0.1s); default: the "
+    est.add_argument("--start", help="time the motion starts, with its unit (e.g. 0.1s); default: the "
                      "controller's (0.1 s)")
     est.add_argument("--release-after", help="identification time after the start (e.g. 150ms); "
                      "default: the controller's (0.15 s)")
