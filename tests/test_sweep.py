@@ -251,6 +251,42 @@ def test_run_sweep_local_cluster_matches_batch(scenarios, serial, tmp_path):
     assert read_sweep(out).attrs == {"partial": False, "completed": 6, "total": 6}
 
 
+def test_ctrl_c_leaves_one_line(monkeypatch, capfd, tmp_path):
+    """Ctrl-C in a terminal signals the whole process group: the workers too. Simulated:
+    SIGINT to every worker process, then KeyboardInterrupt in this one, after the first
+    finished task. The user sees the one line saying what was written."""
+    import os
+    import signal
+
+    import distributed
+
+    real = distributed.as_completed
+
+    def interrupted(futures, **kwargs):
+        iterator = real(futures, **kwargs)
+        yield next(iterator)
+        client = futures[0].client
+        for pid in client.run(os.getpid).values():
+            os.kill(pid, signal.SIGINT)
+        import time
+        time.sleep(0.5)  # let the workers react to it, as they would in a terminal
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(distributed, "as_completed", interrupted)
+    out = tmp_path / "partial.csv"
+    grid = scenario_grid("single-mass", [0.03, 0.054, 0.1, 0.142], ["nominal", "adaptive"],
+                         seeds=range(3))
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(grid, workers=2, chunk_size=1, out=out)
+    err = capfd.readouterr().err
+    table = read_sweep(out)
+    assert table.attrs["partial"] is True and table.attrs["total"] == 24
+    assert 1 <= len(table) < 24
+    lines = [line for line in err.replace("\r", "\n").splitlines()
+             if line.strip() and not line.startswith("sweep:")]  # the tqdm bar's redraws
+    assert lines == [f"flexarm: interrupted; wrote {len(table)} of 24 runs to {out} (partial)"], err
+
+
 def test_run_sweep_checks_arguments_before_starting(scenarios, tmp_path):
     with pytest.raises(ScenarioError, match=r"out: expected the path of a \.parquet or \.csv file"):
         run_sweep(scenarios, out=tmp_path / "x.json")

@@ -15,6 +15,7 @@ See ``docs/sweeps.md``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -341,6 +342,64 @@ def read_sweep(path):
     return frame
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Ignore SIGINT while the embedded cluster's worker processes are spawned, so that
+    they inherit it ignored: Ctrl-C in a terminal signals the whole process group, and
+    only this process should see it (it cancels the tasks and shuts the workers down);
+    workers that saw it would each print a traceback. Only in the main thread (where
+    signal handlers can be set); Ctrl-C during the cluster's start-up is ignored."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+_NOISY_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+@contextlib.contextmanager
+def _silenced_logs():
+    """Disable the loggers of ``distributed`` (and of tornado and asyncio beneath it)
+    for the duration: while a cluster shuts down after Ctrl-C they report every
+    connection the interruption broke ("Failed to communicate with scheduler", ...)."""
+    manager = logging.Logger.manager
+    names = [name for name in list(manager.loggerDict)
+             if name.split(".")[0] in _NOISY_LOGGERS] + list(_NOISY_LOGGERS)
+    loggers = [logging.getLogger(name) for name in dict.fromkeys(names)]
+    states = [(logger, logger.disabled) for logger in loggers]
+    for logger in loggers:
+        logger.disabled = True
+    try:
+        yield
+    finally:
+        for logger, disabled in states:
+            logger.disabled = disabled
+
+
+def _close_quietly(client, cluster, *, quiet: bool = True) -> None:
+    """Close ``client`` and then ``cluster`` (either may be ``None``); with ``quiet``,
+    distributed's loggers are silenced meanwhile and a failing close is ignored (the
+    interrupted sweep's own message is what the user should see)."""
+    context = _silenced_logs() if quiet else contextlib.nullcontext()
+    with context:
+        for closing in (client, cluster):
+            if closing is None:
+                continue
+            try:
+                closing.close()
+            except Exception:
+                if not quiet:
+                    raise
+
+
 def _connect(scheduler, workers: int):
     """``(client, cluster)``; ``cluster`` is ``None`` for an existing scheduler."""
     from distributed import Client, LocalCluster
@@ -351,13 +410,14 @@ def _connect(scheduler, workers: int):
             # port 8787; if that is taken (another cluster) it picks a free port and warns.
             warnings.filterwarnings("ignore", message="Port 8787 is already in use",
                                     category=UserWarning)
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None,
-                                   silence_logs=logging.ERROR)
+            with _workers_ignore_sigint():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None,
+                                       silence_logs=logging.ERROR)
         try:
             return Client(cluster, set_as_default=False), cluster
         except BaseException:
-            cluster.close()
+            _close_quietly(None, cluster)
             raise
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise ScenarioError(f"scheduler: expected an address such as 'tcp://host:8786', got {describe(scheduler)}")
@@ -441,18 +501,28 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
                 bar.update(len(records))
         except KeyboardInterrupt:
             pending = [f for f in futures if not f.done()]
-            try:
-                client.cancel(pending, force=True)
-            except Exception:
-                pass
+            with _silenced_logs():
+                try:
+                    client.cancel(pending, force=True)
+                except Exception:
+                    pass
             frame = _frame(done, total=len(items))
             if path is not None:
                 write_sweep(frame, path, partial=True, total=len(items))
-                if progress:
-                    print(f"\nflexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
-                          f"{path} (partial)", file=sys.stderr, flush=True)
+            bar.close()
+            bar = None
+            _close_quietly(client, cluster)  # before the message: nothing printed under it
+            client = cluster = None
+            if path is not None and progress:
+                print(f"flexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
+                      f"{path} (partial)", file=sys.stderr, flush=True)
             raise
-    finally:
+    except BaseException:
+        if bar is not None:
+            bar.close()
+        _close_quietly(client, cluster)  # no worker's complaint under the one message
+        raise
+    else:
         if bar is not None:
             bar.close()
         try:
