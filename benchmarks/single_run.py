@@ -20,6 +20,7 @@ dispatch and argument unboxing, counted inside the loop time) and a cProfile sum
 import argparse
 import cProfile
 import importlib
+import inspect
 import io
 import pstats
 import time
@@ -83,7 +84,7 @@ def solve_ivp_loop(actual, ctrl, duration: float) -> None:
 
 def empty_loop_call(actual, ctrl, repeat: int = 2000) -> float:
     """Median wall time [s] of a ``_loop`` call that returns at once (its resume index
-    past the last sample): numba's dispatch and the unboxing of its 22 arguments."""
+    past the last sample): numba's dispatch and the unboxing of its arguments."""
     captured = {}
     original = S._loop
 
@@ -97,9 +98,11 @@ def empty_loop_call(actual, ctrl, repeat: int = 2000) -> float:
     finally:
         S._loop = original
     args = list(captured["args"])
-    loop = args[17].copy()
-    loop[:] = (args[7].size, 0.0, 0.0)  # resume after the last sample: nothing to do
-    args[17] = loop
+    names = list(inspect.signature(original.py_func).parameters)
+    at_loop, at_times = names.index("loop"), names.index("times")
+    loop = args[at_loop].copy()
+    loop[:] = (args[at_times].size, 0.0, 0.0)  # resume after the last sample: nothing to do
+    args[at_loop] = loop
     times = np.empty(repeat)
     for i in range(repeat):
         start = time.perf_counter()
