@@ -28,7 +28,7 @@ def _run(threads: str, *, limit: bool = True) -> str:
     script = SCRIPT if limit else SCRIPT.replace(
         "import hashlib, flexarm",
         "import hashlib, flexarm, flexarm.determinism as d\n"
-        "d.threadpool_limits = lambda **kw: __import__('contextlib').nullcontext()")
+        "d._limits = lambda: __import__('contextlib').nullcontext()")
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                           text=True, timeout=600, check=True)
     return done.stdout.strip()

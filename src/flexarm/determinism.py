@@ -13,9 +13,18 @@ from __future__ import annotations
 
 import functools
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["one_blas_thread"]
+
+_CONTROLLER: ThreadpoolController | None = None  # found once: scanning costs 0.2 ms
+
+
+def _limits():
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def one_blas_thread(function):
@@ -23,7 +32,7 @@ def one_blas_thread(function):
 
     @functools.wraps(function)
     def limited(*args, **kwargs):
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _limits():
             return function(*args, **kwargs)
 
     return limited

@@ -292,7 +292,8 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         events=tuple(friction_events(run.events, int(run.event_count[0]))),
         payload_estimate=getattr(controller, "payload_estimate", None),
         payload_estimate_std=getattr(controller, "payload_estimate_std", None),
-        controller_events=tuple(tuple(event) for event in getattr(controller, "events", ())),
+        controller_events=tuple(event if isinstance(event, tuple) else tuple(event)
+                                for event in getattr(controller, "events", ())),
         faults=faults,
     )
 
