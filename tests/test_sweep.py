@@ -396,6 +396,8 @@ def _cli_args(*argv):
 
 @pytest.mark.parametrize("argv, match", [
     (["single-mass", "--payload", "20m:200g:10"], r"^--payload: '20m' has units of \[length\]"),
+    (["single-mass", "--payload", "20:200:10"], r"^--payload: '20' has no unit"),
+    (["single-mass", "--payload", "54g", "--noise", "0.001"], r"^--noise: '0.001' has no unit"),
     (["single-mass", "--payload", "54g", "--friction", "2g"], r"^--friction: '2g'"),
     (["single-mass", "--payload", "54g", "--controller", "nominal,pid"], r"^--controller: "),
     (["single-mass", "--payload", "54g", "--seeds", "0"], r"^--seeds: expected an integer >= 1"),
@@ -412,3 +414,18 @@ def test_cli_bad_arguments_raise_flexarm_error(argv, match):
     args = _cli_args(*argv)
     with pytest.raises(FlexarmError, match=match):
         args.func(args)
+
+
+def test_sweep_tables_get_a_new_files_permissions(tmp_path, serial):
+    """Parquet and CSV tables are created with the user's umask, not mkstemp's 0600."""
+    import os
+
+    from flexarm.analysis.sweep import write_csv, write_parquet
+
+    old = os.umask(0o022)
+    try:
+        for write, name in ((write_parquet, "t.parquet"), (write_csv, "t.csv")):
+            path = write(serial, tmp_path / name, partial=False, total=len(serial))
+            assert path.stat().st_mode & 0o777 == 0o644, name
+    finally:
+        os.umask(old)

@@ -360,9 +360,7 @@ def _cmd_simulate(args) -> int:
     staged: list[tuple[Path, Path, str]] = []
     try:
         if plot is not None:
-            fig = tip_response_figure([(args.controller, result)],
-                                      title=f"{nominal.name} arm, payload {payload * 1e3:.4g} g, "
-                                            f"{args.controller} controller")
+            fig = tip_response_figure([(args.controller, result)])  # says "tip mass"
             staged.append((_stage(plot, "--plot", lambda tmp: _save_figure(fig, tmp)), plot, "--plot"))
         if log_path is not None:
             from .analysis.run_log import write_run_log

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from ..errors import FlexarmError, FlexarmTypeError, FlexarmValueError, UnitError, describe
-from ..outputs import check_destination, temporary_beside
+from ..outputs import check_destination, new_file_mode, temporary_beside
 from ..units import parse_quantity
 from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
                     check_scenarios, check_workers, records_frame, run_chunk)
@@ -126,7 +126,7 @@ def _is_bare(text: str) -> bool | None:
 
 
 def parse_range(text: str, unit: str, field: str, *, positive: bool = False,
-                non_negative: bool = False) -> list[float]:
+                non_negative: bool = False, require_unit: bool = False) -> list[float]:
     """Values in SI ``unit`` from ``text``.
 
     ``"20g:200g:10"``
@@ -168,14 +168,15 @@ def parse_range(text: str, unit: str, field: str, *, positive: bool = False,
         if len(bare) > 1:
             raise UnitError(f"{field}: {describe(text)} gives units on one endpoint only; give "
                             f"both endpoints units (a bare number is SI, {unit})")
-        start = parse_quantity(start_text, unit, field=field)
-        stop = parse_quantity(stop_text, unit, field=field)
+        start = parse_quantity(start_text, unit, field=field, require_unit=require_unit)
+        stop = parse_quantity(stop_text, unit, field=field, require_unit=require_unit)
         values = [_tidy(start + (stop - start) * i / (count - 1)) for i in range(count)]
     else:
         parts = [part.strip() for part in spec.split(",")]
         if not all(parts):
             raise UnitError(f"{field}: empty item in the list {describe(text)}")
-        values = [_tidy(parse_quantity(part, unit, field=field)) for part in parts]
+        values = [_tidy(parse_quantity(part, unit, field=field, require_unit=require_unit))
+                  for part in parts]
     for value in values:
         if positive and not value > 0:
             raise UnitError(f"{field}: expected values > 0 {unit}, got {value:g} {unit} from {describe(text)}")
@@ -229,6 +230,7 @@ def _write_atomic(path: Path, write) -> Path:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, new_file_mode())  # a new file's permissions, not mkstemp's 0600
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -919,7 +921,8 @@ def _bounded_range(text, unit: str, field: str, **checks) -> list[float]:
         what = "the count of" if ":" in text else "the number of values in"
         raise FlexarmValueError(f"{field}: {what} {describe(text)} must be at most {MAX_SWEEP_RUNS} "
                            f"(the most runs in one sweep), got {size}")
-    return parse_range(text, unit, field, **checks)
+    # a quantity with a dimension needs its unit on the command line (as flexarm simulate)
+    return parse_range(text, unit, field, require_unit=bool(unit), **checks)
 
 
 _PLOT_SUFFIXES = (".png", ".pdf", ".svg")
