@@ -1,0 +1,73 @@
+"""The README's commands run as written (issue 16, item 7: docs that cannot drift).
+
+Every ``.venv/bin/flexarm …`` line of the README's shell blocks runs through
+``flexarm.cli.main`` in a temporary folder and must exit 0 (the one that needs a running
+Dask scheduler is skipped, and the 2000-sample Monte Carlo is cut to 20 samples); the
+Python blocks that are complete programs run too, and their commented values are
+checked where the README states one.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexarm.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _blocks(language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", README, flags=re.S)
+
+
+def _commands() -> list[str]:
+    commands = []
+    for block in _blocks("sh"):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split("  #")[0].strip()
+            if line.startswith(".venv/bin/flexarm "):
+                commands.append(line[len(".venv/bin/flexarm "):])
+    return commands
+
+
+COMMANDS = _commands()
+
+
+def test_the_readme_has_the_commands_it_documents():
+    verbs = {shlex.split(c)[0] for c in COMMANDS}
+    assert {"reproduce", "simulate", "faults", "design", "sweep"} <= verbs
+    assert len(COMMANDS) >= 10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", COMMANDS, ids=[c[:60] for c in COMMANDS])
+def test_every_readme_command_runs(command, tmp_path, monkeypatch, capsys):
+    if "--scheduler" in command:
+        pytest.skip("needs a running Dask scheduler")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "examples").symlink_to(ROOT / "examples")
+    argv = shlex.split(command.replace("--samples 2000", "--samples 20"))
+    if argv[0] == "sweep":
+        argv += ["--no-progress", "--workers", "1"]
+    assert main(argv) == 0, capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_readme_python_blocks_run_and_say_what_they_get(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    first, model = _blocks("python")[:2]
+    namespace: dict = {}
+    exec(compile(first, "README.md (Python)", "exec"), namespace)
+    estimate, std = namespace["result"].payload_estimate, namespace["result"].payload_estimate_std
+    assert estimate == pytest.approx(0.143, abs=0.0015)     # "≈ 0.143 kg ± 0.002 kg"
+    assert std == pytest.approx(0.002, abs=0.0015)
+    exec(compile("import flexarm\n" + model, "README.md (model)", "exec"), namespace)
+    arm = namespace["arm"]
+    np.testing.assert_allclose(arm.natural_frequencies(), [6.014, 40.012], atol=6e-4)
+    np.testing.assert_allclose(arm.tip_zeros(), [-35.683, 35.683], atol=6e-4)
