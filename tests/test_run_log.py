@@ -431,3 +431,27 @@ def test_simulate_leaves_nothing_when_writing_the_log_fails(tmp_path, monkeypatc
     assert capsys.readouterr().err == ("flexarm: error: --log: run.parquet: cannot write it "
                                        "(No space left on device)\n")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- flexarm plot ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_plot_draws_a_saved_run(logs, tmp_path, capsys, suffix):
+    """``flexarm plot ARM LOG --out FIG``: tip angle and reference, tip error, current."""
+    from flexarm.analysis.run_log import read_run_log, run_log_figure
+
+    folder, _ = logs
+    figure = tmp_path / "run.png"
+    assert main(["plot", "two-mass", str(folder / f"two{suffix}"), "--out", str(figure)]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and capsys.readouterr().out.startswith("wrote")
+    fig = run_log_figure(read_run_log(folder / f"two{suffix}", 2), title="t")
+    angle, error, current = fig.axes
+    assert [t.get_text() for t in angle.get_legend().get_texts()] == [
+        "tip angle θn, measured", "tip angle θn, true", "tip reference θnr"]
+    assert angle.get_ylabel() == "tip angle [mrad]" and current.get_xlabel() == "time [s]"
+    assert error.get_legend().get_texts()[0].get_text() == "θnr − θn (true)"
+
+
+def test_plot_checks_its_output_first(logs, tmp_path):
+    folder, _ = logs
+    assert main(["plot", "two-mass", str(folder / "two.csv"), "--out", str(tmp_path / "r.gif")]) == 2
+    assert not list(tmp_path.iterdir())

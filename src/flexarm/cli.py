@@ -375,6 +375,25 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    from .analysis.run_log import read_run_log, run_log_figure
+    from .model.presets import load_arm
+
+    out = Path(args.out)
+    if out.suffix.lower() not in _PLOT_FORMATS:
+        raise FlexarmValueError(f"--out: {args.out!r} has no supported image suffix; expected one "
+                                f"of {', '.join(_PLOT_FORMATS)}")
+    check_destination(out, "--out")
+    arm = load_arm(args.arm)
+    log = read_run_log(args.log, arm.n)
+    fig = run_log_figure(log, title=f"{arm.name} arm: {Path(args.log).name} "
+                                    f"({len(log)} samples, t = {log.t[0]:g} … {log.t[-1]:g} s)")
+    staged = [(_stage(out, "--out", lambda tmp: fig.savefig(tmp, dpi=110)), out, "--out")]
+    _commit(None, "", staged)
+    print(f"wrote {out}")
+    return 0
+
+
 def _save_figure(fig, path: Path) -> None:
     """``flexarm.report.figures.save_figure`` (looked up at the call: tests replace it),
     closing the figure whatever happens."""
@@ -642,6 +661,11 @@ def _parser() -> argparse.ArgumentParser:
     est.add_argument("--json", help="write the estimate and its trace to this JSON file")
     est.add_argument("--plot", help="write a figure of the running estimate to this PNG file")
     est.set_defaults(func=_cmd_estimate)
+    plo = sub.add_parser("plot", help="draw a saved run (a log from simulate --log or a real arm)")
+    plo.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    plo.add_argument("log", help="run log (.csv or .parquet)")
+    plo.add_argument("--out", required=True, help="the figure to write (.png, .pdf or .svg)")
+    plo.set_defaults(func=_cmd_plot)
     des = sub.add_parser("design", help="design the controller for an arm and report it")
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     des.add_argument("--json", help="write the design report to this JSON file")

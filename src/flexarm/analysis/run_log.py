@@ -53,7 +53,7 @@ from ..outputs import temporary_beside
 
 __all__ = ["RunLog", "RunLogError", "OfflineEstimate", "write_run_log", "read_run_log",
            "run_log_columns", "offline_estimator", "estimator_settings", "estimate_from_log",
-           "estimate_figure",
+           "estimate_figure", "run_log_figure",
            "LOG_SUFFIXES", "PARQUET_METADATA_KEY", "TIME_TOLERANCE", "FORMAT_VERSION"]
 
 #: Suffixes of the two formats (case-insensitive).
@@ -662,5 +662,55 @@ def estimate_figure(outcome: OfflineEstimate, *, title: str, start: float | None
     zoom.set_xlabel("time t [s]")
     top.set_title(title, fontsize=10)
     top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+    fig.tight_layout()
+    return fig
+
+
+def run_log_figure(log: RunLog, *, title: str):
+    """A logged run drawn: the tip angle (true where the log has it, else measured) and
+    the tip reference [mrad] (top), the tip error where both are logged [mrad] (middle),
+    and the commanded current [A] (bottom), against time [s].
+
+    Returns a ``matplotlib.figure.Figure`` (Agg canvas; ``fig.savefig(path)``).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 7.5))
+    FigureCanvasAgg(fig)
+    angle, error, current = fig.subplots(3, 1, sharex=True,
+                                         gridspec_kw={"height_ratios": [2, 1, 1]})
+    n = log.mass_angles.shape[1]
+    true_tip = log.extra.get(f"true_mass{n}_angle_rad")
+    measured_tip = log.mass_angles[:, -1]
+    reference = log.extra.get("tip_reference_rad")
+    angle.plot(log.t, measured_tip * 1e3, color="tab:gray", lw=0.8, alpha=0.7,
+               label="tip angle θn, measured")
+    if true_tip is not None:
+        angle.plot(log.t, true_tip * 1e3, color="tab:blue", lw=1.5, label="tip angle θn, true")
+    if reference is not None:
+        angle.plot(log.t, reference * 1e3, color="black", ls="--", lw=1.2,
+                   label="tip reference θnr")
+    angle.set_ylabel("tip angle [mrad]")
+    angle.legend(loc="best", fontsize=9)
+    if reference is not None:
+        tip = true_tip if true_tip is not None else measured_tip
+        which = "true" if true_tip is not None else "measured"
+        error.plot(log.t, (reference - tip) * 1e3, color="tab:red", lw=1.2,
+                   label=f"θnr − θn ({which})")
+        error.axhline(0.0, color="black", lw=0.6)
+        error.legend(loc="best", fontsize=9)
+    else:
+        error.text(0.5, 0.5, "no tip_reference_rad column: no tip error", ha="center",
+                   va="center", transform=error.transAxes, color="0.4")
+    error.set_ylabel("tip error [mrad]")
+    current.plot(log.t, log.current_command, color="tab:green", lw=1.0,
+                 label="current command")
+    current.set_ylabel("current [A]")
+    current.set_xlabel("time [s]")
+    current.legend(loc="best", fontsize=9)
+    for ax in (angle, error, current):
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return fig
