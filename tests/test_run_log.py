@@ -455,3 +455,18 @@ def test_plot_checks_its_output_first(logs, tmp_path):
     folder, _ = logs
     assert main(["plot", "two-mass", str(folder / "two.csv"), "--out", str(tmp_path / "r.gif")]) == 2
     assert not list(tmp_path.iterdir())
+
+
+def test_a_closed_pipe_ends_the_output_quietly(logs, tmp_path):
+    """``flexarm estimate … | head -1``: no 'Broken pipe' error, the SIGPIPE status."""
+    import shlex
+    import subprocess
+    import sys
+
+    folder, _ = logs
+    flexarm_cli = shlex.quote(str(Path(sys.executable).with_name("flexarm")))
+    done = subprocess.run(["bash", "-c", f"set -o pipefail; {flexarm_cli} estimate two-mass "
+                           f"{shlex.quote(str(folder / 'two.csv'))} | head -1"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.stdout.startswith("arm") and done.stdout.count("\n") == 1
+    assert "Broken pipe" not in done.stderr and done.returncode == 141

@@ -714,6 +714,12 @@ def _run(argv: list[str] | None) -> int:
     except FlexarmError as exc:
         print(f"flexarm: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`flexarm … | head`): stop quietly
+        try:  # point stdout at nothing, so that the interpreter's final flush cannot fail
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     except OSError as exc:
         print(f"flexarm: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
