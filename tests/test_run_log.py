@@ -458,7 +458,8 @@ def test_plot_checks_its_output_first(logs, tmp_path):
 
 
 def test_a_closed_pipe_ends_the_output_quietly(logs, tmp_path):
-    """``flexarm estimate … | head -1``: no 'Broken pipe' error, the SIGPIPE status."""
+    """``flexarm estimate … | true``: the reader is gone before the first line (the
+    command takes a second to start): no 'Broken pipe' error, the SIGPIPE status."""
     import shlex
     import subprocess
     import sys
@@ -466,7 +467,6 @@ def test_a_closed_pipe_ends_the_output_quietly(logs, tmp_path):
     folder, _ = logs
     flexarm_cli = shlex.quote(str(Path(sys.executable).with_name("flexarm")))
     done = subprocess.run(["bash", "-c", f"set -o pipefail; {flexarm_cli} estimate two-mass "
-                           f"{shlex.quote(str(folder / 'two.csv'))} | head -1"],
+                           f"{shlex.quote(str(folder / 'two.csv'))} | true"],
                           capture_output=True, text=True, timeout=300)
-    assert done.stdout.startswith("arm") and done.stdout.count("\n") == 1
-    assert "Broken pipe" not in done.stderr and done.returncode == 141
+    assert done.stderr == "" and done.returncode == 141
