@@ -100,3 +100,14 @@ def test_lqr_feedback_is_poorly_damped_on_the_three_mass_arm():
     slow_tuned = general_scheme_poles(arm, tuned.feedback.gains, design=design).real.max()
     assert -0.5 < slow_lqr < 0
     assert slow_tuned < 4 * slow_lqr
+
+
+def test_the_report_says_which_feedback_tuning_is_in_effect(two_mass):
+    """Issue 16: the report said "LQR (13)-(14)" with feedback="sampled" in effect."""
+    import flexarm
+    from flexarm.analysis.design_report import design_report
+
+    plain = design_report(two_mass, flexarm.build_controller(two_mass, "nominal"))
+    sampled = design_report(two_mass, flexarm.build_controller(two_mass, "nominal", feedback="sampled"))
+    assert plain["feedback_form"].startswith("LQR (13)-(14): ")
+    assert sampled["feedback_form"].startswith('LQR (13)-(14) re-tuned on the sampled loop (feedback="sampled")')

@@ -133,7 +133,9 @@ def design_report(arm: Arm, controller) -> dict:
         method = controller.retune_method
         report.update({
             "outer_period_s": controller.outer_period,
-            "feedback_form": "LQR (13)-(14): theta_mr = ff + Lambda1 (Theta_r - Theta) + Lambda2 (Theta_r' - Theta')",
+            "feedback_form": ("LQR (13)-(14)" if controller.feedback.tuning == "lqr" else
+                              "LQR (13)-(14) re-tuned on the sampled loop (feedback=\"sampled\")")
+                             + ": theta_mr = ff + Lambda1 (Theta_r - Theta) + Lambda2 (Theta_r' - Theta')",
             "feedback_gains": [float(g) for g in gains],
             "lqr_state_weight": np.diag(controller.feedback.state_weight).tolist(),
             "lqr_input_weight": float(controller.feedback.input_weight),

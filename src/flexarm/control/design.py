@@ -188,7 +188,8 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     if feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
                                      outer_ratio=outer_ratio)
-        design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned))
+        design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
+                                     tuning="sampled")
     payload = None
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,

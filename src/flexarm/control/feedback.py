@@ -87,6 +87,9 @@ class FeedbackDesign:
         ``R1`` (2n × 2n) and ``R2``.
     tip_mass
         The tip mass [kg] of the arm the design is for.
+    tuning
+        ``"lqr"``: the gains of (13); ``"sampled"``: those gains re-tuned on the loop that
+        runs (:func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`).
     """
 
     gains: np.ndarray
@@ -94,6 +97,7 @@ class FeedbackDesign:
     state_weight: np.ndarray
     input_weight: float
     tip_mass: float
+    tuning: str = "lqr"
 
     @property
     def position_gains(self) -> np.ndarray:
