@@ -470,3 +470,22 @@ def test_a_closed_pipe_ends_the_output_quietly(logs, tmp_path):
                            f"{shlex.quote(str(folder / 'two.csv'))} | true"],
                           capture_output=True, text=True, timeout=300)
     assert done.stderr == "" and done.returncode == 141
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_simulate_timeseries_writes_every_signal(tmp_path, suffix):
+    """``--timeseries``: ``SimulationResult.to_dataframe()``, units in the column names."""
+    series = tmp_path / f"run{suffix}"
+    assert main([*SINGLE, "--timeseries", str(series)]) == 0
+    frame = pd.read_csv(series) if suffix == ".csv" else pd.read_parquet(series)
+    for column in ("t_s", "motor_angle_rad", "mass1_angle_rad", "measured_mass1_angle_rad",
+                   "current_A", "current_command_A", "tip_reference_rad", "payload_estimate_kg"):
+        assert column in frame.columns, column
+    from flexarm.units import parse_quantity
+
+    arm = flexarm.load_arm("single-mass")
+    payload = parse_quantity("142g", "kg", field="--payload")   # as the CLI reads it
+    result = flexarm.simulate(arm.with_tip_mass(payload), flexarm.build_controller(arm, "adaptive"),
+                              seed=1)
+    np.testing.assert_array_equal(frame["mass1_angle_rad"], result.mass_angles[:, 0])
+    assert main([*SINGLE, "--timeseries", str(tmp_path / "r.txt")]) == 2

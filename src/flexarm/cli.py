@@ -307,6 +307,16 @@ def _cmd_simulate(args) -> int:
     from .sim.simulate import simulate
 
     json_path, plot, log_path = _check_outputs(args, log=True)
+    series = Path(args.timeseries) if args.timeseries else None
+    if series is not None:
+        if series.suffix.lower() not in _LOG_FORMATS:
+            raise FlexarmValueError(f"--timeseries: {args.timeseries!r} has no supported suffix; "
+                                    f"expected one of {', '.join(_LOG_FORMATS)}")
+        check_destination(series, "--timeseries")
+        for other, name in ((json_path, "--json"), (plot, "--plot"), (log_path, "--log")):
+            if other is not None and series.resolve() == other.resolve():
+                raise FlexarmValueError(f"--timeseries: {args.timeseries!r} is also the {name} "
+                                        "file; expected different paths")
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else _quantity(args.payload, "kg", "--payload")
     if payload <= 0:
@@ -367,6 +377,16 @@ def _cmd_simulate(args) -> int:
 
             staged.append((_stage(log_path, "--log", lambda tmp: write_run_log(result, tmp)),
                            log_path, "--log"))
+        if series is not None:
+            frame = result.to_dataframe()
+
+            def write_series(tmp):
+                if series.suffix.lower() == ".csv":
+                    frame.to_csv(tmp, index=False, float_format="%.17g")
+                else:
+                    frame.to_parquet(tmp, index=False)
+
+            staged.append((_stage(series, "--timeseries", write_series), series, "--timeseries"))
     except BaseException:
         for tmp, _, _ in staged:
             tmp.unlink(missing_ok=True)
@@ -648,6 +668,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", help="write a figure of the run to this PNG file")
     sim.add_argument("--log", help="write the run's time series (what the controller read) to "
                      "this .csv or .parquet file")
+    sim.add_argument("--timeseries", help="write every sampled signal of the run (true and "
+                     "measured angles, currents, the controller's signals; units in the column "
+                     "names) to this .csv or .parquet file")
     sim.set_defaults(func=_cmd_simulate)
     est = sub.add_parser("estimate", help="estimate the payload offline from a run log")
     est.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
