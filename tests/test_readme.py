@@ -71,3 +71,15 @@ def test_the_readme_python_blocks_run_and_say_what_they_get(tmp_path, monkeypatc
     arm = namespace["arm"]
     np.testing.assert_allclose(arm.natural_frequencies(), [6.014, 40.012], atol=6e-4)
     np.testing.assert_allclose(arm.tip_zeros(), [-35.683, 35.683], atol=6e-4)
+
+
+def test_the_repository_cites_only_its_own_files():
+    """The reading of the paper lives in docs/reading-the-paper.md; nothing cites notes
+    kept outside the repository."""
+    outside = re.compile(r"PAPER-NOTES|\.\./shared")
+    files = [ROOT / "README.md", *ROOT.glob("docs/*.md"), *ROOT.glob("src/**/*.py"),
+             *ROOT.glob("tests/*.py"), *ROOT.glob("benchmarks/*.py"), *ROOT.glob("examples/*")]
+    cited = [str(p.relative_to(ROOT)) for p in files
+             if p.is_file() and p.name != "test_readme.py" and outside.search(p.read_text())]
+    assert cited == []
+    assert (ROOT / "docs" / "reading-the-paper.md").is_file()
