@@ -71,7 +71,9 @@ def _set_title(ax, title: str, *, fontsize: float = 10, pad: float = 6) -> None:
     width = ax.get_window_extent(renderer).width
     if "\n" in title or text.get_window_extent(renderer).width <= width:
         return
-    cuts = [i for sep in _TITLE_BREAKS for i in range(len(title)) if title.startswith(sep, i)]
+    # a break at ", " or ": " keeps the punctuation on the first line
+    cuts = [i + (1 if sep[0] in ",:" else 0) for sep in _TITLE_BREAKS
+            for i in range(len(title)) if title.startswith(sep, i)]
     if not cuts:
         cuts = [i for i, ch in enumerate(title) if ch == " "]
     if not cuts:
