@@ -65,6 +65,7 @@ import numpy as np
 
 from ..errors import DesignError, describe
 from ..jit import Block, inline, jit, pack, part
+from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
@@ -84,15 +85,16 @@ _METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTER
                  "acceleration": ACCELERATION}
 REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTAIN = 0, 1, 2, 3, 4
 
-# design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit
+# design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit,
+# part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
- CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, ALPHA, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY) = range(17)
-D_SCALARS, D_ROW_A, D_FIT = range(3)
+ CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
+ MAX_UNCERTAINTY) = range(16)
+D_SCALARS, D_ROW_A, D_FIT, D_FILTER = range(4)
 # state: part 0 the scalars below, then the arrays
 (ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
- REJECTED, REJECTED_VALUE, STARTED, HAS_FILTERED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
- HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY) = range(21)
+ REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
+ HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY) = range(20)
 S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
 
 
@@ -193,7 +195,7 @@ class PayloadEstimator(Block):
         self.max_uncertainty = float(max_uncertainty)
         self.n = arm.n
         unknowns = _UNKNOWNS[method]
-        scalars = np.zeros(17)
+        scalars = np.zeros(16)
         scalars[COMPLIANCE] = regression == "compliance"
         scalars[MAX_UNCERTAINTY] = self.max_uncertainty
         scalars[METHOD] = _METHOD_CODES[method]
@@ -206,13 +208,16 @@ class PayloadEstimator(Block):
         scalars[CONSISTENCY_SAMPLES] = consistency_samples
         scalars[TOLERANCE], scalars[MAX_TIME] = self.consistency_tolerance, self.max_time
         scalars[ROW_B] = float(arm.beam.input[-1])
-        scalars[ALPHA] = math.exp(-filter_cutoff * period)  # exact pole of the first-order filter
         scalars[UNKNOWNS] = unknowns
         # least-squares parabola over the window: θ ≈ c0 + c1 τ + c2 τ², τ centred
         tau = (np.arange(window) - (window - 1) / 2) * period
         fit = np.linalg.pinv(np.vander(tau, 3, increasing=True))
-        self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit)
-        self.state, _ = pack(np.zeros(21), np.zeros(arm.n + 1), np.zeros(max(int(rest_samples), 1)),
+        # (18) and the intermediate form filter every signal alike; (19) uses them raw
+        signal_filter = MeasurementFilter(None if method == "double-integration" else filter_cutoff,
+                                          period=period, n=arm.n)
+        self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
+                                  signal_filter.parameters)
+        self.state, _ = pack(np.zeros(20), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
                              np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
                              np.zeros(unknowns), np.zeros(consistency_samples),
                              np.zeros(7 * unknowns + 2 * unknowns * unknowns))
@@ -534,22 +539,7 @@ def estimator_update(d, state, t, motor_angle, masses):
             return
     p = part(d, D_SCALARS)
     s = part(state, S_SCALARS)
-    f = part(state, S_FILTERED)
-    alpha = p[ALPHA]
-    if int(p[METHOD]) != DOUBLE_INTEGRATION:
-        if s[HAS_FILTERED] == 0.0:
-            f[0] = motor_angle
-            for i in range(n):
-                f[1 + i] = masses[i]
-            s[HAS_FILTERED] = 1.0
-        else:
-            f[0] = alpha * f[0] + (1 - alpha) * motor_angle
-            for i in range(n):
-                f[1 + i] = alpha * f[1 + i] + (1 - alpha) * masses[i]
-    else:
-        f[0] = motor_angle
-        for i in range(n):
-            f[1 + i] = masses[i]
+    f = filter_measurements(part(d, D_FILTER), part(state, S_FILTERED), motor_angle, masses)
     row_a = part(d, D_ROW_A)
     force = p[ROW_B] * f[0]
     for i in range(n):
