@@ -14,7 +14,7 @@ from flexarm.cli import main
 @pytest.fixture(scope="module")
 def two_mass_report():
     arm = flexarm.load_arm("two-mass")
-    return design_report(arm, flexarm.build_controller(arm, "adaptive"))
+    return design_report(arm, flexarm.build_controller(arm, "adaptive", retune="poles"))
 
 
 def test_two_mass_report(two_mass_report):
@@ -33,9 +33,21 @@ def test_two_mass_report(two_mass_report):
     assert law_lo > 0.030                              # the law fails at 30 g (see docs)
 
 
+def test_the_default_retuning_is_judged_on_the_loop_that_runs(two_mass):
+    """retune="auto" (the default) redesigns the LQR for heavy estimates: its poles leave
+    the nominal design's in the design model above ~80 g (so the 20 % range is no longer
+    the whole scan, unlike pole placement above), but its sampled loop stays stable over
+    the scan, and it is what the report says it uses."""
+    r = design_report(two_mass, flexarm.build_controller(two_mass, "adaptive"))
+    assert r["retune"] == "auto"
+    assert not r["payload_range_kg"]["retuned_whole_scan"]
+    low, high = r["stable_payload_range_kg"]["retuned"]
+    assert low <= 0.018 and high >= 0.162
+
+
 def test_single_mass_report():
     arm = flexarm.load_arm("single-mass")
-    r = design_report(arm, flexarm.build_controller(arm, "adaptive"))
+    r = design_report(arm, flexarm.build_controller(arm, "adaptive", measurement_filter=None))
     assert r["scheme"] == "minimum-phase" and r["tip_zeros"] == []
     assert_allclose(r["feedback_gains"], [164.06, 0.22927, 0.010038], rtol=1e-4)
     assert_allclose(r["gc_z"]["numerator"][0], 3281.25, rtol=1e-9)
@@ -111,3 +123,30 @@ def test_the_report_says_which_feedback_tuning_is_in_effect(two_mass):
     sampled = design_report(two_mass, flexarm.build_controller(two_mass, "nominal", feedback="sampled"))
     assert plain["feedback_form"].startswith("LQR (13)-(14): ")
     assert sampled["feedback_form"].startswith('LQR (13)-(14) re-tuned on the sampled loop (feedback="sampled")')
+
+
+def test_the_default_tip_pd_is_retuned_for_the_measurement_filter(single_mass):
+    """With the default 100 rad/s filter the paper's Gc would leave the loop that runs with
+    ζ ≈ 0.11 (its slowest pair); Kp scaled by ≈ 0.75 gives back the unfiltered design's
+    ζ ≈ 0.25, and the report shows the gains the controller runs."""
+    from flexarm.control.discrete import DiscreteFilter
+    from flexarm.control.sampled_loop import minimum_phase_scheme_poles
+
+    def damping(ctrl, alpha):
+        poles = minimum_phase_scheme_poles(single_mass, design=ctrl.motor_loop.design,
+                                           gc_filter=DiscreteFilter.from_tf(ctrl.gc),
+                                           gain=single_mass.tip_mass, filter_alpha=alpha)
+        pair = poles[poles.imag > 0]
+        slowest = pair[np.argmax(pair.real)]
+        return -slowest.real / abs(slowest)
+
+    paper = flexarm.build_controller(single_mass, "adaptive", measurement_filter=None)
+    default = flexarm.build_controller(single_mass, "adaptive")
+    alpha = default.measurement_filter.alpha
+    assert_allclose(damping(paper, None), 0.246, atol=0.005)
+    assert damping(paper, alpha) < 0.12                       # the paper's Gc behind the filter
+    assert_allclose(damping(default, alpha), damping(paper, None), rtol=1e-6)
+    assert_allclose(default.pd.kp / paper.pd.kp, 0.749, atol=0.002)
+    assert (default.pd.td, default.pd.tau) == (paper.pd.td, paper.pd.tau)
+    r = design_report(single_mass, default)
+    assert_allclose(r["feedback_gains"][0], default.pd.kp)

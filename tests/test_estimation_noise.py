@@ -104,33 +104,39 @@ def test_one_offset_per_mass_or_one_for_all(two_mass):
 
 
 def test_the_papers_measurement_filter_keeps_the_retuned_single_mass_loop_stable():
-    """1 mrad of noise at 142 g: without a filter the retuned tip PD's lead turns the
-    noise into saturated currents and some runs are lost; with the paper's 100 rad/s
-    filter on the angles the tip law uses, every run is stable and the estimate (fed the
-    raw angles) stays unbiased."""
+    """1 mrad of noise at 142 g: without a filter (and without the gain limit) the retuned
+    tip PD's lead turns the noise into saturated currents and some runs are lost; with
+    the paper's 100 rad/s filter on the angles the tip law uses (the default), every run
+    is stable and the estimate (fed the raw angles) stays unbiased."""
     from flexarm.analysis.metrics import run_record
 
     nominal = flexarm.load_arm("single-mass")
     verdicts = {}
     for cutoff in (None, 100.0):
-        ctrl = flexarm.build_controller(nominal, "adaptive", measurement_filter=cutoff)
+        ctrl = flexarm.build_controller(nominal, "adaptive", measurement_filter=cutoff,
+                                        noise_budget=None)
         verdicts[cutoff] = []
         for seed in range(10):
             result = flexarm.simulate(nominal.with_tip_mass(0.142), ctrl, seed=seed,
                                       sensors=flexarm.Sensors(mass_noise=1e-3))
             record = run_record(result, experiment="", figure=None, controller="adaptive")
             verdicts[cutoff].append((record["stable"], result.payload_estimate / 0.142 - 1))
-    assert not all(stable for stable, _ in verdicts[None])          # measured: 7 of 10
+    assert not all(stable for stable, _ in verdicts[None])
     assert all(stable for stable, _ in verdicts[100.0])
     errors = np.array([error for _, error in verdicts[100.0]])
-    assert abs(errors.mean()) < 0.03 and errors.std() < 0.07
+    assert abs(errors.mean()) < 0.03 and errors.std() < 0.05
 
 
-def test_the_filter_off_changes_nothing(single_mass):
-    a = flexarm.simulate(single_mass.with_tip_mass(0.1), flexarm.build_controller(single_mass, "adaptive"), seed=3)
-    b = flexarm.simulate(single_mass.with_tip_mass(0.1),
-                         flexarm.build_controller(single_mass, "adaptive", measurement_filter=None), seed=3)
-    np.testing.assert_array_equal(a.current_command, b.current_command)
+def test_the_default_filter_is_the_papers_on_the_minimum_phase_scheme_only(single_mass, two_mass):
+    """``measurement_filter="auto"``: 100 rad/s on the minimum-phase scheme, none on the
+    general one (whose LQR is designed without it) — bit-identical to saying so."""
+    def currents(arm, **options):
+        ctrl = flexarm.build_controller(arm, "adaptive", **options)
+        return flexarm.simulate(arm.with_tip_mass(0.1), ctrl, seed=3, duration=0.8).current_command
+
+    np.testing.assert_array_equal(currents(single_mass), currents(single_mass, measurement_filter=100.0))
+    assert not np.array_equal(currents(single_mass), currents(single_mass, measurement_filter=None))
+    np.testing.assert_array_equal(currents(two_mass), currents(two_mass, measurement_filter=None))
     with pytest.raises(flexarm.errors.DesignError, match=r"^measurement_filter: expected a corner "
                                                          r"frequency > 0 in rad/s or None, got -1"):
         flexarm.build_controller(single_mass, "adaptive", measurement_filter=-1.0)

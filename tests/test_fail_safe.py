@@ -266,13 +266,13 @@ def test_non_finite_internal_state_is_not_used(single_mass, two_mass):
 
 
 def test_nominal_fallback_restores_the_nominal_gain(single_mass):
-    """Adaptive single-mass arm at 142 g: the estimate is released at 0.25 s; a 0.2 s
-    tip dropout from 0.5 s makes the ``nominal`` fallback put back 54 g."""
+    """Adaptive single-mass arm at 142 g: the estimate is released at 0.2 s (refined at
+    0.24 s); a 0.2 s tip dropout from 0.5 s makes the ``nominal`` fallback put back 54 g."""
     ctrl = flexarm.build_controller(single_mass, "adaptive", safety=SafetySettings(fallback="nominal"))
     result = flexarm.simulate(single_mass.with_tip_mass(0.142), ctrl, duration=0.8,
                               faults=[SensorDropout("tip", 0.5, 0.2)])
     kinds = [e[1] for e in result.controller_events if e[1] != "bad-sample"]
-    assert kinds == ["estimate-released", "fallback"]
+    assert kinds == ["estimate-released", "estimate-refined", "fallback"]
     t_fallback = [e[0] for e in result.controller_events if e[1] == "fallback"][0]
     assert t_fallback == pytest.approx(0.5 + 19 * PERIOD, abs=PERIOD)
     gain = result.signals["gain_kg"]
@@ -298,8 +298,9 @@ def test_estimate_outside_the_configured_range_is_rejected_and_reported(single_m
     result = flexarm.simulate(single_mass.with_tip_mass(0.142), ctrl, duration=0.4)
     assert result.payload_estimate is None
     (t, kind, detail), = result.controller_events
-    assert kind == "estimate-rejected" and t == pytest.approx(0.1 + 0.15, abs=PERIOD)
-    assert detail.startswith("estimate 0.14")
+    # rejected as soon as it is certain (5 %), 0.1 s after the start at the default noise
+    assert kind == "estimate-rejected" and 0.1 + 0.05 <= t <= 0.1 + 0.15
+    assert detail.startswith("estimate 0.14")   # 144.2 g, released 0.1 s after the start
     assert detail.endswith("kg outside the physical range [0.03, 0.08] kg; nominal tuning kept (54 g)")
     assert_array_equal(result.signals["gain_kg"], 0.054)
 
@@ -308,7 +309,8 @@ def test_general_scheme_reports_released_and_inconsistent_estimates(two_mass):
     ctrl = _design("two-mass", "adaptive")
     result = flexarm.simulate(two_mass.with_tip_mass(0.133), ctrl, duration=0.5)
     (t, kind, detail), = result.controller_events
-    assert kind == "estimate-released" and detail.endswith("; gains retuned (poles)")
+    assert kind == "estimate-released"
+    assert detail.endswith("; gains retuned (auto: lqr, the least current noise)")
     assert abs(float(detail.split(" g")[0]) / 133 - 1) < 0.15
     spread = float(detail.split("± ")[1].split(" %")[0]) / 100
     assert spread == pytest.approx(result.payload_estimate_std / result.payload_estimate, rel=0.05)

@@ -57,7 +57,8 @@ def test_step_is_the_code_the_simulation_runs(arm_name, kind, payload, options):
     assert ctrl.payload_estimate == estimate
     assert tuple(tuple(e) for e in ctrl.events) == events
     if kind == "adaptive":
-        assert [e[1] for e in events] == ["estimate-released"]
+        kinds = [e[1] for e in events]   # the minimum-phase scheme refines its estimate
+        assert kinds[0] == "estimate-released" and set(kinds[1:]) <= {"estimate-refined"}
         assert estimate == pytest.approx(payload, rel=0.15)
 
 

@@ -54,8 +54,10 @@ def test_estimator_validation(single_mass):
         PayloadEstimator(single_mass, period=0.003, start=0.1, mass_range=(0.1, 0.01))
 
 
-@pytest.mark.parametrize("method, rtol", [("double-integration", 0.01), ("intermediate", 0.06),
-                                          ("acceleration", 0.06)])
+# (18) and the intermediate form lag behind their 100 rad/s signal filter and parabola fit:
+# at 18 g, under the nominal gain 3x too high until the release, 6.2 % (intermediate)
+@pytest.mark.parametrize("method, rtol", [("double-integration", 0.01), ("intermediate", 0.07),
+                                          ("acceleration", 0.07)])
 @pytest.mark.parametrize("payload", [0.018, 0.054, 0.142])
 def test_closed_loop_estimates_with_exact_sensors(single_mass, method, rtol, payload):
     ctrl = flexarm.build_controller(single_mass, "adaptive", estimator=method)
@@ -74,12 +76,20 @@ def test_double_integration_with_noisy_sensors_and_offset_start(single_mass, pay
 
 
 def test_adaptive_gain_is_nominal_then_retuned(single_mass):
+    """m̂_n is the nominal 54 g until the release, the released estimate until it is
+    refined (its standard deviation within 2 %), then the refined one."""
     ctrl = flexarm.build_controller(single_mass, "adaptive")
     result = flexarm.simulate(single_mass.with_tip_mass(0.142), ctrl, duration=0.5)
     gain = result.signals["gain_kg"]
-    before = result.t < 0.25 - 1e-9
+    (released, kind, text), (refined, kind2, _) = result.controller_events
+    assert (kind, kind2) == ("estimate-released", "estimate-refined")
+    assert 0.1 + 0.05 <= released < refined <= 0.1 + 0.4
+    before = result.t < released - 1e-9
+    between = ~before & (result.t < refined - 1e-9)
     assert_allclose(gain[before], 0.054)
-    assert_allclose(gain[~before], result.payload_estimate)
+    assert_allclose(gain[between], float(text.split(" g")[0]) / 1e3, rtol=1e-3)
+    assert_allclose(gain[~before & ~between], result.payload_estimate)
+    assert abs(result.payload_estimate / 0.142 - 1) < 0.03
     nominal = flexarm.build_controller(single_mass, "nominal")
     assert nominal.payload_estimate is None
     assert_allclose(flexarm.simulate(single_mass, nominal, duration=0.5).signals["gain_kg"], 0.054)

@@ -65,8 +65,8 @@ def test_the_readme_python_blocks_run_and_say_what_they_get(tmp_path, monkeypatc
     namespace: dict = {}
     exec(compile(first, "README.md (Python)", "exec"), namespace)
     estimate, std = namespace["result"].payload_estimate, namespace["result"].payload_estimate_std
-    assert estimate == pytest.approx(0.143, abs=0.0015)     # "≈ 0.143 kg ± 0.002 kg"
-    assert std == pytest.approx(0.002, abs=0.0015)
+    assert estimate == pytest.approx(0.141, abs=0.0015)     # "≈ 0.141 kg ± 0.003 kg"
+    assert std == pytest.approx(0.003, abs=0.0015)
     exec(compile("import flexarm\n" + model, "README.md (model)", "exec"), namespace)
     arm = namespace["arm"]
     np.testing.assert_allclose(arm.natural_frequencies(), [6.014, 40.012], atol=6e-4)

@@ -66,9 +66,13 @@ def _estimate(capsys, arm: str, log: Path, out: Path, *extra: str) -> dict:
 
 # -- round trip ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
-@pytest.mark.parametrize("name, arm, release", [("single", "single-mass", "time"),
-                                                ("two", "two-mass", "consistent")])
-def test_round_trip_gives_the_runs_estimate(logs, tmp_path, capsys, suffix, name, arm, release):
+@pytest.mark.parametrize("name, arm, release, released_at, refined_at, traced", [
+    # single-mass: released once within 5 % (0.098 s after the start), refined within 2 %
+    ("single", "single-mass", "time", 0.198, 0.231, 44),
+    # two-mass: the first sample 0.15 s after the start at 0.1 s
+    ("two", "two-mass", "consistent", 0.252, None, 51)])
+def test_round_trip_gives_the_runs_estimate(logs, tmp_path, capsys, suffix, name, arm, release,
+                                            released_at, refined_at, traced):
     folder, records = logs
     expected = records[name]["payload_estimate_kg"]
     assert expected is not None
@@ -77,10 +81,11 @@ def test_round_trip_gives_the_runs_estimate(logs, tmp_path, capsys, suffix, name
     assert report["estimator"]["release"] == release
     assert report["estimate_kg"] == pytest.approx(expected, rel=1e-9, abs=0)
     assert report["estimate_g"] == pytest.approx(expected * 1e3, rel=1e-9, abs=0)
-    assert report["released_at_s"] == pytest.approx(0.252)  # first sample 0.15 s after 0.1 s
+    assert report["released_at_s"] == pytest.approx(released_at)
+    assert report["refined_at_s"] == (None if refined_at is None else pytest.approx(refined_at))
     assert report["rejected"] is None and report["rejected_at_s"] is None
     trace = report["trace"]
-    assert len(trace["t_s"]) == len(trace["running_estimate_kg"]) == 51  # 0.102 ... 0.252 s
+    assert len(trace["t_s"]) == len(trace["running_estimate_kg"]) == traced  # 0.102 s on
     assert trace["running_estimate_kg"][-1] == report["estimate_kg"]
 
 
@@ -162,11 +167,12 @@ def test_estimate_prints_the_estimate_and_the_trace(logs, capsys):
     out = capsys.readouterr().out
     expected = records["single"]["payload_estimate_kg"]
     assert f"estimate         {expected * 1e3:.4f} g ({expected!r} kg)\n" in out
-    assert "released at      0.252 s (after 85 samples)\n" in out
-    assert ("estimator        double-integration (19), motion starting at 0.1 s, released "
-            "0.15 s after the start") in out
+    assert "released at      0.198 s\nrefined at       0.231 s (after 78 samples)\n" in out
+    assert ("estimator        double-integration (19), motion starting at 0.1 s, released once "
+            "its standard deviation is within 5 %, no earlier than 0.05 s after the start; then "
+            "refined once within 2 % (or 0.4 s after the start)") in out
     assert "run estimate     " in out and "relative difference 0)" in out
-    assert "running estimate (one sample in 3, and the last; --json has all 51):" in out
+    assert "running estimate (one sample in 2, and the last; --json has all 44):" in out
 
 
 def test_estimate_plot(logs, tmp_path, capsys):

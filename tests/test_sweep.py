@@ -186,8 +186,9 @@ def test_random_scenarios_are_reproducible_and_in_range():
 
 
 def test_sweep_scatter_figure(tmp_path):
+    # payloads the nominal controller (100 rad/s filter: stable above ~41 g) also holds
     table = run_batch(random_scenarios("single-mass", ["nominal", "adaptive"], samples=3,
-                                       payloads=[0.03, 0.1], friction_scales=[1.0, 2.0]),
+                                       payloads=[0.045, 0.1], friction_scales=[1.0, 2.0]),
                       workers=1)
     figure = sweep_scatter_figure(table)
     axes = figure.axes

@@ -438,15 +438,24 @@ def _release_rule(settings: dict) -> str:
     if "start" in settings:
         words += f", motion starting at {settings['start']:g} s"
     after = settings.get("release_after")
-    if settings.get("release") == "time" and after is not None:
+    uncertainty = settings.get("max_uncertainty")
+    gated = isinstance(uncertainty, float) and uncertainty > 0
+    if settings.get("release") == "time" and after is not None and gated:
+        words += (f", released once its standard deviation is within {100 * uncertainty:g} %, "
+                  f"no earlier than {after:g} s after the start")
+        gated = False
+    elif settings.get("release") == "time" and after is not None:
         words += f", released {after:g} s after the start"
     elif settings.get("release") == "consistent" and after is not None:
         words += f", released once consistent, no earlier than {after:g} s after the start"
         if "max_time" in settings:
             words += f" and at the latest {settings['max_time']:g} s after it"
-    uncertainty = settings.get("max_uncertainty")
-    if isinstance(uncertainty, float) and uncertainty > 0:
+    if gated:
         words += f", if its standard deviation is within {100 * uncertainty:g} %"
+    refine = settings.get("refine_to")
+    if isinstance(refine, float) and refine > 0:
+        words += (f"; then refined once within {100 * refine:g} % (or "
+                  f"{settings.get('max_time', math.nan):g} s after the start)")
     return words
 
 
@@ -502,7 +511,11 @@ def _cmd_estimate(args) -> int:
     print(f"{'estimator':16s} {_release_rule(settings)}")
     if outcome.status == "released":
         print(f"{'estimate':16s} {outcome.estimate * 1e3:.4f} g ({outcome.estimate!r} kg)")
-        print(f"{'released at':16s} {outcome.released_at:g} s (after {outcome.samples} samples)")
+        if outcome.refined_at is None:
+            print(f"{'released at':16s} {outcome.released_at:g} s (after {outcome.samples} samples)")
+        else:
+            print(f"{'released at':16s} {outcome.released_at:g} s")
+            print(f"{'refined at':16s} {outcome.refined_at:g} s (after {outcome.samples} samples)")
     elif outcome.status == "rejected":
         print(f"{'estimate':16s} none: rejected at {outcome.rejected_at:g} s, {outcome.rejected}")
     else:
@@ -518,7 +531,8 @@ def _cmd_estimate(args) -> int:
         "estimator": settings, "status": outcome.status,
         "estimate_kg": outcome.estimate,
         "estimate_g": None if outcome.estimate is None else outcome.estimate * 1e3,
-        "released_at_s": outcome.released_at, "rejected_at_s": outcome.rejected_at,
+        "released_at_s": outcome.released_at, "refined_at_s": outcome.refined_at,
+        "rejected_at_s": outcome.rejected_at,
         "rejected": outcome.rejected, "samples_used": outcome.samples,
         "trace": {"t_s": outcome.t.tolist(), "running_estimate_kg": outcome.running.tolist()},
     }

@@ -63,13 +63,14 @@ import math
 
 import numpy as np
 
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 from ..jit import Block, inline, jit, pack, part
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
-           "estimator_reset", "estimator_done"]
+           "estimator_reset", "estimator_done",
+           "estimator_refined"]
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
 RELEASE_RULES = ("time", "consistent")
@@ -89,12 +90,12 @@ REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTA
 # part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
  CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY) = range(16)
+ MAX_UNCERTAINTY, REFINE_TO) = range(17)
 D_SCALARS, D_ROW_A, D_FIT, D_FILTER = range(4)
 # state: part 0 the scalars below, then the arrays
 (ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
  REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
- HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY) = range(20)
+ HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT) = range(23)
 S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
 
 
@@ -135,6 +136,10 @@ class PayloadEstimator(Block):
     max_uncertainty
         Largest relative standard deviation of a released estimate (default 0.05);
         0: released by the rule alone, however uncertain (the paper's behaviour).
+    refine_to
+        After the release, identification goes on and the running estimate replaces the
+        released one once its relative standard deviation is within ``refine_to``, or
+        at ``max_time`` (:attr:`refined_at`); 0 (default): the released estimate is final.
 
     Attributes
     ----------
@@ -150,7 +155,8 @@ class PayloadEstimator(Block):
                  subtract_rest_force: bool = False, rest_samples: int = 16,
                  release: str = "time", consistency_samples: int = 10,
                  consistency_tolerance: float = 0.03, max_time: float = 0.4,
-                 regression: str = "compliance", max_uncertainty: float = 0.05) -> None:
+                 regression: str = "compliance", max_uncertainty: float = 0.05,
+                 refine_to: float = 0.0) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -195,7 +201,10 @@ class PayloadEstimator(Block):
         self.max_uncertainty = float(max_uncertainty)
         self.n = arm.n
         unknowns = _UNKNOWNS[method]
-        scalars = np.zeros(16)
+        self.refine_to = positive_number("estimator.refine_to", refine_to, error=DesignError,
+                                         allow_zero=True, unit="(relative standard deviation; 0: off)")
+        scalars = np.zeros(17)
+        scalars[REFINE_TO] = self.refine_to
         scalars[COMPLIANCE] = regression == "compliance"
         scalars[MAX_UNCERTAINTY] = self.max_uncertainty
         scalars[METHOD] = _METHOD_CODES[method]
@@ -217,7 +226,7 @@ class PayloadEstimator(Block):
                                           period=period, n=arm.n)
         self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
                                   signal_filter.parameters)
-        self.state, _ = pack(np.zeros(20), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
+        self.state, _ = pack(np.zeros(23), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
                              np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
                              np.zeros(unknowns), np.zeros(consistency_samples),
                              np.zeros(7 * unknowns + 2 * unknowns * unknowns))
@@ -248,6 +257,14 @@ class PayloadEstimator(Block):
         return self._scalar(UNCERTAINTY) if self._scalar(HAS_RUNNING) else None
 
     @property
+    def residual_std(self) -> float | None:
+        """Standard deviation of the fit's residuals, or ``None``: for (19) solved for the
+        compliance the regressand is the raw tip angle, so this is the tip sensor's noise
+        [rad] (plus what the model leaves unexplained)."""
+        value = self._scalar(RESIDUAL_STD)
+        return value if self._scalar(HAS_RUNNING) and math.isfinite(value) else None
+
+    @property
     def estimate_std(self) -> float | None:
         """Standard deviation of the released estimate [kg], or ``None``."""
         estimate = self.estimate
@@ -256,7 +273,13 @@ class PayloadEstimator(Block):
     @property
     def released_at(self) -> float | None:
         """When the estimate was released or rejected [s], or ``None``."""
-        return self._scalar(RELEASED_AT) if self.done else None
+        return self._scalar(RELEASED_AT) if self.done or self._scalar(HAS_ESTIMATE) else None
+
+    @property
+    def refined_at(self) -> float | None:
+        """When a released estimate was refined (``refine_to``) [s], or ``None``."""
+        value = self._scalar(REFINED_AT)
+        return value if value != 0.0 else None
 
     @property
     def rejected(self) -> str | None:
@@ -312,7 +335,13 @@ def estimator_reset(state):
 def estimator_done(state):
     """True once the estimate has been released or rejected."""
     s = part(state, S_SCALARS)
-    return s[HAS_ESTIMATE] != 0.0 or s[REJECTED] != REJECT_NONE
+    return s[FINAL] != 0.0 or s[REJECTED] != REJECT_NONE
+
+
+@inline
+def estimator_refined(state):
+    """True once a released estimate has been refined (its value may have changed)."""
+    return part(state, S_SCALARS)[REFINED_AT] != 0.0
 
 
 @jit
@@ -392,13 +421,14 @@ def _first_unknown(m, r, u, x):
 @jit
 def _solve(u, normal, rhs, target_squares, samples, scratch):
     """The first unknown of the normal equations (equilibrated, refused above a condition
-    number of 1e12) and its variance from the residuals: ``(value, variance, ok)``."""
+    number of 1e12), its variance from the residuals and the residuals' standard deviation:
+    ``(value, variance, residual_std, ok)``."""
     for i in range(u):
         if not math.isfinite(rhs[i]):
-            return math.nan, math.nan, False
+            return math.nan, math.nan, math.nan, False
         for j in range(u):
             if not math.isfinite(normal[i * u + j]):
-                return math.nan, math.nan, False
+                return math.nan, math.nan, math.nan, False
     scale = scratch[:u]
     scaled_rhs = scratch[u:2 * u]
     x = scratch[2 * u:3 * u]
@@ -409,7 +439,7 @@ def _solve(u, normal, rhs, target_squares, samples, scratch):
     for i in range(u):
         scale[i] = math.sqrt(normal[i * u + i])
         if scale[i] == 0.0:
-            return math.nan, math.nan, False
+            return math.nan, math.nan, math.nan, False
     for i in range(u):
         scaled_rhs[i] = rhs[i] / scale[i]
         unit[i] = 1.0 if i == 0 else 0.0
@@ -417,7 +447,7 @@ def _solve(u, normal, rhs, target_squares, samples, scratch):
             scaled[i, j] = normal[i * u + j] / (scale[i] * scale[j])
             copy[i, j] = scaled[i, j]
     if _condition(scaled, u) > 1e12:
-        return math.nan, math.nan, False
+        return math.nan, math.nan, math.nan, False
     _first_unknown(scaled, scaled_rhs, u, x)
     # residual sum of squares at the optimum: Σy² − βᵀ Xᵀy (β = x / scale)
     residual = target_squares
@@ -425,8 +455,8 @@ def _solve(u, normal, rhs, target_squares, samples, scratch):
         residual -= x[i] / scale[i] * rhs[i]
     inverse00 = _first_unknown(copy, unit, u, y) / (scale[0] * scale[0])   # (XᵀX)⁻¹₀₀
     dof = samples - u
-    variance = max(residual, 0.0) / dof * inverse00 if dof > 0 else math.inf
-    return x[0] / scale[0], variance, True
+    mean_square = max(residual, 0.0) / dof if dof > 0 else math.inf
+    return x[0] / scale[0], mean_square * inverse00, math.sqrt(mean_square), True
 
 
 @jit
@@ -510,6 +540,23 @@ def _release(p, s, t):
         s[ESTIMATE] = value
         s[HAS_ESTIMATE] = 1.0
     s[RELEASED_AT] = t
+    if p[REFINE_TO] == 0.0 or s[HAS_ESTIMATE] == 0.0:
+        s[FINAL] = 1.0
+
+
+@jit
+def _refine(p, s, t, elapsed):
+    """After a release with ``refine_to``: the running estimate replaces the released one
+    once its relative standard deviation is within ``refine_to``, or at ``max_time``
+    (if it is then within the range)."""
+    value = s[RUNNING]
+    certain = s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[REFINE_TO]
+    if not certain and elapsed < p[MAX_TIME] - 1e-12:
+        return
+    if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
+        s[ESTIMATE] = value
+        s[REFINED_AT] = t
+    s[FINAL] = 1.0
 
 
 @jit
@@ -563,7 +610,7 @@ def estimator_update(d, state, t, motor_angle, masses):
                 s[OFFSET] = force
         s[PREVIOUS_F] = force - s[OFFSET]
     _accumulate(d, state, force - s[OFFSET], tip, t - start)
-    first, variance, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
+    first, variance, residual_std, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
                                  s[TARGET_SQUARES], s[SAMPLES], part(state, S_SCRATCH))
     if p[COMPLIANCE] != 0.0:  # m = 1/c, std(m)/m = std(c)/c
         running = 1.0 / first if first != 0.0 else math.nan
@@ -573,6 +620,7 @@ def estimator_update(d, state, t, motor_angle, masses):
     s[RUNNING] = running
     s[HAS_RUNNING] = 1.0 if ok else 0.0
     s[UNCERTAINTY] = math.sqrt(variance) / abs(first) if ok else math.inf
+    s[RESIDUAL_STD] = residual_std if ok else math.nan
     history = part(state, S_HISTORY)
     samples = int(p[CONSISTENCY_SAMPLES])
     if s[HISTORY_N] < samples:  # oldest first; short, so shifted rather than a ring
@@ -583,6 +631,9 @@ def estimator_update(d, state, t, motor_angle, masses):
             history[i] = history[i + 1]
         history[samples - 1] = running if ok else math.nan
     elapsed = t - start
+    if s[HAS_ESTIMATE] != 0.0:
+        _refine(p, s, t, elapsed)
+        return
     if elapsed < p[RELEASE_AFTER] - 1e-12:
         return
     agreed = p[TIME_RELEASE] != 0.0 or _consistent(p, s, history)

@@ -145,7 +145,7 @@ def design_report(arm: Arm, controller) -> dict:
         })
 
         def retuned(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), retune(arm, gains, mass, method=method))
+            return closed_loop_poles(arm.with_tip_mass(mass), controller.retuned_gains_for(mass))
 
         def unadapted(mass):
             return closed_loop_poles(arm.with_tip_mass(mass), gains)
@@ -155,6 +155,9 @@ def design_report(arm: Arm, controller) -> dict:
 
         if method == "poles":
             retune_note = "pole placement keeps every pole exactly in the design model"
+        elif method in ("auto", "lqr"):
+            retune_note = ("the LQR redesigned for a heavy estimate (retune=auto/lqr) moves the "
+                           "poles away from the nominal design's, on purpose: less current noise")
         design, ratio = loop, controller.outer_ratio
 
         def sampled(mass, gains_for):
@@ -162,7 +165,7 @@ def design_report(arm: Arm, controller) -> dict:
                                         outer_ratio=ratio)
 
         def sampled_retuned(mass):
-            return sampled(mass, lambda m: retune(arm, gains, m, method=method))
+            return sampled(mass, controller.retuned_gains_for)
 
         def sampled_unadapted(mass):
             return sampled(mass, lambda m: gains)
@@ -186,14 +189,16 @@ def design_report(arm: Arm, controller) -> dict:
 
         retune_note = "retuning m_n keeps the tip dynamics (8) exactly"
         gc_filter = DiscreteFilter.from_tf(gc)
+        alpha = controller.measurement_filter.alpha  # the loop that runs filters the angles
 
         def sampled_retuned(mass):
             return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
-                                              gc_filter=gc_filter, gain=mass)
+                                              gc_filter=gc_filter, gain=mass, filter_alpha=alpha)
 
         def sampled_unadapted(mass):
             return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
-                                              gc_filter=gc_filter, gain=arm.tip_mass)
+                                              gc_filter=gc_filter, gain=arm.tip_mass,
+                                              filter_alpha=alpha)
     low, high, whole = payload_range(arm, retuned)
     ulow, uhigh, uwhole = payload_range(arm, unadapted)
     report["payload_range_kg"] = {

@@ -510,6 +510,9 @@ class OfflineEstimate:
         The running-estimate trace: every fed sample from the motion's start (the
         estimator's ``start``) [s], and the running estimate after it [kg] (NaN while
         there is none).
+    refined_at
+        When a released estimate was refined (the estimator's ``refine_to``) [s], or
+        ``None``; ``estimate`` is then the refined one.
     """
 
     status: str
@@ -520,6 +523,7 @@ class OfflineEstimate:
     samples: int
     t: np.ndarray
     running: np.ndarray
+    refined_at: float | None = None
 
 
 def offline_estimator(arm, *, estimator: str | None = None, start: float | None = None,
@@ -547,7 +551,7 @@ def offline_estimator(arm, *, estimator: str | None = None, start: float | None 
 
 #: Settings of an estimator reported by :func:`estimator_settings` (those it has).
 SETTINGS = ("method", "release", "start", "release_after", "max_time", "consistency_samples",
-            "consistency_tolerance", "mass_range", "regression", "max_uncertainty")
+            "consistency_tolerance", "mass_range", "regression", "max_uncertainty", "refine_to")
 
 
 def estimator_settings(estimator) -> dict:
@@ -586,11 +590,11 @@ def estimate_from_log(estimator, log: RunLog) -> OfflineEstimate:
         if estimator.done:
             break
     trace_t, trace = np.array(times, dtype=float), np.array(running, dtype=float)
-    if not estimator.done:
+    if not estimator.done and estimator.estimate is None:  # (released, not yet refined: released)
         return OfflineEstimate("incomplete", None, None, None, None, samples, trace_t, trace)
     if estimator.estimate is not None:
         return OfflineEstimate("released", estimator.estimate, estimator.released_at, None, None,
-                               samples, trace_t, trace)
+                               samples, trace_t, trace, getattr(estimator, "refined_at", None))
     return OfflineEstimate("rejected", None, None, estimator.released_at, estimator.rejected,
                            samples, trace_t, trace)
 

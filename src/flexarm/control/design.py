@@ -5,16 +5,16 @@ from __future__ import annotations
 import dataclasses
 
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
-from ..adapt.retune import RETUNE_METHODS
 from ..adapt.supervisor import SupervisorSettings
 from ..determinism import one_blas_thread
-from ..errors import DesignError, describe
+from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm, Maneuver
 from .feedback import closed_loop_poles, lqr_design
 from .sampled_loop import tune_on_sampled_loop
-from .general import GeneralController
+from .general import GENERAL_RETUNE_METHODS, GeneralController
 from .guard import SafetySettings
-from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
+from .measurement_filter import MeasurementFilter
+from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_for_filter
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 
@@ -27,10 +27,11 @@ FEEDBACK_KINDS = ("lqr", "sampled")
 @one_blas_thread
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
-                     estimator: str | None = None, release_after: float = 0.15,
+                     estimator: str | None = None, release_after: float | None = None,
                      regression: str = "compliance", max_uncertainty: float = 0.05,
-                     measurement_filter: float | None = None,
-                     motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD = PAPER_TIP_PD,
+                     measurement_filter: float | str | None = "auto",
+                     noise_budget: float | None = 0.8, refine_to: float | None = None,
+                     motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD | None = None,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
                      retune: str | None = None, feedback: str | None = None,
@@ -69,13 +70,35 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         release at ``release_after``).
     measurement_filter
         Corner frequency [rad/s] of a first-order low-pass filter of the measured angles
-        before the tip loop and the estimator use them (the paper filtered its camera at
-        100 rad/s; :mod:`~flexarm.control.measurement_filter`), or ``None``.
+        before the tip loop uses them (the paper filtered its camera at 100 rad/s;
+        :mod:`~flexarm.control.measurement_filter`), or ``None``. ``"auto"``: 100 rad/s
+        on the minimum-phase scheme (it cuts the current noise of 1 mrad of sensor noise
+        from 1.7 to 0.57 A, docs/estimation.md), none on the general scheme (whose LQR
+        is designed without it).
+    noise_budget
+        Minimum-phase scheme, adaptive: the retuned gain is limited so that the sensor
+        noise the estimator measures makes at most this fraction of the amplifier's
+        current limit as current noise (standard deviation;
+        :func:`~flexarm.control.minimum_phase.noise_limited_gain`), or ``None``.
+    refine_to
+        Minimum-phase scheme: after the release the identification goes on, and the
+        controller retunes once more when the estimate's relative standard deviation is
+        within ``refine_to`` (or at the end of the identification, 0.4 s); 0: the
+        released estimate is final (the paper's). Default: 0.02 with the early release
+        below, else 0.
     release_after
-        Identification time after the motion starts [s] (0.15 in the paper); for the
-        general scheme the earliest release of a *consistent* (18) estimate.
+        Earliest release of the estimate after the motion starts [s]. Default: 0.05 s
+        on the minimum-phase scheme with (19) solved for the compliance and an
+        uncertainty limit — the estimate is released as soon as it is certain to
+        ``max_uncertainty``, which matters when the nominal tuning is unstable for the
+        payload (Fig. 14) —, else 0.15 s (the paper's release of (19); on the general
+        scheme the earliest release of a *consistent* estimate): the other estimators'
+        stated uncertainty is optimistic (their filtered residuals are not white).
     motor_loop, pd
-        Inner-loop compensators (Fig. 3) and tip PD (27).
+        Inner-loop compensators (Fig. 3) and tip PD. ``pd=None``: the paper's (27), its
+        gain ``Kp`` re-tuned for the measurement filter when there is one so that the
+        loop that runs keeps the paper's damping
+        (:func:`~flexarm.control.minimum_phase.tip_pd_for_filter`: ×0.75 at 100 rad/s).
     friction_sign
         Friction compensation at rest, see :mod:`flexarm.control.motor_loop`.
     transition
@@ -89,8 +112,12 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     outer_ratio
         General scheme: outer-loop period in inner periods (2 → 6 ms).
     retune
-        General scheme: ``"poles"`` (pole placement in the design model, 5.2.2;
-        default), ``"law"`` ((35)–(36), exact only for one mass,
+        General scheme: ``"auto"`` (default: of ``"poles"`` and ``"lqr"`` the one whose
+        sampled loop makes the least current noise from sensor noise on the estimated
+        arm — at 1 mrad it keeps the two-mass arm stable at 133 and 162 g, where pole
+        placement saturates; docs/estimation.md), ``"poles"`` (pole placement in the
+        design model, 5.2.2), ``"lqr"`` (a new LQR design for the estimate),
+        ``"law"`` ((35)–(36), exact only for one mass,
         unstable below ≈ 31 g on the two-mass arm) or ``"sampled"`` (re-tune on the
         sampled loop at the switch: 0.2–1 s of computation, for simulation studies).
     feedback
@@ -140,11 +167,23 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if feedback not in FEEDBACK_KINDS:
         raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)}, got {describe(feedback)}")
     if retune is None:
-        retune = "poles"
-    if retune not in RETUNE_METHODS + ("sampled",):
-        raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS + ('sampled',))}, "
+        retune = "auto"
+    if retune not in GENERAL_RETUNE_METHODS:
+        raise DesignError(f"retune: expected one of {', '.join(GENERAL_RETUNE_METHODS)}, "
                           f"got {describe(retune)}")
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
+    if measurement_filter == "auto":
+        measurement_filter = None if general else 100.0
+    # early release and refinement only where the stated uncertainty is honest (white residuals)
+    honest = (not general and estimator == "double-integration" and regression == "compliance"
+              and bool(max_uncertainty))
+    if release_after is None:
+        release_after = 0.05 if honest else 0.15
+    if refine_to is None:
+        refine_to = 0.02 if honest else 0.0
+    if noise_budget is not None:
+        noise_budget = positive_number("noise_budget", noise_budget, error=DesignError,
+                                       unit="(fraction of the current limit)")
     if general:
         return _general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
                         settle_time=settle_time, estimator=estimator, release_after=release_after,
@@ -161,10 +200,17 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if controller == "adaptive":
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, mass_range=safety.mass_range,
-                                   regression=regression, max_uncertainty=max_uncertainty)
+                                   regression=regression, max_uncertainty=max_uncertainty,
+                                   refine_to=refine_to)
+    if pd is None:
+        alpha = MeasurementFilter(measurement_filter, period=loop.period, n=arm.n).alpha
+        pd = PAPER_TIP_PD if alpha is None else tip_pd_for_filter(
+            arm, PAPER_TIP_PD, design=motor_loop, filter_alpha=alpha, period=loop.period)
     return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
                                   estimator=payload, settle_time=settle_time, safety=safety,
-                                  measurement_filter=measurement_filter)
+                                  measurement_filter=measurement_filter,
+                                  noise_budget=None if noise_budget is None
+                                  else noise_budget * arm.motor.current_limit)
 
 
 def default_state_weight(n: int):

@@ -56,7 +56,7 @@ from ..jit import inline, jit, part, view
 from ..model.arm import Arm
 from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN,
                          S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, Controller)
-from .feedback import FeedbackDesign, closed_loop_poles
+from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
 from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
@@ -65,9 +65,15 @@ from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
-from .sampled_loop import tune_on_sampled_loop
+from .sampled_loop import general_scheme_noise_gain, tune_on_sampled_loop
 
 __all__ = ["GeneralController", "general_step"]
+
+#: How the feedback is retuned for the estimate: (35)–(36) ``"law"``, pole placement
+#: ``"poles"`` (5.2.2), a new LQR design (13) for the estimated arm ``"lqr"``, the one of
+#: those two whose loop makes the least current noise ``"auto"``, or re-tuning on the
+#: sampled loop ``"sampled"``.
+GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX = range(8)
@@ -108,8 +114,13 @@ class GeneralController(Controller):
         Payload estimator (required when ``adaptive``).
     retune_method
         ``"law"`` ((35)–(36)), ``"poles"`` (pole placement in the design model (14),
-        5.2.2) or ``"sampled"`` (re-tune the gains on the sampled loop of the arm carrying
-        the estimate, towards ``target_poles``; 0.2–1 s of computation at the switch).
+        5.2.2), ``"lqr"`` (a new LQR design (13) for the arm carrying the estimate),
+        ``"auto"`` (of ``"poles"`` and ``"lqr"`` the one whose sampled loop on that arm
+        turns sensor noise into the least current noise,
+        :func:`~flexarm.control.sampled_loop.general_scheme_noise_gain`; unstable loops
+        count as infinite) or ``"sampled"`` (re-tune the gains on the sampled loop of the
+        arm carrying the estimate, towards ``target_poles``; 0.2–1 s of computation at
+        the switch).
     target_poles
         Closed-loop poles the ``"sampled"`` retuning aims at (default: those of
         ``feedback`` in the design model).
@@ -139,8 +150,8 @@ class GeneralController(Controller):
                  measurement_filter: float | None = None) -> None:
         if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
             raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
-        if retune_method not in RETUNE_METHODS + ("sampled",):
-            raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS + ('sampled',))}, "
+        if retune_method not in GENERAL_RETUNE_METHODS:
+            raise DesignError(f"retune: expected one of {', '.join(GENERAL_RETUNE_METHODS)}, "
                               f"got {describe(retune_method)}")
         if adaptive and estimator is None:
             raise DesignError("adaptive controller: an estimator is required")
@@ -157,6 +168,8 @@ class GeneralController(Controller):
         self.adaptive = bool(adaptive)
         self.estimator = estimator if adaptive else None
         self.retune_method = retune_method
+        #: The method ``"auto"`` chose at the last retuning (else ``None``).
+        self.retune_used: str | None = None
         self.start = float(start)
         self.settings = supervisor or SupervisorSettings()
         relative = QuasiParabolicProfile(distance=profile.distance, duration=profile.duration,
@@ -265,25 +278,49 @@ class GeneralController(Controller):
     @one_blas_thread
     def service(self) -> None:
         """The gains for the just released estimate (the kernel then resumes)."""
-        self._pending[:] = self.retuned_gains_for(self.estimator.estimate)
+        gains, self.retune_used = self._retuned(self.estimator.estimate, self.retune_method)
+        self._pending[:] = gains
         self._own[PENDING_READY] = 1.0
 
     def retuned_gains_for(self, estimate: float) -> np.ndarray:
         """The feedback gains the ``retune_method`` gives for a tip-mass ``estimate`` [kg]."""
-        if self.retune_method == "sampled":
+        return self._retuned(estimate, self.retune_method)[0]
+
+    def _retuned(self, estimate: float, method: str) -> tuple[np.ndarray, str]:
+        """``(gains, method used)``; ``"auto"`` chooses by the current noise."""
+        if method == "auto":
+            arm = self.arm.with_tip_mass(estimate)
+            best = None
+            for candidate in ("poles", "lqr"):
+                gains = self._retuned(estimate, candidate)[0]
+                noise = general_scheme_noise_gain(arm, gains, design=self.motor_loop.design,
+                                                  outer_ratio=self.outer_ratio)
+                if best is None or noise < best[0]:
+                    best = (noise, gains, candidate)
+            return best[1], best[2]
+        if method == "lqr":
+            design = self.feedback
+            return lqr_design(self.arm.with_tip_mass(estimate), design.state_weight,
+                              design.input_weight).gains, method
+        if method == "sampled":
             return tune_on_sampled_loop(
                 self.arm.with_tip_mass(estimate), self.feedback.gains,
                 design=self.motor_loop.design, target_poles=self.target_poles,
-                outer_ratio=self.outer_ratio)
-        return retune(self.arm, self.feedback.gains, estimate, method=self.retune_method,
-                      target_poles=self._design_poles)
+                outer_ratio=self.outer_ratio), method
+        return retune(self.arm, self.feedback.gains, estimate, method=method,
+                      target_poles=self._design_poles), method
+
+    def _retune_text(self) -> str:
+        if self.retune_method == "auto" and self.retune_used is not None:
+            return f"auto: {self.retune_used}, the least current noise"
+        return self.retune_method
 
     def estimate_event(self, estimate: float | None, rejected: str | None,
                        uncertainty: float = math.nan) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the tuning switches."""
         if estimate is not None:
             return ("estimate-released", f"{self._estimate_text_of(estimate, uncertainty)}; "
-                                         f"gains retuned ({self.retune_method})")
+                                         f"gains retuned ({self._retune_text()})")
         return "estimate-rejected", (f"{rejected}; nominal tuning kept "
                                      f"({self.arm.tip_mass * 1e3:.4g} g)")
 

@@ -99,9 +99,11 @@ GOOD = 11  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
 
 # event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
+GAIN_LIMITED, ESTIMATE_REFINED = 6, 7
 EVENT_NAMES = {BAD_SAMPLE: "bad-sample", FALLBACK: "fallback",
                NON_FINITE_OUTPUT: "non-finite-output", ESTIMATE_RELEASED: "estimate-released",
-               ESTIMATE_REJECTED: "estimate-rejected"}
+               ESTIMATE_REJECTED: "estimate-rejected", GAIN_LIMITED: "gain-limited",
+               ESTIMATE_REFINED: "estimate-refined"}
 # why a fallback happened
 WHY_MOTOR, WHY_BAD, WHY_MOTOR_REFERENCE, WHY_CURRENT = 0, 1, 2, 3
 _OUTPUTS = ("motor reference", "current")
@@ -364,6 +366,26 @@ def log_estimate(log, t, released, estimate, reason, value):
             log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_REJECTED, reason, value
 
 
+@jit
+def log_gain_limited(log, t, estimate, gain, noise, predicted, budget):
+    """Record that the retuned gain was limited to ``gain`` [kg] below the ``estimate``
+    [kg] because the sensor ``noise`` [rad] would make ``predicted`` [A] (std) of current
+    noise at the full gain, more than the ``budget`` [A]."""
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, GAIN_LIMITED, estimate, gain
+        log[row, 4], log[row, 5], log[row, 6] = noise, predicted, budget
+
+
+@jit
+def log_refined(log, t, estimate, uncertainty):
+    """Record that the released estimate was refined to ``estimate`` [kg] (relative
+    standard deviation ``uncertainty``) and the controller retuned for it."""
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, ESTIMATE_REFINED, estimate, uncertainty
+
+
 @inline
 def log_status(log):
     """1 (:data:`flexarm.control.controller.STATUS_LOG`) when the log is half full."""
@@ -380,7 +402,7 @@ class EventLog:
 
     def __init__(self, n: int, capacity: int = 256) -> None:
         self.channels = ["motor"] + [f"mass{i}" for i in range(1, n + 1)]
-        self.array = np.zeros((capacity + 1, max(6, 2 + 3 * (n + 1))))
+        self.array = np.zeros((capacity + 1, max(7, 2 + 3 * (n + 1))))
 
     @property
     def pending(self) -> int:
@@ -415,6 +437,14 @@ class EventLog:
                     kept = "nothing to hold" if math.isnan(held) else f"held {held:.6g}"
                     parts.append(f"{name} read {row[3 + 3 * c]!r}, {kept}")
             return "; ".join(parts)
+        if kind == ESTIMATE_REFINED:
+            return (f"{row[2] * 1e3:.4g} g ± {100 * row[3]:.2g} %; retuned for the refined "
+                    "estimate")
+        if kind == GAIN_LIMITED:
+            return (f"m̂_n retuned to {row[3] * 1e3:.4g} g, not to the estimate "
+                    f"{row[2] * 1e3:.4g} g: with the sensor noise the fit shows "
+                    f"({row[4] * 1e3:.2g} mrad) the full gain would make {row[5]:.2g} A of "
+                    f"current noise (std), more than the {row[6]:.2g} A allowed")
         if kind == NON_FINITE_OUTPUT:
             return (f"{_OUTPUTS[int(row[2])]} was {row[3]!r}; not used, the motor is "
                     "brought to rest")

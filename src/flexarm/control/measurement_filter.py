@@ -58,6 +58,11 @@ class MeasurementFilter(Block):
         self.parameters = d
         self.state = np.zeros(1 + n + 1)
 
+    @property
+    def alpha(self) -> float | None:
+        """The pole ``e^{−ω_c T}`` of the discrete filter, or ``None`` when off."""
+        return None if self.cutoff is None else float(self.parameters[ALPHA])
+
     def reset(self) -> None:
         self.state[:] = 0.0
 

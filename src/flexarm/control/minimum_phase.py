@@ -38,9 +38,10 @@ import control
 import numpy as np
 
 from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
-                                       REJECTED_VALUE, UNCERTAINTY, RUNNING, S_SCALARS, PayloadEstimator,
-                                       estimator_done, estimator_update)
-from ..errors import DesignError, describe
+                                       REJECTED_VALUE, RESIDUAL_STD, UNCERTAINTY, RUNNING,
+                                       S_SCALARS, PayloadEstimator, estimator_done,
+                                       estimator_refined, estimator_update)
+from ..errors import DesignError, describe, positive_number
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
 from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_FILTER,
@@ -48,18 +49,21 @@ from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, S_ESTIM
 from .discrete import DiscreteFilter, filter_step
 from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_status)
+                    guard_screen, guard_screened, log_estimate, log_gain_limited,
+                    log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_loop import MotorLoop, motor_loop_step
 from .profiles import ParabolicProfile, parabolic_at
+from .sampled_loop import current_noise_gain
 
-__all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController", "minimum_phase_step"]
+__all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController", "minimum_phase_step",
+           "noise_limited_gain", "tip_pd_for_filter"]
 
 # own design scalars; parts after the common ones
-ADAPTIVE, NOMINAL_MASS, ROW_B = range(3)
-D_PROFILE, D_GC_B, D_GC_A, D_ROW_A = range(6, 10)
+ADAPTIVE, NOMINAL_MASS, ROW_B, NOISE_BUDGET = range(4)
+D_PROFILE, D_GC_B, D_GC_A, D_ROW_A, D_NOISE_MASS, D_NOISE_GAIN = range(6, 12)
 # own state scalars (the signals among them); parts after the common ones
-GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE = range(7)
+GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE, RETUNED = range(8)
 S_GC_Z = 5
 
 
@@ -100,6 +104,52 @@ def _lead_from_tustin(gain: float, zero: float, pole: float, period: float) -> L
 PAPER_TIP_PD = _lead_from_tustin(3281.25, 0.987, 0.74, 0.003)
 
 
+def _dominant_damping(poles: np.ndarray) -> float:
+    """Damping ratio of the slowest complex pair (1 if there is none)."""
+    pairs = poles[poles.imag > 1e-9]
+    if pairs.size == 0:
+        return 1.0
+    slowest = pairs[np.argmax(pairs.real)]
+    return float(-slowest.real / abs(slowest))
+
+
+def tip_pd_for_filter(arm: Arm, pd: LeadPD, *, design, filter_alpha: float,
+                      period: float) -> LeadPD:
+    """The tip PD re-tuned for a measurement filter: ``Kp`` scaled so that the sampled loop
+    that runs (law (7), ``Gc``, the inner loop, the filter; :func:`~flexarm.control.
+    sampled_loop.minimum_phase_scheme_poles`) has the damping of its slowest complex pair
+    that ``pd`` has without the filter (the paper's (27): ζ ≈ 0.25).
+
+    The filter's lag takes damping away (ζ 0.25 → 0.11 at 100 rad/s with the paper's
+    ``Gc``); a lower ``Kp`` gives it back, at a lower bandwidth and with less current noise
+    (0.39 instead of 0.57 A per mrad of noise at 54 g). The scale is found by bisection
+    on ``(0, 1]``; ``pd`` itself if the filtered loop is already as damped.
+    """
+    from .sampled_loop import minimum_phase_scheme_poles
+
+    def damping(scale: float, alpha: float | None) -> float:
+        scaled = LeadPD(kp=pd.kp * scale, td=pd.td, tau=pd.tau)
+        gc = DiscreteFilter.from_tf(scaled.discrete(period))
+        poles = minimum_phase_scheme_poles(arm, design=design, gc_filter=gc, gain=arm.tip_mass,
+                                           filter_alpha=alpha)
+        return _dominant_damping(poles) if np.all(poles.real < 0) else -1.0
+
+    target = damping(1.0, None)
+    if damping(1.0, filter_alpha) >= target:
+        return pd
+    low, high = 0.05, 1.0
+    if damping(low, filter_alpha) < target:
+        raise DesignError(f"measurement filter: no tip PD gain gives the loop the damping "
+                          f"{target:.3g} of the unfiltered design; use a higher corner frequency")
+    for _ in range(40):
+        middle = 0.5 * (low + high)
+        if damping(middle, filter_alpha) >= target:
+            low = middle
+        else:
+            high = middle
+    return LeadPD(kp=pd.kp * low, td=pd.td, tau=pd.tau)
+
+
 class MinimumPhaseController(Controller):
     """Nominal or adaptive controller of Figs. 4 and 10 (inner loop included).
 
@@ -128,8 +178,14 @@ class MinimumPhaseController(Controller):
         ``None``: the defaults.
     measurement_filter
         Corner frequency [rad/s] of the low-pass filter of the measured angles used by the
-        tip law and the estimator (:mod:`~flexarm.control.measurement_filter`; the
-        paper's: 100), or ``None``.
+        tip law (:mod:`~flexarm.control.measurement_filter`; the paper's: 100), or
+        ``None``. The estimator takes the raw angles.
+    noise_budget
+        Adaptive, with (19) solved for the compliance: the largest standard deviation of
+        the current noise [A] the retuned loop may make from the sensor noise the
+        estimator's residuals show (:func:`noise_limited_gain`); the retuned gain ``m̂_n``
+        is limited to stay within it (a ``"gain-limited"`` event says so). ``None``: no
+        limit.
     """
 
     kind = 0
@@ -139,7 +195,8 @@ class MinimumPhaseController(Controller):
                  pd: LeadPD = PAPER_TIP_PD, adaptive: bool = False,
                  estimator: PayloadEstimator | None = None, settle_time: float = 1.0,
                  safety: SafetySettings | None = None,
-                 measurement_filter: float | None = None) -> None:
+                 measurement_filter: float | None = None,
+                 noise_budget: float | None = None) -> None:
         if not arm.is_minimum_phase():
             raise DesignError(
                 f"arm {arm.name!r}: the tip transfer function has right half-plane zeros "
@@ -169,13 +226,36 @@ class MinimumPhaseController(Controller):
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
-        own = np.zeros(3)
+        noise_masses, noise_gains = self._noise_table(noise_budget, gc)
+        own = np.zeros(4)
         own[ADAPTIVE], own[NOMINAL_MASS], own[ROW_B] = self.adaptive, self._nominal_mass, row_b
-        self._assemble(own, np.zeros(7),
-                       design_parts=(profile.parameters, gc.b, gc.a, row_a),
+        own[NOISE_BUDGET] = 0.0 if noise_masses.size == 0 else noise_budget
+        self._assemble(own, np.zeros(8),
+                       design_parts=(profile.parameters, gc.b, gc.a, row_a, noise_masses,
+                                     noise_gains),
                        state_parts=(np.zeros(gc.b.size - 1),),
                        signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, ETA, GAIN, RUNNING_ESTIMATE))
         self.reset()
+
+    def _noise_table(self, budget: float | None, gc: DiscreteFilter
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Tip masses ``m`` (log grid over the estimator's range) and the current-noise
+        gain [A per rad of mass-angle noise] of the loop retuned for each (``m̂_n = m`` on
+        the arm with tip mass ``m``), for :func:`noise_limited_gain`; empty without a
+        budget or an estimator whose residuals measure the noise."""
+        self.noise_budget = None if budget is None else positive_number(
+            "noise_budget", budget, error=DesignError, unit="A")
+        estimator = self.estimator
+        if (budget is None or estimator is None or estimator.method != "double-integration"
+                or estimator.regression != "compliance"):
+            return np.zeros(0), np.zeros(0)
+        low, high = estimator.mass_range
+        masses = np.geomspace(low, high, 49)
+        alpha = self.measurement_filter.alpha
+        gains = np.array([current_noise_gain(self.arm.with_tip_mass(m), design=self.motor_loop.design,
+                                             gc_filter=gc, gain=m, filter_alpha=alpha)
+                          for m in masses])
+        return masses, gains
 
     def _bind_views(self) -> None:
         super()._bind_views()
@@ -216,6 +296,34 @@ class MinimumPhaseController(Controller):
 
 
 @jit
+def noise_limited_gain(masses, gains, estimate, noise, budget):
+    """The retuned ``m̂_n`` [kg]: the ``estimate``, or less if the loop retuned for it
+    would turn the sensor ``noise`` [rad] into more than ``budget`` [A] of current noise
+    (standard deviation): then the largest tip mass of the table ``(masses, gains)``
+    (current-noise gain [A/rad] of the loop retuned for each mass, increasing masses)
+    whose loop stays within the budget, interpolated; the table's smallest mass if none.
+    A lower ``m̂_n`` than the tip mass slows the tip loop but keeps it stable (Fig. 13,
+    nominal), while saturating noise does not. Returns ``(gain, predicted)``:
+    ``predicted`` [A] is the current noise at the full estimate."""
+    count = masses.size
+    if count == 0 or not (noise > 0.0) or not math.isfinite(noise):
+        return estimate, math.nan
+    predicted = noise * np.interp(estimate, masses, gains)
+    if predicted <= budget:
+        return estimate, predicted
+    allowed = masses[0]
+    for i in range(1, count):
+        if noise * gains[i] > budget:
+            below, above = noise * gains[i - 1], noise * gains[i]
+            if below <= budget:
+                fraction = (budget - below) / (above - below)
+                allowed = masses[i - 1] + fraction * (masses[i] - masses[i - 1])
+            break
+        allowed = masses[i]
+    return min(estimate, allowed), predicted
+
+
+@jit
 def _rest(d, s, own, motor_angle, masses):
     """The rest mode's current; the signals report the angle the motor is held at."""
     gd, gs = part(d, D_GUARD), part(s, S_GUARD)
@@ -232,6 +340,17 @@ def _running(d, s, own):
     if part(d, D_OWN)[ADAPTIVE] != 0.0:
         e = part(part(s, S_ESTIMATOR), S_SCALARS)
         own[RUNNING_ESTIMATE] = e[RUNNING] if e[HAS_RUNNING] != 0.0 else math.nan
+
+
+@jit
+def _retune(d, own, own_d, e, log, t):
+    """``m̂_n`` = the estimate, within the noise budget (:func:`noise_limited_gain`)."""
+    budget = own_d[NOISE_BUDGET]
+    gain, predicted = noise_limited_gain(part(d, D_NOISE_MASS), part(d, D_NOISE_GAIN),
+                                         e[ESTIMATE], e[RESIDUAL_STD], budget)
+    own[GAIN] = gain
+    if gain < e[ESTIMATE]:
+        log_gain_limited(log, t, e[ESTIMATE], gain, e[RESIDUAL_STD], predicted, budget)
 
 
 @jit
@@ -265,12 +384,19 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
         es = part(s, S_ESTIMATOR)
         estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
         e = part(es, S_SCALARS)
-        if e[HAS_ESTIMATE] != 0.0:
-            own[GAIN] = e[ESTIMATE]  # 5.2.1: retune m̂_n
-        if estimator_done(es):
+        released = e[HAS_ESTIMATE] != 0.0 and own[RETUNED] == 0.0
+        if released:
+            log_estimate(log, t, True, e[ESTIMATE], 0, e[UNCERTAINTY])
+        done = estimator_done(es)
+        if done:
             own[ESTIMATING] = 0.0
-            log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED],
-                     e[UNCERTAINTY] if e[HAS_ESTIMATE] != 0.0 else e[REJECTED_VALUE])
+            if e[HAS_ESTIMATE] == 0.0:
+                log_estimate(log, t, False, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+            elif estimator_refined(es):
+                log_refined(log, t, e[ESTIMATE], e[UNCERTAINTY])
+        if released or (done and estimator_refined(es)):  # 5.2.1: retune m̂_n (noise budget)
+            own[RETUNED] = 1.0
+            _retune(d, own, own_d, e, log, t)
     # the tip law and the compensation use the filtered angles
     masses = filter_measurements(part(d, D_FILTER), part(s, S_FILTER), motor_angle, masses)[1:]
     profile = part(d, D_PROFILE)

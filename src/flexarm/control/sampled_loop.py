@@ -16,12 +16,16 @@ secondary pair) and to scan payloads for stability.
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 import scipy.linalg
 
 from ..model.arm import Arm
 
-__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles",
+__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_matrices",
+           "minimum_phase_scheme_poles", "current_noise_gain", "general_scheme_noise_gain",
            "tune_on_sampled_loop"]
 
 
@@ -112,11 +116,65 @@ def general_scheme_poles(arm: Arm, gains, *, design, outer_ratio: int = 2) -> np
     return _continuous(np.linalg.eigvals(monodromy), outer_ratio * design.period)
 
 
-def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> np.ndarray:
-    """Closed-loop poles of the minimum-phase scheme (law (7), Fig. 4) regulating to rest.
+def general_scheme_noise_gain(arm: Arm, gains, *, design, outer_ratio: int = 2) -> float:
+    """Standard deviation of the amplifier current [A] per rad of white noise on each
+    measured mass angle, in steady state on the general scheme's sampled loop
+    (:func:`general_scheme_matrices`: linear, no saturation, no friction); ``inf`` if that
+    loop is unstable.
 
-    ``θmr = (gain·Gc(z)(−θn) − EI·C_n A Θ)/(EI·C_n B)``; ``gc_filter`` is the discrete
-    ``Gc(z)`` (a :class:`~flexarm.control.discrete.DiscreteFilter`); ``gain`` is ``m̂_n``.
+    The measured angles enter only the controller's rows of the step matrices (the
+    feedback, the stored outer sample, the coupling compensation), so those columns are
+    the noise input. The covariance is periodic over the outer period: ``X = Φ X Φᵀ + Q``
+    at its start (discrete Lyapunov equation), propagated through the period; the
+    result is the current's variance averaged over it."""
+    n = arm.n
+    nx = 2 * n + 2
+    update, hold = general_scheme_matrices(arm, gains, design=design, outer_ratio=outer_ratio)
+    steps = [update] + [hold] * (outer_ratio - 1)
+    size = update.shape[0]
+    inputs = []
+    for m in steps:
+        g = np.zeros((size, n))
+        g[nx:] = m[nx:, 2:2 + n]
+        inputs.append(g)
+    phi, q = np.eye(size), np.zeros((size, size))
+    for m, g in zip(steps, inputs):
+        phi, q = m @ phi, m @ q @ m.T + g @ g.T
+    if np.max(np.abs(np.linalg.eigvals(phi))) >= 1.0:
+        return math.inf
+    x = _lyapunov(phi, q)
+    variances = []
+    for m, g in zip(steps, inputs):
+        x = m @ x @ m.T + g @ g.T
+        variances.append(x[nx, nx])   # the pending current, applied during the next sample
+    return float(math.sqrt(max(float(np.mean(variances)), 0.0)))
+
+
+def _lyapunov(m: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``X = M X Mᵀ + Q`` for a stable ``M``, checked (the matrices mix angles and
+    currents, so scipy's conditioning warning is expected and the residual decides)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+        x = scipy.linalg.solve_discrete_lyapunov(m, q)
+    residual = np.max(np.abs(m @ x @ m.T + q - x))
+    if not residual <= 1e-8 * max(np.max(np.abs(x)), 1.0):
+        raise FloatingPointError(f"noise gain: the Lyapunov equation was solved to "
+                                 f"{residual:.3g} only")
+    return x
+
+
+def minimum_phase_scheme_matrices(arm: Arm, *, design, gc_filter, gain: float,
+                                  filter_alpha: float | None = None
+                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The step of the minimum-phase scheme (law (7), Fig. 4) regulating to rest, with
+    white noise on the measured mass angles: ``z[k+1] = M z[k] + G ν[k]``.
+
+    ``z = (x, pending current, θm[k−1], w[k−1], Gc states, filtered Θ)``; ``ν`` the noise
+    of the ``n`` measured mass angles. ``θmr = (gain·Gc(z)(−θ̃n) − EI·C_n A Θ̃)/(EI·C_n B)``
+    with ``Θ̃`` the measured angles, low-pass filtered when ``filter_alpha`` is given
+    (``e^{−ω_c T}`` of :mod:`~flexarm.control.measurement_filter`; the coupling
+    compensation of (4) then uses the filtered angles too, as the controller does).
+    Returns ``(M, G, c)``: ``c`` is the row of the current the amplifier applies.
     """
     n = arm.n
     T = design.period
@@ -124,37 +182,72 @@ def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> n
     nx = 2 * n + 2
     b_coef, a_coef = gc_filter.b, gc_filter.a
     order = b_coef.size - 1
-    # z = [x, pending, θm_prev, w_prev, Gc states (order)]
     ip, it, iw, ig = nx, nx + 1, nx + 2, nx + 3
-    size = ig + order
+    i_f = ig + order
+    size = i_f + (n if filter_alpha is not None else 0)
+    # rows over (z, ν): what the controller uses for the mass angles
+    used = np.zeros((n, size + n))
+    for i in range(n):
+        if filter_alpha is None:
+            used[i, 2 + i] = used[i, size + i] = 1.0
+        else:
+            used[i, i_f + i] = filter_alpha
+            used[i, 2 + i] = used[i, size + i] = 1.0 - filter_alpha
     row_a = np.array(arm.beam.stiffness[-1])  # nominal structure: EI·A, EI·B are mass-free
     row_b = float(arm.beam.input[-1])
-    # Gc in direct form II transposed on u = −θn: y = b0 u + s0; s_i' = s_{i+1} + b_{i+1} u − a_{i+1} y
-    u = np.zeros(size)
-    u[2 + n - 1] = -1.0
+    # Gc in direct form II transposed on u = −θ̃n: y = b0 u + s0; s_i' = s_{i+1} + b_{i+1} u − a_{i+1} y
+    u = -used[n - 1]
     y = b_coef[0] * u
     if order:
         y[ig] += 1.0
-    theta_r = gain * y / row_b
-    theta_r[2:2 + n] -= row_a / row_b
-    theta_m = np.zeros(size)
+    theta_r = gain * y / row_b - row_a @ used / row_b
+    theta_m = np.zeros(size + n)
     theta_m[0] = 1.0
     w = theta_r - design.b0 * theta_m
     w[it] -= design.b1
-    i_cmd = design.a0 * w + _compensation(arm, size)
+    compensation = _compensation(arm, size + n)
+    i_cmd = design.a0 * w + compensation[0] * theta_m + compensation[2:2 + n] @ used
     i_cmd[iw] += design.a1
-    m = np.zeros((size, size))
-    m[:nx, :nx] = phi
-    m[:nx, ip] = gamma
-    m[ip] = i_cmd
-    m[it] = theta_m
-    m[iw] = w
+    full = np.zeros((size, size + n))
+    full[:nx, :nx] = phi
+    full[:nx, ip] = gamma
+    full[ip] = i_cmd
+    full[it] = theta_m
+    full[iw] = w
     for i in range(order):
         row = b_coef[i + 1] * u - a_coef[i + 1] * y
         if i + 1 < order:
             row[ig + i + 1] += 1.0
-        m[ig + i] = row
-    return _continuous(np.linalg.eigvals(m), T)
+        full[ig + i] = row
+    if filter_alpha is not None:
+        full[i_f:i_f + n] = used
+    current = np.zeros(size)
+    current[ip] = 1.0
+    return full[:, :size], full[:, size:], current
+
+
+def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float,
+                               filter_alpha: float | None = None) -> np.ndarray:
+    """Closed-loop poles of the minimum-phase scheme (law (7), Fig. 4) regulating to rest
+    (:func:`minimum_phase_scheme_matrices`); ``gain`` is ``m̂_n``."""
+    m, _, _ = minimum_phase_scheme_matrices(arm, design=design, gc_filter=gc_filter, gain=gain,
+                                            filter_alpha=filter_alpha)
+    return _continuous(np.linalg.eigvals(m), design.period)
+
+
+def current_noise_gain(arm: Arm, *, design, gc_filter, gain: float,
+                       filter_alpha: float | None = None) -> float:
+    """Standard deviation of the amplifier current [A] per rad of white noise on each
+    measured mass angle, in steady state on the minimum-phase loop (linear: no
+    saturation, no friction); ``inf`` if that loop is unstable.
+
+    The variance is ``c X cᵀ`` with ``X = M X Mᵀ + G Gᵀ`` (discrete Lyapunov equation)."""
+    m, g, c = minimum_phase_scheme_matrices(arm, design=design, gc_filter=gc_filter, gain=gain,
+                                            filter_alpha=filter_alpha)
+    if np.max(np.abs(np.linalg.eigvals(m))) >= 1.0:
+        return math.inf
+    x = _lyapunov(m, g @ g.T)
+    return float(math.sqrt(max(c @ x @ c, 0.0)))
 
 
 def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: int = 2,

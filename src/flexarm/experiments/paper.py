@@ -95,10 +95,16 @@ Progress = Callable[[int, int, str], None]
 
 #: The paper's estimation (section 6): (19) on the single-mass arm, (18) on the two-mass
 #: arm, each relation solved for the mass and the estimate released at the end of the
-#: identification whatever its spread — not flexarm's defaults (docs/estimation.md).
+#: identification (0.15 s) whatever its spread, the measured angles unfiltered and the
+#: retuned gain unlimited, the two-mass feedback retuned by pole placement (our
+#: departure from (35)–(36), which is unstable at several payloads) — not flexarm's
+#: defaults (docs/estimation.md).
 PAPER_ESTIMATION = {
-    "single-mass": {"estimator": "double-integration", "regression": "mass", "max_uncertainty": 0.0},
-    "two-mass": {"estimator": "acceleration", "regression": "mass", "max_uncertainty": 0.0},
+    "single-mass": {"estimator": "double-integration", "regression": "mass", "max_uncertainty": 0.0,
+                    "release_after": 0.15, "measurement_filter": None, "noise_budget": None},
+    "two-mass": {"estimator": "acceleration", "regression": "mass", "max_uncertainty": 0.0,
+                 "release_after": 0.15, "measurement_filter": None, "noise_budget": None,
+                 "retune": "poles"},
 }
 
 

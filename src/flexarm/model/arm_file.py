@@ -30,7 +30,7 @@
 
     [controller]                                 # optional; build_controller defaults
     feedback = "sampled"                         # "lqr" (paper) | "sampled"
-    retune = "poles"                             # "poles" | "law" | "sampled"
+    retune = "poles"                             # "auto" | "poles" | "lqr" | "law" | "sampled"
     estimator = "double-integration"             # | "acceleration" | "intermediate"
     transition = "0.2 s"                         # quasi-parabolic blend length
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
@@ -92,7 +92,7 @@ _FORMS = {
                      "tip_mass": "kg", "lumps": None}, ("tip_mass",)),
 }
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
-_CONTROLLER_CHOICES = {"feedback": ("lqr", "sampled"), "retune": ("poles", "law", "sampled"),
+_CONTROLLER_CHOICES = {"feedback": ("lqr", "sampled"), "retune": ("auto", "poles", "lqr", "law", "sampled"),
                        "estimator": ("double-integration", "acceleration", "intermediate")}
 _CONTROLLER_KEYS = CONTROLLER_OPTION_KEYS  # those of Arm.controller_options
 
