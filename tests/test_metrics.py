@@ -5,7 +5,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 import flexarm
-from flexarm.analysis.metrics import RUN_RECORD_FIELDS, run_record, tip_metrics
+from flexarm.analysis.metrics import (DECAY_BOUND, DECAY_RATIO, RUN_RECORD_FIELDS, SETTLE_TOLERANCE,
+                                     run_record, tip_metrics)
+from flexarm.errors import SimulationError
 from flexarm.sim.simulate import SimulationResult
 
 
@@ -22,6 +24,23 @@ def _result(error, current=None, t_end=2.0):
 
 
 T = np.linspace(0.0, 2.0, 667)
+MOVE = 0.3                                 # the reference of _result moves 300 mrad
+TOLERANCE = SETTLE_TOLERANCE * MOVE       # 6 mrad: settled
+BOUND = DECAY_BOUND * MOVE                 # 30 mrad: decaying must stay within
+WINDOW = T >= T[-1] - 0.3                  # the final window (default 0.3 s)
+
+
+def _oscillation(peak_first, ratio, omega=60.0):
+    """A square-wave oscillation over the final window: peak ``peak_first`` at the
+    window's start, shrinking geometrically so that the second half's peak is ``ratio``
+    times the first half's (exactly: the envelope is sampled at each half's first
+    sample), zero before the window."""
+    t0 = T[WINDOW][0]
+    half_start = T[WINDOW][WINDOW.sum() // 2]
+    rate = -np.log(ratio) / (half_start - t0)
+    envelope = peak_first * np.exp(-rate * (T - t0))
+    wave = np.where(np.sin(omega * (T - t0) + np.pi / 2) >= 0, 1.0, -1.0)
+    return np.where(WINDOW, envelope * wave, 0.0)
 
 
 def test_settled_run_is_stable():
@@ -29,16 +48,59 @@ def test_settled_run_is_stable():
     assert m.stable and m.settled
 
 
-def test_decaying_but_not_yet_settled_run_is_stable():
-    m = tip_metrics(_result(5.0 * np.exp(-3 * T) * np.sin(40 * T)))
+def test_decaying_small_run_is_stable():
+    """Not settled (20 mrad > 6 mrad) but shrinking fast and within 10 % of the move."""
+    m = tip_metrics(_result(_oscillation(0.02, 0.64)))
     assert not m.settled and m.decaying and m.stable
 
 
-@pytest.mark.parametrize("error", [0.02 * np.sin(30 * T),             # limit cycle above tolerance
-                                   1e-4 * np.exp(4 * T) * np.sin(30 * T),  # diverging
-                                   0.05 + 0 * T])                      # stuck off target
-def test_limit_cycles_divergence_and_offsets_are_not_stable(error):
-    assert not tip_metrics(_result(error)).stable
+@pytest.mark.parametrize("name, error", [
+    ("growing", 1e-4 * np.exp(4 * T) * np.sin(30 * T)),
+    ("limit cycle", 0.02 * np.sin(30 * T)),                         # above 2 %, not shrinking
+    ("saturation limit cycle", np.clip(3.0 * np.sin(25 * T), -0.8, 0.8)),
+    ("large slow decay", 2.0 * np.exp(-0.5 * T) * np.sin(12 * T)),  # ~0.85 rad, shrinking
+    ("large fast decay", _oscillation(0.6, 0.64)),                  # shrinks, still 0.6 rad
+    ("stuck off target", 0.05 + 0 * T)])
+def test_oscillating_growing_offset_and_large_errors_are_not_stable(name, error):
+    m = tip_metrics(_result(error))
+    assert not m.stable and not m.settled and not m.decaying, name
+
+
+def test_large_shrinking_oscillation_was_the_old_rules_blind_spot():
+    """Issue 14: a saturated 0.5-1 rad oscillation whose peaks shrink (here by 0.7 per
+    0.15 s) passed the ratio test alone; the size limit rejects it."""
+    error = _oscillation(1.0, 0.7)
+    window = np.abs(error[WINDOW])
+    half = window.size // 2
+    assert window[half:].max() <= DECAY_RATIO * window[:half].max()   # shrinking ...
+    assert not tip_metrics(_result(error)).stable                      # ... but not small
+
+
+# -- perturbations: each side of each threshold ---------------------------------------------
+@pytest.mark.parametrize("scale, stable", [(0.95, True), (1.05, False)])
+def test_size_limit_of_a_decaying_run(scale, stable):
+    m = tip_metrics(_result(_oscillation(scale * BOUND, 0.64)))
+    assert not m.settled and m.stable is stable
+
+
+@pytest.mark.parametrize("ratio, stable", [(0.75, True), (0.85, False)])
+def test_decay_ratio_of_a_small_run(ratio, stable):
+    m = tip_metrics(_result(_oscillation(0.5 * BOUND, ratio)))
+    assert not m.settled and m.stable is stable
+
+
+@pytest.mark.parametrize("scale, stable", [(0.95, True), (1.05, False)])
+def test_settle_tolerance_of_a_sustained_oscillation(scale, stable):
+    m = tip_metrics(_result(_oscillation(scale * TOLERANCE, 1.0)))
+    assert not m.decaying and m.settled is stable and m.stable is stable
+
+
+def test_explicit_bounds_and_their_validation():
+    error = _oscillation(0.02, 0.64)
+    assert not tip_metrics(_result(error), decay_bound=0.015).stable
+    assert tip_metrics(_result(error), settle_tolerance=0.025).settled
+    with pytest.raises(SimulationError, match="decay_bound"):
+        tip_metrics(_result(error), decay_bound=-1.0)
 
 
 def test_non_finite_is_not_stable():

@@ -99,7 +99,8 @@ def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claim
                                       for key, _, scale in _RECORD_COLUMNS) + "</tr>")
     parts.append("</table><p>Metric windows: RMS and max error over the whole run, final error at "
                  "the last sample, stability judged on the last 0.3 s (settled within 2 % of the "
-                 "move, or its peak error over the last 0.15 s at most 0.8 times that over the 0.15 s before).</p></body></html>")
+                 "move, or its peak error over the last 0.15 s at most 0.8 times that over the 0.15 s "
+                 "before and within 10 % of the move over the whole 0.3 s).</p></body></html>")
     path = Path(path)
     write_atomic(path, "\n".join(parts))
     return path
