@@ -83,3 +83,14 @@ def test_the_repository_cites_only_its_own_files():
              if p.is_file() and p.name != "test_readme.py" and outside.search(p.read_text())]
     assert cited == []
     assert (ROOT / "docs" / "reading-the-paper.md").is_file()
+
+
+@pytest.mark.slow
+def test_the_readme_results_tables_are_the_claims_judged_now():
+    """The README's results tables are generated from claims.toml judged on seeds 0-2;
+    regenerate with ``python -m flexarm.report.claims_table README.md``."""
+    from flexarm.report.claims_table import readme_claims, render_readme
+
+    assert README.count("<!-- claims: ") == 2
+    assert render_readme(README, readme_claims()) == README, \
+        "README results tables drifted: run python -m flexarm.report.claims_table README.md"

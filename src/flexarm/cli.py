@@ -2,7 +2,7 @@
 
     flexarm --version
     flexarm presets
-    flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
+    flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N] [--seeds N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
                          [--log FILE.csv|FILE.parquet]
@@ -136,7 +136,7 @@ def _json_ready(value):
 
 
 def _cmd_reproduce(args) -> int:
-    from .experiments.paper import EXPERIMENTS
+    from .experiments.paper import EXPERIMENTS, judge_outputs
     from .control.design import build_controller
     from .model.presets import load_arm
     from .report.figures import (SINGLE_MASS_CAPTIONS, TWO_MASS_CAPTIONS, feedforward_figure,
@@ -154,11 +154,13 @@ def _cmd_reproduce(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise write_error("--out", out, exc) from None
+    seeds = list(range(args.seed, args.seed + args.seeds))
     records, claims, figures = [], [], []
     for name in names:
-        output = EXPERIMENTS[name](seed=args.seed, progress=_progress)
-        records.extend(output.records)
-        claims.extend(c.as_dict() for c in output.claims)
+        outputs = [EXPERIMENTS[name](seed=seed, progress=_progress) for seed in seeds]
+        output = outputs[0]  # the figures show the first seed
+        records.extend(r for o in outputs for r in o.records)
+        claims.extend(c.as_dict() for c in (output.claims if len(outputs) == 1 else judge_outputs(outputs)))
         if name == "single-mass":
             for figure, caption in SINGLE_MASS_CAPTIONS.items():
                 runs = [(run.controller, result) for run, result in output.results if run.figure == figure]
@@ -192,7 +194,7 @@ def _cmd_reproduce(args) -> int:
     html_path = out / "index.html"
     write_index(html_path, title="flexarm — reproduction of Feliu, Rattan & Brown (1989), section 6",
                 figures=figures, claims=claims, records=records,
-                notes=[f"Seed {args.seed}. Plant: nonlinear motor with stick-slip Coulomb friction, "
+                notes=[f"{_seeds_text(seeds)}; the figures show seed {seeds[0]}. Plant: nonlinear motor with stick-slip Coulomb friction, "
                        "3 A amplifier saturation, encoder quantisation and mass-angle sensor noise."],
                 command=_command_line(args),
                 data_files=[("summary.json", "one run record per simulated run")])
@@ -200,11 +202,20 @@ def _cmd_reproduce(args) -> int:
     stale = _remove_stale(out, {name for name, _ in figures} | {"summary.json", "index.html"})
     for claim in claims:
         mark = "ok " if claim["holds"] else "NO "
-        print(f"{mark} {claim['section']}: {claim['claim']} — paper: {claim['paper']}; ours: {claim['ours']}")
+        print(f"{mark} {claim['section']}: {claim['claim']} — paper: {claim['paper']}; ours: {claim['ours']}"
+              + ("" if claim["kind"] == "paper" else " [our departure]"))
     print(f"wrote {len(figures)} figures, summary.json and index.html to {out}")
     if stale:
         print(f"removed {', '.join(stale)} from {out} (left by an earlier reproduce, not rewritten by this one)")
     return 0
+
+
+def _seeds_text(seeds: list[int]) -> str:
+    """``Seed 0`` or ``Seeds 0-2 (claims judged on all: a verdict holds only if it holds for every seed)``."""
+    if len(seeds) == 1:
+        return f"Seed {seeds[0]}"
+    return (f"Seeds {seeds[0]}-{seeds[-1]} (numbers shown as their range over the seeds; a "
+            "verdict holds only if it holds for every seed)")
 
 
 def _command_line(args) -> str:
@@ -634,6 +645,20 @@ def _seed(text: str) -> int:
     return value
 
 
+#: ``reproduce --seeds``: at most this many seeds (each is a full set of runs)
+MAX_SEEDS = 20
+
+
+def _count_of_seeds(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of seeds from 1 to {MAX_SEEDS}, got {text!r}") from None
+    if not 1 <= value <= MAX_SEEDS:
+        raise argparse.ArgumentTypeError(f"expected a whole number of seeds from 1 to {MAX_SEEDS}, got {text!r}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="flexarm", description="Adaptive control of single-link flexible arms "
                      "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).",
@@ -652,6 +677,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="results", help="output folder (default: results); "
                      "reproduce's own files there that this run does not rewrite are removed")
     rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
+    rep.add_argument("--seeds", type=_count_of_seeds, default=1, metavar="N",
+                     help="run the experiments for N seeds from --seed on and judge every claim "
+                          "on all of them (default 1); the figures show the first")
     rep.set_defaults(func=_cmd_reproduce)
     sim = sub.add_parser("simulate", help="simulate one run and print its run record")
     sim.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")

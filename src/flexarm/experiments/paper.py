@@ -1,64 +1,82 @@
 """Sections 6.1 (single-mass arm, Figs. 11–14) and 6.2 (two-mass arm, Figs. 15–20) as
-runnable experiments.
+runnable experiments, and the measurements behind the claims table.
 
 Each run simulates the nonlinear plant carrying the *actual* payload with a controller
-designed for the *nominal* arm (54 g). The paper's claims are re-checked on our
-results and returned as a table of ``Claim`` rows (paper value beside ours).
+designed for the *nominal* arm (54 g). The paper's claims are data (``claims.toml``,
+:mod:`flexarm.experiments.claims`): each row names a function of :data:`MEASUREMENTS`,
+which measures named values on an :class:`ExperimentOutput`, and the checks judging
+them against the paper's numbers. :func:`run_claims` runs the experiments over several
+seeds and judges every row on all of them.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Callable
+from functools import lru_cache
+from typing import Callable, Iterable
 
 import control
 import numpy as np
 
-from ..adapt.retune import pole_deviation, retune, retuned_poles
+from ..adapt.retune import pole_deviation, retune
 from ..analysis.metrics import phase_rms_tip_error, run_record
 from ..control.design import build_controller
 from ..control.feedback import closed_loop_poles
 from ..control.feedforward import feedforward_filters
+from ..control.general import GeneralController
 from ..control.minimum_phase import PAPER_TIP_PD
 from ..control.motor_loop import PAPER_MOTOR_LOOP
 from ..control.optimal_filter import optimal_filter_coefficients
 from ..model.presets import load_arm
 from ..sim.sensors import Sensors
 from ..sim.simulate import SimulationResult, simulate
+from .claims import Claim, evaluate, load_claims
 
-__all__ = ["Run", "Claim", "ExperimentOutput", "run_experiment", "EXPERIMENTS",
-           "SINGLE_MASS_RUNS", "SINGLE_MASS_RANGE", "TWO_MASS_RUNS", "TWO_MASS_RANGE"]
+__all__ = ["Run", "Claim", "ExperimentOutput", "run_experiment", "run_claims", "EXPERIMENTS",
+           "MEASUREMENTS", "measure", "judge_outputs", "SINGLE_MASS_RUNS", "SINGLE_MASS_RANGE", "TWO_MASS_RUNS",
+           "TWO_MASS_RANGE", "LITERAL", "LAW"]
+
+#: Variants of a run (``Run.variant``): the paper's four-phase scheme with the feedforward
+#: sent to the inner loop unchanged, and with the retuning law (35)–(36).
+LITERAL = "literal, no preview"
+LAW = "law (35)-(36)"
+NOMINAL_KG = 0.054
+#: The conclusions' payload range, 1/3 to 3 times the nominal 54 g (no figure).
+RANGE_KG = (0.018, 0.030, 0.090, 0.162)
+#: 6.2.3: "variations of the payload between 30 grams and 160 grams" (plus the nominal).
+RETUNE_RANGE_KG = (0.030, 0.054, 0.090, 0.133, 0.160)
+#: The conclusions' estimate error the tip still follows through.
+ESTIMATE_ERROR = 0.10
 
 
 @dataclass(frozen=True)
 class Run:
-    """One simulated run of an experiment."""
+    """One simulated run of an experiment.
+
+    ``variant``: ``""`` (the experiment's controller), :data:`LITERAL`, :data:`LAW`, or
+    ``"tuned for … g"`` (a nominal controller designed for ``design_kg`` instead of the
+    nominal tip mass: the state an estimate ``design_kg`` leaves the loop in).
+    """
 
     figure: int | None
     payload_kg: float
     controller: str
+    variant: str = ""
+    design_kg: float | None = None
 
-
-@dataclass(frozen=True)
-class Claim:
-    """A quantitative or qualitative claim of the paper beside our result."""
-
-    section: str
-    claim: str
-    paper: str
-    ours: str
-    holds: bool
-
-    def as_dict(self) -> dict:
-        return {"section": self.section, "claim": self.claim, "paper": self.paper,
-                "ours": self.ours, "holds": self.holds}
+    @property
+    def label(self) -> str:
+        """The run record's ``controller`` field."""
+        return self.controller if not self.variant else f"{self.controller}, {self.variant}"
 
 
 @dataclass
 class ExperimentOutput:
-    """Results, run records and claims of one experiment."""
+    """Results, run records and claims of one experiment (one seed)."""
 
     experiment: str
+    seed: int = 0
     results: list[tuple[Run, SimulationResult]] = field(default_factory=list)
     records: list[dict] = field(default_factory=list)
     claims: list[Claim] = field(default_factory=list)
@@ -66,7 +84,7 @@ class ExperimentOutput:
     def result(self, figure: int | None, controller: str,
                payload_kg: float | None = None) -> SimulationResult:
         for run, result in self.results:
-            if run.figure == figure and run.controller == controller and (
+            if run.figure == figure and run.label == controller and (
                     payload_kg is None or abs(run.payload_kg - payload_kg) < 1e-9):
                 return result
         raise KeyError((figure, controller, payload_kg))
@@ -78,6 +96,17 @@ class ExperimentOutput:
                 return rec
         raise KeyError((figure, controller, payload_kg))
 
+    def extra_records(self, controller: str) -> list[dict]:
+        """Records of the runs without a figure with this ``controller`` label, the
+        nominal payload excluded."""
+        return [r for r in self.records if r["figure"] is None and r["controller"] == controller
+                and abs(r["payload_kg"] - NOMINAL_KG) > 1e-9]
+
+
+def _estimate_error_runs(payload: float) -> tuple[Run, ...]:
+    return tuple(Run(None, payload, "nominal", f"tuned for {payload * f * 1e3:.4g} g", payload * f)
+                 for f in (1 - ESTIMATE_ERROR, 1 + ESTIMATE_ERROR))
+
 
 SINGLE_MASS_RUNS = (
     Run(11, 0.054, "nominal"),
@@ -88,8 +117,23 @@ SINGLE_MASS_RUNS = (
     Run(14, 0.01573, "adaptive"),
 )
 
-#: The conclusions' payload range, 1/3 to 3 times the nominal 54 g (no figure).
-SINGLE_MASS_RANGE = tuple(Run(None, m, "adaptive") for m in (0.018, 0.030, 0.090, 0.162))
+#: The payload range (no figure), both controllers, and a 10 % estimate error.
+SINGLE_MASS_RANGE = (tuple(Run(None, m, c) for m in RANGE_KG for c in ("adaptive", "nominal"))
+                     + _estimate_error_runs(0.054))
+
+TWO_MASS_RUNS = (
+    Run(17, 0.054, "adaptive"),      # Fig. 18 shows the motor of the same run
+    Run(None, 0.054, "nominal"),
+    Run(19, 0.133, "adaptive"),
+    Run(20, 0.133, "nominal"),
+)
+
+#: The payload range (no figure), both controllers; the literal scheme and the law
+#: (35)–(36); a 10 % estimate error.
+TWO_MASS_RANGE = (tuple(Run(None, m, c) for m in RANGE_KG for c in ("adaptive", "nominal"))
+                  + (Run(None, 0.054, "adaptive", LITERAL),)
+                  + tuple(Run(None, m, "adaptive", LAW) for m in (0.030, 0.090, 0.133, 0.162))
+                  + _estimate_error_runs(0.133))
 
 Progress = Callable[[int, int, str], None]
 
@@ -102,238 +146,432 @@ PAPER_ESTIMATION = {
 }
 
 
-def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
-                   progress: Progress | None, experiment: str, output: ExperimentOutput,
-                   offset: int, total: int) -> None:
-    """Simulate ``runs``; every run lasts as long as the longest controller horizon, so
-    nominal and adaptive runs are judged over the same time."""
+def _literal(controller: GeneralController) -> GeneralController:
+    """``controller`` with the feedforward sent to the inner loop unchanged (the paper's
+    scheme: ``motor_loop_preview=None``), everything else as built."""
+    literal = GeneralController(
+        controller.arm, controller.profile, controller.motor_loop, controller.feedback,
+        start=controller.start, outer_ratio=controller.outer_ratio, adaptive=controller.adaptive,
+        estimator=controller.estimator, retune_method=controller.retune_method,
+        supervisor=controller.settings, target_poles=controller.target_poles,
+        safety=controller.safety, measurement_filter=controller.measurement_filter.cutoff,
+        motor_loop_preview=None)
+    if not math.isclose(literal.horizon, controller.horizon):
+        raise RuntimeError("literal controller: its horizon differs from the built one's")
+    return literal
+
+
+def _controller(arm_name: str, run: Run):
     nominal = load_arm(arm_name)
-    duration = max(build_controller(nominal, kind, **PAPER_ESTIMATION[arm_name]).horizon
-                   for kind in {r.controller for r in runs})
-    for index, run in enumerate(runs):
-        label = f"{arm_name}: {run.controller} controller, payload {run.payload_kg * 1e3:g} g"
+    options = dict(PAPER_ESTIMATION[arm_name])
+    if run.variant == LAW:
+        options["retune"] = "law"
+    design = nominal if run.design_kg is None else nominal.with_tip_mass(run.design_kg)
+    controller = build_controller(design, run.controller, **options)
+    return _literal(controller) if run.variant == LITERAL else controller
+
+
+def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
+                   progress: Progress | None, output: ExperimentOutput) -> None:
+    """Simulate ``runs``; every run lasts as long as the longest controller horizon, so
+    all runs are judged over the same time."""
+    nominal = load_arm(arm_name)
+    controllers = [_controller(arm_name, run) for run in runs]
+    duration = max(c.horizon for c in controllers)
+    for index, (run, controller) in enumerate(zip(runs, controllers)):
         if progress is not None:
-            progress(offset + index, total, label)
-        controller = build_controller(nominal, run.controller, **PAPER_ESTIMATION[arm_name])
+            progress(index, len(runs), f"{arm_name}: {run.label} controller, payload "
+                                       f"{run.payload_kg * 1e3:g} g, seed {seed}")
         result = simulate(nominal.with_tip_mass(run.payload_kg), controller, seed=seed,
                           sensors=sensors, duration=duration)
         output.results.append((run, result))
-        output.records.append(run_record(result, experiment=experiment, figure=run.figure,
-                                         controller=run.controller))
+        output.records.append(run_record(result, experiment=arm_name, figure=run.figure,
+                                         controller=run.label))
 
 
-def _fmt(value: float, unit: str = "", digits: int = 4) -> str:
-    return f"{value:.{digits}g}{(' ' + unit) if unit else ''}"
+# -- measurements (each returns the named values the claims table judges) -----------------
+def _move(result: SimulationResult) -> float:
+    """The tip reference's travel [rad]."""
+    return float(np.ptp(result.tip_reference))
 
 
-def _range_claim(output: ExperimentOutput) -> list[Claim]:
-    """The conclusions' claim (7) on the adaptive runs without a figure, if any ran."""
-    ranged = [r for r in output.records if r["figure"] is None and r["controller"] == "adaptive"]
-    if not ranged:
-        return []
-    ok = all(r["stable"] for r in ranged)
-    masses = ", ".join(f"{r['payload_kg'] * 1e3:g}" for r in ranged)
-    return [Claim("7", "adaptive control works for payloads from 1/3 to 3 times nominal",
-                  "18 g to 162 g", f"stable at {masses} g: {'all' if ok else 'not all'}", ok)]
+def _pct(value: float, move: float) -> float:
+    return 100.0 * value / move
 
 
-def single_mass_claims(output: ExperimentOutput) -> list[Claim]:
-    """Check the claims of section 6.1 on ``output``."""
+def _grams(masses: Iterable[float]) -> str:
+    masses = list(masses)
+    return ", ".join(f"{m * 1e3:.4g}" for m in masses) + " g" if masses else "none"
+
+
+def tip_transfer_function(output: ExperimentOutput) -> dict:
+    """(25): coefficients of the single-mass tip transfer function, its RHP zeros."""
     arm = load_arm("single-mass")
-    claims = []
     tf = arm.tip_transfer_function()
-    num = float(tf.num[0][0][-1])
-    den = [float(c) for c in tf.den[0][0]]
-    claims.append(Claim("6.1 (25)", "tip transfer function g1(s)", "43.75/(s^2 + 43.75)",
-                        f"{num:.6g}/({den[0]:.4g} s^2 + {den[2]:.6g})",
-                        abs(num - 43.75) < 1e-9 and abs(den[2] - 43.75) < 1e-9))
-    claims.append(Claim("6.1", "g1(s) is minimum phase (scheme 4.1 applies)", "yes",
-                        "yes" if arm.is_minimum_phase() else "no", arm.is_minimum_phase()))
-    gc = PAPER_TIP_PD.discrete(0.003)
+    num = np.trim_zeros(np.asarray(tf.num[0][0], float), "f")
+    den = np.asarray(tf.den[0][0], float)
+    if num.size != 1 or den.size != 3 or den[1] != 0.0:
+        raise RuntimeError(f"(25): expected k/(a s^2 + c), got {tf}")
+    zeros = np.roots(num) if num.size > 1 else np.array([])
+    return {"num": float(num[0]), "den2": float(den[0]), "den0": float(den[2]),
+            "rhp_zeros": float(np.sum(zeros.real >= 0))}
+
+
+def friction(output: ExperimentOutput) -> dict:
+    """6.1: Coulomb friction as motor current and as beam deflection (via C of (23))."""
+    arm = load_arm("single-mass")
+    motor = arm.motor
+    lb_in = 4.4482216152605 * 0.0254
+    return {"current_A": motor.coulomb_friction / motor.torque_constant,
+            "torque_lbin": motor.coulomb_friction / lb_in,
+            "deflection_deg": math.degrees(motor.coulomb_friction / arm.beam.coupling_motor)}
+
+
+@lru_cache(maxsize=1)
+def _motor_loop_design():
+    from ..control.motor_loop_design import design_motor_loop
+
+    return design_motor_loop(load_arm("single-mass").motor)
+
+
+def _step_metrics(loop, period: float) -> tuple[float, float]:
+    """Overshoot [%] and 1 % settling time [ms] of the linear step response of ``loop``."""
+    t = np.arange(0, 0.3, period)
+    step = np.asarray(control.step_response(loop, T=t).outputs).ravel()
+    outside = np.nonzero(np.abs(step - 1.0) > 0.01)[0]
+    settling = (outside[-1] + 1) * period if outside.size else 0.0
+    return 100.0 * (step.max() - 1.0), 1e3 * settling
+
+
+def inner_loop(output: ExperimentOutput) -> dict:
+    """6.1.1: the paper's A(z), B(z) (linear step; the settling-time criterion under
+    saturation) and the best our optimiser finds on the same criterion."""
+    arm = load_arm("single-mass")
+    overshoot, settling = _step_metrics(PAPER_MOTOR_LOOP.closed_loop(arm), PAPER_MOTOR_LOOP.period)
+    ours = _motor_loop_design()
+    d = ours.design
+    return {"paper_linear_overshoot_pct": overshoot, "paper_linear_settling_ms": settling,
+            "paper_settling_ms": 1e3 * max(ours.paper_settling_times),
+            "paper_overshoot_pct": 100.0 * max(ours.paper_overshoots),
+            "best_settling_ms": 1e3 * max(ours.settling_times),
+            "best_overshoot_pct": 100.0 * max(ours.overshoots),
+            "best_a0": d.a0, "best_a1": d.a1, "best_b0": d.b0, "best_b1": d.b1}
+
+
+def tip_pd(output: ExperimentOutput, *, gc: control.TransferFunction | None = None,
+           period: float = 0.003) -> dict:
+    """6.1.2, (27): the controller's ``Gc(z)`` (default: the one the experiments run)
+    mapped back by the inverse Tustin map ``s = (2/T)(z − 1)/(z + 1)`` to an analog lead
+    ``Kp (1 + Td s)/(1 + τ s)``; the poles of that analog PD on the rigid body (8),
+    ``τ s³ + s² + Kp Td s + Kp``, beside those of the sampled loop — (8) discretised
+    exactly with a zero-order hold, ``T² (z + 1)/(2 (z − 1)²)``, closed by ``Gc(z)`` —
+    mapped by ``s = ln z / T``."""
+    gc = PAPER_TIP_PD.discrete(period) if gc is None else gc
     b = np.asarray(gc.num[0][0], float)
     a = np.asarray(gc.den[0][0], float)
     gain, zero, pole = b[0] / a[0], -b[1] / b[0], -a[1] / a[0]
-    claims.append(Claim("6.1.2 (27)", "Gc(z), Tustin image of the analog PD at T = 3 ms",
-                        "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)",
-                        f"{gain:.6g} (1 - {zero:.5g} z^-1)/(1 - {pole:.5g} z^-1)",
-                        bool(np.allclose([gain, zero, pole], [3281.25, 0.987, 0.74], rtol=1e-6))))
-    loop = PAPER_MOTOR_LOOP.closed_loop(arm)
-    step = np.asarray(control.step_response(loop, T=np.arange(0, 0.3, 0.003)).outputs).ravel()
-    outside = np.nonzero(np.abs(step - 1.0) > 0.01)[0]
-    settling = (outside[-1] + 1) * 0.003 if outside.size else 0.0
-    claims.append(Claim("6.1.1", "inner loop A(z)=17.442-2.442/z, B(z)=6.667-5.667/z: fast, "
-                        "no overshoot (linear step response, 1 % settling)",
-                        "no overshoot; settling time not given",
-                        f"overshoot {100 * (step.max() - 1):.1f} %, settles in {settling * 1e3:.0f} ms",
-                        bool(step.max() - 1 < 0.005)))
-    from ..control.motor_loop_design import design_motor_loop
+    s_zero = 2.0 / period * (zero - 1.0) / (zero + 1.0)
+    s_pole = 2.0 / period * (pole - 1.0) / (pole + 1.0)
+    kp = gain * (1.0 - zero) / (1.0 - pole)
+    td, tau = -1.0 / s_zero, -1.0 / s_pole
+    analog = np.roots([tau, 1.0, kp * td, kp])
+    # 1 + Gc G = 0: 2 (z − 1)² (z − pole) + T² gain (z + 1)(z − zero) = 0
+    sampled = np.polyadd(2.0 * np.polymul(np.polymul([1, -1], [1, -1]), [1, -pole]),
+                         period**2 * gain * np.polymul([1, 1], [1, -zero]))
+    z = np.roots(sampled)
+    deviation = pole_deviation(np.log(z.astype(complex)) / period, analog)
+    return {"gain": gain, "zero": zero, "pole": pole, "kp": kp, "td": td, "tau": tau,
+            "lead": bool(gain > 0 and 0.0 < pole < zero < 1.0),
+            "max_abs_z": float(np.abs(z).max()), "pole_deviation_pct": 100.0 * float(deviation.max())}
 
-    ours = design_motor_loop(arm.motor)
-    d = ours.design
-    claims.append(Claim(
-        "6.1.1", "inner loop designed by minimising the 1 % settling time of motor steps "
-        "(0.01-0.5 rad) under 3 A saturation, without overshoot",
-        "A(z) = 17.442 - 2.442 z^-1, B(z) = 6.667 - 5.667 z^-1",
-        f"A(z) = {d.a0:.4g} {d.a1:+.4g} z^-1, B(z) = {d.b0:.4g} {d.b1:+.4g} z^-1: worst settling "
-        f"{1e3 * max(ours.settling_times):.0f} ms, overshoot {100 * max(ours.overshoots):.2g} %; "
-        f"the paper's: {1e3 * max(ours.paper_settling_times):.0f} ms, "
-        f"{100 * max(ours.paper_overshoots):.2g} %",
-        max(ours.settling_times) <= max(ours.paper_settling_times) and max(ours.overshoots) <= 1e-3))
-    nominal54 = output.record(11, "nominal")
-    claims.append(Claim("6.1.3 Fig. 11", "nominal controller tracks at 54 g", "very good response",
-                        f"RMS error {_fmt(nominal54['rms_tip_error_rad'] * 1e3, 'mrad', 3)}, "
-                        f"stable={nominal54['stable']}", nominal54["stable"]))
-    adaptive54 = output.record(12, "adaptive")
-    estimate = adaptive54["payload_estimate_kg"]
-    claims.append(Claim("6.1.3 Fig. 12 / 7", "payload estimate at 54 g (19), within 10 %",
-                        "within 10 % (conclusions)",
-                        f"{estimate * 1e3:.2f} g ({100 * (estimate / 0.054 - 1):+.1f} %)",
-                        abs(estimate / 0.054 - 1) <= 0.10))
-    n142, a142 = output.record(13, "nominal"), output.record(13, "adaptive")
-    claims.append(Claim("6.1.3 Fig. 13", "at 142 g the adaptive controller tracks better",
-                        "adaptive better than nominal",
-                        f"RMS {_fmt(a142['rms_tip_error_rad'] * 1e3, 'mrad', 3)} vs "
-                        f"{_fmt(n142['rms_tip_error_rad'] * 1e3, 'mrad', 3)} nominal; estimate "
-                        f"{a142['payload_estimate_kg'] * 1e3:.1f} g",
-                        a142["stable"] and a142["rms_tip_error_rad"] < n142["rms_tip_error_rad"]))
-    n15, a15 = output.record(14, "nominal"), output.record(14, "adaptive")
-    claims.append(Claim("6.1.3 Fig. 14", "at 15.73 g the nominal controller is unstable, the "
-                        "adaptive one is not", "nominal unstable; adaptive tracks",
-                        f"nominal stable={n15['stable']} (max error "
-                        f"{_fmt(n15['max_tip_error_rad'], 'rad', 3)}); adaptive stable={a15['stable']} "
-                        f"(RMS {_fmt(a15['rms_tip_error_rad'] * 1e3, 'mrad', 3)})",
-                        (not n15["stable"]) and a15["stable"]))
-    claims.extend(_range_claim(output))
+
+def _tracking(record: dict, move: float) -> dict:
+    return {"rms_mrad": 1e3 * record["rms_tip_error_rad"], "max_mrad": 1e3 * record["max_tip_error_rad"],
+            "max_pct": _pct(record["max_tip_error_rad"], move), "stable": record["stable"]}
+
+
+def fig11(output: ExperimentOutput) -> dict:
+    return _tracking(output.record(11, "nominal"), _move(output.result(11, "nominal")))
+
+
+def fig12(output: ExperimentOutput) -> dict:
+    adaptive, nominal = output.record(12, "adaptive"), output.record(11, "nominal")
+    values = _tracking(adaptive, _move(output.result(12, "adaptive")))
+    values["rms_ratio"] = adaptive["rms_tip_error_rad"] / nominal["rms_tip_error_rad"]
+    values["estimate_g"] = 1e3 * adaptive["payload_estimate_kg"]
+    return values
+
+
+def fig13(output: ExperimentOutput) -> dict:
+    n, a = output.record(13, "nominal"), output.record(13, "adaptive")
+    return {"adaptive_rms_mrad": 1e3 * a["rms_tip_error_rad"], "nominal_rms_mrad": 1e3 * n["rms_tip_error_rad"],
+            "rms_ratio": a["rms_tip_error_rad"] / n["rms_tip_error_rad"], "adaptive_stable": a["stable"],
+            "estimate_g": 1e3 * a["payload_estimate_kg"]}
+
+
+def fig14(output: ExperimentOutput) -> dict:
+    n, a = output.record(14, "nominal"), output.record(14, "adaptive")
+    return {"nominal_stable": n["stable"], "nominal_max_rad": n["max_tip_error_rad"],
+            "adaptive_stable": a["stable"],
+            "adaptive_max_pct": _pct(a["max_tip_error_rad"], _move(output.result(14, "adaptive"))),
+            "estimate_g": 1e3 * a["payload_estimate_kg"]}
+
+
+def range_adaptive(output: ExperimentOutput) -> dict:
+    records = output.extra_records("adaptive")
+    if not records:
+        raise KeyError("no range runs")
+    move = _move(output.results[0][1])
+    worst = max(records, key=lambda r: r["max_tip_error_rad"])
+    return {"all_stable": all(r["stable"] for r in records),
+            "worst_max_pct": _pct(worst["max_tip_error_rad"], move), "worst_mass_g": 1e3 * worst["payload_kg"]}
+
+
+def range_nominal(output: ExperimentOutput) -> dict:
+    records = output.extra_records("nominal")
+    if not records:
+        raise KeyError("no range runs")
+    unstable = [r["payload_kg"] for r in records if not r["stable"]]
+    return {"n_unstable": len(unstable), "unstable_g": _grams(unstable),
+            "stable_g": _grams(r["payload_kg"] for r in records if r["stable"])}
+
+
+def _estimate_errors(output: ExperimentOutput) -> dict:
+    records = [r for r in output.records if r["controller"] == "adaptive"]
+    errors = [(100.0 * (r["payload_estimate_kg"] / r["payload_kg"] - 1.0), r["payload_kg"]) for r in records]
+    worst, mass = max(errors, key=lambda e: abs(e[0]))
+    return {"worst_error_pct": worst, "worst_abs_error_pct": abs(worst), "worst_mass_g": 1e3 * mass}
+
+
+def estimates(output: ExperimentOutput) -> dict:
+    return _estimate_errors(output)
+
+
+def estimate_error(output: ExperimentOutput) -> dict:
+    """Nominal controllers tuned for the nominal tip mass ×(1 ∓ 10 %), on the nominal
+    (single-mass) or 133 g (two-mass) arm."""
+    runs = [(run, rec) for (run, _), rec in zip(output.results, output.records) if run.design_kg is not None]
+    if not runs:
+        raise KeyError("no estimate-error runs")
+    (low_run, low), (high_run, high) = sorted(runs, key=lambda x: x[0].design_kg)
+    move = _move(output.results[0][1])
+    values = {"low_g": 1e3 * low_run.design_kg, "high_g": 1e3 * high_run.design_kg,
+              "all_stable": low["stable"] and high["stable"]}
+    for name, rec in (("low", low), ("high", high)):
+        values[f"{name}_max_pct"] = _pct(rec["max_tip_error_rad"], move)
+        values[f"{name}_rms_pct"] = _pct(rec["rms_tip_error_rad"], move)
+    values["worst_max_pct"] = max(values["low_max_pct"], values["high_max_pct"])
+    values["worst_rms_pct"] = max(values["low_rms_pct"], values["high_rms_pct"])
+    return values
+
+
+def two_mass_model(output: ExperimentOutput) -> dict:
+    arm = load_arm("two-mass")
+    w = arm.natural_frequencies()
+    zeros = arm.non_minimum_phase_zeros()
+    return {"w1": float(w[0]), "w2": float(w[1]), "n_rhp_zeros": float(zeros.size),
+            "zero": float(zeros[0]) if zeros.size else math.nan}
+
+
+def two_mass_feedforward(output: ExperimentOutput) -> dict:
+    """(32)–(33): Q(s) and the numerators over N̄'s leading coefficient, scaled by the
+    paper's gain 0.6697676; (33) per lb (the paper's unit: 0.12136 lb = 54 g)."""
+    arm = load_arm("two-mass")
+    q0, q1, q2 = optimal_filter_coefficients(arm.non_minimum_phase_zeros())
+    filters = feedforward_filters(arm)
+    lead = filters.mirrored[0]
+    free = filters.d_free / lead * 0.6697676
+    payload = filters.d_payload / lead * (0.054 / 0.12136) * 0.6697676
+    return {"q0": q0, "q1": q1, "q2": q2, "free2": free[0], "free0": free[2],
+            "pay2": payload[0], "pay0": payload[2]}
+
+
+def two_mass_feedback(output: ExperimentOutput) -> dict:
+    ctrl = build_controller(load_arm("two-mass"), "nominal")
+    gains = ctrl.feedback.gains
+    upper = sorted((p for p in ctrl.feedback.poles if p.imag > 0), key=abs)
+    values = {f"g{i + 1}": float(g) for i, g in enumerate(gains)}
+    for i, p in enumerate(upper):
+        values[f"p{i + 1}_re"], values[f"p{i + 1}_im"] = float(p.real), float(p.imag)
+    return values
+
+
+def fig15(output: ExperimentOutput) -> dict:
+    ff = build_controller(load_arm("two-mass"), "nominal").feedforward
+    ref = ff.tip_reference
+    move = ff.profile.distance
+    reached = np.nonzero(ref - ref[0] >= 0.99 * move)[0]
+    return {"dip_mrad": 1e3 * float(ref.min() - ref[0]), "move_mrad": 1e3 * move,
+            "t99_s": float(ff.times[reached[0]] - ff.times[0]) if reached.size else math.inf}
+
+
+def _swings(signal: np.ndarray, threshold: float) -> int:
+    """Reversals of ``signal``: times it turns back by more than ``threshold`` from its
+    running extreme (a hysteresis count: noise below ``threshold`` is no swing)."""
+    if signal.size == 0:
+        return 0
+    count, direction, extreme = 0, 0, float(signal[0])
+    for x in map(float, signal[1:]):
+        if direction == 0:
+            if abs(x - extreme) > threshold:
+                direction, extreme = (1 if x > extreme else -1), x
+        elif direction * (x - extreme) > 0:
+            extreme = x
+        elif abs(x - extreme) > threshold:
+            count, direction, extreme = count + 1, -direction, x
+    return count
+
+
+def _phase_stats(result: SimulationResult, phase: int) -> dict:
+    inside = result.signals["phase"] == phase
+    saturated = np.abs(result.current[inside]) >= result.arm.motor.current_limit - 1e-9
+    return {"s": float(inside.sum() * result.period), "saturated_ms": 1e3 * float(saturated.sum()) * result.period,
+            "swings": float(_swings(result.tip_angle[inside], 2e-3))}
+
+
+def phases(output: ExperimentOutput) -> dict:
+    """6.2.3: the four phases of the 54 g (Fig. 17) and 133 g (Fig. 19) adaptive runs."""
+    r54, r133 = output.result(17, "adaptive"), output.result(19, "adaptive")
+    s54 = {k: _phase_stats(r54, k) for k in (1, 2, 3, 4)}
+    s133 = {k: _phase_stats(r133, k) for k in (1, 2, 3, 4)}
+    other = max(s[k]["s"] for s in (s54, s133) for k in (1, 3))
+    in_phase1 = r54.signals["phase"] == 1
+    return {"phase1_dip_mrad": 1e3 * float(r54.tip_angle[in_phase1].min() - r54.tip_angle[0]),
+            "phase2_s": s54[2]["s"], "phase2_133_s": s133[2]["s"], "other_s": other,
+            "phase2_ratio": min(s54[2]["s"], s133[2]["s"]) / other,
+            "phase2_saturated_ms": s133[2]["saturated_ms"], "phase2_swings": s133[2]["swings"],
+            "phase4_saturated_ms": s133[4]["saturated_ms"], "phase4_swings": s133[4]["swings"],
+            "final_mrad": 1e3 * max(output.record(17, "adaptive")["final_tip_error_rad"],
+                                     output.record(19, "adaptive")["final_tip_error_rad"])}
+
+
+def _retuned_deviation(method: str) -> tuple[float, list[float]]:
+    """Worst pole deviation [%] over :data:`RETUNE_RANGE_KG`, and the masses where the
+    retuned loop (14) is unstable."""
+    arm = load_arm("two-mass")
+    feedback = build_controller(arm, "nominal").feedback
+    worst, unstable = 0.0, []
+    for mass in RETUNE_RANGE_KG:
+        poles = closed_loop_poles(arm.with_tip_mass(mass), retune(arm, feedback.gains, mass, method=method))
+        worst = max(worst, 100.0 * float(pole_deviation(poles, feedback.poles).max()))
+        if np.any(poles.real >= 0):
+            unstable.append(mass)
+    return worst, unstable
+
+
+def retune_law(output: ExperimentOutput) -> dict:
+    worst, unstable = _retuned_deviation("law")
+    records = output.extra_records(f"adaptive, {LAW}")
+    if not records:
+        raise KeyError("no runs with the law")
+    sim_unstable = [r["payload_kg"] for r in records if not r["stable"]]
+    return {"worst_pct": worst, "linear_unstable_g": _grams(unstable), "n_sim_unstable": len(sim_unstable),
+            "sim_unstable_g": _grams(sim_unstable),
+            "sim_worst_max_rad": max(r["max_tip_error_rad"] for r in records)}
+
+
+def retune_poles(output: ExperimentOutput) -> dict:
+    worst, unstable = _retuned_deviation("poles")
+    return {"worst_pct": worst, "n_unstable": len(unstable)}
+
+
+def two_mass_estimates(output: ExperimentOutput) -> dict:
+    e54 = output.record(17, "adaptive")["payload_estimate_kg"]
+    e133 = output.record(19, "adaptive")["payload_estimate_kg"]
+    return {"estimate54_g": 1e3 * e54, "estimate133_g": 1e3 * e133,
+            "paper54_pct": 100.0 * (e54 / 0.058 - 1.0), "paper133_pct": 100.0 * (e133 / 0.120 - 1.0),
+            **_estimate_errors(output)}
+
+
+def fig19_20(output: ExperimentOutput) -> dict:
+    tuned = phase_rms_tip_error(output.result(19, "adaptive"))
+    nominal = phase_rms_tip_error(output.result(20, "nominal"))
+    move = _move(output.result(19, "adaptive"))
+    return {"tuned_rms_mrad": 1e3 * tuned, "tuned_rms_pct": _pct(tuned, move),
+            "nominal_rms_mrad": 1e3 * nominal, "nominal_over_tuned": nominal / tuned}
+
+
+def motor_tracking(result: SimulationResult, phase: int = 3) -> dict:
+    """The tip loop's motor trajectory ``θ̂mr`` minus the motor angle over ``phase``:
+    RMS, peak and the trajectory's travel [rad]."""
+    inside = result.signals["phase"] == phase
+    wanted = result.signals["motor_feedforward"][inside]
+    lag = wanted - result.motor_angle[inside]
+    return {"rms": float(np.sqrt(np.mean(lag**2))), "max": float(np.abs(lag).max()),
+            "travel": float(np.ptp(wanted))}
+
+
+def fig18(output: ExperimentOutput) -> dict:
+    values = {}
+    for name, result in (("preview", output.result(17, "adaptive")),
+                         ("literal", output.result(None, f"adaptive, {LITERAL}"))):
+        m = motor_tracking(result)
+        values.update({f"{name}_rms_mrad": 1e3 * m["rms"], f"{name}_max_mrad": 1e3 * m["max"],
+                       f"{name}_travel_mrad": 1e3 * m["travel"], f"{name}_pct": _pct(m["rms"], m["travel"])})
+    return values
+
+
+#: The measurement functions the claims table names (``measure``).
+MEASUREMENTS: dict[str, Callable[[ExperimentOutput], dict]] = {
+    f.__name__: f for f in (
+        tip_transfer_function, friction, inner_loop, tip_pd, fig11, fig12, fig13, fig14,
+        range_adaptive, range_nominal, estimates, estimate_error, two_mass_model,
+        two_mass_feedforward, two_mass_feedback, fig15, phases, retune_law, retune_poles,
+        two_mass_estimates, fig19_20, fig18)}
+
+
+def measure(output: ExperimentOutput) -> dict[str, dict]:
+    """The values of every claim row of ``output``'s experiment, ``{claim id: values}``.
+    Rows whose runs ``output`` lacks (an experiment run without its range runs) are left
+    out."""
+    values, cache = {}, {}
+    for spec in load_claims():
+        if spec.experiment != output.experiment:
+            continue
+        if spec.measure not in cache:
+            try:
+                cache[spec.measure] = MEASUREMENTS[spec.measure](output)
+            except KeyError:
+                cache[spec.measure] = None
+        if cache[spec.measure] is not None:
+            values[spec.id] = cache[spec.measure]
+    return values
+
+
+def judge_outputs(outputs: list[ExperimentOutput]) -> list[Claim]:
+    """The claims of one experiment judged on its outputs for several seeds."""
+    measured = {o.seed: measure(o) for o in outputs}
+    claims = []
+    for spec in load_claims():
+        runs = {seed: values[spec.id] for seed, values in measured.items() if spec.id in values}
+        if spec.experiment == outputs[0].experiment and runs:
+            claims.append(evaluate(spec, runs))
     return claims
+
+
+def _run(arm_name: str, runs, *, seed: int, sensors: Sensors | None, progress: Progress | None,
+         include_range: bool, extra) -> ExperimentOutput:
+    output = ExperimentOutput(arm_name, seed=seed)
+    _simulate_runs(arm_name, runs + (extra if include_range else ()), seed=seed, sensors=sensors,
+                   progress=progress, output=output)
+    output.claims = judge_outputs([output])
+    return output
 
 
 def run_single_mass(*, seed: int = 0, sensors: Sensors | None = None,
                     progress: Progress | None = None, include_range: bool = True) -> ExperimentOutput:
-    """Figures 11–14 (and the payload-range check of the conclusions)."""
-    output = ExperimentOutput("single-mass")
-    runs = SINGLE_MASS_RUNS + (SINGLE_MASS_RANGE if include_range else ())
-    _simulate_runs("single-mass", runs, seed=seed, sensors=sensors, progress=progress,
-                   experiment="single-mass", output=output, offset=0, total=len(runs))
-    output.claims = single_mass_claims(output)
-    return output
-
-
-TWO_MASS_RUNS = (
-    Run(17, 0.054, "adaptive"),      # Fig. 18 shows the motor of the same run
-    Run(None, 0.054, "nominal"),
-    Run(19, 0.133, "adaptive"),
-    Run(20, 0.133, "nominal"),
-)
-
-#: 1/3 to 3 times the nominal 54 g, both controllers (no figure).
-TWO_MASS_RANGE = tuple(Run(None, m, c) for m in (0.018, 0.030, 0.090, 0.162)
-                       for c in ("adaptive", "nominal"))
-
-
-def _poles_text(poles) -> str:
-    upper = sorted((p for p in poles if p.imag >= 0), key=abs)
-    return ", ".join(f"{p.real:.3f} ± {p.imag:.3f}j" for p in upper)
-
-
-def two_mass_claims(output: ExperimentOutput) -> list[Claim]:
-    """Check the claims of section 6.2 on ``output``."""
-    arm = load_arm("two-mass")
-    claims = []
-    freqs = arm.natural_frequencies()
-    claims.append(Claim("6.2", "natural frequencies of the beam", "6.014, 40.0116 rad/s",
-                        f"{freqs[0]:.4f}, {freqs[1]:.4f} rad/s",
-                        bool(np.allclose(freqs, [6.014, 40.0116], rtol=1e-4))))
-    zero = arm.non_minimum_phase_zeros()
-    claims.append(Claim("6.2 (31)", "non-minimum-phase tip zero", "35.683",
-                        ", ".join(f"{z:.4f}" for z in zero),
-                        zero.size == 1 and abs(zero[0] - 35.683) < 1e-3))
-    q0, q1, q2 = optimal_filter_coefficients(zero)
-    claims.append(Claim("6.2.2 (32)-(33)", "optimal filter factor Q(s)",
-                        "1 + 0.05605 s + 0.00157075 s^2",
-                        f"{q0:.6g} + {q1:.6g} s + {q2:.6g} s^2",
-                        bool(np.allclose([q0, q1, q2], [1, 0.05605, 0.00157075], rtol=1e-4))))
-    filters = feedforward_filters(arm)
-    lead = filters.mirrored[0]
-    free = filters.d_free / lead
-    payload = filters.d_payload / lead * (0.054 / 0.12136)  # per kg → per lb (paper units)
-    paper_free = np.array([2.6791, 852.81575]) / 0.6697676
-    paper_payload = np.array([0.12136, 176.6032]) / 0.6697676
-    claims.append(Claim("6.2.2 (32)", "payload-free feedforward numerator over N̄'s gain",
-                        f"{paper_free[0]:.5f} s^2 + {paper_free[1]:.5f}",
-                        f"{free[0]:.5f} s^2 + {free[2]:.5f}",
-                        bool(np.allclose([free[0], free[2]], paper_free, rtol=2e-5))))
-    claims.append(Claim("6.2.2 (33)", "payload feedforward numerator (per lb) over N̄'s gain",
-                        f"s^2 ({paper_payload[0]:.6f} s^2 + {paper_payload[1]:.4f})",
-                        f"s^2 ({payload[0]:.6f} s^2 + {payload[2]:.4f})",
-                        bool(np.allclose([payload[0], payload[2]], paper_payload, rtol=2e-5))))
-    ctrl = build_controller(arm, "nominal")
-    gains, poles = ctrl.feedback.gains, ctrl.feedback.poles
-    claims.append(Claim("6.2.2 (34)", "LQR gains, R1 = diag(1, 2, 0, 0), R2 = 1",
-                        "(0.4428, 0.5572, 0.0534, 0.1828)",
-                        "(" + ", ".join(f"{g:.4f}" for g in gains) + ")",
-                        bool(np.allclose(gains, [0.4428, 0.5572, 0.0534, 0.1828], atol=6e-5))))
-    claims.append(Claim("6.2.2", "closed-loop poles of (14) under (34)",
-                        "-3.79 ± 7.375j, -6.61 ± 40.506j", _poles_text(poles),
-                        bool(np.allclose(np.sort_complex(poles), np.sort_complex(
-                            [-3.79 + 7.375j, -3.79 - 7.375j, -6.61 + 40.506j, -6.61 - 40.506j]),
-                            rtol=2e-3))))
-    # retuning: (35)-(36) vs pole placement at the payload range 30-160 g
-    worst_law, worst_poles, unstable_law = 0.0, 0.0, []
-    for mass in (0.030, 0.054, 0.090, 0.133, 0.160):
-        new_arm = arm.with_tip_mass(mass)
-        law = closed_loop_poles(new_arm, retune(arm, gains, mass, method="law"))
-        placed = closed_loop_poles(new_arm, retune(arm, gains, mass, method="poles"))
-        worst_law = max(worst_law, float(pole_deviation(law, poles).max()))
-        worst_poles = max(worst_poles, float(pole_deviation(placed, poles).max()))
-        if np.any(law.real >= 0):
-            unstable_law.append(mass)
-    claims.append(Claim("6.2.3", "retuned feedback keeps all poles within 20 % for 30-160 g",
-                        "< 20 % (independent PD tuning)",
-                        f"pole placement: {100 * worst_poles:.1e} %; law (35)-(36): up to "
-                        f"{100 * worst_law:.0f} %" + (f", unstable at {', '.join(f'{m * 1e3:g}' for m in unstable_law)} g"
-                                                      if unstable_law else ""),
-                        worst_poles < 0.2))
-    for mass in (0.030, 0.133):
-        report = retuned_poles(arm, gains, mass)
-        claims.append(Claim(
-            "5.2.2 / 6.2.3", f"closed-loop poles of (14) at {mass * 1e3:g} g for each retuning",
-            "kept near the nominal ones",
-            f"pole placement: {_poles_text(report['poles'])}; law (35)-(36): "
-            f"{_poles_text(report['law'])}; no retuning: {_poles_text(report['unadapted'])}",
-            bool(pole_deviation(report["poles"], poles).max() < 1e-6)))
-    a54 = output.record(17, "adaptive")
-    a133, n133 = output.record(19, "adaptive"), output.record(20, "nominal")
-    claims.append(Claim("6.2.3 Fig. 17", "estimated tip mass, 54 g payload (18)", "58 g",
-                        f"{a54['payload_estimate_kg'] * 1e3:.1f} g", abs(a54["payload_estimate_kg"] / 0.054 - 1) < 0.15))
-    claims.append(Claim("6.2.3 Fig. 19", "estimated tip mass, 133 g payload (18)", "120 g",
-                        f"{a133['payload_estimate_kg'] * 1e3:.1f} g", abs(a133["payload_estimate_kg"] / 0.133 - 1) < 0.15))
-    move_a = phase_rms_tip_error(output.result(19, "adaptive"))
-    move_n = phase_rms_tip_error(output.result(20, "nominal"))
-    claims.append(Claim("6.2.3 Figs. 19-20", "at 133 g the tuned feedforward tracks the reference "
-                        "(phase 3), the nominal one does not", "tuned: closely tracked; nominal: not",
-                        f"RMS in the motion {move_a * 1e3:.2f} mrad tuned vs {move_n * 1e3:.1f} mrad nominal",
-                        move_a <= 0.5 * move_n))
-    run = output.result(17, "adaptive")
-    moving = run.signals["phase"] == 3
-    lag = run.signals["motor_feedforward"][moving] - run.motor_angle[moving]
-    travel = float(np.ptp(run.signals["motor_feedforward"][moving]))
-    claims.append(Claim("6.2.3 Fig. 18", "the motor follows the commanded motor trajectory",
-                        "closely tracked", f"RMS {np.sqrt(np.mean(lag**2)) * 1e3:.2f} mrad "
-                        f"over a {travel * 1e3:.0f} mrad swing (with preview compensation)",
-                        float(np.sqrt(np.mean(lag**2))) < 0.05 * travel))
-    claims.extend(_range_claim(output))
-    return claims
+    """Figures 11–14, and (``include_range``) the payload range of the conclusions and a
+    10 % estimate error."""
+    return _run("single-mass", SINGLE_MASS_RUNS, seed=seed, sensors=sensors, progress=progress,
+                include_range=include_range, extra=SINGLE_MASS_RANGE)
 
 
 def run_two_mass(*, seed: int = 0, sensors: Sensors | None = None,
                  progress: Progress | None = None, include_range: bool = True) -> ExperimentOutput:
-    """Figures 17–20 (15–16 need no simulation) and the payload-range check."""
-    output = ExperimentOutput("two-mass")
-    runs = TWO_MASS_RUNS + (TWO_MASS_RANGE if include_range else ())
-    _simulate_runs("two-mass", runs, seed=seed, sensors=sensors, progress=progress,
-                   experiment="two-mass", output=output, offset=0, total=len(runs))
-    output.claims = two_mass_claims(output)
-    return output
+    """Figures 17–20 (15–16 need no simulation), and (``include_range``) the payload range,
+    the literal scheme, the law (35)–(36) and a 10 % estimate error."""
+    return _run("two-mass", TWO_MASS_RUNS, seed=seed, sensors=sensors, progress=progress,
+                include_range=include_range, extra=TWO_MASS_RANGE)
 
 
 EXPERIMENTS = {"single-mass": run_single_mass, "two-mass": run_two_mass}
@@ -342,3 +580,16 @@ EXPERIMENTS = {"single-mass": run_single_mass, "two-mass": run_two_mass}
 def run_experiment(name: str, *, seed: int = 0, progress: Progress | None = None) -> ExperimentOutput:
     """Run the named experiment of section 6."""
     return EXPERIMENTS[name](seed=seed, progress=progress)
+
+
+def run_claims(names: Iterable[str], seeds: Iterable[int], *,
+               progress: Progress | None = None) -> tuple[dict[str, list[ExperimentOutput]], list[Claim]]:
+    """Run the named experiments for every seed; return their outputs
+    (``{name: [output per seed]}``) and the claims judged on all seeds (numbers shown as
+    ranges; a verdict holds only if it holds for every seed)."""
+    seeds = list(seeds)
+    outputs, claims = {}, []
+    for name in names:
+        outputs[name] = [EXPERIMENTS[name](seed=seed, progress=progress) for seed in seeds]
+        claims += judge_outputs(outputs[name])
+    return outputs, claims

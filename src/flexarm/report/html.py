@@ -12,6 +12,7 @@ import html
 from pathlib import Path
 
 from ..outputs import write_atomic
+from .claims_table import verdict_text
 
 __all__ = ["write_index"]
 
@@ -33,6 +34,11 @@ _RECORD_COLUMNS = (
     ("final_tip_error_rad", "final tip error [mrad]", 1e3),
     ("max_current_A", "max current [A]", 1.0), ("stable", "stable", None),
 )
+
+
+_CLAIM_KEYS = ("section", "claim", "paper", "ours", "how", "tolerance", "departure")
+_CLAIM_LABELS = ("section", "claim", "paper", "flexarm", "verdict", "how we measure", "tolerance",
+                 "depends on")
 
 
 def _cell(value, scale) -> str:
@@ -68,6 +74,8 @@ def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claim
     ----------
     figures
         ``(file name, caption)``, relative to the page; shown and linked.
+    claims
+        ``Claim.as_dict()`` of :mod:`flexarm.experiments.claims`, in table order.
     data_files
         ``(file name, description)`` of other files the page goes with (e.g.
         ``("summary.json", "run records")``), linked.
@@ -80,14 +88,16 @@ def write_index(path: Path, *, title: str, figures: list[tuple[str, str]], claim
              _provenance(command, list(data_files), figures, date)]
     for note in notes:
         parts.append(f"<p>{html.escape(note)}</p>")
-    parts.append("<h2>The paper's claims beside ours</h2><table><tr><th>section</th><th>claim</th>"
-                 "<th>paper</th><th>flexarm</th><th>holds</th></tr>")
+    parts.append("<h2>The paper's claims beside ours</h2><p>Each row is a row of "
+                 "<code>flexarm/experiments/claims.toml</code>; <em>ours</em> rows are our departures, "
+                 "judged on the paper's criterion.</p><table><tr>"
+                 + "".join(f"<th>{label}</th>" for label in _CLAIM_LABELS) + "</tr>")
     for claim in claims:
         ok = claim["holds"]
-        parts.append(
-            "<tr>" + "".join(f"<td>{html.escape(str(claim[key]))}</td>"
-                             for key in ("section", "claim", "paper", "ours"))
-            + f"<td class='{'ok' if ok else 'bad'}'>{'yes' if ok else 'no'}</td></tr>")
+        cells = "".join(f"<td>{html.escape(str(claim[key] or '—'))}</td>" for key in _CLAIM_KEYS[:4])
+        cells += f"<td class='{'ok' if ok else 'bad'}'>{html.escape(verdict_text(claim).strip('*'))}</td>"
+        cells += "".join(f"<td>{html.escape(str(claim[key] or '—'))}</td>" for key in _CLAIM_KEYS[4:])
+        parts.append(f"<tr>{cells}</tr>")
     parts.append("</table><h2>Figures</h2>")
     for name, caption in figures:
         parts.append(f"<figure><img src='{html.escape(name)}' alt='{html.escape(caption)}'>"
