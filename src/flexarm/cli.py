@@ -178,7 +178,8 @@ def _cmd_reproduce(args) -> int:
                 17: tip_response_figure([("adaptive", output.result(17, "adaptive"))],
                                         title=f"Fig. 17: {TWO_MASS_CAPTIONS[17]}"),
                 18: motor_tracking_figure(output.result(17, "adaptive"),
-                                          title=f"Fig. 18: {TWO_MASS_CAPTIONS[18]}"),
+                                          title=f"Fig. 18: {TWO_MASS_CAPTIONS[18]}",
+                                          literal=_literal_run(output)),
                 19: tip_response_figure([("adaptive", output.result(19, "adaptive"))],
                                         title=f"Fig. 19: {TWO_MASS_CAPTIONS[19]}"),
                 20: tip_response_figure([("nominal", output.result(20, "nominal"))],
@@ -208,6 +209,16 @@ def _cmd_reproduce(args) -> int:
     if stale:
         print(f"removed {', '.join(stale)} from {out} (left by an earlier reproduce, not rewritten by this one)")
     return 0
+
+
+def _literal_run(output):
+    """The two-mass experiment's run of the literal scheme (no preview), if it ran."""
+    from .experiments.paper import LITERAL
+
+    try:
+        return output.result(None, f"adaptive, {LITERAL}")
+    except KeyError:
+        return None
 
 
 def _seeds_text(seeds: list[int]) -> str:

@@ -190,27 +190,48 @@ def feedforward_figure(feedforward, *, tip_mass: float, title: str):
     return _finish_single(fig, ax, title=title, ylabel="motor angle [mrad]", legend="upper right")
 
 
-def motor_tracking_figure(result: SimulationResult, *, title: str):
-    """Fig. 18: motor trajectory commanded by the tip loop vs the motor angle."""
+#: Phases of 6.2.3 driven open loop (the tip loop's motor trajectory θ̂mr is the command).
+_OPEN_LOOP_PHASES = (1, 3)
+
+
+def motor_tracking_figure(result: SimulationResult, *, title: str,
+                          literal: SimulationResult | None = None):
+    """Fig. 18: the inner loop's tracking of its motor reference.
+
+    Top: the command to the inner loop ``θmr`` (in every phase: the open-loop trajectory,
+    preview-compensated, in phases 1 and 3; the feedback law's output in phases 2 and 4),
+    the tip loop's motor trajectory ``θ̂mr`` where there is one (phases 1 and 3 only), and
+    the motor angle ``θm``. Bottom: ``θmr − θm`` (the inner loop's tracking error) in every
+    phase, and ``θ̂mr − θm`` in phases 1 and 3. ``literal``: the same experiment with the
+    feedforward sent unchanged (the paper's scheme), whose motor angle is drawn over
+    phase 3.
+    """
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True,
                                       gridspec_kw={"height_ratios": [3, 2]})
     t = result.t
-    wanted = result.signals["motor_feedforward"] * 1e3
-    top.plot(t, wanted, "k--", lw=1.3, label=r"motor reference $\hat\theta_{mr}$ (tip loop)")
-    top.plot(t, result.signals["motor_reference"] * 1e3, color="tab:orange", lw=0.9, alpha=0.8,
-             label=r"command to the inner loop $\theta_{mr}$ (preview-compensated)")
-    top.plot(t, result.motor_angle * 1e3, color="tab:blue", lw=1.3, label=r"motor angle $\theta_m$")
-    bottom.plot(t, wanted - result.motor_angle * 1e3, color="tab:blue", lw=1.0,
-                label=r"$\hat\theta_{mr} - \theta_m$")
+    open_loop = np.isin(result.signals["phase"], _OPEN_LOOP_PHASES)
+    command = result.signals["motor_reference"] * 1e3
+    wanted = np.where(open_loop, result.signals["motor_feedforward"] * 1e3, np.nan)
+    motor = result.motor_angle * 1e3
+    top.plot(t, command, color="tab:orange", lw=0.9, alpha=0.85,
+             label=r"command to the inner loop $\theta_{mr}$ (phases 2, 4: feedback)")
+    top.plot(t, wanted, "k--", lw=1.3, zorder=4, label=r"tip loop's motor trajectory $\hat\theta_{mr}$ (phases 1, 3)")
+    top.plot(t, motor, color="tab:blue", lw=1.3, label=r"motor angle $\theta_m$")
+    if literal is not None:
+        moving = literal.signals["phase"] == 3
+        top.plot(literal.t[moving], literal.motor_angle[moving] * 1e3, color="tab:gray", lw=1.1,
+                 ls=":", label=r"$\theta_m$ of the literal scheme (no preview), phase 3")
+    bottom.plot(t, command - motor, color="tab:orange", lw=0.9, label=r"$\theta_{mr} - \theta_m$ (inner loop)")
+    bottom.plot(t, wanted - motor, color="tab:blue", lw=1.0, label=r"$\hat\theta_{mr} - \theta_m$ (phases 1, 3)")
     _shade_phases((top, bottom), result)
     top.set_ylabel("motor angle [mrad]")
-    top.legend(loc="upper left", fontsize=8)
+    top.legend(loc="lower right", fontsize=7.5)
     top.grid(alpha=0.3)
     _set_title(top, title, pad=14)
     bottom.set_ylabel("tracking error [mrad]")
     bottom.set_xlabel("time [s]")
     bottom.grid(alpha=0.3)
-    bottom.legend(loc="upper right", fontsize=9)
+    bottom.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return fig
 
