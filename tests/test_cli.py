@@ -82,7 +82,6 @@ def test_installed_command_exits_2_without_traceback(tmp_path):
         "flexarm: error: --payload: '20 m' has units of [length], expected a quantity convertible to kg"]
 
 
-@pytest.mark.slow
 def _claim_rows(html_text: str) -> list[list[str]]:
     """The cells of the claims table of index.html (the first table), unescaped."""
     import html as html_module
@@ -94,6 +93,7 @@ def _claim_rows(html_text: str) -> list[list[str]]:
             for row in rows]
 
 
+@pytest.mark.slow
 def test_reproduce_all(tmp_path):
     from flexarm.experiments.claims import load_claims
 
@@ -130,6 +130,7 @@ def test_reproduce_all(tmp_path):
     assert "[1/" in proc.stderr  # progress is shown
 
 
+@pytest.mark.slow
 def test_reproduce_seeds_judges_every_seed(tmp_path):
     proc = _run(["reproduce", "two-mass", "--out", "out", "--seed", "3", "--seeds", "2"], tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -143,61 +144,6 @@ def test_reproduce_seeds_judges_every_seed(tmp_path):
 def test_reproduce_seeds_refuses_bad_counts(value, capsys):
     assert main(["reproduce", "two-mass", "--seeds", value]) == 2
     assert "--seeds" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize("args, needle", [
-    (["simulate", "single-mass", "--payload", "20 m"], "--payload"),
-    (["simulate", "single-mass", "--payload", "-5g"], "--payload"),
-    (["simulate", "nine-mass"], "unknown preset 'nine-mass'"),
-    (["simulate", "single-mass", "--seed", "-1"], "--seed"),
-    (["simulate", "single-mass", "--controller", "clever"], "--controller"),
-    (["simulate", "single-mass", "--noise", "3 kg"], "--noise"),
-    (["simulate", "single-mass", "--duration", "0.1s"], "--duration: expected at least 1.40 s"),
-    (["reproduce", "sideways"], "invalid choice"),
-    (["simulate", "two-mass", "--controller", "adaptive", "--duration", "0.5s"], "--duration"),
-    ([], "required"),
-])
-def test_bad_arguments_give_one_line_and_status_2(tmp_path, monkeypatch, capsys, args, needle):
-    monkeypatch.chdir(tmp_path)
-    assert main(args) == 2
-    captured = capsys.readouterr()
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, captured.err
-    assert needle in lines[0] and lines[0].startswith("flexarm: error:")
-    assert captured.out == ""
-    assert list(tmp_path.iterdir()) == []  # nothing written
-
-
-def test_installed_command_exits_2_without_traceback(tmp_path):
-    script = Path(sys.executable).parent / "flexarm"
-    proc = subprocess.run([str(script), "simulate", "single-mass", "--payload", "20 m"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == [
-        "flexarm: error: --payload: '20 m' has units of [length], expected a quantity convertible to kg"]
-
-
-@pytest.mark.slow
-def test_reproduce_all(tmp_path):
-    proc = _run(["reproduce", "all", "--out", "out", "--seed", "0"], tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    out = tmp_path / "out"
-    for n in range(11, 21):
-        assert (out / f"fig{n}.png").stat().st_size > 20_000
-    records = json.loads((out / "summary.json").read_text())
-    assert {r["figure"] for r in records} >= {11, 12, 13, 14}
-    assert all(tuple(r) == RUN_RECORD_FIELDS for r in records)
-    by = {(r["figure"], r["controller"]): r for r in records if r["figure"]}
-    assert not by[(14, "nominal")]["stable"] and by[(14, "adaptive")]["stable"]
-    assert {r["arm"] for r in records} == {"single-mass", "two-mass"}
-    two = {(r["figure"], r["controller"]): r for r in records if r["arm"] == "two-mass"}
-    assert abs(two[(19, "adaptive")]["payload_estimate_kg"] / 0.133 - 1) < 0.15
-    html = (out / "index.html").read_text()
-    for n in range(11, 21):
-        assert f"fig{n}.png" in html
-    assert "3281.25 (1 - 0.987 z^-1)/(1 - 0.74 z^-1)" in html
-    assert "(0.4428, 0.5572, 0.0534, 0.1828)" in html and "120 g" in html
-    assert "[1/" in proc.stderr  # progress is shown
 
 
 @pytest.mark.parametrize("args, needle", [
