@@ -322,7 +322,8 @@ EXPECTED = {
                                  "- - rest - - - - - - - - - -"),
     ("single-mass", "adaptive"): ("yes yes yes yes yes yes NO yes yes yes yes NO yes",
                                   "- - rest - - - - - - - - - -"),
-    ("two-mass", "nominal"): ("yes yes yes yes yes yes yes yes yes NO yes NO yes",
+    # payload → 135 g: still oscillating beyond 10 % of the move at the end (metrics' size limit)
+    ("two-mass", "nominal"): ("yes yes yes yes yes yes yes yes yes NO NO NO yes",
                               "- - rest - - - - - - - - - -"),
     ("two-mass", "adaptive"): ("yes yes NO yes yes yes yes yes yes NO yes NO yes",
                                "- - rest - - - - - - - - - -"),
