@@ -31,3 +31,18 @@ def check_perturbation(output, spec) -> None:
 
 def parametrize(experiment: str):
     return pytest.mark.parametrize("spec", specs(experiment), ids=ids(experiment))
+
+
+def table_tests(experiment: str):
+    """The two generated tests of ``experiment``'s rows (they use the module's ``output``
+    fixture): the table's finding, and the row's perturbation flipping it."""
+
+    @parametrize(experiment)
+    def test_the_tables_finding(output, spec):
+        check_finding(output, spec)
+
+    @parametrize(experiment)
+    def test_the_rows_perturbation_flips_its_verdict(output, spec):
+        check_perturbation(output, spec)
+
+    return test_the_tables_finding, test_the_rows_perturbation_flips_its_verdict

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import flexarm
-from _claims_tests import check_finding, check_perturbation, parametrize
+from _claims_tests import table_tests
 from flexarm.analysis.metrics import run_record
 from flexarm.experiments.claims import judge, load_claims
 from flexarm.experiments.paper import fig11, run_claims, run_single_mass, tip_pd
@@ -21,14 +21,7 @@ def output():
     return run_single_mass(seed=0)
 
 
-@parametrize("single-mass")
-def test_the_tables_finding(output, spec):
-    check_finding(output, spec)
-
-
-@parametrize("single-mass")
-def test_the_rows_perturbation_flips_its_verdict(output, spec):
-    check_perturbation(output, spec)
+test_the_tables_finding, test_the_rows_perturbation_flips_its_verdict = table_tests("single-mass")
 
 
 def test_the_experiments_claims_are_the_tables_rows(output):

@@ -5,7 +5,7 @@ import dataclasses
 
 import pytest
 
-from _claims_tests import check_finding, check_perturbation, parametrize
+from _claims_tests import table_tests
 from flexarm.experiments.claims import judge, load_claims
 from flexarm.experiments.paper import LAW, run_claims, run_two_mass, two_mass_estimates
 
@@ -17,14 +17,7 @@ def output():
     return run_two_mass(seed=0)
 
 
-@parametrize("two-mass")
-def test_the_tables_finding(output, spec):
-    check_finding(output, spec)
-
-
-@parametrize("two-mass")
-def test_the_rows_perturbation_flips_its_verdict(output, spec):
-    check_perturbation(output, spec)
+test_the_tables_finding, test_the_rows_perturbation_flips_its_verdict = table_tests("two-mass")
 
 
 def test_the_law_row_is_not_reproduced_for_the_reasons_it_gives(output):

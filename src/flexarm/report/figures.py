@@ -203,8 +203,8 @@ def motor_tracking_figure(result: SimulationResult, *, title: str,
     the tip loop's motor trajectory ``θ̂mr`` where there is one (phases 1 and 3 only), and
     the motor angle ``θm``. Bottom: ``θmr − θm`` (the inner loop's tracking error) in every
     phase, and ``θ̂mr − θm`` in phases 1 and 3. ``literal``: the same experiment with the
-    feedforward sent unchanged (the paper's scheme), whose motor angle is drawn over
-    phase 3.
+    feedforward sent unchanged (the paper's scheme), whose motor angle over its phase 3 is
+    drawn from the start of this run's phase 3.
     """
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True,
                                       gridspec_kw={"height_ratios": [3, 2]})
@@ -218,9 +218,11 @@ def motor_tracking_figure(result: SimulationResult, *, title: str,
     top.plot(t, wanted, "k--", lw=1.3, zorder=4, label=r"tip loop's motor trajectory $\hat\theta_{mr}$ (phases 1, 3)")
     top.plot(t, motor, color="tab:blue", lw=1.3, label=r"motor angle $\theta_m$")
     if literal is not None:
+        # drawn from this run's phase-3 start (the literal run's phase 2 lasts differently)
         moving = literal.signals["phase"] == 3
-        top.plot(literal.t[moving], literal.motor_angle[moving] * 1e3, color="tab:gray", lw=1.1,
-                 ls=":", label=r"$\theta_m$ of the literal scheme (no preview), phase 3")
+        shift = t[result.signals["phase"] == 3][0] - literal.t[moving][0]
+        top.plot(literal.t[moving] + shift, literal.motor_angle[moving] * 1e3, color="tab:gray",
+                 lw=1.1, ls=":", label=r"$\theta_m$ of the literal scheme (no preview), its phase 3")
     bottom.plot(t, command - motor, color="tab:orange", lw=0.9, label=r"$\theta_{mr} - \theta_m$ (inner loop)")
     bottom.plot(t, wanted - motor, color="tab:blue", lw=1.0, label=r"$\hat\theta_{mr} - \theta_m$ (phases 1, 3)")
     _shade_phases((top, bottom), result)
