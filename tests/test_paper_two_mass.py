@@ -57,3 +57,10 @@ def test_seeds_0_to_2_keep_every_finding():
     _, claims = run_claims(["two-mass"], [0, 1, 2])
     assert {c.id: c.holds for c in claims} == {s.id: s.finding for s in load_claims()
                                                if s.experiment == "two-mass"}
+
+
+def test_without_the_range_runs_only_the_rows_needing_them_are_left_out():
+    small = run_two_mass(seed=0, include_range=False)
+    left = {s.id for s in load_claims() if s.experiment == "two-mass"} - {c.id for c in small.claims}
+    assert left == {"retune-law", "fig18-literal", "fig18-preview", "range-adaptive-two-mass",
+                    "range-nominal-two-mass", "estimate-error-tracks-two-mass"}

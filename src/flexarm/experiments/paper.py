@@ -28,7 +28,7 @@ from ..control.general import GeneralController
 from ..control.minimum_phase import PAPER_TIP_PD
 from ..control.motor_loop import PAPER_MOTOR_LOOP
 from ..control.optimal_filter import optimal_filter_coefficients
-from ..model.presets import load_arm
+from ..model.presets import LBF_IN, load_arm
 from ..sim.sensors import Sensors
 from ..sim.simulate import SimulationResult, simulate
 from .claims import Claim, evaluate, load_claims
@@ -190,6 +190,11 @@ def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
 
 
 # -- measurements (each returns the named values the claims table judges) -----------------
+class NoRuns(LookupError):
+    """The output lacks the runs a measurement needs (an experiment run without its
+    range runs): the rows using it are left out."""
+
+
 def _move(result: SimulationResult) -> float:
     """The tip reference's travel [rad]."""
     return float(np.ptp(result.tip_reference))
@@ -221,9 +226,8 @@ def friction(output: ExperimentOutput) -> dict:
     """6.1: Coulomb friction as motor current and as beam deflection (via C of (23))."""
     arm = load_arm("single-mass")
     motor = arm.motor
-    lb_in = 4.4482216152605 * 0.0254
     return {"current_A": motor.coulomb_friction / motor.torque_constant,
-            "torque_lbin": motor.coulomb_friction / lb_in,
+            "torque_lbin": motor.coulomb_friction / LBF_IN,
             "deflection_deg": math.degrees(motor.coulomb_friction / arm.beam.coupling_motor)}
 
 
@@ -320,7 +324,7 @@ def fig14(output: ExperimentOutput) -> dict:
 def range_adaptive(output: ExperimentOutput) -> dict:
     records = output.extra_records("adaptive")
     if not records:
-        raise KeyError("no range runs")
+        raise NoRuns("no range runs")
     move = _move(output.results[0][1])
     worst = max(records, key=lambda r: r["max_tip_error_rad"])
     return {"all_stable": all(r["stable"] for r in records),
@@ -330,7 +334,7 @@ def range_adaptive(output: ExperimentOutput) -> dict:
 def range_nominal(output: ExperimentOutput) -> dict:
     records = output.extra_records("nominal")
     if not records:
-        raise KeyError("no range runs")
+        raise NoRuns("no range runs")
     unstable = [r["payload_kg"] for r in records if not r["stable"]]
     return {"n_unstable": len(unstable), "unstable_g": _grams(unstable),
             "stable_g": _grams(r["payload_kg"] for r in records if r["stable"])}
@@ -352,7 +356,7 @@ def estimate_error(output: ExperimentOutput) -> dict:
     (single-mass) or 133 g (two-mass) arm."""
     runs = [(run, rec) for (run, _), rec in zip(output.results, output.records) if run.design_kg is not None]
     if not runs:
-        raise KeyError("no estimate-error runs")
+        raise NoRuns("no estimate-error runs")
     (low_run, low), (high_run, high) = sorted(runs, key=lambda x: x[0].design_kg)
     move = _move(output.results[0][1])
     values = {"low_g": 1e3 * low_run.design_kg, "high_g": 1e3 * high_run.design_kg,
@@ -463,7 +467,7 @@ def retune_law(output: ExperimentOutput) -> dict:
     worst, unstable = _retuned_deviation("law")
     records = output.extra_records(f"adaptive, {LAW}")
     if not records:
-        raise KeyError("no runs with the law")
+        raise NoRuns("no runs with the law")
     sim_unstable = [r["payload_kg"] for r in records if not r["stable"]]
     return {"worst_pct": worst, "linear_unstable_g": _grams(unstable), "n_sim_unstable": len(sim_unstable),
             "sim_unstable_g": _grams(sim_unstable),
@@ -502,9 +506,12 @@ def motor_tracking(result: SimulationResult, phase: int = 3) -> dict:
 
 
 def fig18(output: ExperimentOutput) -> dict:
+    try:
+        literal = output.result(None, f"adaptive, {LITERAL}")
+    except KeyError:
+        raise NoRuns("no run of the literal scheme") from None
     values = {}
-    for name, result in (("preview", output.result(17, "adaptive")),
-                         ("literal", output.result(None, f"adaptive, {LITERAL}"))):
+    for name, result in (("preview", output.result(17, "adaptive")), ("literal", literal)):
         m = motor_tracking(result)
         values.update({f"{name}_rms_mrad": 1e3 * m["rms"], f"{name}_max_mrad": 1e3 * m["max"],
                        f"{name}_travel_mrad": 1e3 * m["travel"], f"{name}_pct": _pct(m["rms"], m["travel"])})
@@ -531,7 +538,7 @@ def measure(output: ExperimentOutput) -> dict[str, dict]:
         if spec.measure not in cache:
             try:
                 cache[spec.measure] = MEASUREMENTS[spec.measure](output)
-            except KeyError:
+            except NoRuns:
                 cache[spec.measure] = None
         if cache[spec.measure] is not None:
             values[spec.id] = cache[spec.measure]
