@@ -94,3 +94,22 @@ def test_the_readme_results_tables_are_the_claims_judged_now():
     assert README.count("<!-- claims: ") == 2
     assert render_readme(README, readme_claims()) == README, \
         "README results tables drifted: run python -m flexarm.report.claims_table README.md"
+
+
+@pytest.mark.slow
+def test_the_fig13_caption_states_what_the_runs_give():
+    """The README's Fig. 13 caption: the nominal run lags by up to 13 mrad and overshoots
+    the target by 10 mrad; the adaptive one estimates 141 g and tracks within 2 mrad RMS."""
+    from flexarm.experiments.paper import run_single_mass
+
+    caption = re.search(r"\*Fig\. 13 reproduced:(.*?)\*", README, flags=re.S).group(1)
+    numbers = [float(x) for x in re.findall(r"(\d+(?:\.\d+)?) (?:mrad|g)", caption)]
+    output = run_single_mass(seed=0, include_range=False)
+    nominal, adaptive = output.result(13, "nominal"), output.result(13, "adaptive")
+    lag = nominal.tip_error.max() * 1e3
+    overshoot = (nominal.tip_angle.max() - nominal.tip_reference[-1]) * 1e3
+    estimate = adaptive.payload_estimate * 1e3
+    rms = np.sqrt(np.mean(adaptive.tip_error**2)) * 1e3
+    # 142 g, 54 g (the payloads), then lag, overshoot, the estimate, the RMS bound
+    assert numbers[2:] == [round(lag), round(overshoot), round(estimate), 2.0]
+    assert rms < 2.0
