@@ -351,19 +351,29 @@ def estimates(output: ExperimentOutput) -> dict:
     return _estimate_errors(output)
 
 
+def _move_rms(result: SimulationResult) -> float:
+    """RMS tip error [rad] over the move: phase 3 of a four-phase controller (as Figs.
+    19–20 are judged), else the whole run."""
+    if "phase" in result.signals:
+        return phase_rms_tip_error(result)
+    return float(np.sqrt(np.mean(result.tip_error**2)))
+
+
 def estimate_error(output: ExperimentOutput) -> dict:
     """Nominal controllers tuned for the nominal tip mass ×(1 ∓ 10 %), on the nominal
-    (single-mass) or 133 g (two-mass) arm."""
-    runs = [(run, rec) for (run, _), rec in zip(output.results, output.records) if run.design_kg is not None]
+    (single-mass) or 133 g (two-mass) arm: peak tip error over the evaluation window, RMS
+    over the move."""
+    runs = [(run, result, rec) for (run, result), rec in zip(output.results, output.records)
+            if run.design_kg is not None]
     if not runs:
         raise NoRuns("no estimate-error runs")
-    (low_run, low), (high_run, high) = sorted(runs, key=lambda x: x[0].design_kg)
+    (low_run, low_result, low), (high_run, high_result, high) = sorted(runs, key=lambda x: x[0].design_kg)
     move = _move(output.results[0][1])
     values = {"low_g": 1e3 * low_run.design_kg, "high_g": 1e3 * high_run.design_kg,
               "all_stable": low["stable"] and high["stable"]}
-    for name, rec in (("low", low), ("high", high)):
+    for name, result, rec in (("low", low_result, low), ("high", high_result, high)):
         values[f"{name}_max_pct"] = _pct(rec["max_tip_error_rad"], move)
-        values[f"{name}_rms_pct"] = _pct(rec["rms_tip_error_rad"], move)
+        values[f"{name}_rms_pct"] = _pct(_move_rms(result), move)
     values["worst_max_pct"] = max(values["low_max_pct"], values["high_max_pct"])
     values["worst_rms_pct"] = max(values["low_rms_pct"], values["high_rms_pct"])
     return values
