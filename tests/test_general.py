@@ -99,6 +99,10 @@ def test_dispatch_and_periods():
     assert not flexarm.build_controller(ARM, "nominal").adaptive
 
 
+def ctrl_target():
+    return flexarm.build_controller(ARM, "nominal").target
+
+
 def test_outer_loop_updates_every_second_step_in_closed_loop_phases():
     # driven directly at rest (REST phase) with a different measurement every step
     ctrl = flexarm.build_controller(ARM, "nominal")
@@ -117,6 +121,8 @@ def test_outer_loop_updates_every_second_step_in_closed_loop_phases():
     _, result = _run("adaptive", 0.133)
     phase, reference = result.signals["phase"], result.signals["motor_reference"]
     closed = np.isin(phase, [Phase.REST, Phase.RETURN, Phase.HOLD])
+    closed &= result.signals["tip_reference"] == np.where(phase == Phase.HOLD, ctrl_target(),
+                                                          0.0)  # after the planned return
     changes = np.nonzero(np.diff(reference) != 0)[0] + 1
     changes = changes[closed[changes] & closed[changes - 1]]
     assert changes.size > 500
@@ -231,9 +237,11 @@ def test_feedback_law_with_retuned_gains_in_return_and_hold():
     measured, phase = result.measured_mass_angles, result.signals["phase"]
     reference = result.signals["motor_reference"]
     for which, rest in ((Phase.RETURN, ctrl.initial), (Phase.HOLD, ctrl.target)):
-        samples = np.nonzero(phase == float(which))[0]
+        # the feedback once the planned return (tip reference on its way back) is over
+        samples = np.nonzero((phase == float(which))
+                             & (result.signals["tip_reference"] == rest))[0]
         ticks = samples[samples % 2 == 0][1:]
-        assert ticks.size > 100
+        assert ticks.size > 50
         velocity = (measured[ticks] - measured[ticks - 2]) / 0.006
         error = np.concatenate([rest - measured[ticks], -velocity], axis=1)
         assert_allclose(reference[ticks], rest + error @ ctrl.retuned_gains, rtol=0, atol=1e-12)

@@ -10,6 +10,14 @@ Phases (Fig. 17):
 3. ``MOVE`` — the real motion, open loop, under the feedforward tuned by (21);
 4. ``HOLD`` — the tuned feedback holds the tip on the target.
 
+The single-move adaptation (``SupervisorSettings(adaptation="single-move")``, beyond the
+paper) has no phases 1 and 2: the motion starts in ``MOVE`` under the nominal tuning, the
+estimate is made during it and the controller replans the rest of the move when it is
+released (:mod:`flexarm.control.replanning`); ``MOVE`` then ``HOLD`` as for the nominal
+controller. With ``planned_return`` (the default) phase 2 of the four-phase experiment
+is a planned, smooth return from the state at the end of phase 1 instead of a step of
+the tip reference back to the start (the paper's).
+
 ``FourPhaseSupervisor`` only decides *when* to switch; the controller decides what each
 phase does. Transitions are pure functions of the supervisor's inputs, recorded in
 ``transitions`` as ``(time, from_phase, to_phase, reason)``.
@@ -32,11 +40,14 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
-           "supervisor_reset"]
+           "supervisor_reset", "ADAPTATIONS"]
+
+#: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
+ADAPTATIONS = ("four-phase", "single-move")
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
 # design array
-START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL = range(7)
+START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL, SINGLE_MOVE = range(8)
 # state array: scalars, then the transitions
 PHASE, PHASE_START, REST_SINCE, TRANSITIONS = range(4)
 FIRST_ROW = 4
@@ -74,14 +85,28 @@ class SupervisorSettings:
     move_tail
         Phase 3 lasts the profile's duration plus this [s], which lets the optimal
         feedforward's stable tail (poles at ``−b_j``) die out before feedback takes over.
+    adaptation
+        ``"four-phase"`` (the paper's experiment, 6.2.3) or ``"single-move"`` (adapt in
+        the middle of the move and replan its rest; beyond the paper).
+    planned_return
+        Four phases: phase 2 follows a planned smooth return from the state at the end of
+        phase 1 (default) instead of the paper's step of the reference to the start.
     """
 
     rest_position_tolerance: float = 5e-3
     rest_time: float = 0.1
     return_timeout: float = 3.0
     move_tail: float = 0.1
+    adaptation: str = "four-phase"
+    planned_return: bool = True
 
     def __post_init__(self) -> None:
+        if self.adaptation not in ADAPTATIONS:
+            raise DesignError(f"adaptation: expected one of {', '.join(ADAPTATIONS)}, "
+                              f"got {describe(self.adaptation)}")
+        if not isinstance(self.planned_return, bool):
+            raise DesignError(f"supervisor.planned_return: expected True or False, "
+                              f"got {describe(self.planned_return)}")
         for name in ("rest_position_tolerance", "rest_time", "return_timeout", "move_tail"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)):  # no strings, None or arrays
@@ -103,7 +128,8 @@ class FourPhaseSupervisor(Block):
         Duration of the profile [s] (phase 3 lasts ``motion_time + settings.move_tail``).
     adaptive
         ``False`` for the nominal controller, which runs only ``MOVE`` and ``HOLD``
-        with its nominal tuning, starting at ``start``.
+        with its nominal tuning, starting at ``start`` (as does the single-move
+        adaptation, whose controller retunes during ``MOVE``).
     """
 
     def __init__(self, settings: SupervisorSettings, *, start: float, motion_time: float,
@@ -112,11 +138,12 @@ class FourPhaseSupervisor(Block):
         self.start = float(start)
         self.motion_time = float(motion_time)
         self.adaptive = bool(adaptive)
-        d = np.empty(7)
+        d = np.empty(8)
         d[START], d[MOTION_TIME], d[ADAPTIVE] = self.start, self.motion_time, self.adaptive
         d[REST_TOLERANCE] = settings.rest_position_tolerance
         d[REST_TIME], d[RETURN_TIMEOUT] = settings.rest_time, settings.return_timeout
         d[MOVE_TAIL] = settings.move_tail
+        d[SINGLE_MOVE] = settings.adaptation == "single-move"
         self.parameters = d
         self.state = np.zeros(STATE_SIZE)
         self.reset()
@@ -183,7 +210,7 @@ def supervisor_update(d, s, t, estimator_done, at_initial_rest):
     """Advance the four-phase machine of 6.2.3 at ``t``; returns the phase in force
     from ``t`` on (``REST`` … ``HOLD``)."""
     if s[PHASE] == REST and t >= d[START] - 1e-12:
-        if d[ADAPTIVE] != 0.0:
+        if d[ADAPTIVE] != 0.0 and d[SINGLE_MOVE] == 0.0:
             _switch(s, t, IDENTIFY, STARTS_IDENTIFY)
         else:
             _switch(s, t, MOVE, STARTS_MOVE)

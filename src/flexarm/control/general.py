@@ -50,6 +50,8 @@ from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
                                 REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
                                 supervisor_update)
+from . import replanning
+from .motor_loop import COMPENSATION, H, H_MOTOR, K as TORQUE_CONSTANT, PREVIOUS_MOTOR, PREVIOUS_W
 from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
@@ -70,14 +72,20 @@ from .sampled_loop import tune_on_sampled_loop
 __all__ = ["GeneralController", "general_step"]
 
 # own design scalars; parts after the common ones
-ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX = range(8)
+(ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
+ SINGLE, PLANNING, HISTORY_ROWS) = range(11)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS) = range(6, 13)
 # own state scalars (the signals among them); parts after the common ones
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
- PENDING_READY) = range(14)
+ PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
+ SWITCH_INDEX) = range(20)
 S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
+# the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
+# model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
+S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
+CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
 
 
 class GeneralController(Controller):
@@ -128,6 +136,9 @@ class GeneralController(Controller):
         Corner frequency [rad/s] of the low-pass filter of the measured angles used by the
         outer loop and the estimator (:mod:`~flexarm.control.measurement_filter`; the
         paper's: 100), or ``None``.
+    plan
+        Weights of the replanning at the switch (single-move adaptation, planned return;
+        :class:`~flexarm.control.replanning.PlanSettings`); ``None``: the defaults.
     """
 
     def __init__(self, arm: Arm, profile: QuasiParabolicProfile, motor_loop: MotorLoop,
@@ -136,7 +147,8 @@ class GeneralController(Controller):
                  retune_method: str = "poles", supervisor: SupervisorSettings | None = None,
                  hold_time: float = 1.0, motor_loop_preview: float | None = 0.1,
                  target_poles=None, safety: SafetySettings | None = None,
-                 measurement_filter: float | None = None) -> None:
+                 measurement_filter: float | None = None,
+                 plan: replanning.PlanSettings | None = None) -> None:
         if not (isinstance(outer_ratio, int) and outer_ratio >= 1):
             raise DesignError(f"outer_ratio: expected an integer >= 1, got {describe(outer_ratio)}")
         if retune_method not in RETUNE_METHODS + ("sampled",):
@@ -159,6 +171,11 @@ class GeneralController(Controller):
         self.retune_method = retune_method
         self.start = float(start)
         self.settings = supervisor or SupervisorSettings()
+        #: ``"four-phase"``, ``"single-move"`` (adaptive controllers) or ``None``.
+        self.adaptation = self.settings.adaptation if self.adaptive else None
+        self.single_move = self.adaptation == "single-move"
+        self.planning = self.single_move or (self.adaptive and self.settings.planned_return)
+        self.plan_settings = replanning.PlanSettings() if plan is None else plan
         relative = QuasiParabolicProfile(distance=profile.distance, duration=profile.duration,
                                          transition=profile.transition, start=0.0,
                                          initial=profile.initial)
@@ -178,36 +195,55 @@ class GeneralController(Controller):
                 loop, np.column_stack([free, coefficient]), smoothing=motor_loop_preview).T
         self._command_free, self._command_coefficient = free, coefficient
         expected = self.start + motion + hold_time
-        if self.adaptive:
+        if self.adaptive and not self.single_move:
             expected += (self.estimator.max_time if self.estimator.release == "consistent"
                          else self.estimator.release_after) + self.settings.return_timeout
         self.horizon = expected
         #: Lower bound of a run whose final 0.3 s window follows the motion [s] (the
         #: return phase of the adaptive experiment may take longer).
         self.minimum_duration = self.start + motion + 0.3 + (
-            self.estimator.release_after if self.adaptive else 0.0)
+            self.estimator.release_after if self.adaptive and not self.single_move else 0.0)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
         self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
                                               motion_time=self.profile.duration,
                                               adaptive=self.adaptive)
-        own = np.zeros(8)
+        own = np.zeros(11)
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
+        own[SINGLE], own[PLANNING] = self.single_move, self.planning
         ff = self.feedforward
         n = arm.n
+        observer_model, self._history_rows, plan_size = self._replanning_parts()
+        own[HISTORY_ROWS] = self._history_rows
         self._assemble(
-            own, np.zeros(16),
+            own, np.zeros(24),
             design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
                           ff.payload_coefficient, self._command_free, self._command_coefficient,
                           feedback.gains),
             state_parts=(self.supervisor.state, np.zeros(2 * n), np.zeros(2 * n), np.zeros(n),
-                         np.zeros(n)),
+                         np.zeros(n), np.zeros(2 + 2 * n + 2), observer_model,
+                         np.zeros(self._history_rows * (n + 2)), np.zeros(2 * n + 2),
+                         np.zeros(2 * plan_size)),
             signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, FEEDFORWARD, PHASE_SIGNAL,
                             TIP_MASS_MODEL, RUNNING_ESTIMATE))
         self.reset()
+
+    def _replanning_parts(self) -> tuple[np.ndarray, int, int]:
+        """The observer's nominal model ``(Φ, Γ, L)`` flattened, the rows of the
+        identification's history and the plan's length (all empty without planning)."""
+        if not self.planning:
+            return np.zeros(0), 0, 0
+        model = replanning.loop_model(self.arm, self.motor_loop.design)
+        gain = replanning.observer_gain(model, self.plan_settings)
+        self._observer_nominal = np.concatenate([model.phi.ravel(), model.gamma, gain.ravel()])
+        identification = (self.estimator.max_time if self.estimator.release == "consistent"
+                          else self.estimator.release_after)
+        rows = int(math.ceil(identification / self.period)) + 8
+        returning = int(math.ceil(self.plan_settings.return_time / self.period)) + 1
+        return self._observer_nominal, rows, max(self._last_index + 1, returning)
 
     def _bind_views(self) -> None:
         super()._bind_views()
@@ -238,6 +274,14 @@ class GeneralController(Controller):
         own[PHASE_SIGNAL] = float(Phase.REST)
         view(self.state_array, S_PREVIOUS)[:] = 0.0
         view(self.state_array, S_VELOCITY)[:] = 0.0
+        if self.planning:
+            n = self.arm.n
+            observer = view(self.state_array, S_OBSERVER)
+            observer[:] = 0.0
+            observer[2:4 + n] = self.initial       # at rest: every angle at the start
+            observer[3] = 0.0
+            view(self.state_array, S_OBSERVER_MODEL)[:] = self._observer_nominal
+            view(self.state_array, S_PLAN)[:] = 0.0
 
     @property
     def phase(self) -> Phase:
@@ -264,9 +308,73 @@ class GeneralController(Controller):
 
     @one_blas_thread
     def service(self) -> None:
-        """The gains for the just released estimate (the kernel then resumes)."""
+        """The gains for the just released estimate and, when planning, the plan from the
+        state at the switch (the kernel then resumes)."""
         self._pending[:] = self.retuned_gains_for(self.estimator.estimate)
+        if self.planning:
+            self._plan_at_switch(self.estimator.estimate)
         self._own[PENDING_READY] = 1.0
+
+    @property
+    def observer_state(self) -> np.ndarray | None:
+        """The observer's plant state ``x̂ = (θm, ωm, Θ, Θ')`` (a copy), or ``None``."""
+        return view(self.state_array, S_OBSERVER)[2:].copy() if self.planning else None
+
+    @property
+    def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(motor references, tip references)`` planned at the switch, or ``None``."""
+        length = int(self._own[PLAN_LENGTH])
+        if not self.planning or length == 0:
+            return None
+        plan = view(self.state_array, S_PLAN)
+        half = plan.size // 2
+        return plan[:length].copy(), plan[half:half + length].copy()
+
+    def _plan_at_switch(self, estimate: float) -> None:
+        """Observer replayed with the estimated payload, then the plan of the rest of the
+        move (single move) or of the return (four phases); see
+        :mod:`~flexarm.control.replanning`."""
+        own, n, s = self._own, self.arm.n, self.state_array
+        model = replanning.loop_model(self.arm.with_tip_mass(estimate), self.motor_loop.design,
+                                      model=self.arm)
+        gain = replanning.observer_gain(model, self.plan_settings)
+        count = int(own[HISTORY_COUNT])
+        history = view(s, S_HISTORY)[:count * (n + 2)].reshape(count, n + 2)
+        x = replanning.observer_replay(model, gain, view(s, S_HISTORY_START), history)
+        observer = view(s, S_OBSERVER)
+        observer[2:] = x
+        view(s, S_OBSERVER_MODEL)[:] = np.concatenate([model.phi.ravel(), model.gamma,
+                                                       gain.ravel()])
+        z0 = np.zeros(model.a.shape[0])
+        z0[:x.size] = x
+        motor = self.motor_loop.state
+        z0[model.pending] = observer[CURRENT_LAST]
+        z0[model.previous_motor] = motor[PREVIOUS_MOTOR]
+        z0[model.previous_w] = motor[PREVIOUS_W]
+        period = self.period
+        if self.single_move:
+            k = int(own[SWITCH_INDEX])
+            length = self._last_index - k
+            if length < 1:
+                return
+            tip = self.feedforward.tip_reference
+            desired, tips, final = tip[k + 1:k + 1 + length], tip[k:k + length], self.target
+        else:
+            length = int(math.ceil(self.plan_settings.return_time / period))
+            times = np.arange(length + 1) * period
+            path = replanning.return_trajectory(x[1 + n], x[2 * n + 1], self.initial,
+                                                self.plan_settings.return_time, times)
+            desired, tips, final = path[1:], path[:-1], self.initial
+        references, _ = replanning.plan_move(model, z0, float(own[MOTOR_REFERENCE]), desired,
+                                             final, self.motor_loop.current_limit,
+                                             self.plan_settings)
+        plan = view(s, S_PLAN)
+        half = plan.size // 2
+        plan[:length] = references
+        plan[half:half + length] = tips
+        own[PLAN_LENGTH] = length
+        own[PLAN_START] = own[COUNT]
+        own[PLAN_ACTIVE] = 1.0
 
     def retuned_gains_for(self, estimate: float) -> np.ndarray:
         """The feedback gains the ``retune_method`` gives for a tip-mass ``estimate`` [kg]."""
@@ -301,6 +409,11 @@ def _rest(d, s, own, motor_angle, masses):
 @inline
 def _finish(d, s, own, current, log):
     """Signals of the sample (phase, running estimate) and the kernel's result."""
+    if part(d, D_OWN)[PLANNING] != 0.0:   # the observer's inputs: the currents applied next
+        observer = part(s, S_OBSERVER)
+        observer[CURRENT_BEFORE] = observer[CURRENT_LAST]
+        observer[CURRENT_LAST] = current - own[FRICTION_PART]
+        own[FRICTION_PART] = 0.0
     own[PHASE_SIGNAL] = part(s, S_SUPERVISOR)[PHASE]
     if part(d, D_OWN)[ADAPTIVE] != 0.0:
         e = part(part(s, S_ESTIMATOR), S_SCALARS)
@@ -327,7 +440,8 @@ def _outer(d, s, own, log, t, masses):
     es = part(s, S_ESTIMATOR)
     done = own[ABANDONED] != 0.0 or (own_d[ADAPTIVE] != 0.0 and estimator_done(es))
     before = int(ss[PHASE])
-    phase = supervisor_update(sd, ss, t, done, deviation <= sd[REST_TOLERANCE])
+    resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
+    phase = supervisor_update(sd, ss, t, done, resting)
     if phase != before and phase == RETURN and own[ABANDONED] == 0.0 and own_d[ADAPTIVE] != 0.0:
         e = part(es, S_SCALARS)
         if e[HAS_ESTIMATE] != 0.0:                                    # retune (5.2.2)
@@ -348,6 +462,68 @@ def _outer(d, s, own, log, t, masses):
         own[TIP_REFERENCE] = rest
         own[FEEDFORWARD] = rest
         own[MOTOR_REFERENCE] = rest + total
+
+
+@jit
+def _observe(d, s, own, motor_angle, masses):
+    """The observer's sample (:func:`~flexarm.control.replanning.observer_update`) and,
+    while the payload is being identified, the history it is replayed over at the switch."""
+    own_d = part(d, D_OWN)
+    observer, model = part(s, S_OBSERVER), part(s, S_OBSERVER_MODEL)
+    x = observer[2:]
+    nx = x.size
+    n = masses.size
+    phi = model[:nx * nx].reshape((nx, nx))
+    gamma = model[nx * nx:nx * nx + nx]
+    gain = model[nx * nx + nx:].reshape((nx, n + 1))
+    applied = observer[CURRENT_BEFORE]     # computed two samples ago, applied since the last
+    phase = part(s, S_SUPERVISOR)[PHASE]
+    count = int(own[HISTORY_COUNT])
+    identifying = phase == IDENTIFY or (own_d[SINGLE] != 0.0 and phase == MOVE)
+    if identifying and own[RETUNED] == 0.0 and own[PLAN_ACTIVE] == 0.0 \
+            and count < int(own_d[HISTORY_ROWS]):
+        if count == 0:
+            part(s, S_HISTORY_START)[:] = x
+        row = part(s, S_HISTORY)[count * (n + 2):(count + 1) * (n + 2)]
+        row[0], row[1] = applied, motor_angle
+        row[2:] = masses
+        own[HISTORY_COUNT] = count + 1
+    replanning.observer_update(phi, gamma, gain, x, applied, motor_angle, masses)
+
+
+@jit
+def _play_plan(d, s, own, phase):
+    """The planned references of this sample; ``False`` once the plan is over."""
+    j = int(own[COUNT] - own[PLAN_START])
+    if j >= int(own[PLAN_LENGTH]) or (part(d, D_OWN)[SINGLE] == 0.0 and phase >= MOVE):
+        own[PLAN_ACTIVE] = 0.0
+        return False
+    plan = part(s, S_PLAN)
+    own[MOTOR_REFERENCE] = own[FEEDFORWARD] = plan[j]
+    own[TIP_REFERENCE] = plan[plan.size // 2 + j]
+    return True
+
+
+@jit
+def _switch_single_move(s, own, log, t):
+    """Single move: the retuned gains and tip-mass model take over at the release (the
+    plan, made by ``service()``, starts at this sample)."""
+    e = part(part(s, S_ESTIMATOR), S_SCALARS)
+    part(s, S_GAINS)[:] = part(s, S_PENDING)
+    own[RETUNED] = 1.0
+    own[ESTIMATING] = 0.0
+    own[TIP_MASS_MODEL] = e[ESTIMATE]
+    log_estimate(log, t, True, e[ESTIMATE], e[REJECTED], e[UNCERTAINTY])
+
+
+@jit
+def _friction_part(d, s, motor_angle, masses):
+    """The Coulomb part ``±CF/K`` of the compensation (4) the motor loop just applied."""
+    md, ms = part(d, D_MOTOR), part(s, S_MOTOR)
+    coupling = md[H_MOTOR] * motor_angle
+    for i in range(masses.size):
+        coupling += md[H + i] * masses[i]
+    return ms[COMPENSATION] - coupling / md[TORQUE_CONSTANT]
 
 
 @jit
@@ -372,11 +548,16 @@ def general_step(d, s, log, t, motor_angle, masses):
         if not clean:
             screened = guard_screened(gd, gs)
             motor_angle, masses = screened[0], screened[1:]
+        if own_d[SINGLE] != 0.0 and own[PENDING_READY] != 0.0 and own[RETUNED] == 0.0:
+            _switch_single_move(s, own, log, t)
     else:
         clean = guard_screen(gd, gs, log, t, motor_angle, masses)
         if not clean:
             screened = guard_screened(gd, gs)
             motor_angle, masses = screened[0], screened[1:]
+        if own_d[PLANNING] != 0.0 and (clean or gs[READY] != 0.0):
+            _observe(d, s, own, motor_angle, masses)
+        if not clean:
             if gs[MODE] == MODE_REST:
                 own[COUNT] += 1.0
                 return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
@@ -389,20 +570,28 @@ def general_step(d, s, log, t, motor_angle, masses):
                 own[ESTIMATING] = 0.0
                 part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
                 own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
-        if own[ESTIMATING] != 0.0 and ss[PHASE] <= IDENTIFY:  # raw angles: white residuals
+                own[PLAN_ACTIVE] = 0.0
+        identifying = ss[PHASE] <= IDENTIFY or (own_d[SINGLE] != 0.0 and ss[PHASE] == MOVE)
+        if own[ESTIMATING] != 0.0 and identifying:  # raw angles: white residuals
             es = part(s, S_ESTIMATOR)
             estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
             e = part(es, S_SCALARS)
             if e[HAS_ESTIMATE] != 0.0 and e[RELEASED_AT] == t and own[PENDING_READY] == 0.0:
                 own[RESUME] = 1.0
                 own[CLEAN] = 1.0 if clean else 0.0
+                own[SWITCH_INDEX] = np.rint((t - ss[PHASE_START]) / own_d[PERIOD])
                 return 0.0, STATUS_PYTHON | log_status(log)
+            if own_d[SINGLE] != 0.0 and e[HAS_ESTIMATE] == 0.0 and estimator_done(es):
+                # rejected: the move goes on with the nominal tuning, and says so
+                own[ESTIMATING] = 0.0
+                log_estimate(log, t, False, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
     # the outer loop and the compensation use the filtered angles
     masses = filter_measurements(part(d, D_FILTER), part(s, S_FILTER), motor_angle, masses)[1:]
     if int(own[COUNT]) % int(own_d[OUTER_RATIO]) == 0:
         _outer(d, s, own, log, t, masses)
     phase = ss[PHASE]
-    if phase == IDENTIFY or phase == MOVE:  # open loop at the inner rate
+    planned = own[PLAN_ACTIVE] != 0.0 and _play_plan(d, s, own, phase)
+    if not planned and (phase == IDENTIFY or phase == MOVE):  # open loop at the inner rate
         k = min(int(np.rint((t - ss[PHASE_START]) / own_d[PERIOD])), int(own_d[LAST_INDEX]))
         m = own[TIP_MASS_MODEL]
         own[TIP_REFERENCE] = part(d, D_TIP)[k]
@@ -415,6 +604,8 @@ def general_step(d, s, log, t, motor_angle, masses):
         return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
     current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
                               masses)
+    if own_d[PLANNING] != 0.0:
+        own[FRICTION_PART] = _friction_part(d, s, motor_angle, masses)
     if not math.isfinite(current):
         guard_output_failed(gd, gs, log, t, 1, current, clean)
         current = _rest(d, s, own, motor_angle, masses)

@@ -1,0 +1,348 @@
+"""Replanning a move from the state at a switch: the closed-motor-loop model, its observer
+and a current-limited least-squares plan.
+
+The paper switches controllers only at rest (6.2.3: identify, *return*, move, hold). Two
+facts allow a switch in the middle of a motion instead (issue 13): the tip reference
+``θnr`` (9) does not depend on the payload, and the arm with the motor loop closed is a
+linear system, so the rest of the move can be replanned from the state at the switch.
+
+**Model.** At the inner period ``T`` the loop that runs in the open-loop phases is the
+augmented linear system of :func:`~flexarm.control.sampled_loop.general_scheme_matrices`
+with no feedback gains: the plant ``x = (θm, ωm, Θ, Θ')`` (motor (2) with its coupling
+torque (3), beam (1)) under a zero-order hold, the current computed one sample before
+(computational delay), the inner loop of Fig. 3 with the coupling compensation of (4),
+driven by the motor reference ``r_k``::
+
+    z_{k+1} = A z_k + B r_k,   z = (x, pending current, θm[k−1], w[k−1], …).
+
+Coulomb friction is not in the model: the compensation (4) cancels it while the motor
+turns, and the observer below is fed the current *without* that compensation.
+
+**Observer.** A steady-state Kalman filter on the plant ``x`` (``x_{k+1} = Φ x_k + Γ u_k``,
+``u`` the current the controller applied over the sample, its Coulomb compensation taken
+off), measuring the motor and mass angles: it gives the velocities (mass and motor) that
+the backward difference (17) gives only with noise, and the plant state the plan starts
+from. Its per-sample update is the compiled :func:`observer_update`; the controller
+records the identification's inputs and measurements, and at the switch the filter is run
+again over them from the rest state with the model of the *estimated* payload
+(:func:`observer_replay`), so the state it hands to the planner is not biased by the
+nominal model the identification ran with.
+
+**Plan.** :func:`plan_move` chooses the motor references ``r_0 … r_{N−1}`` (then ``r = θf``,
+the final rest position, held) minimising
+
+    Σ_j (θn_j − θd_j)² + w_rest Σ_{j>N} |x_j − x_f|² + σ² Σ_j (r_j − r_{j−1})² (+ current)
+
+over the horizon and a settling window after it (``θd`` the desired tip trajectory,
+``r_{−1}`` the reference in force at the switch, so the command is continuous: bumpless).
+The amplifier limit enters as a constraint made soft: samples whose predicted current
+exceeds ``current_margin × limit`` get a heavy penalty on the excess and the problem is
+solved again (a few passes of an active set). All of it is linear least squares: at the
+switch the controller's compiled step pauses (``STATUS_PYTHON``) for it, as for retuning.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import DesignError, describe
+from ..jit import jit
+from ..model.arm import Arm
+from .sampled_loop import general_scheme_matrices
+
+__all__ = ["LoopModel", "loop_model", "observer_gain", "observer_update", "observer_replay",
+           "plan_move", "return_trajectory", "PlanSettings"]
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Weights of the replanning (:func:`plan_move`).
+
+    Parameters
+    ----------
+    smoothing
+        ``σ``: weight of the reference's increments [rad of tip error per rad of command].
+    rest_weight
+        Weight of the state's distance from rest at the target after the horizon.
+    settle_time
+        Length of the settling window after the horizon included in the cost [s].
+    current_margin
+        Fraction of the amplifier limit above which predicted currents are penalised.
+    current_weight
+        Weight of a predicted current's excess over the margin [rad/A].
+    return_time
+        Duration of the planned return of the four-phase experiment's phase 2 [s].
+    motor_noise, mass_noise
+        Measurement standard deviations the observer is designed for [rad].
+    input_noise
+        Standard deviation of the unmodelled current (friction, coupling) [A].
+    """
+
+    smoothing: float = 0.3
+    rest_weight: float = 1.0
+    settle_time: float = 0.3
+    current_margin: float = 0.85
+    current_weight: float = 1.0
+    return_time: float = 0.4
+    motor_noise: float = 2e-4
+    mass_noise: float = 3e-4
+    input_noise: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("smoothing", "rest_weight", "settle_time", "current_margin",
+                     "current_weight", "return_time", "motor_noise", "mass_noise",
+                     "input_noise"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise DesignError(f"plan.{name}: expected a finite number > 0, got {describe(value)}")
+        if self.current_margin > 1:
+            raise DesignError(f"plan.current_margin: expected a fraction in (0, 1], got "
+                              f"{describe(self.current_margin)}")
+
+
+@dataclass(frozen=True, eq=False)
+class LoopModel:
+    """The sampled loop of the open-loop phases for one tip mass (module notes).
+
+    Attributes
+    ----------
+    a, b
+        ``z_{k+1} = A z_k + B r_k`` (augmented state, see the module notes).
+    phi, gamma
+        The plant ``x_{k+1} = Φ x_k + Γ u_k`` over one period (``x = z[:2n+2]``).
+    current
+        Row giving the current computed at a sample from ``(z_k, r_k)``: ``i_k =
+        current[:-1]·z_k + current[-1]·r_k``.
+    n
+        Number of masses.
+    period
+        The inner period ``T`` [s].
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    phi: np.ndarray
+    gamma: np.ndarray
+    current: np.ndarray
+    n: int
+    period: float
+
+    @property
+    def plant_size(self) -> int:
+        return 2 * self.n + 2
+
+    @property
+    def pending(self) -> int:
+        """Index in ``z`` of the current waiting for the next sample."""
+        return self.plant_size
+
+    @property
+    def previous_motor(self) -> int:
+        return self.plant_size + 1
+
+    @property
+    def previous_w(self) -> int:
+        return self.plant_size + 2
+
+
+def loop_model(arm: Arm, design, *, model: Arm | None = None) -> LoopModel:
+    """:class:`LoopModel` of ``arm`` (the tip mass to plan for) under the inner loop
+    ``design``; ``model`` (default ``arm``) supplies the coupling compensation (4)."""
+    n = arm.n
+    _, hold = general_scheme_matrices(arm, np.zeros(2 * n), design=design, outer_ratio=1,
+                                      model=model)
+    size = hold.shape[0]
+    held = 2 * n + 2 + 3               # θmr held, set to r_k before the step
+    p = np.eye(size)
+    p[held, held] = 0.0
+    a = hold @ p
+    b = hold[:, held].copy()
+    nx = 2 * n + 2
+    phi = hold[:nx, :nx].copy()
+    gamma = hold[:nx, nx].copy()
+    current = np.append(hold[nx] @ p, hold[nx, held])
+    return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period)
+
+
+def observer_gain(model: LoopModel, settings: PlanSettings) -> np.ndarray:
+    """Steady-state Kalman gain ``L`` (shape ``(2n+2, n+1)``) of the plant of ``model``
+    measured at ``(θm, Θ)``, for the noises of ``settings``: ``x̂ ← x̂⁻ + L (y − C x̂⁻)``."""
+    n = model.n
+    nx = model.plant_size
+    c = np.zeros((n + 1, nx))
+    c[0, 0] = 1.0
+    c[1:, 2:2 + n] = np.eye(n)
+    # unmodelled current on the motor, and an acceleration error on each mass (the
+    # payload model's) of the same order
+    g = np.zeros((nx, 1 + n))
+    g[:, 0] = model.gamma
+    g[2 + n:, 1:] = np.eye(n) * model.gamma[1]
+    q = np.diag([settings.input_noise**2] * (1 + n))
+    r = np.diag([settings.motor_noise**2] + [settings.mass_noise**2] * n)
+    p = scipy.linalg.solve_discrete_are(model.phi.T, c.T, g @ q @ g.T, r)
+    return p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+
+
+@jit
+def observer_update(phi, gamma, gain, x, applied, motor_angle, masses):
+    """One step of the observer: predict ``x̂⁻ = Φ x̂ + Γ u`` with the current ``applied``
+    over the last sample, correct with the measured ``(θm, Θ)``; ``x`` is updated in place."""
+    nx = x.size
+    n = masses.size
+    predicted = np.empty(nx)
+    for i in range(nx):
+        total = gamma[i] * applied
+        for j in range(nx):
+            total += phi[i, j] * x[j]
+        predicted[i] = total
+    innovation = np.empty(n + 1)
+    innovation[0] = motor_angle - predicted[0]
+    for i in range(n):
+        innovation[1 + i] = masses[i] - predicted[2 + i]
+    for i in range(nx):
+        total = predicted[i]
+        for j in range(n + 1):
+            total += gain[i, j] * innovation[j]
+        x[i] = total
+
+
+def observer_replay(model: LoopModel, gain: np.ndarray, start_state: np.ndarray,
+                    history: np.ndarray) -> np.ndarray:
+    """The observer run from ``start_state`` over recorded rows
+    ``(applied current, θm, Θ…)``: the state estimate after the last row."""
+    x = np.array(start_state, dtype=float)
+    for row in history:
+        observer_update(model.phi, model.gamma, gain, x, float(row[0]), float(row[1]),
+                        np.ascontiguousarray(row[2:]))
+    return x
+
+
+def return_trajectory(position: float, velocity: float, final: float, duration: float,
+                      times: np.ndarray) -> np.ndarray:
+    """Quintic from ``(position, velocity, 0)`` at 0 to ``(final, 0, 0)`` at ``duration``
+    (positions, velocities and accelerations matched), at ``times``; ``final`` after."""
+    tau = np.clip(np.asarray(times, dtype=float) / duration, 0.0, 1.0)
+    v = velocity * duration
+    d = final - position
+    # p(τ) = p0 + v τ + c3 τ³ + c4 τ⁴ + c5 τ⁵ with p(1) = final, p'(1) = p''(1) = 0
+    c3 = 10.0 * d - 6.0 * v
+    c4 = -15.0 * d + 8.0 * v
+    c5 = 6.0 * d - 3.0 * v
+    return position + v * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
+
+
+def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desired: np.ndarray,
+              final: float, limit: float, settings: PlanSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Motor references from the state ``z0`` along the tip trajectory ``desired`` to rest
+    at ``final`` (module notes).
+
+    Parameters
+    ----------
+    model
+        The loop for the payload planned for.
+    z0
+        Augmented state at the first planned sample (before its reference is applied).
+    previous_reference
+        Motor reference in force before the switch [rad] (for a continuous command).
+    desired
+        Desired tip angles ``θd_j`` at samples ``j = 1 … N`` after the switch [rad];
+        ``N = desired.size`` references are planned.
+    final
+        Rest position at the end [rad] (reference held from sample ``N`` on).
+    limit
+        Amplifier current limit [A].
+    settings
+        Weights.
+
+    Returns
+    -------
+    references, currents
+        The ``N`` planned references and the currents predicted for them and for the
+        settling window.
+    """
+    n = model.n
+    period_count = desired.size
+    settle = max(1, int(round(settings.settle_time / model.period)))
+    total = period_count + settle
+    a, b = model.a, model.b
+    size = a.shape[0]
+    tip = 2 + n - 1
+    nx = model.plant_size
+    # free response and impulse responses of the full state, r_j = final for j >= N
+    free = np.empty((total + 1, size))
+    z = np.array(z0, dtype=float)
+    for j in range(total + 1):
+        free[j] = z
+        z = a @ z + b * (final if j >= period_count else 0.0)
+    pulse = np.empty((total + 1, size))   # response at lag m to a unit reference
+    z = b.copy()
+    pulse[0] = 0.0
+    for m in range(1, total + 1):
+        pulse[m] = z
+        z = a @ z
+    lag = np.arange(total + 1)[:, None] - np.arange(period_count)[None, :]   # j − i
+    mask = lag >= 1
+    lag = np.where(mask, lag, 0)
+    response = pulse[lag] * mask[..., None]              # (j, i, state)
+    c_row = model.current[:-1]
+    c_ref = model.current[-1]
+    rows, targets = [], []
+    # tip tracking over the horizon and the settling window
+    for j in range(1, total + 1):
+        wanted = desired[j - 1] if j <= period_count else final
+        rows.append(response[j, :, tip])
+        targets.append(wanted - free[j, tip])
+    # rest after the horizon: positions on the target, velocities zero
+    rest = np.full(nx, final)
+    rest[1] = 0.0
+    rest[2 + n:] = 0.0
+    weight = math.sqrt(settings.rest_weight)
+    scale = np.ones(nx)
+    scale[1] = scale[2 + n:] = 0.05                    # velocities in rad/s: ~20 ms lever
+    for j in range(period_count + 1, total + 1):
+        for i in range(nx):
+            rows.append(weight * scale[i] * response[j, :, i])
+            targets.append(weight * scale[i] * (rest[i] - free[j, i]))
+    # smooth, continuous references: (r_0 − r_{−1}), (r_i − r_{i−1}), (final − r_{N−1})
+    sigma = settings.smoothing
+    diff = np.zeros((period_count + 1, period_count))
+    diff[np.arange(period_count), np.arange(period_count)] = 1.0
+    diff[np.arange(1, period_count), np.arange(period_count - 1)] = -1.0
+    diff[period_count, period_count - 1] = -1.0
+    diff_target = np.zeros(period_count + 1)
+    diff_target[0] = previous_reference
+    diff_target[-1] = -final
+    base = np.vstack(rows + [sigma * diff])
+    base_target = np.concatenate([np.asarray(targets), sigma * diff_target])
+    # predicted currents i_j = c·z_j + c_ref r_j
+    current_rows = response[:total, :, :] @ c_row
+    current_free = free[:total] @ c_row
+    reference_part = np.zeros((total, period_count))
+    reference_part[np.arange(period_count), np.arange(period_count)] = c_ref
+    current_rows = current_rows + reference_part
+    current_free = current_free + np.where(np.arange(total) >= period_count, c_ref * final, 0.0)
+    bound = settings.current_margin * limit
+    active = np.zeros(total, dtype=bool)
+    references = np.zeros(period_count)
+    for _ in range(8):
+        extra = np.nonzero(active)[0]
+        if extra.size:
+            currents = current_free + current_rows @ references
+            side = np.sign(currents[extra])
+            matrix = np.vstack([base, settings.current_weight * current_rows[extra]])
+            target = np.concatenate([base_target, settings.current_weight
+                                     * (side * bound - current_free[extra])])
+        else:
+            matrix, target = base, base_target
+        references = np.linalg.lstsq(matrix, target, rcond=None)[0]
+        currents = current_free + current_rows @ references
+        over = np.abs(currents) > bound
+        if not np.any(over & ~active):
+            break
+        active |= over
+    return references, current_free + current_rows @ references
+
