@@ -26,7 +26,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import flexarm
 from flexarm.adapt import PayloadEstimator
-from flexarm.adapt.supervisor import Phase
+from flexarm.adapt.supervisor import Phase, SupervisorSettings
 from flexarm.control.feedback import closed_loop_poles
 from flexarm.control.feedforward import filter_response
 from flexarm.control.general import GeneralController
@@ -232,16 +232,17 @@ def test_decomposition_21_uses_the_estimate_after_retuning(payload):
 
 
 def test_feedback_law_with_retuned_gains_in_return_and_hold():
-    # θmr = Θr + Λ'(Θr − Θ, −Θ') at each outer sample, Θ' by the backward difference (17)
-    ctrl, result = _run("adaptive", 0.133)
+    # θmr = Θr + Λ'(Θr − Θ, −Θ') at each outer sample, Θ' by the backward difference (17):
+    # the paper's scheme (a step back to the start, no observer)
+    ctrl = flexarm.build_controller(ARM, "adaptive",
+                                    supervisor=SupervisorSettings(planned_return=False))
+    result = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0)
     measured, phase = result.measured_mass_angles, result.signals["phase"]
     reference = result.signals["motor_reference"]
     for which, rest in ((Phase.RETURN, ctrl.initial), (Phase.HOLD, ctrl.target)):
-        # the feedback once the planned return (tip reference on its way back) is over
-        samples = np.nonzero((phase == float(which))
-                             & (result.signals["tip_reference"] == rest))[0]
+        samples = np.nonzero(phase == float(which))[0]
         ticks = samples[samples % 2 == 0][1:]
-        assert ticks.size > 50
+        assert ticks.size > 100
         velocity = (measured[ticks] - measured[ticks - 2]) / 0.006
         error = np.concatenate([rest - measured[ticks], -velocity], axis=1)
         assert_allclose(reference[ticks], rest + error @ ctrl.retuned_gains, rtol=0, atol=1e-12)

@@ -454,11 +454,16 @@ def _outer(d, s, own, log, t, masses):
     if phase != IDENTIFY and phase != MOVE:
         rest = own_d[TARGET] if phase == HOLD else own_d[INITIAL]
         gains = part(s, S_GAINS)
+        position, rate = masses, velocity
+        if own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0:
+            # the observer's state (its model carries the estimate) instead of (17)
+            x = part(s, S_OBSERVER)[2:]
+            position, rate = x[2:2 + n], x[2 + n:2 + 2 * n]
         total = 0.0
         for i in range(n):
-            total += gains[i] * (rest - masses[i])
+            total += gains[i] * (rest - position[i])
         for i in range(n):
-            total += gains[n + i] * (-velocity[i])
+            total += gains[n + i] * (-rate[i])
         own[TIP_REFERENCE] = rest
         own[FEEDFORWARD] = rest
         own[MOTOR_REFERENCE] = rest + total

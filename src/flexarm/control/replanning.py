@@ -89,8 +89,8 @@ class PlanSettings:
     current_weight: float = 1.0
     return_time: float = 0.4
     motor_noise: float = 2e-4
-    mass_noise: float = 3e-4
-    input_noise: float = 0.05
+    mass_noise: float = 1e-3
+    input_noise: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("smoothing", "rest_weight", "settle_time", "current_margin",
