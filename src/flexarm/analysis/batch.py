@@ -47,7 +47,8 @@ METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad
 RECORD_COLUMNS = ("scenario_index", "experiment", "figure", "arm", "payload_kg", "controller",
                   "payload_estimate_kg", "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "seed", "duration_s",
-                  "friction_scale", "mass_noise_rad", "wall_time_s", "error")
+                  "settling_time_s", "motion_rms_tip_error_rad", "motion_max_tip_error_rad",
+                  "saturated_fraction", "friction_scale", "mass_noise_rad", "wall_time_s", "error")
 
 _FINITE_FIELDS = ("rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad",
                   "max_current_A", "duration_s")
@@ -122,7 +123,9 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
         "rms_tip_error_rad": math.nan,
         "max_tip_error_rad": math.nan, "final_tip_error_rad": math.nan,
         "max_current_A": math.nan, "stable": False, "seed": scenario.seed,
-        "duration_s": math.nan, "friction_scale": scenario.friction_scale,
+        "duration_s": math.nan, "settling_time_s": None, "motion_rms_tip_error_rad": math.nan,
+        "motion_max_tip_error_rad": math.nan, "saturated_fraction": math.nan,
+        "friction_scale": scenario.friction_scale,
         "mass_noise_rad": scenario.mass_noise_rad, "wall_time_s": wall, "error": error,
     }
 

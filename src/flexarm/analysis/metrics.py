@@ -19,6 +19,18 @@ reference is reset to the start by design — do not count.
   saturation limit cycle, is not stable; one still converging is.
 
 ``settle_tolerance`` defaults to 2 % of the move's distance (at least 1 mrad).
+
+Whole-motion metrics (:func:`motion_metrics`, issue 13; record fields after
+``duration_s``), from the *motion start* — the first sample out of phase ``REST`` for
+controllers that report a phase, else the first sample at which the tip reference leaves
+its initial value — to the end of the run, identification and return included:
+
+- ``settling_time_s``: time from the motion start after which the true tip angle stays
+  within 2 % of the move (``|θnr(end) − θnr(0)|``) of its final reference for good;
+  ``None`` if it is outside at the last sample;
+- ``motion_rms_tip_error_rad``, ``motion_max_tip_error_rad``: over the whole motion;
+- ``saturated_fraction``: fraction of the run's samples at which the amplifier applied
+  its current limit.
 """
 
 from __future__ import annotations
@@ -32,14 +44,16 @@ from ..errors import SimulationError, describe
 from ..sim.simulate import SimulationResult
 
 __all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS",
-           "evaluation_start", "phase_rms_tip_error"]
+           "evaluation_start", "phase_rms_tip_error", "MotionMetrics", "motion_metrics",
+           "motion_start"]
 
 MOVE_PHASE = 3
 
 RUN_RECORD_FIELDS = (
     "experiment", "figure", "arm", "payload_kg", "controller", "payload_estimate_kg",
     "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad", "max_current_A",
-    "stable", "seed", "duration_s",
+    "stable", "seed", "duration_s", "settling_time_s", "motion_rms_tip_error_rad",
+    "motion_max_tip_error_rad", "saturated_fraction",
 )
 
 
@@ -110,10 +124,75 @@ def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = No
     )
 
 
+@dataclass(frozen=True)
+class MotionMetrics:
+    """Metrics of the whole motion (module notes)."""
+
+    motion_start_s: float
+    settling_time_s: float | None
+    motion_rms_tip_error_rad: float
+    motion_max_tip_error_rad: float
+    saturated_fraction: float
+
+
+def motion_start(result: SimulationResult) -> float:
+    """When the motion starts [s]: the first sample out of ``REST`` (phase signal) or at
+    which the tip reference leaves its initial value (0 if it never does)."""
+    phase = result.signals.get("phase")
+    if phase is not None:
+        moving = np.nonzero(phase != 0)[0]
+    else:
+        moving = np.nonzero(result.tip_reference != result.tip_reference[0])[0]
+    return float(result.t[moving[0]]) if moving.size else 0.0
+
+
+def motion_metrics(result: SimulationResult, *, band: float = 0.02,
+                   window: float | None = None) -> MotionMetrics:
+    """Settling time, error over the whole motion and saturation of ``result``.
+
+    Parameters
+    ----------
+    result
+        A simulation.
+    band
+        Settling band as a fraction of the move (2 %).
+    window
+        Length of the error window from the motion start [s] (``None``: to the end).
+    """
+    if not (math.isfinite(band) and band > 0):
+        raise SimulationError(f"band: expected a fraction > 0, got {describe(band)}")
+    if window is not None and not (math.isfinite(window) and window > 0):
+        raise SimulationError(f"window: expected a time > 0 s or None, got {describe(window)}")
+    start = motion_start(result)
+    t = result.t
+    inside = t >= start - 1e-12
+    if window is not None:
+        inside &= t <= start + window + 1e-12
+    error = result.tip_error[inside]
+    reference = result.tip_reference
+    final = float(reference[-1])
+    move = abs(final - float(reference[0]))
+    tip = result.tip_angle
+    outside = np.nonzero(~(np.abs(tip - final) <= band * move))[0]
+    if move == 0.0 or (outside.size and outside[-1] == t.size - 1):
+        settling = None
+    else:
+        settled_from = t[outside[-1] + 1] if outside.size else t[0]
+        settling = max(0.0, float(settled_from) - start)
+    limit = result.arm.motor.current_limit
+    saturated = float(np.mean(np.abs(result.current) >= limit * (1.0 - 1e-9)))
+    return MotionMetrics(
+        motion_start_s=start, settling_time_s=settling,
+        motion_rms_tip_error_rad=_finite_or_inf(np.sqrt(np.mean(error**2))),
+        motion_max_tip_error_rad=_finite_or_inf(np.max(np.abs(error))),
+        saturated_fraction=saturated)
+
+
 def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
                controller: str, **metric_options) -> dict:
     """The run record of ``result`` (fields ``RUN_RECORD_FIELDS``), JSON-ready."""
     metrics = tip_metrics(result, **metric_options)
+    motion = motion_metrics(result)
     estimate = result.payload_estimate
     return {
         "experiment": experiment,
@@ -131,4 +210,8 @@ def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
         "stable": metrics.stable,
         "seed": result.seed,
         "duration_s": float(result.t[-1]),
+        "settling_time_s": motion.settling_time_s,
+        "motion_rms_tip_error_rad": motion.motion_rms_tip_error_rad,
+        "motion_max_tip_error_rad": motion.motion_max_tip_error_rad,
+        "saturated_fraction": motion.saturated_fraction,
     }
