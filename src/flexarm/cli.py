@@ -2,8 +2,9 @@
 
     flexarm --version
     flexarm presets
-    flexarm reproduce {single-mass,two-mass,all} [--out DIR] [--seed N]
+    flexarm reproduce {single-mass,two-mass,all,single-move} [--out DIR] [--seed N]
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
+                         [--adaptation four-phase|single-move]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
                          [--log FILE.csv|FILE.parquet]
     flexarm estimate ARM LOG [--estimator double-integration|acceleration|intermediate]
@@ -69,7 +70,7 @@ from .units import parse_quantity
 
 __all__ = ["main"]
 
-REPRODUCIBLE = ("single-mass", "two-mass", "all")
+REPRODUCIBLE = ("single-mass", "two-mass", "all", "single-move")
 _PLOT_FORMATS = (".png", ".pdf", ".svg")
 _LOG_FORMATS = (".csv", ".parquet")
 _ESTIMATORS = ("double-integration", "acceleration", "intermediate")
@@ -154,6 +155,13 @@ def _cmd_reproduce(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise write_error("--out", out, exc) from None
+    if args.experiment == "single-move":  # beyond the paper: its own entry and files
+        from .experiments.single_move import reproduce_single_move
+
+        written = reproduce_single_move(out, seed=args.seed, progress=_progress)
+        _written.extend(written)
+        print(f"beyond the paper: wrote {', '.join(p.name for p in written)} to {out}")
+        return 0
     records, claims, figures = [], [], []
     for name in names:
         output = EXPERIMENTS[name](seed=args.seed, progress=_progress)
@@ -298,6 +306,23 @@ def _check_outputs(args, *, log: bool = False) -> tuple[Path | None, Path | None
     return json_path, plot, log_path
 
 
+def _adaptation(args, nominal) -> dict:
+    """``build_controller`` options of ``--adaptation`` (general scheme, adaptive only)."""
+    from .adapt.supervisor import adaptation_options
+
+    if args.adaptation == "four-phase":
+        return {}
+    if args.controller != "adaptive":
+        raise FlexarmValueError(f"--adaptation: {args.adaptation} needs --controller adaptive, "
+                                f"got --controller {args.controller}")
+    if nominal.is_minimum_phase():
+        raise FlexarmValueError(f"--adaptation: {args.adaptation} is for the general "
+                                f"(non-minimum-phase) scheme; the {nominal.name} arm is "
+                                "minimum-phase and its adaptive controller already adapts "
+                                "within one move")
+    return adaptation_options(args.adaptation)
+
+
 def _cmd_simulate(args) -> int:
     from .analysis.metrics import run_record
     from .control.design import build_controller
@@ -344,7 +369,7 @@ def _cmd_simulate(args) -> int:
                             f"is {sensors.mass_noise * 1e3:g} mrad; above {NOISE_WARNING * 1e3:g} "
                             "mrad the tip loop mostly feeds back noise); check the unit")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
-    controller = build_controller(nominal, args.controller)
+    controller = build_controller(nominal, args.controller, **_adaptation(args, nominal))
     duration = None
     if args.duration is not None:
         duration = _quantity(args.duration, "s", "--duration")
@@ -648,7 +673,9 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments (figures, summary, report)")
     rep.add_argument("experiment", choices=REPRODUCIBLE,
                      help="which experiments: single-mass (section 6.1, Figs. 11-14), two-mass "
-                          "(section 6.2, Figs. 15-20) or all")
+                          "(section 6.2, Figs. 15-20) or all; single-move: beyond the paper, "
+                          "adapting in the middle of the two-mass move (no return) beside the "
+                          "four phases and an oracle, 18-162 g")
     rep.add_argument("--out", default="results", help="output folder (default: results); "
                      "reproduce's own files there that this run does not rewrite are removed")
     rep.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
@@ -660,6 +687,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive",
                      help="controller (default: adaptive)")
     sim.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
+    sim.add_argument("--adaptation", choices=("four-phase", "single-move"), default="four-phase",
+                     help="general scheme, adaptive: the paper's four phases (identify, "
+                          "return, move, hold; default) or one move retuned and replanned "
+                          "when the estimate is released (beyond the paper)")
     sim.add_argument("--noise", help="std. dev. of the mass-angle sensor noise, with its unit "
                      "(e.g. 0.1mrad; default 0.1 mrad; a warning above 50 mrad, at most 1 rad)")
     sim.add_argument("--duration", help="simulated time, with its unit (e.g. 2s); default: "

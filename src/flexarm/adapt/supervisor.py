@@ -40,10 +40,28 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
-           "supervisor_reset", "ADAPTATIONS"]
+           "supervisor_reset", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER"]
 
 #: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
 ADAPTATIONS = ("four-phase", "single-move")
+#: Earliest release of the estimate in the single move [s after the motion starts]: the
+#: sooner the switch, the less the nominal feedforward has drifted from ``θnr`` (the
+#: estimate must still be consistent and certain to be released).
+SINGLE_MOVE_RELEASE_AFTER = 0.06
+
+
+def adaptation_options(adaptation: str) -> dict:
+    """Keyword arguments of :func:`~flexarm.control.design.build_controller` for an
+    adaptive general-scheme controller running ``adaptation`` (one of
+    :data:`ADAPTATIONS`): ``{}`` for the paper's four phases; the supervisor settings
+    and the earlier release for the single move."""
+    if adaptation not in ADAPTATIONS:
+        raise DesignError(f"adaptation: expected one of {', '.join(ADAPTATIONS)}, "
+                          f"got {describe(adaptation)}")
+    if adaptation == "four-phase":
+        return {}
+    return {"supervisor": SupervisorSettings(adaptation="single-move"),
+            "release_after": SINGLE_MOVE_RELEASE_AFTER}
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
 # design array
