@@ -85,6 +85,8 @@ S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 # the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
 # model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
 S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
+# the plan's predicted states and the gain of the LQ feedback about them
+S_PLAN_STATES, S_TRACKING_GAIN = range(15, 17)
 CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
 
 
@@ -226,7 +228,9 @@ class GeneralController(Controller):
             state_parts=(self.supervisor.state, np.zeros(2 * n), np.zeros(2 * n), np.zeros(n),
                          np.zeros(n), np.zeros(2 + 2 * n + 2), observer_model,
                          np.zeros(self._history_rows * (n + 2)), np.zeros(2 * n + 2),
-                         np.zeros(2 * plan_size)),
+                         np.zeros(2 * plan_size),
+                         np.zeros(plan_size * (2 * n + 5) if self.planning else 0),
+                         np.zeros(2 * n + 5 if self.planning else 0)),
             signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, FEEDFORWARD, PHASE_SIGNAL,
                             TIP_MASS_MODEL, RUNNING_ESTIMATE))
         self.reset()
@@ -282,6 +286,8 @@ class GeneralController(Controller):
             observer[3] = 0.0
             view(self.state_array, S_OBSERVER_MODEL)[:] = self._observer_nominal
             view(self.state_array, S_PLAN)[:] = 0.0
+            view(self.state_array, S_PLAN_STATES)[:] = 0.0
+            view(self.state_array, S_TRACKING_GAIN)[:] = 0.0
 
     @property
     def phase(self) -> Phase:
@@ -372,6 +378,11 @@ class GeneralController(Controller):
         half = plan.size // 2
         plan[:length] = references
         plan[half:half + length] = tips
+        states = replanning.predicted_states(model, z0, references)
+        view(s, S_PLAN_STATES)[:states.size] = states.ravel()
+        weight = self.plan_settings.tracking_weight
+        view(s, S_TRACKING_GAIN)[:] = (0.0 if weight is None
+                                       else replanning.tracking_gain(model, weight))
         own[PLAN_LENGTH] = length
         own[PLAN_START] = own[COUNT]
         own[PLAN_ACTIVE] = 1.0
@@ -504,7 +515,20 @@ def _play_plan(d, s, own, phase):
         own[PLAN_ACTIVE] = 0.0
         return False
     plan = part(s, S_PLAN)
-    own[MOTOR_REFERENCE] = own[FEEDFORWARD] = plan[j]
+    # r = r_plan − K (ẑ − z_plan): ẑ = (x̂, pending current, θm[k−1], w[k−1])
+    gain = part(s, S_TRACKING_GAIN)
+    size = gain.size
+    predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]
+    observer, motor = part(s, S_OBSERVER), part(s, S_MOTOR)
+    nx = size - 3
+    correction = 0.0
+    for i in range(nx):
+        correction += gain[i] * (observer[2 + i] - predicted[i])
+    correction += gain[nx] * (observer[CURRENT_LAST] - predicted[nx])
+    correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - predicted[nx + 1])
+    correction += gain[nx + 2] * (motor[PREVIOUS_W] - predicted[nx + 2])
+    own[FEEDFORWARD] = plan[j]
+    own[MOTOR_REFERENCE] = plan[j] - correction
     own[TIP_REFERENCE] = plan[plan.size // 2 + j]
     return True
 

@@ -55,7 +55,7 @@ from ..model.arm import Arm
 from .sampled_loop import general_scheme_matrices
 
 __all__ = ["LoopModel", "loop_model", "observer_gain", "observer_update", "observer_replay",
-           "plan_move", "return_trajectory", "PlanSettings"]
+           "plan_move", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,9 @@ class PlanSettings:
         Weight of a predicted current's excess over the margin [rad/A].
     return_time
         Duration of the planned return of the four-phase experiment's phase 2 [s].
+    tracking_weight
+        Weight ``ρ`` of the reference correction in the LQ tracking feedback about the
+        plan (:func:`tracking_gain`); ``None``: play the plan in open loop.
     motor_noise, mass_noise
         Measurement standard deviations the observer is designed for [rad].
     input_noise
@@ -88,6 +91,7 @@ class PlanSettings:
     current_margin: float = 0.85
     current_weight: float = 1.0
     return_time: float = 0.4
+    tracking_weight: float | None = 0.1
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
     input_noise: float = 0.02
@@ -99,6 +103,11 @@ class PlanSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"plan.{name}: expected a finite number > 0, got {describe(value)}")
+        if self.tracking_weight is not None and not (
+                isinstance(self.tracking_weight, (int, float))
+                and math.isfinite(self.tracking_weight) and self.tracking_weight > 0):
+            raise DesignError(f"plan.tracking_weight: expected a number > 0 or None, got "
+                              f"{describe(self.tracking_weight)}")
         if self.current_margin > 1:
             raise DesignError(f"plan.current_margin: expected a fraction in (0, 1], got "
                               f"{describe(self.current_margin)}")
@@ -148,6 +157,12 @@ class LoopModel:
     def previous_w(self) -> int:
         return self.plant_size + 2
 
+    @property
+    def tracked_size(self) -> int:
+        """Length of the part of ``z`` the tracking feedback uses: ``x``, the pending
+        current, ``θm[k−1]``, ``w[k−1]`` (the rest of ``z`` does not act in these phases)."""
+        return self.plant_size + 3
+
 
 def loop_model(arm: Arm, design, *, model: Arm | None = None) -> LoopModel:
     """:class:`LoopModel` of ``arm`` (the tip mass to plan for) under the inner loop
@@ -166,6 +181,33 @@ def loop_model(arm: Arm, design, *, model: Arm | None = None) -> LoopModel:
     gamma = hold[:nx, nx].copy()
     current = np.append(hold[nx] @ p, hold[nx, held])
     return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period)
+
+
+def tracking_gain(model: LoopModel, weight: float) -> np.ndarray:
+    """Infinite-horizon LQ gain ``K`` of the correction ``r = r_plan − K (z − z_plan)``
+    about a plan: cost ``Σ (θn − θn,plan)² + 0.1 Σ_i (Θi − Θi,plan)² + weight·δr²`` on the
+    loop model's first :attr:`LoopModel.tracked_size` states."""
+    m = model.tracked_size
+    a, b = model.a[:m, :m], model.b[:m]
+    n = model.n
+    q = np.zeros((m, m))
+    for i in range(n):
+        q[2 + i, 2 + i] = 0.1
+    q[1 + n, 1 + n] += 1.0
+    q[0, 0] = 1e-6                     # the motor angle barely: keeps the DARE well posed
+    p = scipy.linalg.solve_discrete_are(a, b[:, None], q, np.array([[weight]]))
+    return (b @ p @ a) / (weight + b @ p @ b)
+
+
+def predicted_states(model: LoopModel, z0: np.ndarray, references: np.ndarray) -> np.ndarray:
+    """States ``z_j`` (rows, first :attr:`LoopModel.tracked_size` entries) at the samples
+    ``j = 0 … N−1`` of a plan, before its reference ``r_j`` is applied."""
+    out = np.empty((references.size, model.tracked_size))
+    z = np.array(z0, dtype=float)
+    for j, r in enumerate(references):
+        out[j] = z[:model.tracked_size]
+        z = model.a @ z + model.b * r
+    return out
 
 
 def observer_gain(model: LoopModel, settings: PlanSettings) -> np.ndarray:
