@@ -366,9 +366,13 @@ class GeneralController(Controller):
             tip = self.feedforward.tip_reference
             desired, tips, final = tip[k + 1:k + 1 + length], tip[k:k + length], self.target
         else:
+            # from where phase 1's reference θnr is, at its speed: a continuous reference
             length = int(math.ceil(self.plan_settings.return_time / period))
             times = np.arange(length + 1) * period
-            path = replanning.return_trajectory(x[1 + n], x[2 * n + 1], self.initial,
+            tip = self.feedforward.tip_reference
+            k = min(int(own[SWITCH_INDEX]), tip.size - 1)
+            speed = (tip[k] - tip[k - 1]) / period if k >= 1 else 0.0
+            path = replanning.return_trajectory(tip[k], speed, self.initial,
                                                 self.plan_settings.return_time, times)
             desired, tips, final = path[1:], path[:-1], self.initial
         references, _ = replanning.plan_move(model, z0, float(own[MOTOR_REFERENCE]), desired,

@@ -34,7 +34,9 @@ the final rest position, held) minimising
     Σ_j (θn_j − θd_j)² + w_rest Σ_{j>N} |x_j − x_f|² + σ² Σ_j (r_j − r_{j−1})² (+ current)
 
 over the horizon and a settling window after it (``θd`` the desired tip trajectory,
-``r_{−1}`` the reference in force at the switch, so the command is continuous: bumpless).
+``r_{−1}`` the reference in force at the switch), plus the predicted current's increments
+``Σ (i_j − i_{j−1})²``, the first of them (from the current computed before the switch
+on) weighted heavily so that the motor command is continuous at the switch: bumpless.
 The amplifier limit enters as a constraint made soft: samples whose predicted current
 exceeds ``current_margin × limit`` get a heavy penalty on the excess and the problem is
 solved again (a few passes of an active set). All of it is linear least squares: at the
@@ -76,6 +78,9 @@ class PlanSettings:
         Weight of a predicted current's excess over the margin [rad/A].
     return_time
         Duration of the planned return of the four-phase experiment's phase 2 [s].
+    current_smoothing, bumpless_weight, bumpless_time
+        Weights of the predicted current's increments [rad/A], and the extra weight of the
+        first ones (the switch: a bumpless transfer), decaying as ``e^{−t/bumpless_time}``.
     tracking_weight
         Weight ``ρ`` of the reference correction in the LQ tracking feedback about the
         plan (:func:`tracking_gain`); ``None``: play the plan in open loop.
@@ -90,7 +95,10 @@ class PlanSettings:
     settle_time: float = 0.3
     current_margin: float = 0.85
     current_weight: float = 1.0
-    return_time: float = 0.4
+    return_time: float = 0.6
+    current_smoothing: float = 1e-4
+    bumpless_weight: float = 0.3
+    bumpless_time: float = 0.015
     tracking_weight: float | None = 0.1
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
@@ -99,7 +107,7 @@ class PlanSettings:
     def __post_init__(self) -> None:
         for name in ("smoothing", "rest_weight", "settle_time", "current_margin",
                      "current_weight", "return_time", "motor_noise", "mass_noise",
-                     "input_noise"):
+                     "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"plan.{name}: expected a finite number > 0, got {describe(value)}")
@@ -358,8 +366,6 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     diff_target = np.zeros(period_count + 1)
     diff_target[0] = previous_reference
     diff_target[-1] = -final
-    base = np.vstack(rows + [sigma * diff])
-    base_target = np.concatenate([np.asarray(targets), sigma * diff_target])
     # predicted currents i_j = c·z_j + c_ref r_j
     current_rows = response[:total, :, :] @ c_row
     current_free = free[:total] @ c_row
@@ -367,6 +373,16 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     reference_part[np.arange(period_count), np.arange(period_count)] = c_ref
     current_rows = current_rows + reference_part
     current_free = current_free + np.where(np.arange(total) >= period_count, c_ref * final, 0.0)
+    # current increments i_j − i_{j−1} (i_{−1}: the current computed before the switch),
+    # the first one heavily: a bumpless switch
+    step_rows = np.diff(np.vstack([np.zeros(period_count), current_rows]), axis=0)
+    step_free = np.diff(np.concatenate([[z0[model.pending]], current_free]))
+    blend = max(1.0, settings.bumpless_time / model.period)
+    step_weight = settings.current_smoothing + settings.bumpless_weight * np.exp(
+        -np.arange(total) / blend)
+    base = np.vstack(rows + [sigma * diff, step_weight[:, None] * step_rows])
+    base_target = np.concatenate([np.asarray(targets), sigma * diff_target,
+                                  -step_weight * step_free])
     bound = settings.current_margin * limit
     active = np.zeros(total, dtype=bool)
     references = np.zeros(period_count)
