@@ -1,0 +1,253 @@
+"""Issue 13: the planned return of the four phases, the single-move adaptation, its
+observer and planner, and the beyond-the-paper comparison (two-mass arm, nominal 54 g,
+200 mrad in 0.4 s)."""
+
+import functools
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import flexarm
+from flexarm.adapt.supervisor import Phase, SupervisorSettings, adaptation_options
+from flexarm.analysis.metrics import motion_metrics, tip_metrics
+from flexarm.cli import main
+from flexarm.control import replanning
+from flexarm.errors import DesignError
+from flexarm.experiments import single_move
+
+ARM = flexarm.load_arm("two-mass")
+PERIOD = 0.003
+LIMIT = ARM.motor.current_limit
+
+
+@functools.lru_cache(maxsize=None)
+def _controller(kind):
+    if kind == "four-phase-step":
+        return flexarm.build_controller(ARM, "adaptive",
+                                        supervisor=SupervisorSettings(planned_return=False))
+    if kind == "nominal":
+        return flexarm.build_controller(ARM, "nominal")
+    return flexarm.build_controller(ARM, "adaptive", **adaptation_options(kind))
+
+
+@functools.lru_cache(maxsize=None)
+def _run(kind, payload, seed=0, noise=None, duration=2.0):
+    ctrl = _controller(kind)
+    sensors = None if noise is None else flexarm.Sensors(mass_noise=noise)
+    result = flexarm.simulate(ARM.with_tip_mass(payload), ctrl, seed=seed, sensors=sensors,
+                              duration=duration if kind != "four-phase" else None)
+    return result, ctrl.plan
+
+
+# -- the planned return of phase 2 ----------------------------------------------------------
+@pytest.mark.parametrize("payload", [0.054, 0.133])
+def test_phase_2_is_a_smooth_planned_return(payload):
+    result, _ = _run("four-phase", payload)
+    reference = result.tip_reference
+    # the reference moves continuously (θnr moves at most 4.7 mrad per 3 ms sample)
+    assert np.max(np.abs(np.diff(reference))) < 5e-3
+    returning = result.signals["phase"] == Phase.RETURN
+    assert np.max(np.abs(result.tip_error[returning])) < 0.06
+    # and the arm is back and moving again well before the paper's 2.5-3.7 s
+    assert motion_metrics(result).settling_time_s < 1.6
+    assert tip_metrics(result).stable
+
+
+def test_the_papers_step_back_is_what_the_planned_return_removes():
+    # the same checks fail on the paper's phase 2 (the reference steps back to the start)
+    result, _ = _run("four-phase-step", 0.054, duration=None)
+    assert np.max(np.abs(np.diff(result.tip_reference))) > 0.03
+    returning = result.signals["phase"] == Phase.RETURN
+    assert np.max(np.abs(result.tip_error[returning])) > 0.1
+    assert motion_metrics(result).settling_time_s > 2.0
+
+
+# -- observer and planner -------------------------------------------------------------------
+def test_observer_follows_the_true_motor_velocity():
+    ctrl = _controller("single-move")
+
+    class Recorder:  # the same kernel through the Python loop, reading x̂ every sample
+        period = ctrl.period
+
+        def reset(self):
+            ctrl.reset()
+            self.states = []
+
+        def step(self, t, motor, masses):
+            current = ctrl.step(t, motor, masses)
+            self.states.append(ctrl.observer_state)
+            return current
+
+    recorder = Recorder()
+    result = flexarm.simulate(ARM.with_tip_mass(0.133), recorder, seed=0, duration=0.8)
+    x = np.array(recorder.states)
+    moving = (result.t > 0.1) & (result.t < 0.7)
+    error = x[moving, 1] - result.motor_velocity[moving]
+    swing = np.max(np.abs(result.motor_velocity[moving]))
+    # within 1 % of the velocity swing (the backward difference (17) of the encoder alone
+    # is off by up to a count per sample, 0.2 rad/s)
+    assert np.sqrt(np.mean(error**2)) < 0.01 * swing
+    # positions within 2 mrad (it is designed for 1 mrad sensor noise; before the switch
+    # its model carries the nominal 54 g, not the true 133 g)
+    assert_allclose(x[moving, 2:4], result.mass_angles[moving], atol=2e-3)
+
+
+def _simulate_model(model, z0, references, final, extra=100):
+    z = np.array(z0, dtype=float)
+    tips, currents = [], []
+    for j in range(references.size + extra):
+        r = references[j] if j < references.size else final
+        currents.append(model.current[:-1] @ z + model.current[-1] * r)
+        z = model.a @ z + model.b * r
+        tips.append(z[1 + model.n])
+    return np.array(tips), np.array(currents)
+
+
+@pytest.mark.parametrize("mass", [0.054, 0.133])
+def test_plan_from_rest_tracks_the_tip_reference_within_the_limit(mass):
+    ctrl = _controller("nominal")
+    model = replanning.loop_model(ARM.with_tip_mass(mass), ctrl.motor_loop.design, model=ARM)
+    tip = ctrl.feedforward.tip_reference
+    length = tip.size - 1
+    settings = replanning.PlanSettings(bumpless_weight=1e-9)   # tracking only
+    references, predicted = replanning.plan_move(model, np.zeros(model.a.shape[0]), 0.0,
+                                                 tip[1:], ctrl.target, LIMIT, settings)
+    tips, currents = _simulate_model(model, np.zeros(model.a.shape[0]), references, ctrl.target)
+    desired = np.concatenate([tip[1:], np.full(100, ctrl.target)])
+    assert np.sqrt(np.mean((tips - desired) ** 2)) < 2e-3      # 200 mrad move
+    assert abs(tips[-1] - ctrl.target) < 1e-3
+    # the bumpless weight keeps the first current increments small (here from rest)
+    _, smooth = replanning.plan_move(model, np.zeros(model.a.shape[0]), 0.0, tip[1:],
+                                     ctrl.target, LIMIT, replanning.PlanSettings())
+    first = slice(0, 5)
+    assert (np.max(np.abs(np.diff(np.r_[0.0, smooth])[first]))
+            < 0.5 * np.max(np.abs(np.diff(np.r_[0.0, predicted])[first])))
+    # the predicted currents are the model's, and they respect the margin (soft) and limit
+    assert_allclose(predicted[:length], currents[:length], atol=1e-9)
+    assert np.max(np.abs(currents)) <= LIMIT
+    # a tighter margin lowers the peak current: the constraint acts
+    tight = replanning.PlanSettings(current_margin=0.5)
+    _, lowered = replanning.plan_move(model, np.zeros(model.a.shape[0]), 0.0, tip[1:],
+                                      ctrl.target, LIMIT, tight)
+    assert np.max(np.abs(lowered)) < 0.9 * np.max(np.abs(currents))
+
+
+def test_return_trajectory_boundary_conditions():
+    t = np.linspace(0.0, 0.6, 601)
+    p = replanning.return_trajectory(0.04, 0.5, 0.0, 0.6, t)
+    assert p[0] == pytest.approx(0.04) and p[-1] == pytest.approx(0.0, abs=1e-15)
+    v = np.gradient(p, t)
+    assert v[0] == pytest.approx(0.5, rel=1e-2) and abs(v[-1]) < 1e-3
+
+
+def test_plan_settings_validation():
+    with pytest.raises(DesignError, match="plan.smoothing"):
+        replanning.PlanSettings(smoothing=-1.0)
+    with pytest.raises(DesignError, match="current_margin"):
+        replanning.PlanSettings(current_margin=1.5)
+    with pytest.raises(DesignError, match="adaptation"):
+        SupervisorSettings(adaptation="one-move")
+
+
+# -- the single move ------------------------------------------------------------------------
+def test_single_move_has_no_return_and_a_bumpless_switch():
+    result, plan = _run("single-move", 0.133)
+    phases = set(np.unique(result.signals["phase"]).astype(int))
+    assert phases == {Phase.REST, Phase.MOVE, Phase.HOLD}
+    assert plan is not None
+    (released,) = [e.time for e in result.controller_events if e.kind == "estimate-released"]
+    k = int(round(released / PERIOD))
+    steps = np.abs(np.diff(result.current_command))
+    moving = (result.t[1:] > 0.1) & (result.t[1:] < 0.6)
+    # the current's increments around the switch are those of the move, not a jump
+    assert np.max(steps[k - 1:k + 3]) <= np.percentile(steps[moving], 95)
+    # the tip reference is θnr throughout (payload-free), then the target
+    nominal, _ = _run("nominal", 0.054)
+    assert_allclose(result.tip_reference, nominal.tip_reference, atol=1e-15)
+
+
+TARGET_PAYLOADS = [0.018, 0.030, 0.054, 0.090, 0.133, 0.162]
+
+
+@pytest.mark.parametrize("payload", TARGET_PAYLOADS)
+def test_single_move_settles_fast_on_seed_0(payload):
+    result, _ = _run("single-move", payload)
+    metrics = motion_metrics(result)
+    assert metrics.settling_time_s <= (1.0 if payload < 0.02 else 0.8)
+    assert metrics.saturated_fraction <= 0.05
+    assert tip_metrics(result).stable
+    # four phases need 1.2-1.6 s with the planned return (2.5-3.7 s with the paper's)
+    four, _ = _run("four-phase", payload)
+    assert motion_metrics(four).settling_time_s > metrics.settling_time_s + 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [None, 1e-3])
+@pytest.mark.parametrize("payload", TARGET_PAYLOADS)
+def test_single_move_targets_met_on_10_seeds(payload, noise):
+    for seed in range(10):
+        result, _ = _run("single-move", payload, seed=seed, noise=noise)
+        metrics = motion_metrics(result)
+        assert metrics.settling_time_s is not None
+        assert metrics.settling_time_s <= (1.0 if payload < 0.02 else 0.8), seed
+        assert metrics.saturated_fraction <= 0.05, seed
+        assert tip_metrics(result).stable, seed
+
+
+# Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
+@pytest.mark.xfail(strict=True, reason="max |θnr − θn| is 90-120 mrad at 133 g: the tip lags "
+                                       "θnr before the switch and the non-minimum-phase arm "
+                                       "cannot catch up within the current limit")
+def test_target_max_tip_error_60_mrad_at_133_g():
+    result, _ = _run("single-move", 0.133)
+    assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
+
+
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 7-35x the oracle's")
+def test_target_rms_within_3x_the_oracle_at_133_g():
+    result, _ = _run("single-move", 0.133)
+    oracle = flexarm.simulate(ARM.with_tip_mass(0.133),
+                              single_move.comparison_controller("oracle", 0.133), seed=0,
+                              duration=2.0)
+    ours = motion_metrics(result, window=1.0).motion_rms_tip_error_rad
+    assert ours <= 3 * motion_metrics(oracle, window=1.0).motion_rms_tip_error_rad
+
+
+@pytest.mark.xfail(strict=True, reason="at 54 g the replanned move is 2-4x the nominal RMS")
+def test_target_no_worse_than_nominal_at_54_g():
+    result, _ = _run("single-move", 0.054)
+    nominal, _ = _run("nominal", 0.054)
+    assert (motion_metrics(result, window=1.0).motion_rms_tip_error_rad
+            <= 1.2 * motion_metrics(nominal, window=1.0).motion_rms_tip_error_rad)
+
+
+# -- CLI and the reproduce entry ------------------------------------------------------------
+def test_cli_single_move(capsys):
+    assert main(["simulate", "two-mass", "--payload", "133g", "--adaptation", "single-move",
+                 "--duration", "2s"]) == 0
+    out = capsys.readouterr().out
+    settling = float(next(line.split()[1] for line in out.splitlines()
+                          if line.startswith("settling_time_s")))
+    assert settling <= 0.8
+    assert main(["simulate", "two-mass", "--controller", "nominal",
+                 "--adaptation", "single-move"]) == 2
+    assert "needs --controller adaptive" in capsys.readouterr().err
+    assert main(["simulate", "single-mass", "--adaptation", "single-move"]) == 2
+    assert "minimum-phase" in capsys.readouterr().err
+
+
+def test_comparison_rows_and_figure(tmp_path):
+    runs = single_move.run_comparison((0.133,), duration=2.0)
+    rows = [single_move.comparison_row(kind, payload, result) for kind, payload, result in runs]
+    assert [r["controller"] for r in rows] == list(single_move.CONTROLLERS)
+    assert all(tuple(r) == single_move.TABLE_COLUMNS for r in rows)
+    by = {r["controller"]: r for r in rows}
+    assert by["oracle"]["estimate_g"] is None
+    assert by["single-move"]["settling_time_s"] < by["four-phase"]["settling_time_s"]
+    table = single_move.markdown_table(rows)
+    assert table.count("\n") == 2 + len(rows)
+    fig = single_move.comparison_figure([(k, r) for k, _, r in runs], title="test")
+    path = tmp_path / "fig.png"
+    fig.savefig(path)
+    assert path.stat().st_size > 10_000
