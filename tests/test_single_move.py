@@ -15,6 +15,7 @@ from flexarm.cli import main
 from flexarm.control import replanning
 from flexarm.errors import DesignError
 from flexarm.experiments import single_move
+from flexarm.report.single_move import comparison_figure
 
 ARM = flexarm.load_arm("two-mass")
 PERIOD = 0.003
@@ -204,7 +205,7 @@ def test_target_max_tip_error_60_mrad_at_133_g():
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
-@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 7-35x the oracle's")
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 5-90x the oracle's")
 def test_target_rms_within_3x_the_oracle_at_133_g():
     result, _ = _run("single-move", 0.133)
     oracle = flexarm.simulate(ARM.with_tip_mass(0.133),
@@ -214,7 +215,7 @@ def test_target_rms_within_3x_the_oracle_at_133_g():
     assert ours <= 3 * motion_metrics(oracle, window=1.0).motion_rms_tip_error_rad
 
 
-@pytest.mark.xfail(strict=True, reason="at 54 g the replanned move is 2-4x the nominal RMS")
+@pytest.mark.xfail(strict=True, reason="at 54 g the replanned move is 1.5-9x the nominal RMS")
 def test_target_no_worse_than_nominal_at_54_g():
     result, _ = _run("single-move", 0.054)
     nominal, _ = _run("nominal", 0.054)
@@ -247,7 +248,7 @@ def test_comparison_rows_and_figure(tmp_path):
     assert by["single-move"]["settling_time_s"] < by["four-phase"]["settling_time_s"]
     table = single_move.markdown_table(rows)
     assert table.count("\n") == 2 + len(rows)
-    fig = single_move.comparison_figure([(k, r) for k, _, r in runs], title="test")
+    fig = comparison_figure([(k, r) for k, _, r in runs], title="test")
     path = tmp_path / "fig.png"
     fig.savefig(path)
     assert path.stat().st_size > 10_000

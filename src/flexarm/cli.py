@@ -156,7 +156,7 @@ def _cmd_reproduce(args) -> int:
     except OSError as exc:
         raise write_error("--out", out, exc) from None
     if args.experiment == "single-move":  # beyond the paper: its own entry and files
-        from .experiments.single_move import reproduce_single_move
+        from .report.single_move import reproduce_single_move
 
         written = reproduce_single_move(out, seed=args.seed, progress=_progress)
         _written.extend(written)
