@@ -281,9 +281,9 @@ class GeneralController(Controller):
         if self.planning:
             n = self.arm.n
             observer = view(self.state_array, S_OBSERVER)
-            observer[:] = 0.0
-            observer[2:4 + n] = self.initial       # at rest: every angle at the start
-            observer[3] = 0.0
+            observer[:] = 0.0                      # no current yet; x̂ at rest at the start:
+            observer[2] = self.initial             # θm,
+            observer[4:4 + n] = self.initial       # Θ (velocities 0)
             view(self.state_array, S_OBSERVER_MODEL)[:] = self._observer_nominal
             view(self.state_array, S_PLAN)[:] = 0.0
             view(self.state_array, S_PLAN_STATES)[:] = 0.0
