@@ -324,7 +324,7 @@ EXPECTED = {
                                   "- - rest - - - - - - - - - -"),
     ("two-mass", "nominal"): ("yes yes yes yes yes yes yes yes yes NO yes NO yes",
                               "- - rest - - - - - - - - - -"),
-    ("two-mass", "adaptive"): ("yes yes NO yes yes yes yes yes yes NO yes NO yes",
+    ("two-mass", "adaptive"): ("yes yes yes yes yes yes yes yes yes NO yes NO yes",
                                "- - rest - - - - - - - - - -"),
 }
 
