@@ -26,7 +26,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import flexarm
 from flexarm.adapt import PayloadEstimator
-from flexarm.adapt.supervisor import Phase
+from flexarm.adapt.supervisor import Phase, SupervisorSettings
 from flexarm.control.feedback import closed_loop_poles
 from flexarm.control.feedforward import filter_response
 from flexarm.control.general import GeneralController
@@ -99,6 +99,10 @@ def test_dispatch_and_periods():
     assert not flexarm.build_controller(ARM, "nominal").adaptive
 
 
+def ctrl_target():
+    return flexarm.build_controller(ARM, "nominal").target
+
+
 def test_outer_loop_updates_every_second_step_in_closed_loop_phases():
     # driven directly at rest (REST phase) with a different measurement every step
     ctrl = flexarm.build_controller(ARM, "nominal")
@@ -117,6 +121,8 @@ def test_outer_loop_updates_every_second_step_in_closed_loop_phases():
     _, result = _run("adaptive", 0.133)
     phase, reference = result.signals["phase"], result.signals["motor_reference"]
     closed = np.isin(phase, [Phase.REST, Phase.RETURN, Phase.HOLD])
+    closed &= result.signals["tip_reference"] == np.where(phase == Phase.HOLD, ctrl_target(),
+                                                          0.0)  # after the planned return
     changes = np.nonzero(np.diff(reference) != 0)[0] + 1
     changes = changes[closed[changes] & closed[changes - 1]]
     assert changes.size > 500
@@ -226,8 +232,11 @@ def test_decomposition_21_uses_the_estimate_after_retuning(payload):
 
 
 def test_feedback_law_with_retuned_gains_in_return_and_hold():
-    # θmr = Θr + Λ'(Θr − Θ, −Θ') at each outer sample, Θ' by the backward difference (17)
-    ctrl, result = _run("adaptive", 0.133)
+    # θmr = Θr + Λ'(Θr − Θ, −Θ') at each outer sample, Θ' by the backward difference (17):
+    # the paper's scheme (a step back to the start, no observer)
+    ctrl = flexarm.build_controller(ARM, "adaptive",
+                                    supervisor=SupervisorSettings(planned_return=False))
+    result = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0)
     measured, phase = result.measured_mass_angles, result.signals["phase"]
     reference = result.signals["motor_reference"]
     for which, rest in ((Phase.RETURN, ctrl.initial), (Phase.HOLD, ctrl.target)):

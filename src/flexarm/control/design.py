@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
-from ..adapt.supervisor import SupervisorSettings
+from ..adapt.supervisor import SupervisorSettings, adaptation_options
 from ..determinism import one_blas_thread
 from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm, Maneuver
@@ -37,6 +37,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      retune: str | None = None, feedback: str | None = None,
                      max_identification_time: float = 0.3,
                      supervisor: SupervisorSettings | None = None,
+                     adaptation: str = "four-phase",
                      safety: SafetySettings | None = None):
     """Design a controller for the *nominal* ``arm``.
 
@@ -130,6 +131,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         the estimate is rejected and the nominal tuning kept [s].
     supervisor
         General scheme: phase-switching settings of the four-phase experiment.
+    adaptation
+        General scheme, adaptive: ``"four-phase"`` (the paper's: identify, return, move,
+        hold) or ``"single-move"`` (retune and replan in the middle of the move,
+        docs/single-move.md; it sets the supervisor's ``adaptation`` and an earlier
+        release, :func:`~flexarm.adapt.supervisor.adaptation_options`).
     safety
         Measurement screening, fallback and the physical range of the tip mass
         (:class:`~flexarm.control.guard.SafetySettings`); ``None``: the defaults. Its
@@ -171,6 +177,15 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if retune not in GENERAL_RETUNE_METHODS:
         raise DesignError(f"retune: expected one of {', '.join(GENERAL_RETUNE_METHODS)}, "
                           f"got {describe(retune)}")
+    if adaptation != "four-phase":
+        if controller != "adaptive" or not general:
+            raise DesignError(f"adaptation: {adaptation!r} is for the adaptive controller of the "
+                              f"general (non-minimum-phase) scheme; got a {controller} controller "
+                              f"of the {'general' if general else 'minimum-phase'} scheme")
+        single = adaptation_options(adaptation)
+        supervisor = (single["supervisor"] if supervisor is None
+                      else dataclasses.replace(supervisor, adaptation=adaptation))
+        release_after = single["release_after"] if release_after is None else release_after
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     if measurement_filter == "auto":
         measurement_filter = None if general else 100.0

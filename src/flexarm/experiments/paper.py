@@ -20,6 +20,7 @@ import control
 import numpy as np
 
 from ..adapt.retune import pole_deviation, retune
+from ..adapt.supervisor import SupervisorSettings
 from ..analysis.metrics import phase_rms_tip_error, run_record
 from ..control.design import build_controller
 from ..control.feedback import closed_loop_poles
@@ -141,14 +142,15 @@ Progress = Callable[[int, int, str], None]
 #: arm, each relation solved for the mass and the estimate released at the end of the
 #: identification (0.15 s) whatever its spread, the measured angles unfiltered and the
 #: retuned gain unlimited, the two-mass feedback retuned by pole placement (our
-#: departure from (35)–(36), which is unstable at several payloads) — not flexarm's
-#: defaults (docs/estimation.md).
+#: departure from (35)–(36), which is unstable at several payloads), phase 2 the paper's
+#: step of the reference with the feedback on backward differences (17), not the planned
+#: return — not flexarm's defaults (docs/estimation.md, docs/single-move.md).
 PAPER_ESTIMATION = {
     "single-mass": {"estimator": "double-integration", "regression": "mass", "max_uncertainty": 0.0,
                     "release_after": 0.15, "measurement_filter": None, "noise_budget": None},
     "two-mass": {"estimator": "acceleration", "regression": "mass", "max_uncertainty": 0.0,
                  "release_after": 0.15, "measurement_filter": None, "noise_budget": None,
-                 "retune": "poles"},
+                 "retune": "poles", "supervisor": SupervisorSettings(planned_return=False)},
 }
 
 

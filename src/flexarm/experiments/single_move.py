@@ -1,0 +1,114 @@
+"""Beyond the paper: one move, no return (issue 13).
+
+The paper's adaptive experiment on the two-mass arm (6.2.3) identifies the payload in a
+short open-loop motion, *returns to the start*, then makes the real move. Its conclusion
+names removing the return as future work. ``adaptation="single-move"``
+(:mod:`flexarm.control.replanning`) adapts in the middle of the move instead. This module
+compares, on the two-mass arm designed for its nominal 54 g and moving 200 mrad in 0.4 s,
+
+- ``four-phase``: the paper's experiment (with the planned, smooth return of phase 2);
+- ``single-move``: retune and replan at the release of the estimate;
+- ``oracle``: the nominal controller designed for the *true* tip mass from the start;
+
+over 18–162 g (the figure and files of ``flexarm reproduce single-move``:
+:mod:`flexarm.report.single_move`). Every run lasts :data:`DURATION` (the four-phase
+experiment's length in ``reproduce two-mass``) and is judged from the motion start
+(:func:`~flexarm.analysis.metrics.motion_metrics`).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from ..analysis.metrics import motion_metrics, tip_metrics
+from ..control.design import build_controller
+from ..model.presets import load_arm
+from ..sim.sensors import Sensors
+from ..sim.simulate import SimulationResult, simulate
+
+__all__ = ["PAYLOADS", "CONTROLLERS", "DURATION", "comparison_controller", "run_comparison",
+           "comparison_row", "markdown_table", "TABLE_COLUMNS"]
+
+ARM = "two-mass"
+#: True tip masses of the table [kg] (nominal 54 g).
+PAYLOADS = (0.018, 0.030, 0.054, 0.090, 0.133, 0.162)
+CONTROLLERS = ("four-phase", "single-move", "oracle")
+#: Length of every run [s].
+DURATION = 4.9
+#: Window of the RMS error from the motion start [s].
+RMS_WINDOW = 1.0
+
+TABLE_COLUMNS = ("controller", "payload_g", "estimate_g", "settling_time_s",
+                 "rms_tip_error_first_1s_mrad", "max_tip_error_mrad", "saturated_percent",
+                 "stable")
+
+Progress = Callable[[int, int, str], None]
+
+
+def comparison_controller(kind: str, payload_kg: float):
+    """The controller ``kind`` (one of :data:`CONTROLLERS`) for a run carrying
+    ``payload_kg``: designed for the nominal arm, except the oracle (for the true mass)."""
+    nominal = load_arm(ARM)
+    if kind == "oracle":
+        return build_controller(nominal.with_tip_mass(payload_kg), "nominal")
+    return build_controller(nominal, "adaptive", adaptation=kind)
+
+
+def run_comparison(payloads=PAYLOADS, *, controllers=CONTROLLERS, seed: int = 0,
+                   mass_noise: float | None = None, duration: float = DURATION,
+                   progress: Progress | None = None) -> list[tuple[str, float, SimulationResult]]:
+    """``(controller, payload, result)`` of every run (default sensors, or mass-angle
+    noise ``mass_noise`` [rad])."""
+    nominal = load_arm(ARM)
+    sensors = None if mass_noise is None else Sensors(mass_noise=mass_noise)
+    adaptive = {kind: comparison_controller(kind, nominal.tip_mass)
+                for kind in controllers if kind != "oracle"}
+    runs = []
+    total = len(payloads) * len(controllers)
+    for i, payload in enumerate(payloads):
+        for j, kind in enumerate(controllers):
+            if progress is not None:
+                progress(i * len(controllers) + j, total,
+                         f"single move: {kind}, payload {payload * 1e3:g} g")
+            controller = adaptive.get(kind) or comparison_controller(kind, payload)
+            result = simulate(nominal.with_tip_mass(payload), controller, seed=seed,
+                              sensors=sensors, duration=duration)
+            runs.append((kind, payload, result))
+    return runs
+
+
+def comparison_row(kind: str, payload: float, result: SimulationResult) -> dict:
+    """One row of the table (:data:`TABLE_COLUMNS`)."""
+    whole = motion_metrics(result)
+    first = motion_metrics(result, window=RMS_WINDOW)
+    estimate = result.payload_estimate
+    return {
+        "controller": kind,
+        "payload_g": payload * 1e3,
+        "estimate_g": None if estimate is None else float(estimate) * 1e3,
+        "settling_time_s": whole.settling_time_s,
+        "rms_tip_error_first_1s_mrad": first.motion_rms_tip_error_rad * 1e3,
+        "max_tip_error_mrad": whole.motion_max_tip_error_rad * 1e3,
+        "saturated_percent": whole.saturated_fraction * 100,
+        "stable": tip_metrics(result).stable,
+    }
+
+
+def _format(column: str, value) -> str:
+    if value is None:
+        return "not settled" if column == "settling_time_s" else "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The table as Markdown (the docs' table)."""
+    header = ("| controller | payload [g] | estimate [g] | settled [s] | RMS error, first 1 s "
+              "[mrad] | max error [mrad] | saturated [%] | stable |")
+    lines = [header, "|" + "---|" * 8]
+    for row in rows:
+        lines.append("| " + " | ".join(_format(c, row[c]) for c in TABLE_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
