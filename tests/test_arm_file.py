@@ -140,7 +140,7 @@ estimator = "intermediate"
     assert ctrl.estimator.method == "acceleration"
     # and the options survive with_tip_mass
     assert arm.with_tip_mass(0.1).controller_options == {"estimator": "intermediate"}
-    with pytest.raises(ModelError, match=r"\[controller\] feedback: expected one of lqr, sampled"):
+    with pytest.raises(ModelError, match=r"\[controller\] feedback: expected one of auto, lqr, sampled"):
         read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', 'feedback = "magic"')))
     with pytest.raises(ModelError, match=r"\[controller\] state_weight: expected 2 numbers"):
         read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', "state_weight = [1]")))

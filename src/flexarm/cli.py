@@ -548,6 +548,10 @@ def _cmd_design(args) -> int:
     print(format_report(report))
     if json_path is not None:
         _write_text(json_path, json.dumps(_json_ready(report), indent=2) + "\n", "--json")
+    if not report["running_loop"]["stable"]:
+        print("flexarm: error: the loop that runs is unstable on the nominal arm (slowest pole "
+              f"Re = {report['running_loop']['slowest_real_part_per_s']:.3g} 1/s)", file=sys.stderr)
+        return 1
     return 0
 
 

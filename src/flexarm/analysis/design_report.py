@@ -52,21 +52,45 @@ def _minimum_phase_poles(pd, rho: float) -> np.ndarray:
     return np.roots([pd.tau, 1.0, rho * pd.kp * pd.td, rho * pd.kp])
 
 
-def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 201) -> tuple[float, float]:
+def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 41,
+                 rtol: float = 2e-3) -> tuple[float, float] | None:
     """Contiguous tip-mass interval around nominal over which ``poles_for(mass)`` are all
-    in the open left half-plane (log grid from ``m/span`` to ``m·span``)."""
+    in the open left half-plane, within ``[m/span, m·span]`` (``m`` the nominal tip mass).
+
+    Each side is walked out on a log grid of ``points`` masses over the whole span until
+    the first unstable mass, then the boundary is bisected (in ``log m``) to ``rtol``
+    relative; a side stable over its whole half of the grid ends at the end of the scan.
+    ``None`` when the loop is not stable at the nominal tip mass itself.
+    """
     nominal = arm.tip_mass
-    grid = nominal * np.logspace(-np.log10(span), np.log10(span), points)
-    centre = int(np.argmin(np.abs(grid - nominal)))
-    grid[centre] = nominal
-    if poles_for(nominal).real.max() >= 0:
-        return (float("nan"), float("nan"))
-    low = high = centre
-    while low > 0 and poles_for(grid[low - 1]).real.max() < 0:
-        low -= 1
-    while high < points - 1 and poles_for(grid[high + 1]).real.max() < 0:
-        high += 1
-    return float(grid[low]), float(grid[high])
+
+    def stable(mass: float) -> bool:
+        poles = poles_for(mass)
+        return bool(np.all(np.isfinite(poles)) and poles.real.max() < 0)
+
+    if not stable(nominal):
+        return None
+    half = (points - 1) // 2
+    edges = []
+    for sign in (-1.0, 1.0):
+        inside = 0.0                                   # log(mass/nominal) known stable
+        outside = None
+        for k in range(1, half + 1):
+            trial = sign * np.log(span) * k / half
+            if stable(nominal * np.exp(trial)):
+                inside = trial
+            else:
+                outside = trial
+                break
+        if outside is not None:
+            while abs(outside - inside) > rtol:
+                middle = 0.5 * (inside + outside)
+                if stable(nominal * np.exp(middle)):
+                    inside = middle
+                else:
+                    outside = middle
+        edges.append(float(nominal * np.exp(inside)))
+    return edges[0], edges[1]
 
 
 def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
@@ -194,9 +218,20 @@ def design_report(arm: Arm, controller) -> dict:
         def sampled_unadapted(mass):
             return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
                                               gc_filter=gc_filter, gain=arm.tip_mass)
+    model = "design model (ideal inner loop, continuous time)"
+    if general and controller.feedback.tuning == "sampled":
+        # gains tuned on the loop that runs: their design-model poles mean nothing (they
+        # may even be unstable there), so the poles compared are those of the loop that runs
+        model = "loop that runs (the gains were tuned on it)"
+        retuned, unadapted = sampled_retuned, sampled_unadapted
+
+        def law(mass):
+            return sampled(mass, lambda m: retune(arm, gains, m, method="law"))
+
     low, high, whole = payload_range(arm, retuned)
     ulow, uhigh, uwhole = payload_range(arm, unadapted)
     report["payload_range_kg"] = {
+        "model": model,
         "tolerance": 0.2,
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
         "retuned": [low, high],
@@ -209,11 +244,17 @@ def design_report(arm: Arm, controller) -> dict:
         report["payload_range_kg"]["law_35_36"] = [llow, lhigh]
     nominal_sampled = sampled_retuned(arm.tip_mass)
     report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, 2 * arm.n if general else 3))
+    slowest = float(nominal_sampled.real.max())
+    report["running_loop"] = {
+        "stable": bool(np.all(np.isfinite(nominal_sampled)) and slowest < 0),
+        "slowest_real_part_per_s": slowest,
+    }
+    ranges = {name: stable_range(arm, poles_for)
+              for name, poles_for in (("retuned", sampled_retuned), ("unadapted", sampled_unadapted))}
     report["stable_payload_range_kg"] = {
         "model": "sampled-data loop with the inner loop, exact compensation, no friction",
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
-        "retuned": list(stable_range(arm, sampled_retuned)),
-        "unadapted": list(stable_range(arm, sampled_unadapted)),
+        **{name: None if value is None else list(value) for name, value in ranges.items()},
     }
     return report
 
@@ -242,17 +283,24 @@ def format_report(report: dict) -> str:
     rng = report["payload_range_kg"]
     lines.append(
         f"payload range keeping the dominant poles within {100 * rng['tolerance']:.0f} % "
-        f"(scanned {rng['scanned_kg'][0] * 1e3:.4g}-{rng['scanned_kg'][1] * 1e3:.4g} g): "
+        f"in the {rng['model'].split(' (')[0]} (scanned {rng['scanned_kg'][0] * 1e3:.4g}-{rng['scanned_kg'][1] * 1e3:.4g} g): "
         f"retuned ({report['retune']}) {rng['retuned'][0] * 1e3:.4g}-{rng['retuned'][1] * 1e3:.4g} g"
         + (" (whole scan)" if rng["retuned_whole_scan"] else "")
         + (f"; law (35)-(36) {rng['law_35_36'][0] * 1e3:.4g}-{rng['law_35_36'][1] * 1e3:.4g} g"
            if "law_35_36" in rng else "")
         + f"; not retuned {rng['unadapted'][0] * 1e3:.4g}-{rng['unadapted'][1] * 1e3:.4g} g")
+    running = report["running_loop"]
     lines.append("slowest poles of the loop that runs (sampled, inner loop included): "
-                 + poles(report["sampled_data_poles"]))
+                 + poles(report["sampled_data_poles"])
+                 + ("" if running["stable"] else " -- UNSTABLE"))
     stable = report["stable_payload_range_kg"]
-    lines.append(
-        f"payload range over which that loop is stable: retuned {stable['retuned'][0] * 1e3:.4g}-"
-        f"{stable['retuned'][1] * 1e3:.4g} g; not retuned {stable['unadapted'][0] * 1e3:.4g}-"
-        f"{stable['unadapted'][1] * 1e3:.4g} g")
+
+    def grams(values) -> str:
+        if values is None:
+            return "none (unstable at the nominal tip mass)"
+        return f"{values[0] * 1e3:.4g}-{values[1] * 1e3:.4g} g"
+
+    lines.append(f"payload range over which that loop is stable (scanned "
+                 f"{stable['scanned_kg'][0] * 1e3:.4g}-{stable['scanned_kg'][1] * 1e3:.4g} g): "
+                 f"retuned {grams(stable['retuned'])}; not retuned {grams(stable['unadapted'])}")
     return "\n".join(lines)

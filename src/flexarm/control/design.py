@@ -4,24 +4,31 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
 from ..adapt.retune import RETUNE_METHODS
 from ..adapt.supervisor import SupervisorSettings
 from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..model.arm import Arm, Maneuver
+from .discrete import DiscreteFilter
 from .feedback import closed_loop_poles, lqr_design
-from .sampled_loop import tune_on_sampled_loop
+from .sampled_loop import general_scheme_poles, minimum_phase_scheme_poles, tune_on_sampled_loop
 from .general import GeneralController
 from .guard import SafetySettings
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 
-__all__ = ["build_controller", "CONTROLLER_KINDS"]
+__all__ = ["build_controller", "running_loop_poles", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
 
 CONTROLLER_KINDS = ("nominal", "adaptive")
-FEEDBACK_KINDS = ("lqr", "sampled")
+FEEDBACK_KINDS = ("auto", "lqr", "sampled")
+#: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
+#: (13)-(14) is kept as it is (``feedback="auto"``): a pole slower than ``-1/s`` decays
+#: by less than ``e`` per second, so a hold of a few seconds does not show it settle.
+STABILITY_MARGIN = 1.0
 
 
 @one_blas_thread
@@ -95,9 +102,12 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         sampled loop at the switch: 0.2–1 s of computation, for simulation studies).
     feedback
         General scheme: ``"lqr"`` (the paper's (13)–(14), designed for an ideal inner
-        loop) or ``"sampled"`` (the LQR gains re-tuned so that the loop that runs — inner
+        loop), ``"sampled"`` (the LQR gains re-tuned so that the loop that runs — inner
         loop, outer sampling, (17) — has its poles near the LQR design's;
-        :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`).
+        :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`) or ``"auto"``
+        (default): the LQR when the loop that runs with its gains has every pole at
+        ``Re ≤ −STABILITY_MARGIN`` (1/s; true of the paper's two-mass arm, whose
+        reproduction is kept), the re-tuned gains otherwise.
     max_identification_time
         General scheme: if (18) is not consistent this long after the motion starts,
         the estimate is rejected and the nominal tuning kept [s].
@@ -115,6 +125,14 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     -------
     MinimumPhaseController or GeneralController
         Section 4.1 for minimum-phase arms, section 4.2 otherwise.
+
+    Raises
+    ------
+    DesignError
+        On invalid options, and when the loop that runs (:func:`running_loop_poles`:
+        the exact sampled-data loop of the nominal arm, inner loop and outer sampling
+        included) is not stable: the message gives its slowest poles and what to
+        change.
     """
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
@@ -125,7 +143,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     options = arm.controller_options
     estimator = options.get("estimator") if estimator is None else estimator
     retune = options.get("retune") if retune is None else retune
-    feedback = options.get("feedback", "lqr") if feedback is None else feedback
+    feedback = options.get("feedback", "auto") if feedback is None else feedback
     transition = options.get("transition") if transition is None else transition
     state_weight = options.get("state_weight") if state_weight is None else state_weight
     input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
@@ -146,7 +164,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                           f"got {describe(retune)}")
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     if general:
-        return _general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
+        return _checked(_general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
                         settle_time=settle_time, estimator=estimator, release_after=release_after,
                         transition=transition, state_weight=state_weight,
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
@@ -154,7 +172,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         max_identification_time=max_identification_time, supervisor=supervisor,
                         safety=safety, estimation={"regression": regression,
                                                    "max_uncertainty": max_uncertainty},
-                        measurement_filter=measurement_filter)
+                        measurement_filter=measurement_filter))
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
@@ -162,9 +180,68 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, mass_range=safety.mass_range,
                                    regression=regression, max_uncertainty=max_uncertainty)
-    return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
-                                  estimator=payload, settle_time=settle_time, safety=safety,
-                                  measurement_filter=measurement_filter)
+    return _checked(MinimumPhaseController(arm, profile, loop, pd=pd,
+                                           adaptive=controller == "adaptive", estimator=payload,
+                                           settle_time=settle_time, safety=safety,
+                                           measurement_filter=measurement_filter))
+
+
+def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | None = None):
+    """Poles [1/s] of the loop that runs: ``controller`` (its nominal tuning) regulating
+    ``arm`` (default: the controller's own, nominal arm) to rest.
+
+    The exact linear sampled-data model of :mod:`~flexarm.control.sampled_loop` (inner
+    loop of Fig. 3 with its one-sample delay, outer loop held between its samples,
+    velocities by (17), no Coulomb friction), as equivalent continuous poles.
+
+    Parameters
+    ----------
+    controller
+        A :class:`GeneralController` or :class:`MinimumPhaseController`.
+    arm
+        The plant; default ``controller.arm``.
+    tip_mass
+        Run the plant with this tip mass [kg] instead of its own (the controller's
+        gains and tip-mass model stay nominal).
+    """
+    plant = controller.arm if arm is None else arm
+    if tip_mass is not None:
+        plant = plant.with_tip_mass(tip_mass)
+    design = controller.motor_loop.design
+    if isinstance(controller, GeneralController):
+        return general_scheme_poles(plant, controller.feedback.gains, design=design,
+                                    outer_ratio=controller.outer_ratio)
+    return minimum_phase_scheme_poles(plant, design=design,
+                                      gc_filter=DiscreteFilter.from_tf(controller.gc),
+                                      gain=controller.arm.tip_mass)
+
+
+def _slowest_text(poles) -> str:
+    slow = poles[np.argsort(-poles.real)][:4]
+    return ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" for p in slow)
+
+
+def _checked(controller):
+    """``controller`` if the loop that runs on its nominal arm is stable, else a
+    :class:`DesignError` saying what to change."""
+    poles = running_loop_poles(controller)
+    if np.all(np.isfinite(poles)) and poles.real.max() < 0.0:
+        return controller
+    arm = controller.arm
+    if isinstance(controller, GeneralController):
+        advice = ("a feedback of lower bandwidth (a larger input_weight R2, or a smaller "
+                  "state_weight R1), a faster inner loop (motor_loop), or a design model with "
+                  "fewer masses (a stiffer or coarser beam model)")
+        what = (f"the feedback ({'LQR (13)-(14)' if controller.feedback.tuning == 'lqr' else 'LQR re-tuned on the sampled loop'})")
+    else:
+        advice = ("a tip PD of lower gain (pd), a faster inner loop (motor_loop), or a "
+                  "general-scheme design")
+        what = "the tip PD (27) with law (7)"
+    raise DesignError(
+        f"arm {arm.name!r}: no stable design found: with {what} the loop that runs "
+        f"(inner loop, delay, outer sampling) is unstable on the nominal arm "
+        f"({arm.tip_mass * 1e3:.4g} g tip mass), slowest poles {_slowest_text(poles)} 1/s; "
+        f"expected every pole at Re < 0. Change: {advice}")
 
 
 def default_state_weight(n: int):
@@ -185,6 +262,9 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     weights = default_state_weight(arm.n) if state_weight is None else state_weight
     lqr = lqr_design(arm, weights, input_weight)
     design = lqr
+    if feedback == "auto":
+        running = general_scheme_poles(arm, lqr.gains, design=loop.design, outer_ratio=outer_ratio)
+        feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
     if feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
                                      outer_ratio=outer_ratio)

@@ -164,26 +164,59 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
 
     Minimises ``Σ (|p − p*|/|p*|)²`` over optimally paired poles, plus a penalty on any
     pole slower than the slowest target, by Nelder–Mead from ``gains`` (deterministic).
+    When the loop that runs with ``gains`` is unstable (LQR gains of a many-mass arm,
+    whose fast modes the sampled loop cannot follow), the search first moves the gains
+    to a stable loop: Nelder–Mead (adaptive to the dimension) on the slowest real part,
+    stopped as soon as it reaches the slowest target; the pole matching starts there.
     Costs 0.2–1 s for n = 2–3: a design-time or once-per-payload computation, not one
     for every sample.
     """
     from ..adapt.retune import pole_deviation
+    import scipy.optimize
 
     n = arm.n
     target = np.asarray(target_poles, dtype=complex)
     slowest_target = float(target.real.max())
 
+    def poles_of(values: np.ndarray) -> np.ndarray:
+        return general_scheme_poles(arm, values, design=design, outer_ratio=outer_ratio)
+
     def cost(values: np.ndarray) -> float:
-        poles = general_scheme_poles(arm, values, design=design, outer_ratio=outer_ratio)
+        poles = poles_of(values)
         slow = poles[np.argsort(-poles.real)][:2 * n]
         deviation = pole_deviation(slow, target)
         return float(np.sum(deviation**2)) + 10.0 * max(0.0, float(poles.real.max()) - slowest_target)
 
-    import scipy.optimize
-
     start = np.asarray(gains, dtype=float).ravel()
+    origin = start
+    if poles_of(start).real.max() >= 0.0:
+        start = _stabilised(poles_of, start, slowest_target, max_evaluations)
     result = scipy.optimize.minimize(cost, start, method="Nelder-Mead",
                                      options={"maxfev": max_evaluations, "xatol": 1e-7,
                                               "fatol": 1e-12})
     best = result.x if result.fun <= cost(start) else start
+    if start is not origin and poles_of(best).real.max() >= 0.0:
+        best = start
     return np.asarray(best, dtype=float)
+
+
+def _stabilised(poles_of, start: np.ndarray, goal: float, max_evaluations: int) -> np.ndarray:
+    """Gains near ``start`` whose slowest pole is at ``Re ≤ goal`` if the search finds
+    them (else the most stable gains it found): Nelder–Mead on the slowest real part."""
+    import scipy.optimize
+
+    best = {"x": start, "value": float(poles_of(start).real.max())}
+
+    def abscissa(values: np.ndarray) -> float:
+        value = float(poles_of(values).real.max())
+        if value < best["value"]:
+            best["x"], best["value"] = np.array(values), value
+        return value
+
+    def stop(intermediate) -> None:
+        if best["value"] <= goal:
+            raise StopIteration
+
+    scipy.optimize.minimize(abscissa, start, method="Nelder-Mead", callback=stop,
+                            options={"maxfev": max_evaluations, "adaptive": True})
+    return best["x"]

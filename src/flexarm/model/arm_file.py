@@ -29,7 +29,7 @@
     duration = "0.4 s"
 
     [controller]                                 # optional; build_controller defaults
-    feedback = "sampled"                         # "lqr" (paper) | "sampled"
+    feedback = "sampled"                         # "auto" (default) | "lqr" (paper) | "sampled"
     retune = "poles"                             # "poles" | "law" | "sampled"
     estimator = "double-integration"             # | "acceleration" | "intermediate"
     transition = "0.2 s"                         # quasi-parabolic blend length
@@ -92,7 +92,7 @@ _FORMS = {
                      "tip_mass": "kg", "lumps": None}, ("tip_mass",)),
 }
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
-_CONTROLLER_CHOICES = {"feedback": ("lqr", "sampled"), "retune": ("poles", "law", "sampled"),
+_CONTROLLER_CHOICES = {"feedback": ("auto", "lqr", "sampled"), "retune": ("poles", "law", "sampled"),
                        "estimator": ("double-integration", "acceleration", "intermediate")}
 _CONTROLLER_KEYS = CONTROLLER_OPTION_KEYS  # those of Arm.controller_options
 

@@ -1,0 +1,97 @@
+"""Issue 12, part 2: designs are checked on the loop that runs (the exact sampled-data
+loop: inner loop with its delay, outer sampling, (17)); an unstable one is refused."""
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import flexarm
+from flexarm.analysis.design_report import design_report, stable_range
+from flexarm.cli import main
+from flexarm.control.design import STABILITY_MARGIN, running_loop_poles
+from flexarm.control.sampled_loop import general_scheme_poles
+from flexarm.errors import DesignError
+
+EXAMPLE = "examples/distributed-beam.toml"
+
+
+@pytest.fixture(scope="module")
+def beam():
+    return flexarm.load_arm(EXAMPLE)
+
+
+def test_the_paper_lqr_on_the_distributed_beam_is_unstable_where_it_runs(beam):
+    """The issue's finding: LQR (13)-(14) on the 3-lump beam, stable in the design model,
+    has poles near +3.76 ± 68.8j and +0.59 ± 160j in the loop that runs."""
+    with pytest.raises(DesignError, match=r"no stable design found.*unstable on the nominal "
+                                          r"arm.*Change: .*faster inner loop"):
+        flexarm.build_controller(beam, "nominal", feedback="lqr")
+    lqr = flexarm.control.feedback.lqr_design(beam, [1, 1, 2, 0, 0, 0], 1.0)
+    assert lqr.poles.real.max() < 0
+    design = flexarm.control.PAPER_MOTOR_LOOP
+    poles = general_scheme_poles(beam, lqr.gains, design=design)
+    unstable = np.sort_complex(poles[(poles.real > 0) & (poles.imag > 0)])
+    assert_allclose(unstable, [0.5886 + 160.2j, 3.763 + 68.76j], rtol=2e-3)
+
+
+def test_default_design_is_stable_where_it_runs(beam):
+    ctrl = flexarm.build_controller(beam, "adaptive")
+    assert ctrl.feedback.tuning == "sampled"          # "auto" re-tuned the LQR
+    poles = running_loop_poles(ctrl)
+    assert poles.real.max() <= -STABILITY_MARGIN
+    # the same poles from the analysis module, independently assembled
+    direct = general_scheme_poles(beam, ctrl.feedback.gains, design=ctrl.motor_loop.design,
+                                  outer_ratio=ctrl.outer_ratio)
+    assert_allclose(np.sort_complex(poles), np.sort_complex(direct))
+
+
+def test_paper_presets_keep_the_paper_design(two_mass):
+    """"auto" keeps the LQR (34) of the two-mass arm: its loop that runs is at −2.34."""
+    ctrl = flexarm.build_controller(two_mass, "nominal")
+    assert ctrl.feedback.tuning == "lqr"
+    assert_allclose(ctrl.feedback.gains, [0.4428, 0.5572, 0.0534, 0.1828], atol=6e-5)
+    assert_allclose(running_loop_poles(ctrl).real.max(), -2.338, atol=2e-3)
+
+
+def test_stable_range_bisects_the_boundary(two_mass):
+    """A synthetic loop stable for masses in [20 g, 150 g]: the range ends there to the
+    bisection's tolerance, not on the scan grid; unstable at nominal -> None."""
+    def poles(mass):
+        return np.array([(mass - 0.150) * (mass - 0.020) * 100 + 0.5j])
+
+    lo, hi = stable_range(two_mass, poles)
+    assert_allclose([lo, hi], [0.020, 0.150], rtol=3e-3)
+    assert stable_range(two_mass, lambda m: np.array([0.1 + 1j])) is None
+    # stable everywhere: the scan's ends
+    lo, hi = stable_range(two_mass, lambda m: np.array([-1.0]))
+    assert_allclose([lo, hi], [0.0054, 0.54], rtol=1e-12)
+
+
+def test_design_cli_reports_grams_not_nan(tmp_path, capsys):
+    out = tmp_path / "d.json"
+    assert main(["design", EXAMPLE, "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert not re.search(r"\bnan\b", text)
+    report = json.loads(out.read_text())
+    assert report["running_loop"]["stable"]
+    assert report["running_loop"]["slowest_real_part_per_s"] <= -STABILITY_MARGIN
+    for key in ("retuned", "unadapted"):
+        lo, hi = report["stable_payload_range_kg"][key]
+        assert math.isfinite(lo) and math.isfinite(hi) and lo <= 0.064 <= hi
+    # the payload ranges of a sampled design compare the poles of the loop that runs
+    assert report["payload_range_kg"]["model"].startswith("loop that runs")
+    lo, hi = report["payload_range_kg"]["retuned"]
+    assert lo < 0.064 < hi
+
+
+def test_design_cli_refuses_an_unstable_design(tmp_path, capsys):
+    text = open(EXAMPLE).read() + '\n[controller]\nfeedback = "lqr"\n'
+    path = tmp_path / "lqr.toml"
+    path.write_text(text)
+    assert main(["design", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "no stable design found" in err and "Traceback" not in err
