@@ -13,7 +13,7 @@ import flexarm
 from flexarm.analysis.design_report import design_report, stable_range
 from flexarm.cli import main
 from flexarm.control.design import STABILITY_MARGIN, running_loop_poles
-from flexarm.control.sampled_loop import general_scheme_poles
+from flexarm.control.sampled_loop import general_scheme_matrices, general_scheme_poles
 from flexarm.errors import DesignError
 
 EXAMPLE = "examples/distributed-beam.toml"
@@ -43,10 +43,20 @@ def test_default_design_is_stable_where_it_runs(beam):
     assert ctrl.feedback.tuning == "sampled"          # "auto" re-tuned the LQR
     poles = running_loop_poles(ctrl)
     assert poles.real.max() <= -STABILITY_MARGIN
-    # the same poles from the analysis module, independently assembled
-    direct = general_scheme_poles(beam, ctrl.feedback.gains, design=ctrl.motor_loop.design,
-                                  outer_ratio=ctrl.outer_ratio)
-    assert_allclose(np.sort_complex(poles), np.sort_complex(direct))
+    # designed on the first 2 modes (the third, 167 rad/s, is above the inner loop's
+    # 139 rad/s bandwidth), measured at the 1st and 3rd masses of the full arm (0.167 m and the tip)
+    reduction = ctrl.reduction
+    assert reduction.modes == 2 and reduction.indices.tolist() == [0, 2]
+    assert ctrl.feedback.gains.size == 4
+    # the step matrices of the full loop, multiplied out sample by sample
+    update, hold = general_scheme_matrices(beam, ctrl.feedback.gains,
+                                           design=ctrl.motor_loop.design,
+                                           outer_ratio=ctrl.outer_ratio, model=ctrl.arm,
+                                           measurement=reduction.measurement)
+    mu = np.linalg.eigvals(hold @ update)
+    direct = np.log(mu[np.abs(mu) > 1e-6].astype(complex)) / ctrl.outer_period
+    slow = np.sort_complex(poles[np.abs(np.exp(poles * ctrl.outer_period)) > 1e-6])
+    assert_allclose(slow, np.sort_complex(direct), rtol=1e-7)
 
 
 def test_paper_presets_keep_the_paper_design(two_mass):

@@ -613,7 +613,7 @@ def test_bad_distributed_files(tmp_path, edit, error, message):
     ("state_weight = [1, 2, 0]", ModelError,
      "[controller] state_weight: expected 4 numbers >= 0 (the diagonal of R1), got 3 entries [1, 2, 0]"),
     ('state_weight = "1 2 0 0"', ModelTypeError, "[controller] state_weight: expected 4 numbers >= 0"),
-    ('feedback = "magic"', ModelError, "[controller] feedback: expected one of lqr, sampled, got 'magic'"),
+    ('feedback = "magic"', ModelError, "[controller] feedback: expected one of auto, lqr, sampled, got 'magic'"),
     ('estimator = 3', ModelError, "[controller] estimator: expected one of double-integration, acceleration, "
                                   "intermediate, got 3"),
 ])

@@ -30,7 +30,8 @@ from ..control.discrete import DiscreteFilter
 from ..control.feedback import closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
-from ..control.sampled_loop import general_scheme_poles, minimum_phase_scheme_poles
+from ..control.design import check_plant
+from ..control.sampled_loop import GeneralSchemeLoop, minimum_phase_scheme_poles
 
 __all__ = ["design_report", "format_report", "payload_range", "stable_range"]
 
@@ -52,45 +53,50 @@ def _minimum_phase_poles(pd, rho: float) -> np.ndarray:
     return np.roots([pd.tau, 1.0, rho * pd.kp * pd.td, rho * pd.kp])
 
 
-def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 41,
-                 rtol: float = 2e-3) -> tuple[float, float] | None:
-    """Contiguous tip-mass interval around nominal over which ``poles_for(mass)`` are all
-    in the open left half-plane, within ``[m/span, m·span]`` (``m`` the nominal tip mass).
-
-    Each side is walked out on a log grid of ``points`` masses over the whole span until
-    the first unstable mass, then the boundary is bisected (in ``log m``) to ``rtol``
-    relative; a side stable over its whole half of the grid ends at the end of the scan.
-    ``None`` when the loop is not stable at the nominal tip mass itself.
-    """
-    nominal = arm.tip_mass
-
-    def stable(mass: float) -> bool:
-        poles = poles_for(mass)
-        return bool(np.all(np.isfinite(poles)) and poles.real.max() < 0)
-
-    if not stable(nominal):
-        return None
-    half = (points - 1) // 2
-    edges = []
+def _contiguous(nominal: float, ok, *, span: float, points: int,
+                rtol: float) -> tuple[float, float, bool]:
+    """The interval around ``nominal`` where ``ok(mass)`` holds, within
+    ``[nominal/span, nominal·span]``: each side walked out on a log grid of ``points``
+    masses over the span until the first failing mass, then the boundary bisected in
+    ``log m`` to ``rtol`` relative. Returns ``(low, high, whole_span)``."""
+    half = max(1, (points - 1) // 2)
+    edges, whole = [], True
     for sign in (-1.0, 1.0):
-        inside = 0.0                                   # log(mass/nominal) known stable
-        outside = None
+        inside, outside = 0.0, None                    # log(mass/nominal)
         for k in range(1, half + 1):
             trial = sign * np.log(span) * k / half
-            if stable(nominal * np.exp(trial)):
+            if ok(nominal * np.exp(trial)):
                 inside = trial
             else:
                 outside = trial
                 break
         if outside is not None:
+            whole = False
             while abs(outside - inside) > rtol:
                 middle = 0.5 * (inside + outside)
-                if stable(nominal * np.exp(middle)):
+                if ok(nominal * np.exp(middle)):
                     inside = middle
                 else:
                     outside = middle
         edges.append(float(nominal * np.exp(inside)))
-    return edges[0], edges[1]
+    return edges[0], edges[1], whole
+
+
+def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 41,
+                 rtol: float = 2e-3) -> tuple[float, float] | None:
+    """Contiguous tip-mass interval around nominal over which ``poles_for(mass)`` are all
+    in the open left half-plane, within ``[m/span, m·span]`` (``m`` the nominal tip mass),
+    located by :func:`_contiguous` (walk out on a grid of ``points``, bisect to ``rtol``).
+    ``None`` when the loop is not stable at the nominal tip mass itself.
+    """
+    def stable(mass: float) -> bool:
+        poles = poles_for(mass)
+        return bool(np.all(np.isfinite(poles)) and poles.real.max() < 0)
+
+    if not stable(arm.tip_mass):
+        return None
+    low, high, _ = _contiguous(arm.tip_mass, stable, span=span, points=points, rtol=rtol)
+    return low, high
 
 
 def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
@@ -98,9 +104,10 @@ def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
 
 
 def payload_range(arm: Arm, poles_for, *, tolerance: float = 0.2, span: float = 10.0,
-                  points: int = 401) -> tuple[float, float, bool]:
+                  points: int = 41, rtol: float = 2e-3) -> tuple[float, float, bool]:
     """Contiguous tip-mass interval around nominal keeping the dominant poles within
-    ``tolerance``; scanned on a log grid from ``m/span`` to ``m·span``.
+    ``tolerance``, within ``[m/span, m·span]``, located by :func:`_contiguous` (walk out
+    on a grid of ``points``, bisect to ``rtol``).
 
     ``poles_for(mass)`` returns the closed-loop poles with the arm carrying ``mass``.
     Returns ``(low, high, whole_grid)``.
@@ -108,22 +115,14 @@ def payload_range(arm: Arm, poles_for, *, tolerance: float = 0.2, span: float = 
     nominal = arm.tip_mass
     reference = poles_for(nominal)
     dominant = _dominant(reference)
-    grid = nominal * np.logspace(-np.log10(span), np.log10(span), points)
-    centre = int(np.argmin(np.abs(grid - nominal)))
-    grid[centre] = nominal
 
     def ok(mass: float) -> bool:
         poles = poles_for(mass)
-        if np.any(poles.real >= 0):
+        if poles.size != reference.size or not np.all(np.isfinite(poles)) or np.any(poles.real >= 0):
             return False
         return bool(pole_deviation(poles, reference)[dominant].max() <= tolerance)
 
-    low = high = centre
-    while low > 0 and ok(grid[low - 1]):
-        low -= 1
-    while high < points - 1 and ok(grid[high + 1]):
-        high += 1
-    return float(grid[low]), float(grid[high]), bool(low == 0 and high == points - 1)
+    return _contiguous(nominal, ok, span=span, points=points, rtol=rtol)
 
 
 def design_report(arm: Arm, controller) -> dict:
@@ -150,6 +149,17 @@ def design_report(arm: Arm, controller) -> dict:
             "step_settling_time_s": float((outside[-1] + 1) * loop.period) if outside.size else 0.0,
         },
     }
+    reduction = getattr(controller, "reduction", None)
+    report["design_modes"] = arm.n if reduction is None else reduction.modes
+    report["design_model"] = {
+        "reduced": reduction is not None,
+        "sensor_positions_m": None if reduction is None else [float(x) for x in reduction.positions],
+        "measured_masses": (list(range(arm.n)) if reduction is None
+                            else [int(i) for i in reduction.indices]),
+        "masses_kg": [float(m) for m in controller.arm.beam.masses],
+        "natural_frequencies_rad_s": [float(w) for w in controller.arm.natural_frequencies()],
+        "tip_mass_offset_kg": 0.0 if reduction is None else float(reduction.tip_offset),
+    }
     retune_note = ""
     if general:
         gains = controller.feedback.gains
@@ -168,25 +178,63 @@ def design_report(arm: Arm, controller) -> dict:
             "retune": method,
         })
 
+        # a reduced design: the model's tip mass is the full arm's minus the offset; the
+        # loop that runs is the full arm measured at the model's points
+        model = controller.arm
+        offset = 0.0 if reduction is None else reduction.tip_offset
+        measurement = None if reduction is None else reduction.measurement
+
+        def on_model(mass, gains_for):
+            reduced = mass - offset
+            if reduced <= 0:   # no model of this arm: counted as outside every range
+                return np.array([np.inf + 0j])
+            return closed_loop_poles(model.with_tip_mass(reduced), gains_for(reduced))
+
         def retuned(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), retune(arm, gains, mass, method=method))
+            return on_model(mass, lambda m: retune(model, gains, m, method=method))
 
         def unadapted(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), gains)
+            return on_model(mass, lambda m: gains)
 
         def law(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), retune(arm, gains, mass, method="law"))
+            return on_model(mass, lambda m: retune(model, gains, m, method="law"))
 
         if method == "poles":
             retune_note = "pole placement keeps every pole exactly in the design model"
         design, ratio = loop, controller.outer_ratio
 
-        def sampled(mass, gains_for):
-            return general_scheme_poles(arm.with_tip_mass(mass), gains_for(mass), design=design,
-                                        outer_ratio=ratio)
+        # the scans run on the plant the feedback was tuned on (for a reduced design of a
+        # many-mass arm its CHECK_MODES-mode model, modes to ~2000 rad/s); the verdict at
+        # the nominal tip mass and the ends of the stable ranges on the full arm
+        scan, scan_measurement, scan_offset = ((arm, None, 0.0) if reduction is None
+                                               else check_plant(reduction))
+        loops: dict = {}
+
+        def loop_at(plant: Arm, mass: float, plant_measurement) -> GeneralSchemeLoop:
+            key = (id(plant), mass)
+            if key not in loops:
+                loops[key] = GeneralSchemeLoop(plant.with_tip_mass(mass), design=design,
+                                               outer_ratio=ratio,
+                                               model=None if reduction is None else model,
+                                               measurement=plant_measurement)
+            return loops[key]
+
+        def sampled(mass, gains_for, *, full=False):
+            reduced = mass - offset
+            if reduced <= 0 or mass - scan_offset <= 0:
+                return np.array([np.inf + 0j])
+            if full:
+                return loop_at(arm, mass, measurement).poles(gains_for(reduced))
+            return loop_at(scan, mass - scan_offset, scan_measurement).poles(gains_for(reduced))
+
+        def full_retuned(mass):
+            return sampled(mass, lambda m: retune(model, gains, m, method=method), full=True)
+
+        def full_unadapted(mass):
+            return sampled(mass, lambda m: gains, full=True)
 
         def sampled_retuned(mass):
-            return sampled(mass, lambda m: retune(arm, gains, m, method=method))
+            return sampled(mass, lambda m: retune(model, gains, m, method=method))
 
         def sampled_unadapted(mass):
             return sampled(mass, lambda m: gains)
@@ -218,20 +266,22 @@ def design_report(arm: Arm, controller) -> dict:
         def sampled_unadapted(mass):
             return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
                                               gc_filter=gc_filter, gain=arm.tip_mass)
-    model = "design model (ideal inner loop, continuous time)"
+
+        scan, full_retuned, full_unadapted = arm, sampled_retuned, sampled_unadapted
+    range_model = "design model (ideal inner loop, continuous time)"
     if general and controller.feedback.tuning == "sampled":
         # gains tuned on the loop that runs: their design-model poles mean nothing (they
         # may even be unstable there), so the poles compared are those of the loop that runs
-        model = "loop that runs (the gains were tuned on it)"
+        range_model = "loop that runs (the gains were tuned on it)"
         retuned, unadapted = sampled_retuned, sampled_unadapted
 
         def law(mass):
-            return sampled(mass, lambda m: retune(arm, gains, m, method="law"))
+            return sampled(mass, lambda m: retune(model, gains, m, method="law"))
 
     low, high, whole = payload_range(arm, retuned)
     ulow, uhigh, uwhole = payload_range(arm, unadapted)
     report["payload_range_kg"] = {
-        "model": model,
+        "model": range_model,
         "tolerance": 0.2,
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
         "retuned": [low, high],
@@ -242,8 +292,9 @@ def design_report(arm: Arm, controller) -> dict:
     if general:
         llow, lhigh, _ = payload_range(arm, law)
         report["payload_range_kg"]["law_35_36"] = [llow, lhigh]
-    nominal_sampled = sampled_retuned(arm.tip_mass)
-    report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, 2 * arm.n if general else 3))
+    nominal_sampled = full_retuned(arm.tip_mass)
+    shown = (2 * arm.n if reduction is None else 2 * reduction.modes + 4) if general else 3
+    report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, shown))
     slowest = float(nominal_sampled.real.max())
     report["running_loop"] = {
         "stable": bool(np.all(np.isfinite(nominal_sampled)) and slowest < 0),
@@ -251,12 +302,28 @@ def design_report(arm: Arm, controller) -> dict:
     }
     ranges = {name: stable_range(arm, poles_for)
               for name, poles_for in (("retuned", sampled_retuned), ("unadapted", sampled_unadapted))}
+    ends = {name: None if ranges[name] is None else
+            [bool(full_for(m).real.max() < 0) for m in ranges[name]]
+            for name, full_for in (("retuned", full_retuned), ("unadapted", full_unadapted))}
     report["stable_payload_range_kg"] = {
         "model": "sampled-data loop with the inner loop, exact compensation, no friction",
+        "scan_plant_modes": scan.n,
+        "ends_stable_on_full_arm": ends,
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
         **{name: None if value is None else list(value) for name, value in ranges.items()},
     }
     return report
+
+
+def _design_model_line(report: dict) -> str:
+    model = report["design_model"]
+    if not model["reduced"]:
+        return f"design model: the full arm ({report['design_modes']} modes)"
+    return (f"design model: the first {report['design_modes']} of {len(report['masses_kg'])} modes "
+            f"({', '.join(f'{w:.5g}' for w in model['natural_frequencies_rad_s'])} rad/s), masses "
+            f"{', '.join(f'{m * 1e3:.4g} g' for m in model['masses_kg'])} at the sensors "
+            f"{', '.join(f'{x:.4g} m' for x in model['sensor_positions_m'])}; checked on the full "
+            "arm")
 
 
 def format_report(report: dict) -> str:
@@ -272,6 +339,7 @@ def format_report(report: dict) -> str:
         + ", ".join(f"{w:.5g}" for w in report["natural_frequencies_rad_s"]),
         f"tip zeros: {poles(report['tip_zeros'])}",
         f"minimum phase: {'yes' if report['minimum_phase'] else 'no'} -> scheme: {report['scheme']}",
+        _design_model_line(report),
         f"inner loop ({loop['period_s'] * 1e3:g} ms): A(z) = {loop['forward_A_z'][0]:.5g} "
         f"{loop['forward_A_z'][1]:+.5g} z^-1, B(z) = {loop['feedback_B_z'][0]:.5g} "
         f"{loop['feedback_B_z'][1]:+.5g} z^-1; step overshoot {100 * loop['step_overshoot']:.1f} %, "

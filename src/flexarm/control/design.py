@@ -10,8 +10,11 @@ from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
 from ..adapt.retune import RETUNE_METHODS
 from ..adapt.supervisor import SupervisorSettings
 from ..determinism import one_blas_thread
-from ..errors import DesignError, describe
+from ..errors import DesignError, ModelError, describe
 from ..model.arm import Arm, Maneuver
+from ..model.geometry import radius_from_identified
+from ..model.reduction import ReducedModel, design_mode_count, measurement_points, reduce_arm
+from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
 from .feedback import closed_loop_poles, lqr_design
 from .sampled_loop import general_scheme_poles, minimum_phase_scheme_poles, tune_on_sampled_loop
@@ -21,7 +24,7 @@ from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 
-__all__ = ["build_controller", "running_loop_poles", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
+__all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
 
 CONTROLLER_KINDS = ("nominal", "adaptive")
 FEEDBACK_KINDS = ("auto", "lqr", "sampled")
@@ -43,7 +46,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      retune: str | None = None, feedback: str | None = None,
                      max_identification_time: float = 0.3,
                      supervisor: SupervisorSettings | None = None,
-                     safety: SafetySettings | None = None):
+                     safety: SafetySettings | None = None, design_modes: int | None = None,
+                     sensor_positions=None):
     """Design a controller for the *nominal* ``arm``.
 
     Parameters
@@ -118,6 +122,22 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         (:class:`~flexarm.control.guard.SafetySettings`); ``None``: the defaults. Its
         ``mass_range`` goes to the payload estimator.
 
+    design_modes
+        ``k``: design on the reduced model of the first ``k`` modes
+        (:func:`~flexarm.model.reduction.reduce_arm`: ``k`` of the arm's mass points, the
+        tip last, static gain kept) and check the loop that runs on the full arm. Default:
+        the number of clamped modes below the inner loop's -3 dB bandwidth
+        (:func:`~flexarm.control.motor_loop_design.loop_bandwidth`; 139 rad/s for the
+        paper's loop), for arms with more modes than that whose radii are known
+        (geometry, distributed beams); otherwise the full arm (the paper's presets, all of
+        whose modes are below it). The controller then takes the angles at the reduced
+        model's points (``controller.reduction``), and :func:`flexarm.simulate` measures
+        the full arm there.
+    sensor_positions
+        Radii [m] of the reduced model's points (where the beam angles are measured), each
+        that of a mass of the arm, the tip last; default: the masses nearest
+        ``j·L/k``, ``j = 1 … k``.
+
     Arguments left at ``None`` take the arm's ``controller_options`` (an arm file's
     ``[controller]`` section), then the defaults above.
 
@@ -147,7 +167,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     transition = options.get("transition") if transition is None else transition
     state_weight = options.get("state_weight") if state_weight is None else state_weight
     input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
-    general = not arm.is_minimum_phase()
+    general = not arm.is_minimum_phase()  # from the full model's tip zeros
     if estimator is None:
         estimator = "double-integration"
     if estimator not in ESTIMATOR_METHODS:
@@ -162,6 +182,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if retune not in RETUNE_METHODS + ("sampled",):
         raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS + ('sampled',))}, "
                           f"got {describe(retune)}")
+    reduction = _reduction(arm, motor_loop, design_modes, sensor_positions) if general else None
+    full = arm
+    if reduction is not None:
+        arm = reduction.arm
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     if general:
         return _checked(_general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
@@ -172,7 +196,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         max_identification_time=max_identification_time, supervisor=supervisor,
                         safety=safety, estimation={"regression": regression,
                                                    "max_uncertainty": max_uncertainty},
-                        measurement_filter=measurement_filter))
+                        measurement_filter=measurement_filter, reduction=reduction), reduction)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
@@ -183,7 +207,51 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     return _checked(MinimumPhaseController(arm, profile, loop, pd=pd,
                                            adaptive=controller == "adaptive", estimator=payload,
                                            settle_time=settle_time, safety=safety,
-                                           measurement_filter=measurement_filter))
+                                           measurement_filter=measurement_filter), None)
+
+
+def _reduction(arm: Arm, motor_loop: MotorLoopDesign, design_modes, sensor_positions):
+    """The :class:`~flexarm.model.reduction.ReducedModel` to design on, or ``None``."""
+    if design_modes is None and sensor_positions is None:
+        if radius_from_identified(arm.beam) is None:
+            return None
+        design_modes = design_mode_count(arm, loop_bandwidth(motor_loop, arm))
+        if design_modes == arm.n:
+            return None
+    elif design_modes is None:
+        design_modes = int(np.size(sensor_positions))
+    try:
+        reduced = reduce_arm(arm, design_modes, sensor_positions)
+    except ModelError as exc:
+        raise DesignError(str(exc)) from None
+    return None if reduced.arm is arm else reduced
+
+
+#: Modes of the plant a reduced design is tuned on (:func:`check_plant`): 8 reach
+#: ~2000 rad/s on the example beams, far above the outer loop's Nyquist frequency.
+CHECK_MODES = 8
+
+
+def check_plant(reduction: ReducedModel) -> tuple[Arm, np.ndarray, float]:
+    """``(plant, C, offset)``: the arm a reduced design's feedback is tuned on, how the
+    controller measures it, and ``full tip mass − plant tip mass`` [kg] — the full arm
+    if it has at most :data:`CHECK_MODES` masses, else its reduced model of that many
+    modes (:func:`~flexarm.model.reduction.reduce_arm`) whose points include the
+    sensors', with the full arm's beam damping."""
+    full = reduction.full
+    if full.n <= CHECK_MODES:
+        return full, reduction.measurement, 0.0
+    x = radius_from_identified(full.beam)
+    points = np.union1d(measurement_points(full, CHECK_MODES), reduction.indices)
+    try:
+        check = reduce_arm(full, points.size, x[points])
+    except ModelError:
+        return full, reduction.measurement, 0.0
+    measurement = np.zeros((reduction.modes, points.size))
+    measurement[np.arange(reduction.modes), np.searchsorted(points, reduction.indices)] = 1.0
+    plant = dataclasses.replace(check.arm, beam=dataclasses.replace(
+        check.arm.beam, damping=full.beam.damping))    # the plant's damping, as given
+    return plant, measurement, check.tip_offset
 
 
 def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | None = None):
@@ -197,20 +265,24 @@ def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | 
     Parameters
     ----------
     controller
-        A :class:`GeneralController` or :class:`MinimumPhaseController`.
+        A :class:`GeneralController` or :class:`MinimumPhaseController`; one designed on
+        a reduced model (``controller.reduction``) measures the plant at its points.
     arm
-        The plant; default ``controller.arm``.
+        The plant; default ``controller.arm``, or the full arm of a reduced design.
     tip_mass
         Run the plant with this tip mass [kg] instead of its own (the controller's
         gains and tip-mass model stay nominal).
     """
-    plant = controller.arm if arm is None else arm
-    if tip_mass is not None:
-        plant = plant.with_tip_mass(tip_mass)
+    reduction = getattr(controller, "reduction", None)
+    if arm is None:
+        arm = controller.arm if reduction is None else reduction.full
+    plant = arm if tip_mass is None else arm.with_tip_mass(tip_mass)
     design = controller.motor_loop.design
     if isinstance(controller, GeneralController):
-        return general_scheme_poles(plant, controller.feedback.gains, design=design,
-                                    outer_ratio=controller.outer_ratio)
+        return general_scheme_poles(
+            plant, controller.feedback.gains, design=design, outer_ratio=controller.outer_ratio,
+            model=None if reduction is None else controller.arm,
+            measurement=None if reduction is None else reduction.measurement)
     return minimum_phase_scheme_poles(plant, design=design,
                                       gc_filter=DiscreteFilter.from_tf(controller.gc),
                                       gain=controller.arm.tip_mass)
@@ -221,17 +293,20 @@ def _slowest_text(poles) -> str:
     return ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" for p in slow)
 
 
-def _checked(controller):
-    """``controller`` if the loop that runs on its nominal arm is stable, else a
-    :class:`DesignError` saying what to change."""
+def _checked(controller, reduction):
+    """``controller`` (with its ``reduction``, ``None`` for a full-model design) if the
+    loop that runs on the nominal (full) arm is stable, else a :class:`DesignError`
+    saying what to change."""
+    controller.reduction = reduction
     poles = running_loop_poles(controller)
     if np.all(np.isfinite(poles)) and poles.real.max() < 0.0:
         return controller
-    arm = controller.arm
+    arm = controller.arm if reduction is None else reduction.full
     if isinstance(controller, GeneralController):
+        modes = arm.n if reduction is None else reduction.modes
         advice = ("a feedback of lower bandwidth (a larger input_weight R2, or a smaller "
-                  "state_weight R1), a faster inner loop (motor_loop), or a design model with "
-                  "fewer masses (a stiffer or coarser beam model)")
+                  "state_weight R1), a faster inner loop (motor_loop), or another number of "
+                  f"design modes (design_modes; this design used {modes} of the arm's {arm.n})")
         what = (f"the feedback ({'LQR (13)-(14)' if controller.feedback.tuning == 'lqr' else 'LQR re-tuned on the sampled loop'})")
     else:
         advice = ("a tip PD of lower gain (pd), a faster inner loop (motor_loop), or a "
@@ -255,19 +330,25 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
              retune: str, feedback: str, max_identification_time: float,
              supervisor: SupervisorSettings | None, safety: SafetySettings,
-             estimation: dict, measurement_filter: float | None) -> GeneralController:
+             estimation: dict, measurement_filter: float | None,
+             reduction: ReducedModel | None) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
     weights = default_state_weight(arm.n) if state_weight is None else state_weight
     lqr = lqr_design(arm, weights, input_weight)
     design = lqr
+    check = {} if reduction is None else dict(zip(("plant", "measurement"),
+                                                   check_plant(reduction)[:2]))
     if feedback == "auto":
-        running = general_scheme_poles(arm, lqr.gains, design=loop.design, outer_ratio=outer_ratio)
+        running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
+                                       outer_ratio=outer_ratio,
+                                       model=arm if check else None,
+                                       measurement=check.get("measurement"))
         feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
     if feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
-                                     outer_ratio=outer_ratio)
+                                     outer_ratio=outer_ratio, **check)
         design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
                                      tuning="sampled")
     payload = None

@@ -40,7 +40,8 @@ from ..errors import DesignError, describe
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
 
 __all__ = ["DEFAULT_AMPLITUDES", "DEFAULT_BOUNDS", "MotorLoopResult", "motor_step_response",
-           "settling_time", "overshoot", "loop_poles", "step_metrics", "design_motor_loop"]
+           "settling_time", "overshoot", "loop_poles", "step_metrics", "design_motor_loop",
+           "loop_bandwidth"]
 
 #: Step amplitudes [rad] of the design: 0.01 rad for the linear regime (the linear
 #: settling time does not depend on the amplitude, and the first current ``a0·0.01`` is at
@@ -663,3 +664,19 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     array = np.array(array)
     array.setflags(write=False)
     return array
+
+
+def loop_bandwidth(design: MotorLoopDesign, arm) -> float:
+    """-3 dB bandwidth [rad/s] of the inner loop's ``θm/θmr`` for ``arm``'s motor (the
+    linear loop of :meth:`~flexarm.control.motor_loop.MotorLoopDesign.closed_loop`:
+    motor (5) with ZOH and the one-sample delay), searched on a log grid of 2000
+    frequencies up to the Nyquist frequency ``π/T`` (returned when the gain stays above
+    ``1/√2`` up to there)."""
+    loop = design.closed_loop(arm)
+    num, den = np.asarray(loop.num[0][0], dtype=float), np.asarray(loop.den[0][0], dtype=float)
+    nyquist = np.pi / design.period
+    w = np.geomspace(1e-2, nyquist, 2000)
+    z = np.exp(1j * w * design.period)
+    gain = np.abs(np.polyval(num, z) / np.polyval(den, z))
+    below = np.nonzero(gain < 1.0 / np.sqrt(2.0))[0]
+    return float(w[below[0]]) if below.size else float(nyquist)

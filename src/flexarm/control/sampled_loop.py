@@ -21,7 +21,7 @@ import scipy.linalg
 
 from ..model.arm import Arm
 
-__all__ = ["general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles",
+__all__ = ["GeneralSchemeLoop", "general_scheme_matrices", "general_scheme_poles", "minimum_phase_scheme_poles",
            "tune_on_sampled_loop"]
 
 
@@ -41,75 +41,124 @@ def _continuous(mu: np.ndarray, period: float) -> np.ndarray:
     return np.log(mu.astype(complex)) / period
 
 
-def _compensation(model: Arm, size: int) -> np.ndarray:
-    """Row of the coupling compensation current ``(H Θ + h θm)/K`` of (4) (model values)."""
-    n = model.n
+def _compensation(model: Arm, size: int, measurement: np.ndarray | None = None) -> np.ndarray:
+    """Row of the coupling compensation current ``(H Θ_p + h θm)/K`` of (4) (model
+    values, on the measured angles ``Θ_p = C Θ``; ``C = I`` by default)."""
+    n = model.n if measurement is None else measurement.shape[1]
+    coupling = model.beam.coupling if measurement is None else model.beam.coupling @ measurement
     row = np.zeros(size)
     row[0] = model.beam.coupling_motor / model.motor.torque_constant
-    row[2:2 + n] = model.beam.coupling / model.motor.torque_constant
+    row[2:2 + n] = coupling / model.motor.torque_constant
     return row
 
 
+class GeneralSchemeLoop:
+    """The general scheme's hold/return loop on one plant, for any feedback gains.
+
+    Only the outer update depends on the gains ``Λ``, and only through the held
+    reference ``θmr``, which enters three rows (the current command, ``w`` and ``θmr``
+    itself) linearly: the update matrix is ``U₀ + e vᵀ(Λ)`` and the monodromy over one
+    outer period ``H^{R−1}(U₀ + e vᵀ(Λ))`` a rank-one update of a matrix computed once.
+    Evaluating the poles for new gains is then one eigenvalue problem (no matrix
+    exponential, no products), which is what makes tuning and payload scans cheap.
+
+    Parameters are those of :func:`general_scheme_matrices` (without the gains).
+    """
+
+    def __init__(self, arm: Arm, *, design, outer_ratio: int = 2, model: Arm | None = None,
+                 measurement=None) -> None:
+        model = arm if model is None else model
+        n = arm.n
+        c = np.eye(n) if measurement is None else np.asarray(measurement, dtype=float)
+        k = c.shape[0]
+        T = design.period
+        phi, gamma = _plant(arm, T)
+        nx = 2 * n + 2
+        ip, it, iw, ir, io = nx, nx + 1, nx + 2, nx + 3, nx + 4
+        size = io + k
+        compensation = _compensation(model, size, None if measurement is None else c)
+
+        def step(update: bool) -> np.ndarray:
+            theta_r = np.zeros(size)
+            if not update:
+                theta_r[ir] = 1.0     # θmr held; at an update it is v(Λ)·z (added below)
+            theta_m = np.zeros(size)
+            theta_m[0] = 1.0
+            w = theta_r - design.b0 * theta_m
+            w[it] -= design.b1
+            i_cmd = design.a0 * w + compensation
+            i_cmd[iw] += design.a1
+            m = np.zeros((size, size))
+            m[:nx, :nx] = phi
+            m[:nx, ip] = gamma          # the pending current acts during this sample
+            m[ip] = i_cmd               # the new command waits one sample
+            m[it] = theta_m
+            m[iw] = w
+            m[ir] = theta_r
+            if update:
+                m[io:io + k, 2:2 + n] = c
+            else:
+                m[io:io + k, io:io + k] = np.eye(k)
+            return m
+
+        self.base_update, self.hold = step(True), step(False)
+        self.direction = np.zeros(size)         # e: the rows θmr enters
+        self.direction[[ip, iw, ir]] = design.a0, 1.0, 1.0
+        power = np.eye(size)
+        for _ in range(outer_ratio - 1):
+            power = self.hold @ power
+        self._base = power @ self.base_update
+        self._column = power @ self.direction
+        self._c, self._k, self._n, self._io = c, k, n, io
+        self._outer_period = outer_ratio * T
+        self._size = size
+
+    def reference_row(self, gains) -> np.ndarray:
+        """``v(Λ)``: ``θmr = v·z = −Λ1 Θ_p[k] − Λ2 (Θ_p[k] − Θ_p[k−R])/(R T)``."""
+        lam = np.asarray(gains, dtype=float).ravel()
+        k, n, io, To = self._k, self._n, self._io, self._outer_period
+        l1, l2 = lam[:k], lam[k:]
+        row = np.zeros(self._size)
+        row[2:2 + n] = (-l1 - l2 / To) @ self._c
+        row[io:io + k] = l2 / To
+        return row
+
+    def matrices(self, gains) -> tuple[np.ndarray, np.ndarray]:
+        """The step matrices ``(with outer update, without)`` for ``gains``."""
+        return self.base_update + np.outer(self.direction, self.reference_row(gains)), self.hold
+
+    def poles(self, gains) -> np.ndarray:
+        """Equivalent continuous poles [1/s] of the loop with ``gains``."""
+        monodromy = self._base + np.outer(self._column, self.reference_row(gains))
+        return _continuous(np.linalg.eigvals(monodromy), self._outer_period)
+
+
 def general_scheme_matrices(arm: Arm, gains, *, design, outer_ratio: int = 2,
-                            model: Arm | None = None) -> tuple[np.ndarray, np.ndarray]:
+                            model: Arm | None = None,
+                            measurement=None) -> tuple[np.ndarray, np.ndarray]:
     """The step matrices ``(with outer update, without)`` of the augmented state
-    ``z = (x, pending current, θm[k−1], w[k−1], θmr held, Θ at the last outer sample)``.
+    ``z = (x, pending current, θm[k−1], w[k−1], θmr held, Θ_p at the last outer sample)``.
 
     ``arm`` is the plant; ``model`` (default ``arm``) supplies the coupling compensation.
+    ``measurement``: ``C`` (``k × n``), the controller measures ``Θ_p = C Θ`` of the
+    plant's ``n`` mass angles and its ``gains`` act on those (a controller designed on a
+    ``k``-mass reduced model, :mod:`flexarm.model.reduction`); default ``I``.
     """
-    model = arm if model is None else model
-    n = arm.n
-    T = design.period
-    phi, gamma = _plant(arm, T)
-    nx = 2 * n + 2
-    ip, it, iw, ir, io = nx, nx + 1, nx + 2, nx + 3, nx + 4
-    size = io + n
-    lam = np.asarray(gains, dtype=float).ravel()
-    l1, l2 = lam[:n], lam[n:]
-    To = outer_ratio * T
-    compensation = _compensation(model, size)
-
-    def step(update: bool) -> np.ndarray:
-        theta_r = np.zeros(size)
-        if update:
-            theta_r[2:2 + n] = -l1 - l2 / To
-            theta_r[io:io + n] = l2 / To
-        else:
-            theta_r[ir] = 1.0
-        theta_m = np.zeros(size)
-        theta_m[0] = 1.0
-        w = theta_r - design.b0 * theta_m
-        w[it] -= design.b1
-        i_cmd = design.a0 * w + compensation
-        i_cmd[iw] += design.a1
-        m = np.zeros((size, size))
-        m[:nx, :nx] = phi
-        m[:nx, ip] = gamma          # the pending current acts during this sample
-        m[ip] = i_cmd               # the new command waits one sample
-        m[it] = theta_m
-        m[iw] = w
-        m[ir] = theta_r
-        if update:
-            m[io:io + n, 2:2 + n] = np.eye(n)
-        else:
-            m[io:io + n, io:io + n] = np.eye(n)
-        return m
-
-    return step(True), step(False)
+    return GeneralSchemeLoop(arm, design=design, outer_ratio=outer_ratio, model=model,
+                             measurement=measurement).matrices(gains)
 
 
-def general_scheme_poles(arm: Arm, gains, *, design, outer_ratio: int = 2) -> np.ndarray:
+def general_scheme_poles(arm: Arm, gains, *, design, outer_ratio: int = 2,
+                         model: Arm | None = None, measurement=None) -> np.ndarray:
     """Closed-loop poles of the general scheme's hold/return loop (regulation to rest).
 
     ``θmr = −Λ1 Θ[k] − Λ2 (Θ[k] − Θ[k−R])/(R T)`` at outer samples, held between them;
     the inner loop ``i = A(z)(θmr − B(z) θm) + i_c`` with one-sample delay; the motor
-    and beam of ``arm`` (the *actual* arm).
+    and beam of ``arm`` (the *actual* arm). ``model`` and ``measurement``: a controller
+    designed on a reduced model, see :func:`general_scheme_matrices`.
     """
-    update, hold = general_scheme_matrices(arm, gains, design=design, outer_ratio=outer_ratio)
-    monodromy = update
-    for _ in range(outer_ratio - 1):
-        monodromy = hold @ monodromy
-    return _continuous(np.linalg.eigvals(monodromy), outer_ratio * design.period)
+    return GeneralSchemeLoop(arm, design=design, outer_ratio=outer_ratio, model=model,
+                             measurement=measurement).poles(gains)
 
 
 def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> np.ndarray:
@@ -158,7 +207,8 @@ def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> n
 
 
 def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: int = 2,
-                         max_evaluations: int = 4000) -> np.ndarray:
+                         max_evaluations: int = 4000, plant: Arm | None = None,
+                         measurement=None) -> np.ndarray:
     """Feedback gains ``Λ`` whose *sampled* loop has its slowest ``2n`` poles near
     ``target_poles`` (typically the LQR design's, computed for an ideal inner loop).
 
@@ -170,6 +220,11 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
     stopped as soon as it reaches the slowest target; the pole matching starts there.
     Costs 0.2–1 s for n = 2–3: a design-time or once-per-payload computation, not one
     for every sample.
+
+    ``plant`` and ``measurement``: tune a controller designed on the reduced model
+    ``arm`` on the loop it runs on ``plant`` (more modes), measuring ``Θ_p = C Θ``
+    (:func:`general_scheme_matrices`): the spillover of the modes ``arm`` lacks is then
+    part of the poles tuned.
     """
     from ..adapt.retune import pole_deviation
     import scipy.optimize
@@ -177,9 +232,10 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
     n = arm.n
     target = np.asarray(target_poles, dtype=complex)
     slowest_target = float(target.real.max())
-
-    def poles_of(values: np.ndarray) -> np.ndarray:
-        return general_scheme_poles(arm, values, design=design, outer_ratio=outer_ratio)
+    loop = (GeneralSchemeLoop(arm, design=design, outer_ratio=outer_ratio) if plant is None else
+            GeneralSchemeLoop(plant, design=design, outer_ratio=outer_ratio, model=arm,
+                              measurement=measurement))
+    poles_of = loop.poles
 
     def cost(values: np.ndarray) -> float:
         poles = poles_of(values)

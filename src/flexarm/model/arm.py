@@ -168,6 +168,13 @@ class Beam:
         ``H = (h_1 … h_n)`` [N·m/rad].
     coupling_motor
         ``h_{n+1}`` [N·m/rad].
+    damping
+        Modal (structural) damping ratio ``ζ`` of every clamped mode, ``0 <= ζ < 1``
+        (default 0: the paper's undamped beam). It acts on the beam's deformation rate
+        ``Θ' − θm'·1`` (a rigid rotation is not damped) as the Kelvin–Voigt term
+        ``EI·A·G·(Θ' − θm'·1)`` with ``G = 2ζ(−M⁻¹EI·A)^{−1/2}``, which gives each clamped
+        mode ``ω_i`` the damping ``2ζω_i``; the coupling torque (3) gains ``H·G·(Θ' − θm'·1)``.
+        Only the plant (:meth:`Arm.plant_matrices`) uses it; the designs do not.
 
     Raises
     ------
@@ -218,8 +225,14 @@ class Beam:
     input: np.ndarray
     coupling: np.ndarray
     coupling_motor: float
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
+        damping = _positive("beam.damping", self.damping, allow_zero=True)
+        if damping >= 1.0:
+            raise ModelError(f"beam.damping: expected a modal damping ratio 0 <= zeta < 1, got "
+                             f"{damping:g}")
+        object.__setattr__(self, "damping", damping)
         if isinstance(self.masses, (str, bytes)):
             raise ModelTypeError(f"beam.masses: expected a sequence of masses in kg, got "
                                  f"{describe(self.masses)}")
@@ -450,6 +463,10 @@ class Arm:
 
         Notes
         -----
+        With a beam damping ``ζ > 0`` (:class:`Beam`), ``Θ''`` gains
+        ``−2ζ(−M⁻¹EI·A)^{1/2}(Θ' − ωm·1)`` and ``J ωm'`` the torque
+        ``−H·G·(Θ' − ωm·1)``, ``G = 2ζ(−M⁻¹EI·A)^{−1/2}``.
+
         This is the plant while the motor turns (slip), with the Coulomb term
         ``−CF·sign(θm')`` of (2) left out — exactly linear when ``CF = 0``. The simulator
         (:class:`flexarm.sim.plant.Plant`) adds the friction regimes to it, and
@@ -474,6 +491,17 @@ class Arm:
         f[2:2 + n, 2 + n:] = np.eye(n)
         f[2 + n:, 0] = b
         f[2 + n:, 2:2 + n] = a
+        if beam.damping > 0.0:
+            # −a = Φ Λ Φ⁻¹ (positive real Λ): the modal damping 2ζ√Λ and G = 2ζ/√Λ
+            lam, phi = np.linalg.eig(-a)
+            root = np.sqrt(lam.real)
+            solve = np.linalg.solve(phi.real.T, np.eye(n)).T    # Φ⁻¹ = (Φᵀ \ I)ᵀ
+            damping = 2.0 * beam.damping * (phi.real * root[None, :]) @ solve
+            torque = beam.coupling @ (2.0 * beam.damping * (phi.real / root[None, :]) @ solve)
+            f[2 + n:, 2 + n:] = -damping
+            f[2 + n:, 1] = damping.sum(axis=1)
+            f[1, 2 + n:] -= torque / motor.inertia
+            f[1, 1] += torque.sum() / motor.inertia
         g = np.zeros(size)
         g[1] = motor.torque_constant / motor.inertia
         return f, g

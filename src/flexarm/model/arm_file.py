@@ -23,6 +23,7 @@
     # (c) a distributed beam lumped into n masses
     # length = "0.5 m"; flexural_rigidity = "..."; linear_density = "0.12 kg/m";
     # tip_mass = "54 g"; lumps = 10
+    damping = 0.005                              # optional, any form: modal damping ratio
 
     [maneuver]                                   # optional; the arm's default motion
     distance = "200 mrad"
@@ -60,6 +61,7 @@ where a quantity is expected) raise their ``TypeError`` flavours
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import stat
@@ -286,6 +288,18 @@ def _beam_form(beam: dict) -> str:
 def _parse_beam(beam: dict) -> Beam:
     form = _beam_form(beam)
     units, optional = _FORMS[form]
+    beam = dict(beam)
+    damping = beam.pop("damping", 0.0)
+    if isinstance(damping, bool) or not isinstance(damping, (int, float)):
+        raise ModelTypeError(f"[beam] damping: expected a modal damping ratio (a number "
+                             f"0 <= zeta < 1, e.g. 0.005), got {describe(damping)}")
+    if not 0.0 <= damping < 1.0:
+        raise ModelError(f"[beam] damping: expected a modal damping ratio 0 <= zeta < 1, got "
+                         f"{describe(damping)}")
+    return dataclasses.replace(_parse_undamped_beam(beam, form, units), damping=float(damping))
+
+
+def _parse_undamped_beam(beam: dict, form: str, units: dict) -> Beam:
     _check_keys(beam, units, "beam", form=form)
     if form == "identified":
         masses = _vector(beam, "masses", "kg", "beam")

@@ -40,6 +40,7 @@ from .arm import Beam
 
 __all__ = [
     "beam_from_geometry",
+    "beam_from_stiffness",
     "radius_from_identified",
     "lumped_distributed_beam",
     "euler_bernoulli_frequencies",
@@ -160,14 +161,22 @@ def beam_from_geometry(flexural_rigidity: float, positions, masses) -> Beam:
     for i, mi in enumerate(m):
         if mi <= 0:
             raise ModelError(f"masses[{i}]: expected a mass > 0 kg, got {mi:g} kg")
-    kc = _transverse_stiffness(ei, x)
+    return beam_from_stiffness(_transverse_stiffness(ei, x), x, m)
+
+
+def beam_from_stiffness(transverse_stiffness: np.ndarray, x: np.ndarray, masses) -> Beam:
+    """The beam (1), (3) of point masses ``masses`` at radii ``x`` on a massless beam whose
+    transverse stiffness at those points is ``Kc`` [N/m] (symmetric, positive definite):
+    ``EI·A = −X⁻¹ Kc X``, ``EI·B = −EI·A·1``, ``H = (x²)ᵀ EI·A``, ``h_{n+1} = (x²)ᵀ EI·B``
+    (see :func:`beam_from_geometry`, which validates its inputs and calls this)."""
+    kc = transverse_stiffness
     stiffness = -(kc * x[None, :]) / x[:, None]          # −X⁻¹ Kc X
     inputs = -stiffness.sum(axis=1)                      # −EI·A·1
     x2 = x**2
     coupling = x2 @ stiffness                            # (x²)ᵀ EI·A
     coupling_motor = float(x2 @ inputs)                  # (x²)ᵀ EI·B = −H·1
-    return Beam(masses=m, stiffness=stiffness, input=inputs, coupling=coupling,
-                coupling_motor=coupling_motor)
+    return Beam(masses=np.asarray(masses, dtype=float), stiffness=stiffness, input=inputs,
+                coupling=coupling, coupling_motor=coupling_motor)
 
 
 def radius_from_identified(beam: Beam, *, rtol: float = 1e-6) -> np.ndarray | None:

@@ -512,10 +512,10 @@ class Plant:
         f_stick[1, :] = 0.0
         self._f = (f_stick, f)
         self._g = g
-        # drive torque τ(x, i) = K i − H Θ − h θm  =  K i + c·x
-        c = np.zeros(2 * n + 2)
-        c[0] = -beam.coupling_motor
-        c[2:2 + n] = -beam.coupling
+        # drive torque τ(x, i) = K i − H Θ − h θm (− H·G·Θ' with beam damping)  =  K i + c·x,
+        # used while the motor is stuck (ωm = 0): the torque row of F times J
+        c = motor.inertia * f[1].copy()
+        c[1] = 0.0
         self._drive = c
         self._j = motor.inertia
         self._k = motor.torque_constant

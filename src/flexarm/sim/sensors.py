@@ -65,16 +65,18 @@ class Sensors:
         """Exact measurements: no noise, no quantisation."""
         return cls(motor_resolution=0.0, motor_noise=0.0, mass_resolution=0.0, mass_noise=0.0)
 
-    def parameters(self, n: int) -> np.ndarray:
+    def parameters(self, n: int, indices=None) -> np.ndarray:
         """``(motor_resolution, motor_noise, mass_resolution, mass_noise, offset_1 …
-        offset_n)`` for :func:`measure` on an arm of ``n`` masses."""
+        offset_n, index_1 … index_n)`` for :func:`measure` reading ``n`` mass angles:
+        those of the plant's masses ``indices`` (0-based; default ``0 … n−1``)."""
         offsets = np.broadcast_to(np.asarray(self.mass_offset, dtype=float), (n,)) \
             if np.ndim(self.mass_offset) == 0 or len(self.mass_offset) == n else None
         if offsets is None:
             raise SimulationError(f"sensors.mass_offset: expected one offset, or {n} (one per "
                                   f"mass), got {len(self.mass_offset)}")
+        indices = np.arange(n) if indices is None else np.asarray(indices)
         return np.concatenate([[self.motor_resolution, self.motor_noise, self.mass_resolution,
-                                self.mass_noise], offsets])
+                                self.mass_noise], offsets, indices.astype(float)])
 
     def draws(self, rng: np.random.Generator, samples: int, n: int) -> np.ndarray:
         """The standard normal draws of ``samples`` samples, shape ``(samples, columns)``:
@@ -105,16 +107,19 @@ def measure(parameters, x, draws, masses):
     normal ``draws`` (motor first if it is noisy, then the masses): writes the measured
     mass angles into ``masses`` and returns the measured motor angle [rad].
 
-    ``parameters = (motor_resolution, motor_noise, mass_resolution, mass_noise, offsets…)``."""
+    ``parameters = (motor_resolution, motor_noise, mass_resolution, mass_noise, offsets…,
+    indices…)`` (:meth:`Sensors.parameters`): ``masses[i]`` reads the plant's mass
+    ``indices[i]``."""
     motor_resolution, motor_noise = parameters[0], parameters[1]
     mass_resolution, mass_noise = parameters[2], parameters[3]
     column = 0
     motor = x[0]
+    count = masses.size
     if motor_noise != 0.0:
         motor = motor + motor_noise * draws[0]
         column = 1
-    for i in range(masses.size):
-        value = x[2 + i] + parameters[4 + i]
+    for i in range(count):
+        value = x[2 + int(parameters[4 + count + i])] + parameters[4 + i]
         if mass_noise != 0.0:
             value = value + mass_noise * draws[column + i]
         masses[i] = _quantise(value, mass_resolution)

@@ -268,14 +268,17 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     state = plant.initial_state(initial_motor_angle)
     steps = int(round(duration / period))
     n = arm.n
-    draws = sensors.draws(rng, steps + 1, n)
-    injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
+    indices = _measured_masses(arm, controller)
+    measured = indices.size
+    draws = sensors.draws(rng, steps + 1, measured)
+    injector = FaultInjector(faults, n=measured, period=period, steps=steps, seed=seed)
     clock = np.arange(steps + 1) * period  # the instants the controller believes it samples at
     run = _Run(arm=arm, plant=plant, tables=plant.tables(period), period=period, steps=steps,
-               sensors=sensors.parameters(n), draws=draws, injector=injector, clock=clock,
+               sensors=sensors.parameters(measured, indices), draws=draws, injector=injector,
+               clock=clock,
                times=injector.times if injector.jitter is not None else clock,
                x=state.x.copy(), regime=np.array([state.mode, state.direction], dtype=np.int64),
-               out=_outputs(steps, n, len(getattr(controller, "SIGNALS", ()))),
+               out=_outputs(steps, n, measured, len(getattr(controller, "SIGNALS", ()))),
                events=np.empty((16 * steps + 64, 2)), event_count=np.zeros(1, dtype=np.int64),
                max_step=max_step)
     controller.reset()
@@ -306,10 +309,23 @@ Outputs = namedtuple("Outputs", [
     "stuck", "signals"])
 
 
-def _outputs(steps: int, n: int, signals: int) -> Outputs:
+def _measured_masses(arm: Arm, controller) -> np.ndarray:
+    """The plant's masses whose angles the controller takes: all of them, or those of the
+    points of its reduced design model (``controller.reduction``,
+    :class:`~flexarm.model.reduction.ReducedModel`)."""
+    reduction = getattr(controller, "reduction", None)
+    if reduction is None:
+        return np.arange(arm.n)
+    if reduction.full.n != arm.n:
+        raise SimulationError(f"arm: the controller measures masses {reduction.indices.tolist()} "
+                              f"of a {reduction.full.n}-mass arm, got an arm of {arm.n} masses")
+    return np.asarray(reduction.indices, dtype=np.int64)
+
+
+def _outputs(steps: int, n: int, measured: int, signals: int) -> Outputs:
     size = steps + 1
     return Outputs(motor=np.empty(size), velocity=np.empty(size), masses=np.empty((size, n)),
-                   measured_motor=np.empty(size), measured_masses=np.empty((size, n)),
+                   measured_motor=np.empty(size), measured_masses=np.empty((size, measured)),
                    applied=np.empty(size), command=np.empty(size),
                    stuck=np.empty(size, dtype=np.bool_), signals=np.empty((size, max(signals, 1))))
 
@@ -392,7 +408,7 @@ def _sample(out, k, x, regime, sensors, draws, table, channels, fault_state, fau
     if table.shape[0]:
         sensor_faults(table, channels, fault_state, fault_draws, t, values)
     out.measured_motor[k] = values[0]
-    for i in range(n):
+    for i in range(out.measured_masses.shape[1]):
         out.measured_masses[k, i] = values[1 + i]
 
 
@@ -411,7 +427,7 @@ def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, 
     """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel;
     returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
     steps = times.size - 1
-    n = out.masses.shape[1]
+    n = out.measured_masses.shape[1]
     values = np.empty(n + 1)
     signal_index = part(d, D_SIGNALS)
     own = part(s, S_OWN)
@@ -453,7 +469,7 @@ def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, 
 
 def _run_python(run: _Run, controller) -> dict:
     """The same loop around a controller that is a Python object."""
-    steps, n = run.steps, run.arm.n
+    steps, n = run.steps, run.out.measured_masses.shape[1]
     out = run.out
     inj = run.injector
     table = inj.table[:inj.sensor_count]

@@ -1,0 +1,207 @@
+"""A reduced design model of a many-mass arm: ``k`` point masses keeping its first ``k``
+clamped modes, its static gain and its tip output.
+
+The paper's own lumped models are reduced models of a continuous beam (Part I); a
+designer designs on a few modes and checks the loop on many. The reduced model here is
+itself an arm of the paper's form (1)–(3), so that every design step — the feedforward
+(11)–(12), (21)/(22), the LQR (13)–(14), the estimator (18)/(19) and the retuning —
+works on it unchanged, with the tip mass still the one parameter that the payload
+changes:
+
+* its ``k`` points are ``k`` of the full model's mass points (the last one the tip);
+  the angles measured there are ``Θ_p = C Θ`` with ``C`` a selection matrix;
+* the beam between them is the full model's massless beam: its transverse stiffness at
+  the points is the static condensation (Schur complement) of the full model's
+  ``Kc = −X·EI·A·X⁻¹`` onto them — exact for a static load at the points, so the static
+  gain (``θ_i/θm = 1``) and the hub coupling identities of :class:`~.arm.Beam` hold;
+* its ``k`` masses are those for which its ``k`` clamped natural frequencies equal the
+  full model's first ``k`` (Newton's method on ``log m`` with the eigenvalue
+  sensitivities ``∂λ_i/∂m_j = −λ_i φ_ij²`` of mass-normalised modes);
+* a payload ``Δm`` added at the tip adds ``Δm`` to both tip masses: the reduced tip mass
+  is the full one minus :attr:`ReducedModel.tip_offset` [kg].
+
+This is a reduction of geometric beams (point masses on a massless beam, as
+:func:`~.geometry.beam_from_geometry` and :func:`~.geometry.lumped_distributed_beam`
+build, and any identified beam whose radii :func:`~.geometry.radius_from_identified`
+recovers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ModelError, ModelTypeError, describe
+from .arm import Arm
+from .geometry import beam_from_stiffness, radius_from_identified
+
+__all__ = ["ReducedModel", "reduce_arm", "measurement_points", "design_mode_count"]
+
+
+@dataclass(frozen=True, eq=False)
+class ReducedModel:
+    """A ``k``-mass design model of a full arm (:func:`reduce_arm`).
+
+    Attributes
+    ----------
+    full
+        The full arm (its tip mass the nominal one).
+    arm
+        The reduced arm: ``k`` masses at :attr:`positions`, same motor, maneuver and
+        controller options.
+    positions
+        Radii of the reduced model's points [m], ascending, the last the tip.
+    indices
+        The full model's masses at those points (0-based).
+    measurement
+        ``C`` (``k × n``): the angles at the points, ``Θ_p = C Θ``.
+    tip_offset
+        ``full tip mass − reduced tip mass`` [kg] (the same for every payload).
+    """
+
+    full: Arm
+    arm: Arm
+    positions: np.ndarray
+    indices: np.ndarray
+    measurement: np.ndarray
+    tip_offset: float
+
+    @property
+    def modes(self) -> int:
+        """``k``, the number of modes (and masses) of the reduced model."""
+        return self.arm.n
+
+    def reduced_tip_mass(self, full_tip_mass: float) -> float:
+        """The reduced model's tip mass for the full arm carrying ``full_tip_mass`` [kg]."""
+        return float(full_tip_mass) - self.tip_offset
+
+    def full_tip_mass(self, reduced_tip_mass: float) -> float:
+        """The full arm's tip mass for the reduced model's ``reduced_tip_mass`` [kg]."""
+        return float(reduced_tip_mass) + self.tip_offset
+
+
+def _radii(arm: Arm) -> np.ndarray:
+    x = radius_from_identified(arm.beam)
+    if x is None:
+        raise ModelError(f"arm {arm.name!r}: a reduced design model needs a beam of point "
+                         "masses on a massless beam (geometry or distributed form); the radii "
+                         "of this beam's masses cannot be recovered from its matrices")
+    return x
+
+
+def _stiffness(arm: Arm, x: np.ndarray) -> np.ndarray:
+    """``Kc = −X·EI·A·X⁻¹`` [N/m], symmetrised."""
+    kc = -(x[:, None] * arm.beam.stiffness) / x[None, :]
+    return 0.5 * (kc + kc.T)
+
+
+def measurement_points(arm: Arm, count: int, positions=None) -> np.ndarray:
+    """Indices of the ``count`` masses of ``arm`` at ``positions`` [m] (each a mass's
+    radius, to 1e-9 relative), or by default at the masses nearest ``j·L/count``,
+    ``j = 1 … count`` (``L`` the tip radius): distinct, ascending, the tip last."""
+    x = _radii(arm)
+    if positions is None:
+        wanted = x[-1] * np.arange(1, count + 1) / count
+    else:
+        wanted = np.asarray(positions, dtype=float).ravel()
+        if wanted.size != count:
+            raise ModelError(f"sensor positions: expected {count} radii (one per design mode), "
+                             f"got {wanted.size}")
+    indices = []
+    for value in wanted:
+        index = int(np.argmin(np.abs(x - value)))
+        if positions is not None and abs(x[index] - value) > 1e-9 * x[-1]:
+            raise ModelError(f"sensor positions: {value:g} m is not the radius of a mass of the "
+                             f"model; expected one of {describe(np.round(x, 6).tolist())} m")
+        indices.append(index)
+    indices = np.array(indices)
+    if np.any(np.diff(indices) <= 0) or indices[-1] != x.size - 1:
+        raise ModelError(f"sensor positions: expected {count} distinct, increasing radii, the "
+                         f"last the tip ({x[-1]:g} m), got {describe(x[indices].tolist())} m")
+    return indices
+
+
+def _fit_masses(kc: np.ndarray, target: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Masses whose clamped eigenvalues ``λ`` of ``Kc φ = λ M φ`` equal ``target``."""
+    log_m = np.log(start)
+    for _ in range(100):
+        m = np.exp(log_m)
+        lam, phi = scipy.linalg.eigh(kc, np.diag(m))        # φᵀ M φ = I
+        residual = np.log(lam) - np.log(target)
+        if np.max(np.abs(residual)) < 1e-13:
+            return m
+        # ∂ log λ_i / ∂ log m_j = −m_j φ_ji²
+        jacobian = -(phi.T**2) * m[None, :]
+        step = np.linalg.solve(jacobian, -residual)
+        log_m = log_m + np.clip(step, -0.5, 0.5)
+    raise ModelError(f"design modes: no masses at the chosen points reproduce the first "
+                     f"{target.size} clamped frequencies {describe(np.sqrt(target).round(3).tolist())} "
+                     "rad/s; expected other sensor positions or fewer design modes")
+
+
+def reduce_arm(arm: Arm, modes: int, positions=None) -> ReducedModel:
+    """The ``modes``-mass design model of ``arm`` (see the module notes).
+
+    Parameters
+    ----------
+    arm
+        A geometric arm (point masses on a massless beam).
+    modes
+        ``k``, ``1 <= k <= arm.n``.
+    positions
+        Radii [m] of the reduced model's points, each that of a mass of ``arm``, the last
+        the tip; default :func:`measurement_points`.
+
+    Returns
+    -------
+    ReducedModel
+        For ``k = n`` with the points the arm's own, the arm itself.
+
+    Raises
+    ------
+    ModelError
+        If the arm's radii cannot be recovered, ``modes`` is out of range, the positions
+        are not masses' radii, or no positive masses match the frequencies.
+    """
+    if not isinstance(arm, Arm):
+        raise ModelTypeError(f"arm: expected a flexarm Arm, got {describe(arm)}")
+    if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)):
+        raise ModelTypeError(f"design_modes: expected an integer 1..{arm.n}, got {describe(modes)}")
+    if not 1 <= modes <= arm.n:
+        raise ModelError(f"design_modes: expected an integer 1..{arm.n} (the arm's masses), "
+                         f"got {modes}")
+    k = int(modes)
+    x = _radii(arm)
+    indices = measurement_points(arm, k, positions)
+    measurement = np.zeros((k, arm.n))
+    measurement[np.arange(k), indices] = 1.0
+    measurement.setflags(write=False)
+    points = x[indices]
+    points.setflags(write=False)
+    if k == arm.n:
+        return ReducedModel(full=arm, arm=arm, positions=points, indices=indices,
+                            measurement=measurement, tip_offset=0.0)
+    kc = _stiffness(arm, x)
+    others = np.setdiff1d(np.arange(arm.n), indices)
+    condensed = kc[np.ix_(indices, indices)] - kc[np.ix_(indices, others)] @ np.linalg.solve(
+        kc[np.ix_(others, others)], kc[np.ix_(others, indices)])
+    condensed = 0.5 * (condensed + condensed.T)
+    target = np.sort(scipy.linalg.eigh(kc, np.diag(arm.beam.masses), eigvals_only=True))[:k]
+    # start: each full mass lumped to the nearest point (total mass kept)
+    owner = np.clip(np.searchsorted(points, x - 1e-12 * x[-1]), 0, k - 1)
+    start = np.bincount(owner, weights=arm.beam.masses, minlength=k)
+    masses = _fit_masses(condensed, target, start)
+    beam = beam_from_stiffness(condensed, points, masses)
+    reduced = dataclasses.replace(arm, name=f"{arm.name} (first {k} modes)", beam=beam)
+    return ReducedModel(full=arm, arm=reduced, positions=points, indices=indices,
+                        measurement=measurement, tip_offset=float(arm.tip_mass - masses[-1]))
+
+
+def design_mode_count(arm: Arm, bandwidth: float) -> int:
+    """``k``: the number of ``arm``'s clamped modes below ``bandwidth`` [rad/s] (the
+    bandwidth the loops can act on), at least 1 and at most ``arm.n``."""
+    omega = arm.natural_frequencies()
+    return int(min(arm.n, max(1, np.count_nonzero(omega < bandwidth))))

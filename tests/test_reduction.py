@@ -1,0 +1,143 @@
+"""Issue 12: the reduced design model (first k modes, static gain and tip kept), beam
+damping, and a reduced design run on (and checked against) the full arm."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import flexarm
+from flexarm.control.design import default_state_weight, running_loop_poles
+from flexarm.control.feedback import lqr_design
+from flexarm.errors import DesignError, ModelError
+from flexarm.model.geometry import lumped_distributed_beam
+from flexarm.model.reduction import reduce_arm
+
+EXAMPLE = "examples/distributed-beam.toml"
+L, EI, RHO, TIP = 0.5, 0.1, 0.12, 0.054
+
+
+def beam_arm(lumps, damping=0.0):
+    arm = flexarm.load_arm(EXAMPLE)
+    beam, _ = lumped_distributed_beam(L, EI, RHO, TIP, lumps)
+    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=damping))
+
+
+def compliance(x):
+    """Cantilever compliance c_ij = x_i²(3x_j − x_i)/(6EI), x_i <= x_j (independent)."""
+    lo, hi = np.minimum.outer(x, x), np.maximum.outer(x, x)
+    return lo**2 * (3 * hi - lo) / (6 * EI)
+
+
+@pytest.mark.parametrize("lumps, modes", [(10, 2), (40, 3)])
+def test_reduced_model_keeps_modes_static_gain_and_tip(lumps, modes):
+    full = beam_arm(lumps)
+    reduced = reduce_arm(full, modes)
+    model = reduced.arm
+    assert model.n == modes and reduced.positions[-1] == pytest.approx(L)
+    assert_allclose(model.natural_frequencies(), full.natural_frequencies()[:modes], rtol=1e-10)
+    # the massless beam between the points is exact: its transverse stiffness at the
+    # points inverts the cantilever compliance there (Kc = -X EI*A X^-1)
+    x = reduced.positions
+    kc = -(x[:, None] * model.beam.stiffness) / x[None, :]
+    assert_allclose(kc @ compliance(x), np.eye(modes), atol=1e-9)
+    # static gain theta_i/theta_m = 1 (a rigid rotation), coupling identities exact
+    assert_allclose(-np.linalg.solve(model.beam.stiffness, model.beam.input), np.ones(modes),
+                    rtol=1e-10)
+    assert abs(model.beam.coupling.sum() + model.beam.coupling_motor) < 1e-10 * abs(
+        model.beam.coupling_motor)
+    # the payload enters both tip masses alike
+    assert_allclose(reduced.reduced_tip_mass(full.tip_mass), model.tip_mass, rtol=1e-12)
+
+
+def test_reduced_first_mode_follows_the_payload():
+    """The tip mass is the model's parameter: its first mode follows the full arm's from
+    1/3 to 3 times the payload (0.3 %); the second within 6 % (stated, not exact)."""
+    full = beam_arm(40)
+    reduced = reduce_arm(full, 2)
+    for payload in (0.018, 0.162):
+        tip = full.tip_mass - TIP + payload
+        w_full = full.with_tip_mass(tip).natural_frequencies()[:2]
+        w_model = reduced.arm.with_tip_mass(reduced.reduced_tip_mass(tip)).natural_frequencies()
+        assert_allclose(w_model[0], w_full[0], rtol=3e-3)
+        assert_allclose(w_model[1], w_full[1], rtol=6e-2)
+
+
+def test_reduced_designs_converge_as_lumps_grow():
+    """LQR (13)-(14) on the reduced model at 40 and 100 lumps: gains within 0.1 %."""
+    gains = [lqr_design(reduce_arm(beam_arm(n), 2).arm, default_state_weight(2)).gains
+             for n in (40, 100)]
+    assert_allclose(gains[0], gains[1], rtol=1e-3)
+    coarse = lqr_design(reduce_arm(beam_arm(3), 2).arm, default_state_weight(2)).gains
+    assert np.max(np.abs(coarse / gains[1] - 1)) > 1e-3   # the check can fail
+
+
+def test_sensor_positions_must_be_mass_radii():
+    full = beam_arm(10)
+    reduced = reduce_arm(full, 2, [0.25, 0.5])
+    assert reduced.indices.tolist() == [4, 9]
+    with pytest.raises(ModelError, match=r"0.26 m is not the radius of a mass"):
+        reduce_arm(full, 2, [0.26, 0.5])
+    with pytest.raises(ModelError, match=r"the last the tip"):
+        reduce_arm(full, 2, [0.1, 0.25])
+
+
+def test_modal_damping_gives_each_clamped_mode_its_ratio():
+    """With the motor held (θm = ωm = 0) the beam block of F has eigenvalues
+    −ζω ± jω√(1−ζ²) for the undamped clamped frequencies ω; a rigid rotation is not
+    damped (no acceleration, no torque)."""
+    zeta = 0.02
+    arm = beam_arm(6, damping=zeta)
+    f, _ = arm.plant_matrices()
+    n = arm.n
+    eig = np.linalg.eigvals(f[2:, 2:])
+    omega = beam_arm(6).natural_frequencies()
+    expected = np.concatenate([-zeta * omega + 1j * omega * np.sqrt(1 - zeta**2),
+                               -zeta * omega - 1j * omega * np.sqrt(1 - zeta**2)])
+    assert_allclose(np.sort_complex(eig), np.sort_complex(expected), rtol=1e-9)
+    rigid = np.concatenate([[0.3, 2.0], np.full(n, 0.3), np.full(n, 2.0)])
+    rate = f @ rigid
+    assert_allclose(rate[2 + n:], 0.0, atol=1e-9 * np.abs(f).max())       # no acceleration
+    assert_allclose(rate[1], -arm.motor.viscous_friction / arm.motor.inertia * 2.0,
+                    rtol=1e-9)                                             # no coupling torque
+    undamped, _ = beam_arm(6).plant_matrices()
+    assert np.abs(f - undamped).max() > 1.0                              # ζ does act
+
+
+def test_damping_is_read_from_the_arm_file(tmp_path):
+    text = open(EXAMPLE).read().replace("lumps = 3", "lumps = 3\ndamping = 0.005")
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    assert flexarm.load_arm(str(path)).beam.damping == 0.005
+    path.write_text(text.replace("0.005", "1.5"))
+    with pytest.raises(ModelError, match=r"\[beam\] damping: expected a modal damping ratio"):
+        flexarm.load_arm(str(path))
+
+
+def test_undamped_many_lump_beam_is_refused_with_advice():
+    """The paper's inner loop with its delayed coupling compensation destabilises the
+    undamped beam's 4th mode (≈ 390 rad/s) whatever the outer gains: refused."""
+    with pytest.raises(DesignError, match=r"no stable design found.*design_modes"):
+        flexarm.build_controller(beam_arm(40), "nominal")
+
+
+@pytest.mark.parametrize("lumps", [10, 40, 100])
+def test_damped_beam_design_is_stable_on_the_full_arm(lumps):
+    ctrl = flexarm.build_controller(beam_arm(lumps, damping=0.005), "adaptive")
+    assert ctrl.reduction.modes == 2 and ctrl.arm.n == 2
+    assert running_loop_poles(ctrl).real.max() <= -1.0
+
+
+def test_reduced_controller_runs_on_the_full_arm():
+    """The simulator measures the full arm at the reduced model's points; the nominal
+    run holds 5 s after the move and stays within 1 mrad of the target."""
+    arm = beam_arm(10, damping=0.005)
+    ctrl = flexarm.build_controller(arm, "nominal")
+    result = flexarm.simulate(arm, ctrl, duration=ctrl.start + arm.maneuver.duration + 5.0)
+    assert result.measured_mass_angles.shape[1] == 2
+    assert result.mass_angles.shape[1] == 10
+    late = result.t > result.t[-1] - 1.0
+    assert np.abs(result.tip_error[late]).max() < 1e-3
+    with pytest.raises(flexarm.errors.SimulationError, match="10-mass arm"):
+        flexarm.simulate(beam_arm(6), ctrl, duration=0.1)
