@@ -19,9 +19,11 @@ L, EI, RHO, TIP = 0.5, 0.1, 0.12, 0.054
 
 
 def beam_arm(lumps, damping=0.0):
+    """The example beam with ``lumps`` lumps and ``damping``, default sensor positions."""
     arm = flexarm.load_arm(EXAMPLE)
     beam, _ = lumped_distributed_beam(L, EI, RHO, TIP, lumps)
-    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=damping))
+    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=damping),
+                               controller_options={})
 
 
 def compliance(x):
@@ -105,12 +107,14 @@ def test_modal_damping_gives_each_clamped_mode_its_ratio():
     assert np.abs(f - undamped).max() > 1.0                              # ζ does act
 
 
-def test_damping_is_read_from_the_arm_file(tmp_path):
-    text = open(EXAMPLE).read().replace("lumps = 3", "lumps = 3\ndamping = 0.005")
+def test_damping_and_sensors_are_read_from_the_arm_file(tmp_path):
+    arm = flexarm.load_arm(EXAMPLE)
+    assert arm.beam.damping == 0.005
+    assert arm.controller_options["sensor_positions"] == [0.25, 0.5]
+    ctrl = flexarm.build_controller(arm, "nominal")
+    assert_allclose(ctrl.reduction.positions, [0.25, 0.5])
     path = tmp_path / "d.toml"
-    path.write_text(text)
-    assert flexarm.load_arm(str(path)).beam.damping == 0.005
-    path.write_text(text.replace("0.005", "1.5"))
+    path.write_text(open(EXAMPLE).read().replace("damping = 0.005", "damping = 1.5"))
     with pytest.raises(ModelError, match=r"\[beam\] damping: expected a modal damping ratio"):
         flexarm.load_arm(str(path))
 

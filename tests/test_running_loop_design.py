@@ -4,6 +4,7 @@ loop: inner loop with its delay, outer sampling, (17)); an unstable one is refus
 import json
 import math
 import re
+import tomllib
 
 import numpy as np
 import pytest
@@ -15,13 +16,28 @@ from flexarm.cli import main
 from flexarm.control.design import STABILITY_MARGIN, running_loop_poles
 from flexarm.control.sampled_loop import general_scheme_matrices, general_scheme_poles
 from flexarm.errors import DesignError
+from flexarm.model.arm_file import parse_arm
 
 EXAMPLE = "examples/distributed-beam.toml"
 
 
+def three_lumps() -> str:
+    """The example beam lumped into 3 masses, undamped, default sensors (the issue's case)."""
+    text = open(EXAMPLE).read()
+    text = text.replace("lumps = 10", "lumps = 3").replace("damping = 0.005", "")
+    return text.replace('positions = ["0.25 m", "0.5 m"]', "")
+
+
 @pytest.fixture(scope="module")
 def beam():
-    return flexarm.load_arm(EXAMPLE)
+    return parse_arm(tomllib.loads(three_lumps()))
+
+
+@pytest.fixture
+def beam_file(tmp_path):
+    path = tmp_path / "beam3.toml"
+    path.write_text(three_lumps())
+    return str(path)
 
 
 def test_the_paper_lqr_on_the_distributed_beam_is_unstable_where_it_runs(beam):
@@ -81,9 +97,9 @@ def test_stable_range_bisects_the_boundary(two_mass):
     assert_allclose([lo, hi], [0.0054, 0.54], rtol=1e-12)
 
 
-def test_design_cli_reports_grams_not_nan(tmp_path, capsys):
+def test_design_cli_reports_grams_not_nan(tmp_path, capsys, beam_file):
     out = tmp_path / "d.json"
-    assert main(["design", EXAMPLE, "--json", str(out)]) == 0
+    assert main(["design", beam_file, "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert not re.search(r"\bnan\b", text)
     report = json.loads(out.read_text())
@@ -99,7 +115,7 @@ def test_design_cli_reports_grams_not_nan(tmp_path, capsys):
 
 
 def test_design_cli_refuses_an_unstable_design(tmp_path, capsys):
-    text = open(EXAMPLE).read() + '\n[controller]\nfeedback = "lqr"\n'
+    text = three_lumps() + '\n[controller]\nfeedback = "lqr"\ndesign_modes = 3\n'
     path = tmp_path / "lqr.toml"
     path.write_text(text)
     assert main(["design", str(path)]) == 2

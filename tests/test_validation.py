@@ -544,7 +544,7 @@ def test_bad_identified_files(tmp_path, edit, error, message):
     (DISTRIBUTED.replace("[beam]", "[beam]\npositions = []"), "beam", "positions",
      "flexural_rigidity, length, linear_density, lumps, tip_mass"),
     (IDENTIFIED + "\n[controller]\nfeedbak = 'lqr'\n", "controller", "feedbak",
-     "estimator, feedback, input_weight, retune, state_weight, transition"),
+     "design_modes, estimator, feedback, input_weight, retune, state_weight, transition"),
 ])
 def test_unknown_keys_name_the_key_and_the_allowed_ones(tmp_path, text, section, key, allowed):
     with pytest.raises(ModelError, match=_exact(f"[{section}] {key}: unknown key") + r".*"

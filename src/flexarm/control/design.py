@@ -167,6 +167,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     transition = options.get("transition") if transition is None else transition
     state_weight = options.get("state_weight") if state_weight is None else state_weight
     input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
+    design_modes = options.get("design_modes") if design_modes is None else design_modes
+    sensor_positions = (options.get("sensor_positions") if sensor_positions is None
+                        else sensor_positions)
     general = not arm.is_minimum_phase()  # from the full model's tip zeros
     if estimator is None:
         estimator = "double-integration"

@@ -54,7 +54,7 @@ COUPLING_ERROR_RTOL = 1e-1
 #: Keys an arm's ``controller_options`` may hold (keyword defaults of
 #: :func:`flexarm.build_controller`; an arm file's ``[controller]`` section).
 CONTROLLER_OPTION_KEYS = ("feedback", "retune", "estimator", "transition", "state_weight",
-                          "input_weight")
+                          "input_weight", "design_modes", "sensor_positions")
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "") -> float:

@@ -29,6 +29,10 @@
     distance = "200 mrad"
     duration = "0.4 s"
 
+    [sensors]                                    # optional; where the beam angles are
+    positions = ["0.25 m", "0.5 m"]              # measured (radii of masses, tip last):
+                                                 # the points of the reduced design model
+
     [controller]                                 # optional; build_controller defaults
     feedback = "sampled"                         # "auto" (default) | "lqr" (paper) | "sampled"
     retune = "poles"                             # "poles" | "law" | "sampled"
@@ -36,6 +40,7 @@
     transition = "0.2 s"                         # quasi-parabolic blend length
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
     input_weight = 1.0
+    design_modes = 2                             # modes of the reduced design model
 
 Files are read with the standard library's ``tomllib`` (no code is executed, nothing is
 unpickled); units are parsed by pint (:func:`flexarm.units.parse_quantity`); a bare
@@ -80,7 +85,7 @@ MAX_MASSES = 500
 #: (an arm file needs 2: ``stiffness = [["…"]]``; its keys are plain names).
 MAX_DEPTH = 8
 
-_TOP_KEYS = ("name", "motor", "beam", "maneuver", "controller")
+_TOP_KEYS = ("name", "motor", "beam", "maneuver", "controller", "sensors")
 _MOTOR_UNITS = {
     "inertia": "kg*m^2", "viscous_friction": "N*m*s/rad", "torque_constant": "N*m/A",
     "coulomb_friction": "N*m", "current_limit": "A", "static_friction": "N*m",
@@ -96,7 +101,8 @@ _FORMS = {
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
 _CONTROLLER_CHOICES = {"feedback": ("auto", "lqr", "sampled"), "retune": ("poles", "law", "sampled"),
                        "estimator": ("double-integration", "acceleration", "intermediate")}
-_CONTROLLER_KEYS = CONTROLLER_OPTION_KEYS  # those of Arm.controller_options
+# those of Arm.controller_options; sensor_positions comes from the [sensors] section
+_CONTROLLER_KEYS = tuple(k for k in CONTROLLER_OPTION_KEYS if k != "sensor_positions")
 
 # -- safe reading -------------------------------------------------------------------------
 # TOML tokens, as far as nesting is concerned: strings (whose content is opaque),
@@ -191,6 +197,15 @@ def _parse_controller(table: dict, n: int) -> dict:
         options["transition"] = positive_number(
             "[controller] transition", _scalar(table, "transition", "s", "controller"),
             error=ModelError, unit="s")
+    if "design_modes" in table:
+        modes = table["design_modes"]
+        if isinstance(modes, bool) or not isinstance(modes, int):
+            raise ModelTypeError(f"[controller] design_modes: expected an integer from 1 to {n} "
+                                 f"(modes of the reduced design model), got {describe(modes)}")
+        if not 1 <= modes <= n:
+            raise ModelError(f"[controller] design_modes: expected an integer from 1 to {n} "
+                             f"(modes of the reduced design model), got {modes}")
+        options["design_modes"] = modes
     if "input_weight" in table:
         options["input_weight"] = positive_number("[controller] input_weight",
                                                   table["input_weight"], error=ModelError)
@@ -375,6 +390,11 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
                                for key, unit in _MANEUVER_UNITS.items()})
     controller_table = _table(data, "controller", where, required=False)
     options = {} if controller_table is None else _parse_controller(controller_table, beam.n)
+    sensors_table = _table(data, "sensors", where, required=False)
+    if sensors_table is not None:
+        _check_keys(sensors_table, ("positions",), "sensors")
+        if "positions" in sensors_table:
+            options["sensor_positions"] = _vector(sensors_table, "positions", "m", "sensors")
     return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
 
 
