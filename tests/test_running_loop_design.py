@@ -121,3 +121,22 @@ def test_design_cli_refuses_an_unstable_design(tmp_path, capsys):
     assert main(["design", str(path)]) == 2
     err = capsys.readouterr().err
     assert "no stable design found" in err and "Traceback" not in err
+
+
+def test_design_cli_exits_non_zero_on_an_unstable_running_loop(tmp_path, capsys, monkeypatch):
+    """Should an unstable design get past build_controller's check (here: the check
+    switched off), `flexarm design` still prints it, says so, and exits with 1."""
+    import flexarm.control.design as design
+
+    def unchecked(controller, reduction):
+        controller.reduction = reduction
+        return controller
+
+    monkeypatch.setattr(design, "_checked", unchecked)
+    path = tmp_path / "lqr.toml"
+    path.write_text(three_lumps() + '\n[controller]\nfeedback = "lqr"\ndesign_modes = 3\n')
+    assert main(["design", str(path)]) == 1
+    captured = capsys.readouterr()
+    assert "-- UNSTABLE" in captured.out
+    assert "the loop that runs is unstable on the nominal arm" in captured.err
+    assert "none (unstable at the nominal tip mass)" in captured.out

@@ -351,7 +351,7 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
         feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
     if feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
-                                     outer_ratio=outer_ratio, **check)
+                                     outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
         design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
                                      tuning="sampled")
     payload = None

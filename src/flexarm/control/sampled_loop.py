@@ -208,7 +208,7 @@ def minimum_phase_scheme_poles(arm: Arm, *, design, gc_filter, gain: float) -> n
 
 def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: int = 2,
                          max_evaluations: int = 4000, plant: Arm | None = None,
-                         measurement=None) -> np.ndarray:
+                         measurement=None, margin: float = 0.0) -> np.ndarray:
     """Feedback gains ``Λ`` whose *sampled* loop has its slowest ``2n`` poles near
     ``target_poles`` (typically the LQR design's, computed for an ideal inner loop).
 
@@ -225,6 +225,11 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
     ``arm`` on the loop it runs on ``plant`` (more modes), measuring ``Θ_p = C Θ``
     (:func:`general_scheme_matrices`): the spillover of the modes ``arm`` lacks is then
     part of the poles tuned.
+
+    ``margin`` [1/s]: if the matched gains leave a pole at ``Re > −margin``, the search
+    goes on from them on the slowest real part (as when starting from an unstable loop)
+    and keeps what it finds if that is faster. The default 0 keeps the matched gains of
+    any stable loop.
     """
     from ..adapt.retune import pole_deviation
     import scipy.optimize
@@ -253,6 +258,12 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
     best = result.x if result.fun <= cost(start) else start
     if start is not origin and poles_of(best).real.max() >= 0.0:
         best = start
+    if poles_of(best).real.max() > -margin:
+        # the matching ended with too slow a pole: move on towards a faster loop
+        alternative = _stabilised(poles_of, np.asarray(best, dtype=float), slowest_target,
+                                  max_evaluations)
+        if poles_of(alternative).real.max() < poles_of(best).real.max():
+            best = alternative
     return np.asarray(best, dtype=float)
 
 
