@@ -19,18 +19,17 @@ Run from a worktree (its sources first on the path) to measure that tree:
 """
 
 import argparse
-import dataclasses
 import os
 import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 
 import flexarm
-from flexarm.errors import DesignError
-from flexarm.model.geometry import lumped_distributed_beam
+from flexarm.errors import DesignError, ModelError
+from flexarm.model.arm_file import parse_arm
 
-EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples", "distributed-beam.toml")
 TOML = """name = "distributed beam"
 [motor]
 inertia = "6.24693e-4 kg*m^2"
@@ -52,10 +51,13 @@ duration = "0.8 s"
 
 
 def arm_for(lumps: int, damping: float):
-    base = flexarm.load_arm(EXAMPLE)
-    beam, _ = lumped_distributed_beam(0.5, 0.1, 0.12, 0.054, lumps)
-    return dataclasses.replace(base, beam=dataclasses.replace(beam, damping=damping),
-                               controller_options={})
+    """The beam of examples/distributed-beam.toml with ``lumps`` and ``damping``, default
+    sensors (``None`` for a damped beam in a tree before issue 12)."""
+    text = TOML.format(lumps=lumps, damping=f"damping = {damping}" if damping else "")
+    try:
+        return parse_arm(tomllib.loads(text))
+    except ModelError:
+        return None
 
 
 def main() -> None:
@@ -75,14 +77,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for lumps in args.lumps:
         for damping in (0.0, 0.005):
-            try:
-                arm = arm_for(lumps, damping)
-            except TypeError:  # a Beam without damping (before issue 12)
-                if damping:
-                    continue
-                base = flexarm.load_arm("two-mass")
-                beam, _ = lumped_distributed_beam(0.5, 0.1, 0.12, 0.054, lumps)
-                arm = dataclasses.replace(base, beam=beam)
+            arm = arm_for(lumps, damping)
+            if arm is None:
+                continue
             t0 = time.perf_counter()
             try:
                 ctrl = flexarm.build_controller(arm, "adaptive")

@@ -140,3 +140,16 @@ def test_design_cli_exits_non_zero_on_an_unstable_running_loop(tmp_path, capsys,
     assert "-- UNSTABLE" in captured.out
     assert "the loop that runs is unstable on the nominal arm" in captured.err
     assert "none (unstable at the nominal tip mass)" in captured.out
+
+
+def test_design_plot_draws_the_spillover(tmp_path, capsys):
+    from flexarm.analysis.design_report import tip_frequency_response
+
+    arm = flexarm.load_arm(EXAMPLE)
+    # the state-space response against the tip transfer function (6), off resonance
+    w = np.array([2.0, 30.0, 120.0])
+    tf = arm.tip_transfer_function()
+    assert_allclose(tip_frequency_response(arm, w), tf(1j * w), rtol=1e-8)
+    out = tmp_path / "spill.png"
+    assert main(["design", EXAMPLE, "--plot", str(out)]) == 0
+    assert out.stat().st_size > 10_000

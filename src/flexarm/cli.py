@@ -8,7 +8,7 @@
                          [--log FILE.csv|FILE.parquet]
     flexarm estimate ARM LOG [--estimator double-integration|acceleration|intermediate]
                          [--start Q] [--release-after Q] [--json FILE] [--plot FILE]
-    flexarm design ARM [--json FILE]
+    flexarm design ARM [--json FILE] [--plot FIG]
     flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
                       [--controller nominal,adaptive] [--seeds N | --samples N]
@@ -543,11 +543,19 @@ def _cmd_design(args) -> int:
     from .model.presets import load_arm
 
     json_path = None if not args.json else check_destination(Path(args.json), "--json")
+    plot = None if not args.plot else check_destination(Path(args.plot), "--plot")
     arm = load_arm(args.arm)
-    report = design_report(arm, build_controller(arm, "adaptive"))
+    controller = build_controller(arm, "adaptive")
+    report = design_report(arm, controller)
     print(format_report(report))
-    if json_path is not None:
-        _write_text(json_path, json.dumps(_json_ready(report), indent=2) + "\n", "--json")
+    staged: list[tuple[Path, Path, str]] = []
+    if plot is not None:
+        from .analysis.design_report import spillover_figure
+
+        fig = spillover_figure(arm, controller, report)
+        staged.append((_stage(plot, "--plot", lambda tmp: fig.savefig(tmp, dpi=110)), plot,
+                       "--plot"))
+    _commit(json_path, json.dumps(_json_ready(report), indent=2) + "\n", staged)
     if not report["running_loop"]["stable"]:
         print("flexarm: error: the loop that runs is unstable on the nominal arm (slowest pole "
               f"Re = {report['running_loop']['slowest_real_part_per_s']:.3g} 1/s)", file=sys.stderr)
@@ -696,6 +704,8 @@ def _parser() -> argparse.ArgumentParser:
     des = sub.add_parser("design", help="design the controller for an arm and report it")
     des.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     des.add_argument("--json", help="write the design report to this JSON file")
+    des.add_argument("--plot", help="draw the full arm's and the design model's frequency "
+                                    "responses and closed-loop poles (.png, .pdf or .svg)")
     des.set_defaults(func=_cmd_design)
     flt = sub.add_parser("faults", help="run the standard fault set on an arm and tabulate it")
     flt.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")

@@ -33,7 +33,8 @@ from ..model.arm import Arm
 from ..control.design import check_plant
 from ..control.sampled_loop import GeneralSchemeLoop, minimum_phase_scheme_poles
 
-__all__ = ["design_report", "format_report", "payload_range", "stable_range"]
+__all__ = ["design_report", "format_report", "payload_range", "stable_range",
+           "tip_frequency_response", "spillover_figure"]
 
 
 def _pairs(values) -> list[list[float]]:
@@ -372,3 +373,66 @@ def format_report(report: dict) -> str:
                  f"{stable['scanned_kg'][0] * 1e3:.4g}-{stable['scanned_kg'][1] * 1e3:.4g} g): "
                  f"retuned {grams(stable['retuned'])}; not retuned {grams(stable['unadapted'])}")
     return "\n".join(lines)
+
+
+def tip_frequency_response(arm: Arm, frequencies) -> np.ndarray:
+    """``g_n(jω) = C_n (−ω² I − M⁻¹EI·A)⁻¹ M⁻¹EI·B`` of (6) at ``frequencies`` [rad/s]
+    (complex), by one linear solve per frequency on the state-space model (no
+    polynomial, so it stays exact for 100 lumps)."""
+    a, b = arm.beam_matrices()
+    w = np.asarray(frequencies, dtype=float)
+    eye = np.eye(arm.n)
+    return np.array([np.linalg.solve(-(x**2) * eye - a, b)[-1] for x in w])
+
+
+def spillover_figure(arm: Arm, controller, report: dict):
+    """The full arm's and the design model's tip frequency responses ``|g_n(jω)|``, and
+    the closed-loop poles: the design model's (ideal inner loop) and those of the loop
+    that runs on the full arm (``report["sampled_data_poles"]`` and all of them)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..control.design import running_loop_poles
+
+    model = controller.arm
+    top = 1.5 * max(float(arm.natural_frequencies()[min(arm.n, model.n + 3) - 1]),
+                    np.pi / controller.motor_loop.design.period)
+    w = np.geomspace(0.3 * float(arm.natural_frequencies()[0]), top, 1500)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    left.loglog(w, np.abs(tip_frequency_response(arm, w)), label=f"full arm ({arm.n} modes)")
+    left.loglog(w, np.abs(tip_frequency_response(model, w)), "--",
+                label=f"design model ({model.n} modes)")
+    left.axvline(np.pi / controller.motor_loop.design.period, color="grey", lw=0.8, ls=":",
+                 label="inner-loop Nyquist")
+    left.set_xlabel("frequency ω [rad/s]")
+    left.set_ylabel("|θn/θm (jω)|")
+    left.set_title("tip frequency response (motor angle to tip angle)")
+    left.legend(loc="lower left")
+    full = running_loop_poles(controller)
+    full = full[np.abs(full) < 1.2 * top]
+    design = np.asarray(getattr(getattr(controller, "feedback", None), "poles",
+                                np.array([complex(*p) for p in report["closed_loop_poles"]])))
+    right.plot(full.real, full.imag, "x", label="loop that runs, full arm")
+    if isinstance(controller, GeneralController):
+        own = GeneralSchemeLoop(model, design=controller.motor_loop.design,
+                                outer_ratio=controller.outer_ratio).poles(controller.feedback.gains)
+        own = own[np.abs(own) < 1.2 * top]
+        right.plot(own.real, own.imag, "+", label="loop that runs, design model")
+    right.plot(design.real, design.imag, "o", mfc="none", label="design model, ideal inner loop")
+    right.axvline(0.0, color="black", lw=0.8)
+    left_edge = -40.0
+    right.set_xlim(left_edge, max(10.0, 1.2 * float(np.max(design.real)), 1.2 * float(full.real.max())))
+    hidden = int(np.count_nonzero(full.real < left_edge))
+    if hidden:
+        right.text(0.02, 0.02, f"{hidden} faster poles of the loop that runs off the left edge",
+                   transform=right.transAxes, fontsize=8)
+    right.set_xlabel("real part [1/s]")
+    right.set_ylabel("imaginary part [rad/s]")
+    right.set_title("closed-loop poles")
+    right.legend(loc="upper left")
+    fig.suptitle(f"{arm.name}: design on {model.n} of {arm.n} modes, checked on all")
+    fig.tight_layout()
+    return fig
+
