@@ -30,32 +30,25 @@ import flexarm
 from flexarm.errors import DesignError, ModelError
 from flexarm.model.arm_file import parse_arm
 
-TOML = """name = "distributed beam"
-[motor]
-inertia = "6.24693e-4 kg*m^2"
-viscous_friction = "1.3739e-3 N*m*s/rad"
-torque_constant = "0.246759 N*m/A"
-coulomb_friction = "0.0325735 N*m"
-current_limit = "3 A"
-[beam]
-length = "0.5 m"
-flexural_rigidity = "0.1 N*m^2"
-linear_density = "0.12 kg/m"
-tip_mass = "54 g"
-lumps = {lumps}
-{damping}
-[maneuver]
-distance = "200 mrad"
-duration = "0.8 s"
-"""
+EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples", "distributed-beam.toml")
+
+
+def beam_text(lumps: int, damping: float) -> str:
+    """The example file with ``lumps`` lumps, ``damping`` (none if 0) and default sensors."""
+    with open(EXAMPLE) as f:
+        text = f.read()
+    lines = [line for line in text.splitlines()
+             if not line.startswith(("[sensors]", "positions", "damping"))]
+    text = "\n".join(lines).replace("lumps = 10", f"lumps = {lumps}"
+                                    + (f"\ndamping = {damping}" if damping else ""))
+    return text + "\n"
 
 
 def arm_for(lumps: int, damping: float):
     """The beam of examples/distributed-beam.toml with ``lumps`` and ``damping``, default
     sensors (``None`` for a damped beam in a tree before issue 12)."""
-    text = TOML.format(lumps=lumps, damping=f"damping = {damping}" if damping else "")
     try:
-        return parse_arm(tomllib.loads(text))
+        return parse_arm(tomllib.loads(beam_text(lumps, damping)))
     except ModelError:
         return None
 
@@ -100,7 +93,7 @@ def main() -> None:
             cli = "-"
             if args.cli:
                 with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
-                    f.write(TOML.format(lumps=lumps, damping=f"damping = {damping}" if damping else ""))
+                    f.write(beam_text(lumps, damping))
                 t0 = time.perf_counter()
                 done = subprocess.run([sys.executable, "-m", "flexarm.cli", "design", f.name],
                                       capture_output=True, text=True)
