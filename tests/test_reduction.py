@@ -145,3 +145,19 @@ def test_reduced_controller_runs_on_the_full_arm():
     assert np.abs(result.tip_error[late]).max() < 1e-3
     with pytest.raises(flexarm.errors.SimulationError, match="10-mass arm"):
         flexarm.simulate(beam_arm(6), ctrl, duration=0.1)
+
+
+def test_run_log_of_a_reduced_design_holds_what_its_sensors_measured(tmp_path):
+    """`flexarm simulate --log` of a reduced design: the measured angles are the 2 the
+    controller takes, the true ones all 10 (it crashed with an IndexError before)."""
+    from flexarm.analysis.run_log import write_run_log
+
+    arm = flexarm.load_arm(EXAMPLE)
+    ctrl = flexarm.build_controller(arm, "nominal")
+    result = flexarm.simulate(arm, ctrl, duration=0.3)
+    path = tmp_path / "run.csv"
+    write_run_log(result, path)
+    header = path.read_text().splitlines()
+    columns = next(line for line in header if line.startswith("t_s")).split(",")
+    assert [c for c in columns if c.startswith("mass")] == ["mass1_angle_rad", "mass2_angle_rad"]
+    assert sum(c.startswith("true_mass") for c in columns) == 10

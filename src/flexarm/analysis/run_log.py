@@ -105,7 +105,9 @@ def _log_table(result) -> dict[str, np.ndarray]:
     steps = len(result.t)
     columns = {TIME: np.arange(steps) * result.period,  # the controller's clock (k·T)
                MOTOR: np.asarray(result.measured_motor_angle, dtype=float)}
-    for i in range(n):
+    # what the sensors delivered: one angle per mass, or those at the points of a
+    # reduced design model (issue 12), in their order
+    for i in range(result.measured_mass_angles.shape[1]):
         columns[mass_column(i + 1)] = np.asarray(result.measured_mass_angles[:, i], dtype=float)
     columns[CURRENT] = np.asarray(result.current_command, dtype=float)
     columns["true_t_s"] = np.asarray(result.t, dtype=float)
@@ -125,7 +127,8 @@ def _log_table(result) -> dict[str, np.ndarray]:
 def _metadata(result) -> dict:
     estimate = result.payload_estimate
     return {"format": "flexarm run log", "version": FORMAT_VERSION, "arm": result.arm.name,
-            "period_s": float(result.period), "masses": int(result.arm.n),
+            "period_s": float(result.period),
+            "masses": int(np.shape(result.measured_mass_angles)[1]),
             "seed": result.seed, "tip_mass_kg": float(result.arm.tip_mass),
             "payload_estimate_kg": None if estimate is None else float(estimate)}
 
