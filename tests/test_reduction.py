@@ -161,3 +161,24 @@ def test_run_log_of_a_reduced_design_holds_what_its_sensors_measured(tmp_path):
     columns = next(line for line in header if line.startswith("t_s")).split(",")
     assert [c for c in columns if c.startswith("mass")] == ["mass1_angle_rad", "mass2_angle_rad"]
     assert sum(c.startswith("true_mass") for c in columns) == 10
+
+
+@pytest.mark.parametrize("preset", ["two-mass", EXAMPLE])
+def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch):
+    """The stepwise intervals (those with friction events) jump over runs of quiet steps
+    with composed maps of 2^b steps: against single steps everywhere (the composed
+    tables switched off), the same events and the same trajectory to 1e-12 rad."""
+    import flexarm.sim.plant as plant
+    from flexarm.sim import Sensors
+
+    arm = flexarm.load_arm(preset)
+    ctrl = flexarm.build_controller(arm, "nominal")
+    fast = flexarm.simulate(arm, ctrl, duration=3.0, sensors=Sensors.ideal())
+    tables = plant.Plant.tables
+    monkeypatch.setattr(plant.Plant, "tables",
+                        lambda self, period: tables(self, period)._replace(composed=False))
+    slow = flexarm.simulate(arm, ctrl, duration=3.0, sensors=Sensors.ideal())
+    assert len(fast.events) == len(slow.events) > 50
+    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
+    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-12)
+    assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-12)

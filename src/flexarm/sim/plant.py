@@ -29,8 +29,11 @@ With the friction regime unchanged over the interval, its ``m`` steps are one af
 ``x ← P x + q u`` (``P = T^m``, :func:`plant_tables`); whether the regime is unchanged at
 the end of every step is checked exactly with precomputed rows (the ``m`` step-end
 velocities, or drive torques, are linear in ``x``), with a margin. An interval that fails
-the check is integrated step by step, events located by :func:`first_root`. Composing
-changes rounding only (about 1e-15 rad).
+the check is integrated step by step, events located by :func:`first_root`, except that
+runs of steps without an event at their ends are jumped over with the maps of ``2^b``
+steps (:func:`_jump`; the same rows check them, from any state since the plant is
+time-invariant). Composing changes rounding only (about 1e-15 rad; 3e-13 rad over a 3 s
+run of a 10-lump beam with 74 friction events).
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ _MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
 PlantTables = namedtuple("PlantTables", [
     "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
     "composed", "p_slip", "q_slip", "rows_v", "rv", "p_stick", "rows_tau", "margin_v",
-    "margin_tau", "t_slip", "s_slip", "t_stick"])
+    "margin_tau", "t_slip", "s_slip", "t_stick", "pow_slip", "pow_q", "pow_stick"])
 
 #: Scratch arrays of the plant kernels (allocated once per run).
 Work = namedtuple("Work", ["rows", "x1", "poly", "y"])
@@ -348,15 +351,46 @@ def _affine(matrix, x, vector, scale, y):
         x[i] = y[i]
 
 
+@inline
+def _jump(pt, x, regime, torque, left, work):
+    """Steps (a power of two, at most ``left``, 0 if none) over which the regime holds at
+    every step's end — checked with the interval's rows, which hold from any state
+    because the plant is time-invariant — applied to ``x`` with their composed map."""
+    level = pt.pow_slip.shape[0] - 1
+    while level >= 1:
+        span = 1 << level
+        if span <= left:
+            if regime[0] == 1:
+                d = regime[1]
+                u = (torque - d * pt.cf) / pt.j
+                if _rows_hold(pt.rows_v, x, span, u, pt.rv, d, pt.margin_v):
+                    _affine(pt.pow_slip[level], x, pt.pow_q[level], u, work.y)
+                    return span
+            elif _rows_hold(pt.rows_tau, x, span + 1, torque, pt.rv, 0, pt.cs - pt.margin_tau):
+                _affine(pt.pow_stick[level], x, pt.pow_q[level], 0.0, work.y)
+                return span
+        level -= 1
+    return 0
+
+
 @jit
 def _stepwise(pt, x, regime, current, t0, events, counts, work):
-    """The interval's ``pt.steps`` steps one by one; only a step with an event is
-    integrated by :func:`_substep` (the others by the step's affine map)."""
+    """The interval's ``pt.steps`` steps: runs of quiet steps (no event at their ends)
+    jumped over with composed maps of ``2^b`` steps, a step with an event integrated by
+    :func:`_substep`, the others by the step's affine map."""
     t = t0
     size = x.size
     x1 = work.x1
     torque = pt.k * current
-    for _ in range(pt.steps):
+    k = 0
+    while k < pt.steps:
+        if pt.composed:
+            span = _jump(pt, x, regime, torque, pt.steps - k, work)
+            if span:
+                k += span
+                t += span * pt.h
+                continue
+        k += 1
         quiet = False
         if regime[0] == 1:
             u = (torque - regime[1] * pt.cf) / pt.j
@@ -441,8 +475,9 @@ def _taylor_maps(f, h):
 
 @jit
 def _compose(t_slip, s, t_stick, drive, steps):
-    """The interval's maps ``P = T^m``, ``q`` (slip) and ``T_stick^m``, and the rows
-    giving the motor velocity (slip) or drive torque (stick) at every step's end."""
+    """The interval's maps ``P = T^m``, ``q`` (slip) and ``T_stick^m``, the rows giving
+    the motor velocity (slip) or drive torque (stick) at every step's end, and the maps of
+    ``2^b`` steps (``b = 0, 1, …`` while ``2^b <= m``) for :func:`_stepwise`'s jumps."""
     size = s.size
     rows_v = np.empty((steps, size))
     rv = np.empty(steps)
@@ -450,12 +485,22 @@ def _compose(t_slip, s, t_stick, drive, steps):
     p, q = np.eye(size), np.zeros(size)
     p_stick = np.eye(size)
     rows_tau[0] = drive
+    levels = 1
+    while (1 << levels) <= steps:
+        levels += 1
+    pow_slip = np.empty((levels, size, size))
+    pow_q = np.empty((levels, size))
+    pow_stick = np.empty((levels, size, size))
+    level = 0
     for i in range(steps):
         p, q = t_slip @ p, t_slip @ q + s
         rows_v[i], rv[i] = p[1], q[1]
         p_stick = t_stick @ p_stick
         rows_tau[i + 1] = drive @ p_stick
-    return p, q, rows_v, rv, p_stick, rows_tau
+        if i + 1 == (1 << level):
+            pow_slip[level], pow_q[level], pow_stick[level] = p, q, p_stick
+            level += 1
+    return p, q, rows_v, rv, p_stick, rows_tau, pow_slip, pow_q, pow_stick
 
 
 def plant_tables(plant: "Plant", period: float) -> PlantTables:
@@ -470,10 +515,13 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
     s = np.ascontiguousarray(s_slip[:, 1])
     drive = np.ascontiguousarray(plant._drive)
     if composed:
-        p, q, rows_v, rv, p_st, rows_tau = _compose(t_slip, s, t_stick, drive, steps)
+        p, q, rows_v, rv, p_st, rows_tau, pow_slip, pow_q, pow_stick = _compose(
+            t_slip, s, t_stick, drive, steps)
     else:
         p = rows_v = rows_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
+        pow_slip = pow_stick = np.zeros((1, 1, 1))
+        pow_q = np.zeros((1, 1))
     scale = max(1.0, float(np.max(np.abs(f_slip))))
     return PlantTables(
         f_stick=f_stick, f_slip=f_slip, drive=drive,
@@ -482,7 +530,7 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
         composed=bool(composed), p_slip=p, q_slip=q, rows_v=rows_v, rv=rv,
         p_stick=p_st, rows_tau=rows_tau, margin_v=1e-9 * scale * 1e-3,
         margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip, s_slip=s,
-        t_stick=t_stick)
+        t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q, pow_stick=pow_stick)
 
 
 class Plant:
