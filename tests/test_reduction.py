@@ -182,3 +182,21 @@ def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch)
     assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
     assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-12)
     assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-12)
+
+
+def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
+    """The example beam (10 lumps, 0.5 % damping, sensors at 0.25 m and the tip) carrying
+    three times its payload, 5 s hold: stable, the estimate — a tip mass of the full arm —
+    within 10 %, and the tip within 1 mrad of the target at the end (measured: 154.6 g
+    of payload for 162 g, 0.46 mrad)."""
+    arm = flexarm.load_arm(EXAMPLE)
+    share = arm.tip_mass - TIP
+    plant = arm.with_tip_mass(share + 3 * TIP)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
+    assert result.t[-1] - ctrl.horizon > 3.9
+    assert abs(result.payload_estimate - share - 3 * TIP) < 0.1 * 3 * TIP
+    assert result.payload_estimate == pytest.approx(
+        ctrl.reduction.full_tip_mass(ctrl.payload_estimate))
+    late = result.t > result.t[-1] - 1.0
+    assert np.abs(result.tip_error[late]).max() < 1e-3
