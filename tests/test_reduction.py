@@ -163,11 +163,13 @@ def test_run_log_of_a_reduced_design_holds_what_its_sensors_measured(tmp_path):
     assert sum(c.startswith("true_mass") for c in columns) == 10
 
 
-@pytest.mark.parametrize("preset", ["two-mass", EXAMPLE])
+@pytest.mark.parametrize("preset", [EXAMPLE])
 def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch):
-    """The stepwise intervals (those with friction events) jump over runs of quiet steps
-    with composed maps of 2^b steps: against single steps everywhere (the composed
-    tables switched off), the same events and the same trajectory to 1e-12 rad."""
+    """On a stiff arm (147 steps per sample) the stepwise intervals (those with friction
+    events) jump over runs of quiet steps with composed maps of 2^b steps: against single
+    steps everywhere (the composed tables switched off), the same events and the same
+    trajectory to 1e-12 rad."""
+    assert plant_steps(preset) >= 64
     import flexarm.sim.plant as plant
     from flexarm.sim import Sensors
 
@@ -182,6 +184,11 @@ def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch)
     assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
     assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-12)
     assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-12)
+
+
+def plant_steps(preset) -> int:
+    from flexarm.sim.plant import Plant
+    return Plant(flexarm.load_arm(preset)).tables(0.003).steps
 
 
 def test_adaptive_run_of_a_reduced_design_on_the_full_arm():

@@ -30,9 +30,9 @@ With the friction regime unchanged over the interval, its ``m`` steps are one af
 the end of every step is checked exactly with precomputed rows (the ``m`` step-end
 velocities, or drive torques, are linear in ``x``), with a margin. An interval that fails
 the check is integrated step by step, events located by :func:`first_root`, except that
-runs of steps without an event at their ends are jumped over with the maps of ``2^b``
-steps (:func:`_jump`; the same rows check them, from any state since the plant is
-time-invariant). Composing changes rounding only (about 1e-15 rad; 3e-13 rad over a 3 s
+on stiff arms (at least :data:`_MIN_JUMP_STEPS` steps per interval) runs of steps without
+an event at their ends are jumped over with the maps of ``2^b`` steps (:func:`_jump`;
+the same rows check them, from any state since the plant is time-invariant). Composing changes rounding only (about 1e-15 rad; 3e-13 rad over a 3 s
 run of a 10-lump beam with 74 friction events).
 """
 
@@ -57,6 +57,10 @@ MAX_STEPS_PER_INTERVAL = 20_000
 #: Friction events as logged by the kernels (code 0, 1, 2).
 EVENT_KINDS = ("stick", "slip+", "slip-")
 _MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
+#: Steps per interval from which the stepwise intervals jump over quiet steps
+#: (:func:`_jump`): stiff, many-lump arms. Below (the paper's arms: 12 steps of 0.25 ms)
+#: every step is taken, so their results stay those of single steps to the last bit.
+_MIN_JUMP_STEPS = 64
 
 #: What the kernels know of a plant for sample intervals of ``period``.
 PlantTables = namedtuple("PlantTables", [
@@ -517,6 +521,8 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
     if composed:
         p, q, rows_v, rv, p_st, rows_tau, pow_slip, pow_q, pow_stick = _compose(
             t_slip, s, t_stick, drive, steps)
+        if steps < _MIN_JUMP_STEPS:   # no jumps (see _MIN_JUMP_STEPS)
+            pow_slip, pow_q, pow_stick = pow_slip[:1], pow_q[:1], pow_stick[:1]
     else:
         p = rows_v = rows_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
