@@ -30,9 +30,11 @@ from ..control.discrete import DiscreteFilter
 from ..control.feedback import closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
-from ..control.sampled_loop import general_scheme_poles, minimum_phase_scheme_poles
+from ..control.design import check_plant
+from ..control.sampled_loop import GeneralSchemeLoop, minimum_phase_scheme_poles
 
-__all__ = ["design_report", "format_report", "payload_range", "stable_range"]
+__all__ = ["design_report", "format_report", "payload_range", "stable_range",
+           "tip_frequency_response", "spillover_figure"]
 
 
 def _pairs(values) -> list[list[float]]:
@@ -52,21 +54,50 @@ def _minimum_phase_poles(pd, rho: float) -> np.ndarray:
     return np.roots([pd.tau, 1.0, rho * pd.kp * pd.td, rho * pd.kp])
 
 
-def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 201) -> tuple[float, float]:
+def _contiguous(nominal: float, ok, *, span: float, points: int,
+                rtol: float) -> tuple[float, float, bool]:
+    """The interval around ``nominal`` where ``ok(mass)`` holds, within
+    ``[nominal/span, nominal·span]``: each side walked out on a log grid of ``points``
+    masses over the span until the first failing mass, then the boundary bisected in
+    ``log m`` to ``rtol`` relative. Returns ``(low, high, whole_span)``."""
+    half = max(1, (points - 1) // 2)
+    edges, whole = [], True
+    for sign in (-1.0, 1.0):
+        inside, outside = 0.0, None                    # log(mass/nominal)
+        for k in range(1, half + 1):
+            trial = sign * np.log(span) * k / half
+            if ok(nominal * np.exp(trial)):
+                inside = trial
+            else:
+                outside = trial
+                break
+        if outside is not None:
+            whole = False
+            while abs(outside - inside) > rtol:
+                middle = 0.5 * (inside + outside)
+                if ok(nominal * np.exp(middle)):
+                    inside = middle
+                else:
+                    outside = middle
+        edges.append(float(nominal * np.exp(inside)))
+    return edges[0], edges[1], whole
+
+
+def stable_range(arm: Arm, poles_for, *, span: float = 10.0, points: int = 41,
+                 rtol: float = 2e-3) -> tuple[float, float] | None:
     """Contiguous tip-mass interval around nominal over which ``poles_for(mass)`` are all
-    in the open left half-plane (log grid from ``m/span`` to ``m·span``)."""
-    nominal = arm.tip_mass
-    grid = nominal * np.logspace(-np.log10(span), np.log10(span), points)
-    centre = int(np.argmin(np.abs(grid - nominal)))
-    grid[centre] = nominal
-    if poles_for(nominal).real.max() >= 0:
-        return (float("nan"), float("nan"))
-    low = high = centre
-    while low > 0 and poles_for(grid[low - 1]).real.max() < 0:
-        low -= 1
-    while high < points - 1 and poles_for(grid[high + 1]).real.max() < 0:
-        high += 1
-    return float(grid[low]), float(grid[high])
+    in the open left half-plane, within ``[m/span, m·span]`` (``m`` the nominal tip mass),
+    located by :func:`_contiguous` (walk out on a grid of ``points``, bisect to ``rtol``).
+    ``None`` when the loop is not stable at the nominal tip mass itself.
+    """
+    def stable(mass: float) -> bool:
+        poles = poles_for(mass)
+        return bool(np.all(np.isfinite(poles)) and poles.real.max() < 0)
+
+    if not stable(arm.tip_mass):
+        return None
+    low, high, _ = _contiguous(arm.tip_mass, stable, span=span, points=points, rtol=rtol)
+    return low, high
 
 
 def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
@@ -74,9 +105,10 @@ def _slowest(poles: np.ndarray, count: int) -> np.ndarray:
 
 
 def payload_range(arm: Arm, poles_for, *, tolerance: float = 0.2, span: float = 10.0,
-                  points: int = 401) -> tuple[float, float, bool]:
+                  points: int = 41, rtol: float = 2e-3) -> tuple[float, float, bool]:
     """Contiguous tip-mass interval around nominal keeping the dominant poles within
-    ``tolerance``; scanned on a log grid from ``m/span`` to ``m·span``.
+    ``tolerance``, within ``[m/span, m·span]``, located by :func:`_contiguous` (walk out
+    on a grid of ``points``, bisect to ``rtol``).
 
     ``poles_for(mass)`` returns the closed-loop poles with the arm carrying ``mass``.
     Returns ``(low, high, whole_grid)``.
@@ -84,22 +116,14 @@ def payload_range(arm: Arm, poles_for, *, tolerance: float = 0.2, span: float = 
     nominal = arm.tip_mass
     reference = poles_for(nominal)
     dominant = _dominant(reference)
-    grid = nominal * np.logspace(-np.log10(span), np.log10(span), points)
-    centre = int(np.argmin(np.abs(grid - nominal)))
-    grid[centre] = nominal
 
     def ok(mass: float) -> bool:
         poles = poles_for(mass)
-        if np.any(poles.real >= 0):
+        if poles.size != reference.size or not np.all(np.isfinite(poles)) or np.any(poles.real >= 0):
             return False
         return bool(pole_deviation(poles, reference)[dominant].max() <= tolerance)
 
-    low = high = centre
-    while low > 0 and ok(grid[low - 1]):
-        low -= 1
-    while high < points - 1 and ok(grid[high + 1]):
-        high += 1
-    return float(grid[low]), float(grid[high]), bool(low == 0 and high == points - 1)
+    return _contiguous(nominal, ok, span=span, points=points, rtol=rtol)
 
 
 def design_report(arm: Arm, controller) -> dict:
@@ -126,6 +150,17 @@ def design_report(arm: Arm, controller) -> dict:
             "step_settling_time_s": float((outside[-1] + 1) * loop.period) if outside.size else 0.0,
         },
     }
+    reduction = getattr(controller, "reduction", None)
+    report["design_modes"] = arm.n if reduction is None else reduction.modes
+    report["design_model"] = {
+        "reduced": reduction is not None,
+        "sensor_positions_m": None if reduction is None else [float(x) for x in reduction.positions],
+        "measured_masses": (list(range(arm.n)) if reduction is None
+                            else [int(i) for i in reduction.indices]),
+        "masses_kg": [float(m) for m in controller.arm.beam.masses],
+        "natural_frequencies_rad_s": [float(w) for w in controller.arm.natural_frequencies()],
+        "tip_mass_offset_kg": 0.0 if reduction is None else float(reduction.tip_offset),
+    }
     retune_note = ""
     if general:
         gains = controller.feedback.gains
@@ -144,14 +179,26 @@ def design_report(arm: Arm, controller) -> dict:
             "retune": method,
         })
 
+        # a reduced design: the model's tip mass is the full arm's minus the offset; the
+        # loop that runs is the full arm measured at the model's points
+        model = controller.arm
+        offset = 0.0 if reduction is None else reduction.tip_offset
+        measurement = None if reduction is None else reduction.measurement
+
+        def on_model(mass, gains_for):
+            reduced = mass - offset
+            if reduced <= 0:   # no model of this arm: counted as outside every range
+                return np.array([np.inf + 0j])
+            return closed_loop_poles(model.with_tip_mass(reduced), gains_for(reduced))
+
         def retuned(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), controller.retuned_gains_for(mass))
+            return on_model(mass, controller.retuned_gains_for)
 
         def unadapted(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), gains)
+            return on_model(mass, lambda m: gains)
 
         def law(mass):
-            return closed_loop_poles(arm.with_tip_mass(mass), retune(arm, gains, mass, method="law"))
+            return on_model(mass, lambda m: retune(model, gains, m, method="law"))
 
         if method == "poles":
             retune_note = "pole placement keeps every pole exactly in the design model"
@@ -160,9 +207,35 @@ def design_report(arm: Arm, controller) -> dict:
                            "poles away from the nominal design's, on purpose: less current noise")
         design, ratio = loop, controller.outer_ratio
 
-        def sampled(mass, gains_for):
-            return general_scheme_poles(arm.with_tip_mass(mass), gains_for(mass), design=design,
-                                        outer_ratio=ratio)
+        # the scans run on the plant the feedback was tuned on (for a reduced design of a
+        # many-mass arm its CHECK_MODES-mode model, modes to ~2000 rad/s); the verdict at
+        # the nominal tip mass and the ends of the stable ranges on the full arm
+        scan, scan_measurement, scan_offset = ((arm, None, 0.0) if reduction is None
+                                               else check_plant(reduction))
+        loops: dict = {}
+
+        def loop_at(plant: Arm, mass: float, plant_measurement) -> GeneralSchemeLoop:
+            key = (id(plant), mass)
+            if key not in loops:
+                loops[key] = GeneralSchemeLoop(plant.with_tip_mass(mass), design=design,
+                                               outer_ratio=ratio,
+                                               model=None if reduction is None else model,
+                                               measurement=plant_measurement)
+            return loops[key]
+
+        def sampled(mass, gains_for, *, full=False):
+            reduced = mass - offset
+            if reduced <= 0 or mass - scan_offset <= 0:
+                return np.array([np.inf + 0j])
+            if full:
+                return loop_at(arm, mass, measurement).poles(gains_for(reduced))
+            return loop_at(scan, mass - scan_offset, scan_measurement).poles(gains_for(reduced))
+
+        def full_retuned(mass):
+            return sampled(mass, controller.retuned_gains_for, full=True)
+
+        def full_unadapted(mass):
+            return sampled(mass, lambda m: gains, full=True)
 
         def sampled_retuned(mass):
             return sampled(mass, controller.retuned_gains_for)
@@ -199,9 +272,22 @@ def design_report(arm: Arm, controller) -> dict:
             return minimum_phase_scheme_poles(arm.with_tip_mass(mass), design=loop,
                                               gc_filter=gc_filter, gain=arm.tip_mass,
                                               filter_alpha=alpha)
+
+        scan, full_retuned, full_unadapted = arm, sampled_retuned, sampled_unadapted
+    range_model = "design model (ideal inner loop, continuous time)"
+    if general and controller.feedback.tuning == "sampled":
+        # gains tuned on the loop that runs: their design-model poles mean nothing (they
+        # may even be unstable there), so the poles compared are those of the loop that runs
+        range_model = "loop that runs (the gains were tuned on it)"
+        retuned, unadapted = sampled_retuned, sampled_unadapted
+
+        def law(mass):
+            return sampled(mass, lambda m: retune(model, gains, m, method="law"))
+
     low, high, whole = payload_range(arm, retuned)
     ulow, uhigh, uwhole = payload_range(arm, unadapted)
     report["payload_range_kg"] = {
+        "model": range_model,
         "tolerance": 0.2,
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
         "retuned": [low, high],
@@ -212,15 +298,38 @@ def design_report(arm: Arm, controller) -> dict:
     if general:
         llow, lhigh, _ = payload_range(arm, law)
         report["payload_range_kg"]["law_35_36"] = [llow, lhigh]
-    nominal_sampled = sampled_retuned(arm.tip_mass)
-    report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, 2 * arm.n if general else 3))
+    nominal_sampled = full_retuned(arm.tip_mass)
+    shown = (2 * arm.n if reduction is None else 2 * reduction.modes + 4) if general else 3
+    report["sampled_data_poles"] = _pairs(_slowest(nominal_sampled, shown))
+    slowest = float(nominal_sampled.real.max())
+    report["running_loop"] = {
+        "stable": bool(np.all(np.isfinite(nominal_sampled)) and slowest < 0),
+        "slowest_real_part_per_s": slowest,
+    }
+    ranges = {name: stable_range(arm, poles_for)
+              for name, poles_for in (("retuned", sampled_retuned), ("unadapted", sampled_unadapted))}
+    ends = {name: None if ranges[name] is None else
+            [bool(full_for(m).real.max() < 0) for m in ranges[name]]
+            for name, full_for in (("retuned", full_retuned), ("unadapted", full_unadapted))}
     report["stable_payload_range_kg"] = {
         "model": "sampled-data loop with the inner loop, exact compensation, no friction",
+        "scan_plant_modes": scan.n,
+        "ends_stable_on_full_arm": ends,
         "scanned_kg": [arm.tip_mass / 10, arm.tip_mass * 10],
-        "retuned": list(stable_range(arm, sampled_retuned)),
-        "unadapted": list(stable_range(arm, sampled_unadapted)),
+        **{name: None if value is None else list(value) for name, value in ranges.items()},
     }
     return report
+
+
+def _design_model_line(report: dict) -> str:
+    model = report["design_model"]
+    if not model["reduced"]:
+        return f"design model: the full arm ({report['design_modes']} modes)"
+    return (f"design model: the first {report['design_modes']} of {len(report['masses_kg'])} modes "
+            f"({', '.join(f'{w:.5g}' for w in model['natural_frequencies_rad_s'])} rad/s), masses "
+            f"{', '.join(f'{m * 1e3:.4g} g' for m in model['masses_kg'])} at the sensors "
+            f"{', '.join(f'{x:.4g} m' for x in model['sensor_positions_m'])}; checked on the full "
+            "arm")
 
 
 def format_report(report: dict) -> str:
@@ -236,6 +345,7 @@ def format_report(report: dict) -> str:
         + ", ".join(f"{w:.5g}" for w in report["natural_frequencies_rad_s"]),
         f"tip zeros: {poles(report['tip_zeros'])}",
         f"minimum phase: {'yes' if report['minimum_phase'] else 'no'} -> scheme: {report['scheme']}",
+        _design_model_line(report),
         f"inner loop ({loop['period_s'] * 1e3:g} ms): A(z) = {loop['forward_A_z'][0]:.5g} "
         f"{loop['forward_A_z'][1]:+.5g} z^-1, B(z) = {loop['feedback_B_z'][0]:.5g} "
         f"{loop['feedback_B_z'][1]:+.5g} z^-1; step overshoot {100 * loop['step_overshoot']:.1f} %, "
@@ -247,17 +357,87 @@ def format_report(report: dict) -> str:
     rng = report["payload_range_kg"]
     lines.append(
         f"payload range keeping the dominant poles within {100 * rng['tolerance']:.0f} % "
-        f"(scanned {rng['scanned_kg'][0] * 1e3:.4g}-{rng['scanned_kg'][1] * 1e3:.4g} g): "
+        f"in the {rng['model'].split(' (')[0]} (scanned {rng['scanned_kg'][0] * 1e3:.4g}-{rng['scanned_kg'][1] * 1e3:.4g} g): "
         f"retuned ({report['retune']}) {rng['retuned'][0] * 1e3:.4g}-{rng['retuned'][1] * 1e3:.4g} g"
         + (" (whole scan)" if rng["retuned_whole_scan"] else "")
         + (f"; law (35)-(36) {rng['law_35_36'][0] * 1e3:.4g}-{rng['law_35_36'][1] * 1e3:.4g} g"
            if "law_35_36" in rng else "")
         + f"; not retuned {rng['unadapted'][0] * 1e3:.4g}-{rng['unadapted'][1] * 1e3:.4g} g")
+    running = report["running_loop"]
     lines.append("slowest poles of the loop that runs (sampled, inner loop included): "
-                 + poles(report["sampled_data_poles"]))
+                 + poles(report["sampled_data_poles"])
+                 + ("" if running["stable"] else " -- UNSTABLE"))
     stable = report["stable_payload_range_kg"]
-    lines.append(
-        f"payload range over which that loop is stable: retuned {stable['retuned'][0] * 1e3:.4g}-"
-        f"{stable['retuned'][1] * 1e3:.4g} g; not retuned {stable['unadapted'][0] * 1e3:.4g}-"
-        f"{stable['unadapted'][1] * 1e3:.4g} g")
+
+    def grams(values) -> str:
+        if values is None:
+            return "none (unstable at the nominal tip mass)"
+        return f"{values[0] * 1e3:.4g}-{values[1] * 1e3:.4g} g"
+
+    lines.append(f"payload range over which that loop is stable (scanned "
+                 f"{stable['scanned_kg'][0] * 1e3:.4g}-{stable['scanned_kg'][1] * 1e3:.4g} g): "
+                 f"retuned {grams(stable['retuned'])}; not retuned {grams(stable['unadapted'])}")
     return "\n".join(lines)
+
+
+def tip_frequency_response(arm: Arm, frequencies) -> np.ndarray:
+    """``g_n(jω) = C_n (−ω² I − M⁻¹EI·A)⁻¹ M⁻¹EI·B`` of (6) at ``frequencies`` [rad/s]
+    (complex), by one linear solve per frequency on the state-space model (no
+    polynomial, so it stays exact for 100 lumps)."""
+    a, b = arm.beam_matrices()
+    w = np.asarray(frequencies, dtype=float)
+    eye = np.eye(arm.n)
+    return np.array([np.linalg.solve(-(x**2) * eye - a, b)[-1] for x in w])
+
+
+def spillover_figure(arm: Arm, controller, report: dict):
+    """The full arm's and the design model's tip frequency responses ``|g_n(jω)|``, and
+    the closed-loop poles: the design model's (ideal inner loop) and those of the loop
+    that runs on the full arm (``report["sampled_data_poles"]`` and all of them)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..control.design import running_loop_poles
+
+    model = controller.arm
+    top = 1.5 * max(float(arm.natural_frequencies()[min(arm.n, model.n + 3) - 1]),
+                    np.pi / controller.motor_loop.design.period)
+    w = np.geomspace(0.3 * float(arm.natural_frequencies()[0]), top, 1500)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    left.loglog(w, np.abs(tip_frequency_response(arm, w)), label=f"full arm ({arm.n} modes)")
+    left.loglog(w, np.abs(tip_frequency_response(model, w)), "--",
+                label=f"design model ({model.n} modes)")
+    left.axvline(np.pi / controller.motor_loop.design.period, color="grey", lw=0.8, ls=":",
+                 label="inner-loop Nyquist")
+    left.set_xlabel("frequency ω [rad/s]")
+    left.set_ylabel("|θn/θm (jω)|")
+    left.set_title("tip frequency response (motor angle to tip angle)")
+    left.legend(loc="lower left")
+    full = running_loop_poles(controller)
+    full = full[np.abs(full) < 1.2 * top]
+    design = np.asarray(getattr(getattr(controller, "feedback", None), "poles",
+                                np.array([complex(*p) for p in report["closed_loop_poles"]])))
+    right.plot(full.real, full.imag, "x", label="loop that runs, full arm")
+    if isinstance(controller, GeneralController):
+        own = GeneralSchemeLoop(model, design=controller.motor_loop.design,
+                                outer_ratio=controller.outer_ratio).poles(controller.feedback.gains)
+        own = own[np.abs(own) < 1.2 * top]
+        right.plot(own.real, own.imag, "+", label="loop that runs, design model")
+    right.plot(design.real, design.imag, "o", mfc="none", label="design model, ideal inner loop")
+    right.axvline(0.0, color="black", lw=0.8)
+    left_edge = -40.0
+    right.set_xlim(left_edge, max(10.0, 1.2 * float(np.max(design.real)), 1.2 * float(full.real.max())))
+    hidden = int(np.count_nonzero(full.real < left_edge))
+    if hidden:
+        right.text(0.02, 0.02, f"{hidden} faster poles of the loop that runs off the left edge",
+                   transform=right.transAxes, fontsize=8)
+    right.set_xlabel("real part [1/s]")
+    right.set_ylabel("imaginary part [rad/s]")
+    right.set_title("closed-loop poles")
+    right.legend(loc="upper left")
+    fig.suptitle(f"{arm.name}: design on {model.n} of {arm.n} modes, checked on all")
+    fig.tight_layout()
+    return fig
+

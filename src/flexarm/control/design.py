@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
 from ..adapt.supervisor import SupervisorSettings, adaptation_options
 from ..determinism import one_blas_thread
-from ..errors import DesignError, describe, positive_number
+from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
+from ..model.geometry import radius_from_identified
+from ..model.reduction import ReducedModel, design_mode_count, measurement_points, reduce_arm
+from .motor_loop_design import loop_bandwidth
+from .discrete import DiscreteFilter
 from .feedback import closed_loop_poles, lqr_design
-from .sampled_loop import tune_on_sampled_loop
+from .sampled_loop import general_scheme_poles, minimum_phase_scheme_poles, tune_on_sampled_loop
 from .general import GENERAL_RETUNE_METHODS, GeneralController
 from .guard import SafetySettings
 from .measurement_filter import MeasurementFilter
@@ -18,10 +24,14 @@ from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 
-__all__ = ["build_controller", "CONTROLLER_KINDS"]
+__all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
 
 CONTROLLER_KINDS = ("nominal", "adaptive")
-FEEDBACK_KINDS = ("lqr", "sampled")
+FEEDBACK_KINDS = ("auto", "lqr", "sampled")
+#: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
+#: (13)-(14) is kept as it is (``feedback="auto"``): a pole slower than ``-1/s`` decays
+#: by less than ``e`` per second, so a hold of a few seconds does not show it settle.
+STABILITY_MARGIN = 1.0
 
 
 @one_blas_thread
@@ -38,7 +48,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      max_identification_time: float = 0.3,
                      supervisor: SupervisorSettings | None = None,
                      adaptation: str = "four-phase",
-                     safety: SafetySettings | None = None):
+                     safety: SafetySettings | None = None, design_modes: int | None = None,
+                     sensor_positions=None):
     """Design a controller for the *nominal* ``arm``.
 
     Parameters
@@ -123,9 +134,12 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         sampled loop at the switch: 0.2–1 s of computation, for simulation studies).
     feedback
         General scheme: ``"lqr"`` (the paper's (13)–(14), designed for an ideal inner
-        loop) or ``"sampled"`` (the LQR gains re-tuned so that the loop that runs — inner
+        loop), ``"sampled"`` (the LQR gains re-tuned so that the loop that runs — inner
         loop, outer sampling, (17) — has its poles near the LQR design's;
-        :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`).
+        :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`) or ``"auto"``
+        (default): the LQR when the loop that runs with its gains has every pole at
+        ``Re ≤ −STABILITY_MARGIN`` (1/s; true of the paper's two-mass arm, whose
+        reproduction is kept), the re-tuned gains otherwise.
     max_identification_time
         General scheme: if (18) is not consistent this long after the motion starts,
         the estimate is rejected and the nominal tuning kept [s].
@@ -141,6 +155,22 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         (:class:`~flexarm.control.guard.SafetySettings`); ``None``: the defaults. Its
         ``mass_range`` goes to the payload estimator.
 
+    design_modes
+        ``k``: design on the reduced model of the first ``k`` modes
+        (:func:`~flexarm.model.reduction.reduce_arm`: ``k`` of the arm's mass points, the
+        tip last, static gain kept) and check the loop that runs on the full arm. Default:
+        the number of clamped modes below the inner loop's -3 dB bandwidth
+        (:func:`~flexarm.control.motor_loop_design.loop_bandwidth`; 139 rad/s for the
+        paper's loop), for arms with more modes than that whose radii are known
+        (geometry, distributed beams); otherwise the full arm (the paper's presets, all of
+        whose modes are below it). The controller then takes the angles at the reduced
+        model's points (``controller.reduction``), and :func:`flexarm.simulate` measures
+        the full arm there.
+    sensor_positions
+        Radii [m] of the reduced model's points (where the beam angles are measured), each
+        that of a mass of the arm, the tip last; default: the masses nearest
+        ``j·L/k``, ``j = 1 … k``.
+
     Arguments left at ``None`` take the arm's ``controller_options`` (an arm file's
     ``[controller]`` section), then the defaults above.
 
@@ -148,6 +178,14 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     -------
     MinimumPhaseController or GeneralController
         Section 4.1 for minimum-phase arms, section 4.2 otherwise.
+
+    Raises
+    ------
+    DesignError
+        On invalid options, and when the loop that runs (:func:`running_loop_poles`:
+        the exact sampled-data loop of the nominal arm, inner loop and outer sampling
+        included) is not stable: the message gives its slowest poles and what to
+        change.
     """
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
@@ -158,11 +196,14 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     options = arm.controller_options
     estimator = options.get("estimator") if estimator is None else estimator
     retune = options.get("retune") if retune is None else retune
-    feedback = options.get("feedback", "lqr") if feedback is None else feedback
+    feedback = options.get("feedback", "auto") if feedback is None else feedback
     transition = options.get("transition") if transition is None else transition
     state_weight = options.get("state_weight") if state_weight is None else state_weight
     input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
-    general = not arm.is_minimum_phase()
+    design_modes = options.get("design_modes") if design_modes is None else design_modes
+    sensor_positions = (options.get("sensor_positions") if sensor_positions is None
+                        else sensor_positions)
+    general = not arm.is_minimum_phase()  # from the full model's tip zeros
     if estimator is None:
         estimator = "double-integration"
     if estimator not in ESTIMATOR_METHODS:
@@ -186,6 +227,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         supervisor = (single["supervisor"] if supervisor is None
                       else dataclasses.replace(supervisor, adaptation=adaptation))
         release_after = single["release_after"] if release_after is None else release_after
+    reduction = _reduction(arm, motor_loop, design_modes, sensor_positions) if general else None
+    full = arm
+    if reduction is not None:
+        arm = reduction.arm
     loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
     if measurement_filter == "auto":
         measurement_filter = None if general else 100.0
@@ -200,7 +245,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         noise_budget = positive_number("noise_budget", noise_budget, error=DesignError,
                                        unit="(fraction of the current limit)")
     if general:
-        return _general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
+        return _checked(_general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
                         settle_time=settle_time, estimator=estimator, release_after=release_after,
                         transition=transition, state_weight=state_weight,
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
@@ -208,7 +253,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         max_identification_time=max_identification_time, supervisor=supervisor,
                         safety=safety, estimation={"regression": regression,
                                                    "max_uncertainty": max_uncertainty},
-                        measurement_filter=measurement_filter)
+                        measurement_filter=measurement_filter, reduction=reduction), reduction)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
     payload = None
@@ -221,11 +266,122 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         alpha = MeasurementFilter(measurement_filter, period=loop.period, n=arm.n).alpha
         pd = PAPER_TIP_PD if alpha is None else tip_pd_for_filter(
             arm, PAPER_TIP_PD, design=motor_loop, filter_alpha=alpha, period=loop.period)
-    return MinimumPhaseController(arm, profile, loop, pd=pd, adaptive=controller == "adaptive",
-                                  estimator=payload, settle_time=settle_time, safety=safety,
-                                  measurement_filter=measurement_filter,
-                                  noise_budget=None if noise_budget is None
-                                  else noise_budget * arm.motor.current_limit)
+    return _checked(MinimumPhaseController(arm, profile, loop, pd=pd,
+                                           adaptive=controller == "adaptive", estimator=payload,
+                                           settle_time=settle_time, safety=safety,
+                                           measurement_filter=measurement_filter,
+                                           noise_budget=None if noise_budget is None
+                                           else noise_budget * arm.motor.current_limit), None)
+
+
+def _reduction(arm: Arm, motor_loop: MotorLoopDesign, design_modes, sensor_positions):
+    """The :class:`~flexarm.model.reduction.ReducedModel` to design on, or ``None``."""
+    if design_modes is None and sensor_positions is None:
+        if radius_from_identified(arm.beam) is None:
+            return None
+        design_modes = design_mode_count(arm, loop_bandwidth(motor_loop, arm))
+        if design_modes == arm.n:
+            return None
+    elif design_modes is None:
+        design_modes = int(np.size(sensor_positions))
+    try:
+        reduced = reduce_arm(arm, design_modes, sensor_positions)
+    except ModelError as exc:
+        raise DesignError(str(exc)) from None
+    return None if reduced.arm is arm else reduced
+
+
+#: Modes of the plant a reduced design is tuned on (:func:`check_plant`): 8 reach
+#: ~2000 rad/s on the example beams, far above the outer loop's Nyquist frequency.
+CHECK_MODES = 8
+
+
+def check_plant(reduction: ReducedModel) -> tuple[Arm, np.ndarray, float]:
+    """``(plant, C, offset)``: the arm a reduced design's feedback is tuned on, how the
+    controller measures it, and ``full tip mass − plant tip mass`` [kg] — the full arm
+    if it has at most :data:`CHECK_MODES` masses, else its reduced model of that many
+    modes (:func:`~flexarm.model.reduction.reduce_arm`) whose points include the
+    sensors', with the full arm's beam damping."""
+    full = reduction.full
+    if full.n <= CHECK_MODES:
+        return full, reduction.measurement, 0.0
+    x = radius_from_identified(full.beam)
+    points = np.union1d(measurement_points(full, CHECK_MODES), reduction.indices)
+    try:
+        check = reduce_arm(full, points.size, x[points])
+    except ModelError:
+        return full, reduction.measurement, 0.0
+    measurement = np.zeros((reduction.modes, points.size))
+    measurement[np.arange(reduction.modes), np.searchsorted(points, reduction.indices)] = 1.0
+    plant = dataclasses.replace(check.arm, beam=dataclasses.replace(
+        check.arm.beam, damping=full.beam.damping))    # the plant's damping, as given
+    return plant, measurement, check.tip_offset
+
+
+def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | None = None):
+    """Poles [1/s] of the loop that runs: ``controller`` (its nominal tuning) regulating
+    ``arm`` (default: the controller's own, nominal arm) to rest.
+
+    The exact linear sampled-data model of :mod:`~flexarm.control.sampled_loop` (inner
+    loop of Fig. 3 with its one-sample delay, outer loop held between its samples,
+    velocities by (17), no Coulomb friction), as equivalent continuous poles.
+
+    Parameters
+    ----------
+    controller
+        A :class:`GeneralController` or :class:`MinimumPhaseController`; one designed on
+        a reduced model (``controller.reduction``) measures the plant at its points.
+    arm
+        The plant; default ``controller.arm``, or the full arm of a reduced design.
+    tip_mass
+        Run the plant with this tip mass [kg] instead of its own (the controller's
+        gains and tip-mass model stay nominal).
+    """
+    reduction = getattr(controller, "reduction", None)
+    if arm is None:
+        arm = controller.arm if reduction is None else reduction.full
+    plant = arm if tip_mass is None else arm.with_tip_mass(tip_mass)
+    design = controller.motor_loop.design
+    if isinstance(controller, GeneralController):
+        return general_scheme_poles(
+            plant, controller.feedback.gains, design=design, outer_ratio=controller.outer_ratio,
+            model=None if reduction is None else controller.arm,
+            measurement=None if reduction is None else reduction.measurement)
+    return minimum_phase_scheme_poles(plant, design=design,
+                                      gc_filter=DiscreteFilter.from_tf(controller.gc),
+                                      gain=controller.arm.tip_mass,
+                                      filter_alpha=controller.measurement_filter.alpha)
+
+
+def _slowest_text(poles) -> str:
+    slow = poles[np.argsort(-poles.real)][:4]
+    return ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" for p in slow)
+
+
+def _checked(controller, reduction):
+    """``controller`` (with its ``reduction``, ``None`` for a full-model design) if the
+    loop that runs on the nominal (full) arm is stable, else a :class:`DesignError`
+    saying what to change."""
+    controller.reduction = reduction
+    poles = running_loop_poles(controller)
+    if np.all(np.isfinite(poles)) and poles.real.max() < 0.0:
+        return controller
+    arm = controller.arm if reduction is None else reduction.full
+    if isinstance(controller, GeneralController):
+        modes = arm.n if reduction is None else reduction.modes
+        advice = ("a feedback of lower bandwidth (a larger input_weight R2, or a smaller "
+                  "state_weight R1), a faster inner loop (motor_loop), or another number of "
+                  f"design modes (design_modes; this design used {modes} of the arm's {arm.n})")
+        what = (f"the feedback ({'LQR (13)-(14)' if controller.feedback.tuning == 'lqr' else 'LQR re-tuned on the sampled loop'})")
+    else:
+        advice = ("a tip PD of lower gain (pd), a faster inner loop (motor_loop), or a "
+                  "general-scheme design")
+        what = "the tip PD (27) with law (7)"
+    raise DesignError(
+        f"arm {arm.name!r}: no stable design found: with {what} the loop that runs "
+        f"(inner loop, delay, outer sampling) is unstable on the nominal arm "
+        f"({arm.tip_mass * 1e3:.4g} g tip mass), slowest poles {_slowest_text(poles)} 1/s; "
+        f"expected every pole at Re < 0. Change: {advice}")
 
 
 def default_state_weight(n: int):
@@ -239,16 +395,25 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
              transition: float | None, state_weight, input_weight: float, outer_ratio: int,
              retune: str, feedback: str, max_identification_time: float,
              supervisor: SupervisorSettings | None, safety: SafetySettings,
-             estimation: dict, measurement_filter: float | None) -> GeneralController:
+             estimation: dict, measurement_filter: float | None,
+             reduction: ReducedModel | None) -> GeneralController:
     transition = maneuver.duration / 3.0 if transition is None else transition
     profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
                                     transition=transition, start=start, initial=initial_angle)
     weights = default_state_weight(arm.n) if state_weight is None else state_weight
     lqr = lqr_design(arm, weights, input_weight)
     design = lqr
+    check = {} if reduction is None else dict(zip(("plant", "measurement"),
+                                                   check_plant(reduction)[:2]))
+    if feedback == "auto":
+        running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
+                                       outer_ratio=outer_ratio,
+                                       model=arm if check else None,
+                                       measurement=check.get("measurement"))
+        feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
     if feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
-                                     outer_ratio=outer_ratio)
+                                     outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
         design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
                                      tuning="sampled")
     payload = None

@@ -78,7 +78,10 @@ class SimulationResult:
     events
         Friction transitions ``(time, "stick" | "slip+" | "slip-")``.
     payload_estimate
-        The controller's ``payload_estimate`` at the end of the run [kg], or ``None``.
+        The controller's ``payload_estimate`` at the end of the run [kg], or ``None``: the
+        tip mass of the simulated arm it implies (for a controller designed on a reduced
+        model, its estimate of the model's tip mass plus
+        :attr:`~flexarm.model.reduction.ReducedModel.tip_offset`).
     payload_estimate_std
         Its standard deviation from the fit (``payload_estimate_std``) [kg], or ``None``.
     controller_events
@@ -268,14 +271,17 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
     state = plant.initial_state(initial_motor_angle)
     steps = int(round(duration / period))
     n = arm.n
-    draws = sensors.draws(rng, steps + 1, n)
-    injector = FaultInjector(faults, n=n, period=period, steps=steps, seed=seed)
+    indices = _measured_masses(arm, controller)
+    measured = indices.size
+    draws = sensors.draws(rng, steps + 1, measured)
+    injector = FaultInjector(faults, n=measured, period=period, steps=steps, seed=seed)
     clock = np.arange(steps + 1) * period  # the instants the controller believes it samples at
     run = _Run(arm=arm, plant=plant, tables=plant.tables(period), period=period, steps=steps,
-               sensors=sensors.parameters(n), draws=draws, injector=injector, clock=clock,
+               sensors=sensors.parameters(measured, indices), draws=draws, injector=injector,
+               clock=clock,
                times=injector.times if injector.jitter is not None else clock,
                x=state.x.copy(), regime=np.array([state.mode, state.direction], dtype=np.int64),
-               out=_outputs(steps, n, len(getattr(controller, "SIGNALS", ()))),
+               out=_outputs(steps, n, measured, len(getattr(controller, "SIGNALS", ()))),
                events=np.empty((16 * steps + 64, 2)), event_count=np.zeros(1, dtype=np.int64),
                max_step=max_step)
     controller.reset()
@@ -290,7 +296,7 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         measured_motor_angle=out.measured_motor, measured_mass_angles=out.measured_masses,
         current=out.applied, current_command=out.command, stuck=out.stuck, signals=signals,
         events=tuple(friction_events(run.events, int(run.event_count[0]))),
-        payload_estimate=getattr(controller, "payload_estimate", None),
+        payload_estimate=_tip_mass_estimate(controller),
         payload_estimate_std=getattr(controller, "payload_estimate_std", None),
         controller_events=tuple(event if isinstance(event, tuple) else tuple(event)
                                 for event in getattr(controller, "events", ())),
@@ -306,10 +312,32 @@ Outputs = namedtuple("Outputs", [
     "stuck", "signals"])
 
 
-def _outputs(steps: int, n: int, signals: int) -> Outputs:
+def _measured_masses(arm: Arm, controller) -> np.ndarray:
+    """The plant's masses whose angles the controller takes: all of them, or those of the
+    points of its reduced design model (``controller.reduction``,
+    :class:`~flexarm.model.reduction.ReducedModel`)."""
+    reduction = getattr(controller, "reduction", None)
+    if reduction is None:
+        return np.arange(arm.n)
+    if reduction.full.n != arm.n:
+        raise SimulationError(f"arm: the controller measures masses {reduction.indices.tolist()} "
+                              f"of a {reduction.full.n}-mass arm, got an arm of {arm.n} masses")
+    return np.asarray(reduction.indices, dtype=np.int64)
+
+
+def _tip_mass_estimate(controller) -> float | None:
+    """The controller's estimate as a tip mass of the simulated (full) arm [kg]."""
+    estimate = getattr(controller, "payload_estimate", None)
+    reduction = getattr(controller, "reduction", None)
+    if estimate is None or reduction is None:
+        return estimate
+    return reduction.full_tip_mass(estimate)
+
+
+def _outputs(steps: int, n: int, measured: int, signals: int) -> Outputs:
     size = steps + 1
     return Outputs(motor=np.empty(size), velocity=np.empty(size), masses=np.empty((size, n)),
-                   measured_motor=np.empty(size), measured_masses=np.empty((size, n)),
+                   measured_motor=np.empty(size), measured_masses=np.empty((size, measured)),
                    applied=np.empty(size), command=np.empty(size),
                    stuck=np.empty(size, dtype=np.bool_), signals=np.empty((size, max(signals, 1))))
 
@@ -392,7 +420,7 @@ def _sample(out, k, x, regime, sensors, draws, table, channels, fault_state, fau
     if table.shape[0]:
         sensor_faults(table, channels, fault_state, fault_draws, t, values)
     out.measured_motor[k] = values[0]
-    for i in range(n):
+    for i in range(out.measured_masses.shape[1]):
         out.measured_masses[k, i] = values[1 + i]
 
 
@@ -411,7 +439,7 @@ def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, 
     """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel;
     returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
     steps = times.size - 1
-    n = out.masses.shape[1]
+    n = out.measured_masses.shape[1]
     values = np.empty(n + 1)
     signal_index = part(d, D_SIGNALS)
     own = part(s, S_OWN)
@@ -453,7 +481,7 @@ def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, 
 
 def _run_python(run: _Run, controller) -> dict:
     """The same loop around a controller that is a Python object."""
-    steps, n = run.steps, run.arm.n
+    steps, n = run.steps, run.out.measured_masses.shape[1]
     out = run.out
     inj = run.injector
     table = inj.table[:inj.sensor_count]
