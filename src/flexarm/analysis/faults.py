@@ -113,6 +113,10 @@ def summarise_events(events) -> str:
             parts.append(f"fell back to {target} at {t:.3f} s")
         elif kind == "estimate-released":
             parts.append(f"estimate {detail.split(';', 1)[0]} at {t:.3f} s")
+        elif kind == "estimate-refined":
+            parts.append(f"refined to {detail.split(';', 1)[0]} at {t:.3f} s")
+        elif kind == "gain-limited":
+            parts.append(f"gain limited by the sensor noise at {t:.3f} s")
         elif kind == "estimate-rejected":
             parts.append(f"estimate rejected at {t:.3f} s ({detail})")
     failures = sum(1 for e in events if e[1] == "non-finite-output")
