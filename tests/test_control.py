@@ -23,7 +23,7 @@ def test_gc_is_the_tustin_image_of_the_analog_pd_27():
     b = np.asarray(gc.num[0][0], float)
     a = np.asarray(gc.den[0][0], float)
     assert_allclose([b[0] / a[0], -b[1] / b[0], -a[1] / a[0]], [3281.25, 0.987, 0.74], rtol=1e-9)
-    # the analog design behind (27), docs/reading-the-paper.md §3
+    # the analog design behind (27), docs/paper-notes.md §3
     assert_allclose([PAPER_TIP_PD.kp, PAPER_TIP_PD.td, PAPER_TIP_PD.tau],
                     [164.1, 0.229, 0.010], rtol=4e-3)
     # independent check of the Tustin map with scipy

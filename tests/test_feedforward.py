@@ -205,7 +205,7 @@ def test_validation(two_mass, profile):
 
 @pytest.fixture(scope="module")
 def three_mass(two_mass):
-    """A 3-mass cantilever chain (masses at l, 2l, 3l; docs/reading-the-paper.md §1 compliance)."""
+    """A 3-mass cantilever chain (masses at l, 2l, 3l; docs/paper-notes.md §1 compliance)."""
     from flexarm.model.arm import Arm, Beam
 
     x = np.array([1.0, 2.0, 3.0]) * 0.1524

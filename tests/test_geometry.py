@@ -1,6 +1,6 @@
 """Beam matrices from geometry (flexarm.model.geometry) against the paper and physics.
 
-Paper: (23)–(24) single mass, (28)–(29) two masses; docs/reading-the-paper.md §1 (geometry). The
+Paper: (23)–(24) single mass, (28)–(29) two masses; docs/paper-notes.md §1 (geometry). The
 distributed beam is checked against the exact Euler–Bernoulli clamped-free frequencies.
 Tolerances are stated at each check.
 """
@@ -95,7 +95,7 @@ def eb_roots_by_determinant(mu, count, top=14.0, step=1e-3):
 def test_two_masses_at_l_and_2l_reproduce_29_and_28():
     ei, l = 1.7, 0.23  # arbitrary: the structure does not depend on them
     beam = beam_from_geometry(ei, [l, 2 * l], [0.3, 0.1])
-    # (29): EI·A ∝ [[−96, 60], [15, −12]]; docs/reading-the-paper.md §1. Exact: EI·A = EI/(7l³)·that.
+    # (29): EI·A ∝ [[−96, 60], [15, −12]]; docs/paper-notes.md §1. Exact: EI·A = EI/(7l³)·that.
     assert_allclose(beam.stiffness / beam.stiffness[0, 0],
                     np.array([[-96, 60], [15, -12]]) / -96, rtol=1e-6)
     assert_allclose(beam.stiffness, ei / (7 * l**3) * np.array([[-96, 60], [15, -12]]), rtol=1e-9)
@@ -109,7 +109,7 @@ def test_two_mass_preset_is_geometric_with_l_about_6_inches(two_mass):
     # H = (x²)ᵀ EI·A with x = (l, 2l): H1 = l²(A11 + 4 A21) fixes l; (29) fixes EI.
     l = math.sqrt(preset.coupling[0] / (a[0, 0] + 4 * a[1, 0]))
     ei = -7 * l**3 * a[0, 0] / 96
-    assert l / 0.0254 == pytest.approx(6.05, abs=0.01)  # docs/reading-the-paper.md §1: l ≈ 6 in
+    assert l / 0.0254 == pytest.approx(6.05, abs=0.01)  # docs/paper-notes.md §1: l ≈ 6 in
     beam = beam_from_geometry(ei, [l, 2 * l], preset.masses)
     # The printed (28)–(29) are exactly proportional to the geometric ones (1e-9).
     assert_allclose(beam.stiffness, a, rtol=1e-9)

@@ -57,7 +57,7 @@ def test_tip_zeros_agree_with_python_control(two_mass):
 def test_rigid_rotation_stresses_nothing(name):
     arm = flexarm.load_arm(name)
     beam = arm.beam
-    # B = -A·1 (docs/reading-the-paper.md §1) and H·1 + h_{n+1} = 0, to the paper's printed digits
+    # B = -A·1 (docs/paper-notes.md §1) and H·1 + h_{n+1} = 0, to the paper's printed digits
     assert_allclose(beam.input, -beam.stiffness.sum(axis=1), rtol=1e-6)
     assert abs(beam.coupling.sum() + beam.coupling_motor) < 1e-6
 

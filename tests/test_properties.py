@@ -73,7 +73,7 @@ def geometries(draw, max_n: int = 6):
 
 
 def _compliance(ei: float, x: np.ndarray) -> np.ndarray:
-    """``c_ij = x_i²(3x_j − x_i)/(6EI)`` for ``x_i ≤ x_j`` (docs/reading-the-paper.md §1), symmetric."""
+    """``c_ij = x_i²(3x_j − x_i)/(6EI)`` for ``x_i ≤ x_j`` (docs/paper-notes.md §1), symmetric."""
     lo = np.minimum.outer(x, x)
     hi = np.maximum.outer(x, x)
     return lo**2 * (3.0 * hi - lo) / (6.0 * ei)
@@ -96,7 +96,7 @@ def _tip_held_lambdas(arm: Arm) -> np.ndarray:
 @_settings(60)
 @given(geometries())
 def test_geometry_gives_rigid_rotation_invariants(geometry):
-    """B = −A·1 and H·1 + h_{n+1} = 0 (a rigid rotation stresses nothing, docs/reading-the-paper.md §1),
+    """B = −A·1 and H·1 + h_{n+1} = 0 (a rigid rotation stresses nothing, docs/paper-notes.md §1),
     EI·A = −X⁻¹ c⁻¹ X from the compliance formula, and none of A, B, H, h depends on the
     masses."""
     ei, x, m = geometry
@@ -150,7 +150,7 @@ def test_natural_frequencies_are_real_positive_and_match_generalised_eigh(geomet
 @given(geometries())
 def test_tip_zeros_are_n_minus_1_pairs_symmetric_about_the_imaginary_axis(geometry):
     """The tip transfer function (6) has only even powers of s (undamped chain), so its
-    zeros come in pairs z, −z: n − 1 pairs (docs/reading-the-paper.md §1). For a cantilever they are
+    zeros come in pairs z, −z: n − 1 pairs (docs/paper-notes.md §1). For a cantilever they are
     real, ±b with b > 0, so every n ≥ 2 arm is non-minimum phase. Checked on
     tip_zeros(), on the roots of the transfer function's numerator (python-control
     object), and against the independent zero dynamics (tip held fixed)."""
@@ -201,7 +201,7 @@ def test_two_mass_preset_has_one_symmetric_real_zero_pair():
 def test_with_tip_mass_changes_only_the_tip_mass(geometry, log_m1, log_m2):
     """with_tip_mass(m) returns a new arm that differs only in the tip mass (bit for bit),
     leaves the original untouched, keeps the tip zeros (their numerator has no m_n,
-    docs/reading-the-paper.md §4; rtol 1e-8) and lowers every frequency when the tip gets heavier
+    docs/paper-notes.md §4; rtol 1e-8) and lowers every frequency when the tip gets heavier
     (Rayleigh monotonicity; rtol 1e-10)."""
     ei, x, m = geometry
     arm = _arm(beam_from_geometry(ei, x, m))

@@ -74,7 +74,7 @@ def test_the_readme_python_blocks_run_and_say_what_they_get(tmp_path, monkeypatc
 
 
 def test_the_repository_cites_only_its_own_files():
-    """The reading of the paper lives in docs/reading-the-paper.md; nothing cites notes
+    """The reading of the paper lives in docs/paper-notes.md; nothing cites notes
     kept outside the repository."""
     outside = re.compile(r"PAPER-NOTES|\.\./shared")
     files = [ROOT / "README.md", *ROOT.glob("docs/*.md"), *ROOT.glob("src/**/*.py"),
@@ -82,7 +82,7 @@ def test_the_repository_cites_only_its_own_files():
     cited = [str(p.relative_to(ROOT)) for p in files
              if p.is_file() and p.name != "test_readme.py" and outside.search(p.read_text())]
     assert cited == []
-    assert (ROOT / "docs" / "reading-the-paper.md").is_file()
+    assert (ROOT / "docs" / "paper-notes.md").is_file()
 
 
 @pytest.mark.slow

@@ -10,7 +10,7 @@ payload-dependent quantity is the gain ``m̂_n`` (with EI folded in, as in (24))
 adaptive controller of Fig. 10 runs the first ``release_after`` seconds of the motion
 with the nominal ``m̂_n`` while (19) estimates the tip mass, then retunes ``m̂_n`` to the
 estimate (5.2.1). For the single-mass arm (24), (7) is ``θmr = η/2362.5 + θ1``
-(docs/reading-the-paper.md §3: (26) is misprinted).
+(docs/paper-notes.md §3: (26) is misprinted).
 
 ``Gc(z)`` is the Tustin image of the analog lead ``Kp (1 + Td s)/(1 + τ s)``; the
 defaults are the analog values whose Tustin image at 3 ms is the paper's (27),

@@ -193,7 +193,7 @@ class Beam:
 
     Notes
     -----
-    Two identities hold for every beam clamped to the hub (docs/reading-the-paper.md §1):
+    Two identities hold for every beam clamped to the hub (docs/paper-notes.md §1):
 
     * ``EI·B = −EI·A·1`` — a rigid rotation (``Θ = θm·1``) stresses nothing, so each
       row of ``EI·A`` sums to minus the matching entry of ``EI·B``;

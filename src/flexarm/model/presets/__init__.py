@@ -2,7 +2,7 @@
 
 ``single-mass.toml`` is section 6.1 in the paper's units; ``two-mass.toml`` is section
 6.2, with 54 g masses and ``EI·A``, ``EI·B`` of (29) scaled by ``0.054/0.12136`` to keep
-``M⁻¹·EI·A`` exactly as printed (docs/reading-the-paper.md §5).
+``M⁻¹·EI·A`` exactly as printed (docs/paper-notes.md §5).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from ..arm_file import read_arm_file
 
 __all__ = ["PRESETS", "LBF_IN", "load_arm", "paper_motor"]
 
-LBF_IN = 4.4482216152605 * 0.0254  # N·m per lbf·in, exactly (docs/reading-the-paper.md §5: 0.1129848)
+LBF_IN = 4.4482216152605 * 0.0254  # N·m per lbf·in, exactly (docs/paper-notes.md §5: 0.1129848)
 
 PRESETS = MappingProxyType({"single-mass": "single-mass.toml", "two-mass": "two-mass.toml"})
 
