@@ -56,6 +56,9 @@ def test_presets_are_shipped_as_arm_files():
      r"\[motor\] inertai: unknown key"),
     (lambda t: t.replace('inertia = "6.24693e-4 kg*m^2"\n', ''), ModelError, r"\[motor\] inertia: missing"),
     (lambda t: t.replace('[maneuver]', '[maneuvre]'), ModelError, "top level\\] maneuvre: unknown key"),
+    (lambda t: t.replace('masses = ["54 g"]', 'masses = ["54 g"]\ndampin = 0.01'), ModelError,
+     r"\[beam\] dampin: unknown key for the identified form; expected one of coupling, "
+     r"coupling_motor, damping, input, masses, stiffness"),
     (lambda t: t.replace('stiffness = [["-2362.5 g/s^2"]]', 'stiffness = ["-2362.5 g/s^2"]'), ModelError,
      r"\[beam\] stiffness: expected a list of rows"),
     (lambda t: t.replace('input = ["2362.5 g/s^2"]', 'input = ["2362.5 g/s^2", "1 N/m"]'), ModelError,

@@ -315,7 +315,7 @@ def _parse_beam(beam: dict) -> Beam:
 
 
 def _parse_undamped_beam(beam: dict, form: str, units: dict) -> Beam:
-    _check_keys(beam, units, "beam", form=form)
+    _check_keys(beam, [*units, "damping"], "beam", form=form)   # (damping taken out above)
     if form == "identified":
         masses = _vector(beam, "masses", "kg", "beam")
         stiffness = _matrix(beam, "stiffness", "N/m", "beam")
