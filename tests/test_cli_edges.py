@@ -80,17 +80,28 @@ def test_a_payload_far_from_nominal_runs_with_a_warning_and_says_why_it_did_not_
     assert len(declined) == 1 and "declined at" in declined[0] and "nominal tuning kept" in declined[0]
 
 
+def test_simulate_says_how_it_adapted(workdir, capsys):
+    """At 3 mrad and 142 g the run is released, refined and gain-limited; each is a line."""
+    assert main(["simulate", "single-mass", "--payload", "142g", "--noise", "3mrad"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("adaptation")]
+    kinds = [line.split()[1] for line in lines]
+    assert kinds[0] == "released" and "refined" in kinds and "gain" in kinds, lines
+    limited = next(line for line in lines if line.split()[1] == "gain")
+    assert "m̂_n retuned to" in limited and "more than the 2.4 A allowed" in limited
+
+
 def test_a_light_payload_warns_too(workdir, capsys):
     assert main(["simulate", "single-mass", "--payload", "2 g", "--controller", "nominal"]) == 0
     err = capsys.readouterr().err
     assert "flexarm: warning: --payload: 2 g is 1/27 of the single-mass arm's nominal tip mass" in err
 
 
-def test_a_plausible_run_has_no_warning_and_no_adaptation_line(workdir, capsys):
+def test_a_plausible_run_has_no_warning_and_adapts_without_declining(workdir, capsys):
     assert main(["simulate", "single-mass", "--payload", "142g"]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
-    assert "adaptation" not in captured.out
+    lines = [line for line in captured.out.splitlines() if line.startswith("adaptation")]
+    assert [line.split()[1] for line in lines] == ["released", "refined"]
 
 
 def test_a_large_noise_runs_with_a_warning(workdir, capsys):

@@ -410,6 +410,10 @@ def _cmd_simulate(args) -> int:
     for t, kind, detail in result.controller_events:
         if kind == "estimate-rejected":
             print(f"{'adaptation':{width}s} declined at {t:.3f} s: {detail}")
+        elif kind in ("estimate-released", "estimate-refined", "gain-limited"):
+            what = {"estimate-released": "released", "estimate-refined": "refined",
+                    "gain-limited": "gain limited"}[kind]
+            print(f"{'adaptation':{width}s} {what} at {t:.3f} s: {detail}")
     # The figure and the log go to temporary files first; the run record is written, then
     # they are moved into place: a failure leaves none of the outputs (nor a temporary file).
     staged: list[tuple[Path, Path, str]] = []
