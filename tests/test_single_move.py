@@ -216,12 +216,45 @@ def test_target_rms_within_3x_the_oracle_at_133_g():
     assert ours <= 3 * motion_metrics(oracle, window=1.0).motion_rms_tip_error_rad
 
 
-@pytest.mark.xfail(strict=True, reason="at 54 g the replanned move is 1.5-9x the nominal RMS")
-def test_target_no_worse_than_nominal_at_54_g():
-    result, _ = _run("single-move", 0.054)
+def _rms_1s(result):
+    return motion_metrics(result, window=1.0).motion_rms_tip_error_rad
+
+
+@pytest.mark.parametrize("noise", [None, 1e-3])
+def test_target_no_worse_than_nominal_at_54_g(noise):
+    # no payload change: the estimate (53.6 g, 54.8 g on seed 0) is within the paper's 10 %
+    # of the nominal 54 g, so the nominal tuning and feedforward are kept, and said so
+    result, _ = _run("single-move", 0.054, noise=noise)
+    nominal, _ = _run("nominal", 0.054, noise=noise)
+    assert _rms_1s(result) <= 1.2 * _rms_1s(nominal)
+    (event,) = [e for e in result.controller_events if e.kind == "estimate-released"]
+    assert "nominal tuning and feedforward kept, the move not replanned" in event.detail
+    # a true payload change is still adapted to (30 g, 90 g: 44 %, 67 % off the nominal)
+    for payload in (0.030, 0.090):
+        moved, plan = _run("single-move", payload, noise=noise)
+        assert plan is not None
+        assert "gains retuned" in [e for e in moved.controller_events
+                                   if e.kind == "estimate-released"][0].detail
+
+
+def test_replanning_at_54_g_would_miss_the_nominal_target():
+    # the check above can fail: replanning for every estimate (keep_nominal_within=0) makes
+    # the 54 g move 1.7-9x the nominal RMS (docs/single-move.md), here 4.4x on seed 0
+    ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
+                                    supervisor=SupervisorSettings(keep_nominal_within=0.0))
+    result = flexarm.simulate(ARM.with_tip_mass(0.054), ctrl, seed=0, duration=2.0)
     nominal, _ = _run("nominal", 0.054)
-    assert (motion_metrics(result, window=1.0).motion_rms_tip_error_rad
-            <= 1.2 * motion_metrics(nominal, window=1.0).motion_rms_tip_error_rad)
+    assert ctrl.plan is not None
+    assert _rms_1s(result) > 1.2 * _rms_1s(nominal)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [None, 1e-3])
+def test_target_no_worse_than_nominal_at_54_g_on_10_seeds(noise):
+    for seed in range(10):
+        result, _ = _run("single-move", 0.054, seed=seed, noise=noise)
+        nominal, _ = _run("nominal", 0.054, seed=seed, noise=noise)
+        assert _rms_1s(result) <= 1.2 * _rms_1s(nominal), seed
 
 
 # -- CLI and the reproduce entry ------------------------------------------------------------

@@ -109,6 +109,13 @@ class SupervisorSettings:
     planned_return
         Four phases: phase 2 follows a planned smooth return from the state at the end of
         phase 1 (default) instead of the paper's step of the reference to the start.
+    keep_nominal_within
+        Single move: when the released estimate is within this fraction of the nominal tip
+        mass, the nominal tuning and feedforward are kept and the move is not replanned
+        (the controller's events say so). The default 0.10 is the error of the estimate
+        the paper's conclusion says its scheme tolerates ("the tip follow[s] the
+        reference accurately even with a 10% error in the estimates of the tip mass");
+        0 retunes and replans for every estimate. The four phases always retune.
     """
 
     rest_position_tolerance: float = 5e-3
@@ -117,6 +124,7 @@ class SupervisorSettings:
     move_tail: float = 0.1
     adaptation: str = "four-phase"
     planned_return: bool = True
+    keep_nominal_within: float = 0.10
 
     def __post_init__(self) -> None:
         if self.adaptation not in ADAPTATIONS:
@@ -125,7 +133,8 @@ class SupervisorSettings:
         if not isinstance(self.planned_return, bool):
             raise DesignError(f"supervisor.planned_return: expected True or False, "
                               f"got {describe(self.planned_return)}")
-        for name in ("rest_position_tolerance", "rest_time", "return_timeout", "move_tail"):
+        for name in ("rest_position_tolerance", "rest_time", "return_timeout", "move_tail",
+                     "keep_nominal_within"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)):  # no strings, None or arrays
                 raise DesignError(f"supervisor.{name}: expected a finite number >= 0, got {describe(value)}")

@@ -60,7 +60,7 @@ from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR,
                          S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, Controller)
 from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
-from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
+from .guard import (ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
                     guard_screen, guard_screened, log_estimate, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
@@ -79,7 +79,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS) = range(11)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL) = range(12)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS) = range(6, 13)
 # own state scalars (the signals among them); parts after the common ones
@@ -224,11 +224,12 @@ class GeneralController(Controller):
         self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
                                               motion_time=self.profile.duration,
                                               adaptive=self.adaptive)
-        own = np.zeros(11)
+        own = np.zeros(12)
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
         own[SINGLE], own[PLANNING] = self.single_move, self.planning
+        own[KEEP_NOMINAL] = self.settings.keep_nominal_within if self.single_move else -1.0
         ff = self.feedforward
         n = arm.n
         observer_model, self._history_rows, plan_size = self._replanning_parts()
@@ -438,6 +439,15 @@ class GeneralController(Controller):
             return f"auto: {self.retune_used}, the least current noise"
         return self.retune_method
 
+    def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
+        if kind == ESTIMATE_RELEASED and math.isfinite(row[4]):   # kept nominal (single move)
+            return ("estimate-released",
+                    f"{self._estimate_text_of(row[2], row[3])}; within {100 * row[4]:.3g} % "
+                    f"of the nominal {self.arm.tip_mass * 1e3:.4g} g (the estimate error the "
+                    "paper's conclusion says the scheme tolerates): nominal tuning and "
+                    "feedforward kept, the move not replanned")
+        return super()._estimate_text(kind, row)
+
     def estimate_event(self, estimate: float | None, rejected: str | None,
                        uncertainty: float = math.nan) -> tuple[str, str]:
         """``(kind, detail)`` of the event recorded when the tuning switches."""
@@ -587,6 +597,25 @@ def _switch_single_move(s, own, log, t):
 
 
 @jit
+def _keeps_nominal(own_d, e):
+    """Single move: is the released estimate within ``keep_nominal_within`` of the nominal
+    tip mass (then the nominal tuning and feedforward stay and nothing is replanned)?"""
+    return (own_d[SINGLE] != 0.0 and own_d[KEEP_NOMINAL] >= 0.0
+            and abs(e[ESTIMATE] - own_d[NOMINAL_MASS]) <= own_d[KEEP_NOMINAL] * own_d[NOMINAL_MASS])
+
+
+@jit
+def _keep_nominal(own, own_d, log, t, e):
+    """The estimate is released but the nominal tuning kept: recorded as a release whose
+    fifth column is the tolerance (the event's text says the tuning was kept)."""
+    own[ESTIMATING] = 0.0
+    row = int(log[0, 0]) + 1
+    log_estimate(log, t, True, e[ESTIMATE], e[REJECTED], e[UNCERTAINTY])
+    if int(log[0, 0]) == row:
+        log[row, 4] = own_d[KEEP_NOMINAL]
+
+
+@jit
 def _friction_part(d, s, motor_angle, masses):
     """The Coulomb part ``±CF/K`` of the compensation (4) the motor loop just applied."""
     md, ms = part(d, D_MOTOR), part(s, S_MOTOR)
@@ -603,7 +632,8 @@ def general_step(d, s, log, t, motor_angle, masses):
     1. the guard screens ``(θm, Θ)``;
     2. adaptive, up to phase 1: (18) is fed; when it releases an estimate the kernel
        returns :data:`~flexarm.control.controller.STATUS_PYTHON` for the retuned gains
-       and, called again, resumes here;
+       and, called again, resumes here (single move: unless the estimate is within
+       ``keep_nominal_within`` of the nominal mass, when the nominal tuning stays);
     3. every ``outer_ratio`` samples the outer loop (supervisor, feedback (13));
     4. in the open-loop phases the feedforward (21) with the tip-mass model, at the
        inner rate;
@@ -647,10 +677,13 @@ def general_step(d, s, log, t, motor_angle, masses):
             estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
             e = part(es, S_SCALARS)
             if e[HAS_ESTIMATE] != 0.0 and e[RELEASED_AT] == t and own[PENDING_READY] == 0.0:
-                own[RESUME] = 1.0
-                own[CLEAN] = 1.0 if clean else 0.0
-                own[SWITCH_INDEX] = np.rint((t - ss[PHASE_START]) / own_d[PERIOD])
-                return 0.0, STATUS_PYTHON | log_status(log)
+                if _keeps_nominal(own_d, e):
+                    _keep_nominal(own, own_d, log, t, e)
+                else:
+                    own[RESUME] = 1.0
+                    own[CLEAN] = 1.0 if clean else 0.0
+                    own[SWITCH_INDEX] = np.rint((t - ss[PHASE_START]) / own_d[PERIOD])
+                    return 0.0, STATUS_PYTHON | log_status(log)
             if own_d[SINGLE] != 0.0 and e[HAS_ESTIMATE] == 0.0 and estimator_done(es):
                 # rejected: the move goes on with the nominal tuning, and says so
                 own[ESTIMATING] = 0.0
