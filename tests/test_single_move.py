@@ -198,15 +198,17 @@ def test_single_move_targets_met_on_10_seeds(payload, noise):
 
 
 # Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
-@pytest.mark.xfail(strict=True, reason="max |θnr − θn| is 90-120 mrad at 133 g: the tip lags "
-                                       "θnr before the switch and the non-minimum-phase arm "
-                                       "cannot catch up within the current limit")
+@pytest.mark.xfail(strict=True, reason="max |θnr − θn| is 74-105 mrad at 133 g: the state the "
+                                       "nominal feedforward leaves the beam in at the switch "
+                                       "cannot be undone quickly by the non-minimum-phase arm "
+                                       "(the plan itself predicts 73 mrad)")
 def test_target_max_tip_error_60_mrad_at_133_g():
     result, _ = _run("single-move", 0.133)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
-@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 5-90x the oracle's")
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 6-15x the oracle's at 133 g "
+                                       "(4.5-54x at 18-162 g, 1.0x at 54 g)")
 def test_target_rms_within_3x_the_oracle_at_133_g():
     result, _ = _run("single-move", 0.133)
     oracle = flexarm.simulate(ARM.with_tip_mass(0.133),
@@ -227,6 +229,7 @@ def test_target_no_worse_than_nominal_at_54_g(noise):
     result, _ = _run("single-move", 0.054, noise=noise)
     nominal, _ = _run("nominal", 0.054, noise=noise)
     assert _rms_1s(result) <= 1.2 * _rms_1s(nominal)
+    assert_allclose(result.tip_angle, nominal.tip_angle, rtol=0, atol=0)   # its very run
     (event,) = [e for e in result.controller_events if e.kind == "estimate-released"]
     assert "nominal tuning and feedforward kept, the move not replanned" in event.detail
     # a true payload change is still adapted to (30 g, 90 g: 44 %, 67 % off the nominal)
