@@ -40,7 +40,7 @@ def serial(scenarios):
     ("payload_kg", 0.0, r"payload_kg: expected a finite number > 0 kg, got 0\.0"),
     ("payload_kg", "54g", r"payload_kg: .*got '54g'"),
     ("payload_kg", math.inf, r"payload_kg: .*got inf"),
-    ("controller", "pid", r"controller: expected one of nominal, adaptive, got 'pid'"),
+    ("controller", "pid", r"controller: expected one of nominal, adaptive, zv, zvd, ei, robust, oracle, got 'pid'"),
     ("friction_scale", -1.0, r"friction_scale: expected a finite number >= 0, got -1\.0"),
     ("mass_noise_rad", math.nan, r"mass_noise_rad: expected a finite number >= 0 rad, got nan"),
     ("seed", 1.5, r"seed: expected an integer >= 0, got 1\.5"),

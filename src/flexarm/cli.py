@@ -15,6 +15,9 @@
                       [--controller nominal,adaptive] [--seeds N | --samples N]
                       [--out FILE.parquet] [--plot FILE.png] [--scheduler tcp://host:port]
                       [--workers N]
+    flexarm compare ARM --payload 18g:162g:10 [--controller nominal,adaptive,zvd,ei,robust,oracle]
+                      [--noise 0.1mrad] [--seeds N] [--hold 1s] [--out FILE.parquet]
+                      [--summary FILE.csv] [--plot FILE.png] [--workers N]
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
@@ -798,6 +801,8 @@ def _parser() -> argparse.ArgumentParser:
     flt.set_defaults(func=_cmd_faults)
     from .analysis.sweep import add_sweep_command
     add_sweep_command(sub)
+    from .analysis.compare import add_compare_command
+    add_compare_command(sub)
     return parser
 
 

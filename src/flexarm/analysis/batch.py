@@ -38,7 +38,9 @@ from ..errors import FlexarmError, FlexarmValueError, describe, positive_number
 __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_frame",
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
 
-CONTROLLERS = ("nominal", "adaptive")
+#: The paper's controllers, then the baselines of docs/comparison.md; ``"oracle"`` is the
+#: nominal controller designed for the scenario's true tip mass.
+CONTROLLERS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust", "oracle")
 
 METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "duration_s")
@@ -48,7 +50,8 @@ RECORD_COLUMNS = ("scenario_index", "experiment", "figure", "arm", "payload_kg",
                   "payload_estimate_kg", "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "seed", "duration_s",
                   "settling_time_s", "motion_rms_tip_error_rad", "motion_max_tip_error_rad",
-                  "saturated_fraction", "friction_scale", "mass_noise_rad", "wall_time_s", "error")
+                  "saturated_fraction", "friction_scale", "mass_noise_rad", "wall_time_s", "error",
+                  "hold_s", "residual_vibration_rad")
 
 _FINITE_FIELDS = ("rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad",
                   "max_current_A", "duration_s")
@@ -74,7 +77,9 @@ class Scenario:
     payload_kg
         Actual tip mass, payload included [kg], > 0.
     controller
-        ``"nominal"`` or ``"adaptive"``.
+        One of :data:`CONTROLLERS`: ``"nominal"``, ``"adaptive"``, the baselines
+        ``"zv"``, ``"zvd"``, ``"ei"``, ``"robust"`` (:func:`flexarm.build_controller`) or
+        ``"oracle"`` (the nominal controller designed for ``payload_kg``).
     friction_scale
         Factor on the actual motor's Coulomb (and static) friction, >= 0 (1 = as in
         the arm file).
@@ -82,6 +87,9 @@ class Scenario:
         Standard deviation of the mass-angle sensor noise [rad], >= 0.
     seed
         Seed of the sensor noise, an integer >= 0.
+    hold_s
+        Time simulated after the controller's ``horizon`` [s], >= 0; with a hold the
+        record's ``residual_vibration_rad`` is the largest ``|θnr(end) − θn|`` over it.
     """
 
     arm: str
@@ -90,6 +98,7 @@ class Scenario:
     friction_scale: float = 1.0
     mass_noise_rad: float = 1e-4
     seed: int = 0
+    hold_s: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.arm, os.PathLike):
@@ -113,6 +122,7 @@ class Scenario:
         if seed is None or seed < 0:
             raise ScenarioError(f"seed: expected an integer >= 0, got {describe(self.seed)}")
         object.__setattr__(self, "seed", seed)
+        object.__setattr__(self, "hold_s", _finite("hold_s", self.hold_s, positive=False, unit="s"))
 
 
 def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
@@ -127,6 +137,7 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
         "motion_max_tip_error_rad": math.nan, "saturated_fraction": math.nan,
         "friction_scale": scenario.friction_scale,
         "mass_noise_rad": scenario.mass_noise_rad, "wall_time_s": wall, "error": error,
+        "hold_s": scenario.hold_s, "residual_vibration_rad": math.nan,
     }
 
 
@@ -140,21 +151,24 @@ def _arm_key(arm: str) -> tuple:
     return (os.path.abspath(arm), stat.st_size, stat.st_mtime_ns)
 
 
-@functools.lru_cache(maxsize=16)
-def _design(key: tuple, controller: str):
+@functools.lru_cache(maxsize=64)
+def _design(key: tuple, controller: str, tip_mass: float | None):
     from ..control.design import build_controller
     from ..model.presets import load_arm
 
     nominal = load_arm(key[0])
+    if controller == "oracle":
+        return nominal, build_controller(nominal.with_tip_mass(tip_mass), "nominal")
     return nominal, build_controller(nominal, controller)
 
 
-def nominal_design(arm: str, controller: str):
-    """``(nominal arm, controller)`` for a scenario's arm, designed once per process.
+def nominal_design(arm: str, controller: str, payload_kg: float | None = None):
+    """``(nominal arm, controller)`` for a scenario's arm, designed once per process (the
+    ``"oracle"`` once per payload: it is designed for the true tip mass ``payload_kg``).
 
     Errors are not cached: a failing design raises again on the next call.
     """
-    return _design(_arm_key(arm), controller)
+    return _design(_arm_key(arm), controller, payload_kg if controller == "oracle" else None)
 
 
 def run_scenario(scenario: Scenario) -> dict:
@@ -171,18 +185,22 @@ def run_scenario(scenario: Scenario) -> dict:
         raise ScenarioError(f"scenario: expected a Scenario, got {describe(scenario)}")
     from ..sim.sensors import Sensors
     from ..sim.simulate import simulate
-    from .metrics import run_record
+    from .metrics import residual_vibration, run_record
 
     start = time.perf_counter()
     try:
-        nominal, controller = nominal_design(scenario.arm, scenario.controller)
+        nominal, controller = nominal_design(scenario.arm, scenario.controller,
+                                             scenario.payload_kg)
         actual = nominal.with_tip_mass(scenario.payload_kg)
         if scenario.friction_scale != 1.0:
             actual = actual.with_motor(actual.motor.with_friction_scale(scenario.friction_scale))
         sensors = Sensors(mass_noise=scenario.mass_noise_rad)
-        result = simulate(actual, controller, seed=scenario.seed, sensors=sensors)
+        duration = None if not scenario.hold_s else controller.horizon + scenario.hold_s
+        result = simulate(actual, controller, seed=scenario.seed, sensors=sensors,
+                          duration=duration)
         record = run_record(result, experiment="sweep", figure=None,
                             controller=scenario.controller)
+        residual = residual_vibration(result, scenario.hold_s) if scenario.hold_s else math.nan
     except FlexarmError as exc:
         return _error_record(scenario, str(exc), time.perf_counter() - start)
     except Exception as exc:  # a bug or a numerical failure: one row, not a lost sweep
@@ -191,6 +209,8 @@ def run_scenario(scenario: Scenario) -> dict:
     record["mass_noise_rad"] = scenario.mass_noise_rad
     record["wall_time_s"] = time.perf_counter() - start
     record["error"] = None
+    record["hold_s"] = scenario.hold_s
+    record["residual_vibration_rad"] = residual
     bad = [name for name in _FINITE_FIELDS if not math.isfinite(record[name])]
     estimate = record["payload_estimate_kg"]
     if estimate is not None and not math.isfinite(estimate):
@@ -213,7 +233,7 @@ def records_frame(records: Sequence[dict], indices: Sequence[int] | None = None)
                               "stable": "bool", "seed": "int64"})
     for name in ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
                  "final_tip_error_rad", "max_current_A", "duration_s", "friction_scale",
-                 "mass_noise_rad", "wall_time_s"):
+                 "mass_noise_rad", "wall_time_s", "hold_s", "residual_vibration_rad"):
         frame[name] = frame[name].astype("float64")  # None → NaN, one dtype for parquet
     frame["stable"] = frame["stable"].astype(bool)
     frame["figure"] = frame["figure"].astype("object")

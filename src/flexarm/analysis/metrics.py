@@ -40,6 +40,9 @@ its initial value — to the end of the run, identification and return included:
 - ``motion_rms_tip_error_rad``, ``motion_max_tip_error_rad``: over the whole motion;
 - ``saturated_fraction``: fraction of the run's samples at which the amplifier applied
   its current limit.
+
+:func:`residual_vibration` (issue 15, the ``residual_vibration_rad`` of a sweep run with a
+hold): the largest ``|θnr(end) − θn|`` over the last ``hold`` seconds of the run.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ from ..sim.simulate import SimulationResult
 
 __all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS",
            "evaluation_start", "phase_rms_tip_error", "MotionMetrics", "motion_metrics",
-           "motion_start"]
+           "motion_start", "residual_vibration"]
 
 MOVE_PHASE = 3
 #: Settled: the final window's ``|e|`` within this fraction of the move.
@@ -220,6 +223,15 @@ def motion_metrics(result: SimulationResult, *, band: float = 0.02,
         motion_rms_tip_error_rad=_finite_or_inf(np.sqrt(np.mean(error**2))),
         motion_max_tip_error_rad=_finite_or_inf(np.max(np.abs(error))),
         saturated_fraction=saturated)
+
+
+def residual_vibration(result: SimulationResult, hold: float) -> float:
+    """Largest ``|θnr(end) − θn|`` [rad] over the last ``hold`` seconds of ``result`` (the
+    vibration left after the move, about the final reference)."""
+    if not (math.isfinite(hold) and hold > 0):
+        raise SimulationError(f"hold: expected a time > 0 s, got {describe(hold)}")
+    inside = result.t >= result.t[-1] - hold - 1e-12
+    return _finite_or_inf(np.max(np.abs(result.tip_reference[-1] - result.tip_angle[inside])))
 
 
 def run_record(result: SimulationResult, *, experiment: str, figure: int | None,

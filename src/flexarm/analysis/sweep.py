@@ -854,7 +854,7 @@ def add_sweep_command(subparsers):
     sweep.add_argument("--noise", default="0.1mrad",
                        help="mass-angle sensor noise std. dev. (e.g. 0.1mrad or 0:0.5mrad:3); default 0.1mrad")
     sweep.add_argument("--controller", default="nominal,adaptive",
-                       help="comma list of nominal, adaptive (default both)")
+                       help=f"comma list of {', '.join(CONTROLLERS)} (default nominal,adaptive)")
     sweep.add_argument("--seeds", default=None, help="number of noise seeds 0..N-1 (default 1)")
     sweep.add_argument("--samples", default=None,
                        help="instead of the grid: N random points drawn uniformly over the "

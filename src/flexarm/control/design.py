@@ -23,10 +23,15 @@ from .measurement_filter import MeasurementFilter
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_for_filter
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
+from .input_shaping import SHAPER_KINDS, shaper
+from .robust import robust_design_mass
+from .shaped import ShapedMotorController
 
 __all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
 
-CONTROLLER_KINDS = ("nominal", "adaptive")
+#: ``"zv"``, ``"zvd"``, ``"ei"``: input shaping on the motor loop; ``"robust"``: the fixed
+#: design of the best worst case over 1/3-3x the payload (docs/comparison.md).
+CONTROLLER_KINDS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust")
 FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
 #: (13)-(14) is kept as it is (``feedback="auto"``): a pole slower than ``-1/s`` decays
@@ -57,7 +62,12 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     arm
         The nominal arm (its tip mass is what the nominal controller assumes).
     controller
-        ``"nominal"`` (fixed tuning) or ``"adaptive"`` (estimate the payload, retune).
+        ``"nominal"`` (fixed tuning) or ``"adaptive"`` (estimate the payload, retune);
+        the baselines of docs/comparison.md: ``"zv"``, ``"zvd"``, ``"ei"`` (the motor loop
+        following the profile shaped for the nominal arm's first clamped mode,
+        :class:`~flexarm.control.shaped.ShapedMotorController`) and ``"robust"`` (the
+        nominal design for the tip mass of the best worst case over 1/3-3x the nominal,
+        :func:`~flexarm.control.robust.robust_design_mass`).
     maneuver
         The tip motion; defaults to ``arm.maneuver``.
     start
@@ -176,8 +186,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
 
     Returns
     -------
-    MinimumPhaseController or GeneralController
-        Section 4.1 for minimum-phase arms, section 4.2 otherwise.
+    MinimumPhaseController, GeneralController or ShapedMotorController
+        Section 4.1 for minimum-phase arms, section 4.2 otherwise; a shaper kind gives the
+        shaped motor loop.
 
     Raises
     ------
@@ -187,8 +198,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         included) is not stable: the message gives its slowest poles and what to
         change.
     """
+    arguments = dict(locals())
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
+    if controller == "robust":
+        return _robust(arguments)
     if safety is None:
         safety = SafetySettings()
     elif not isinstance(safety, SafetySettings):
@@ -227,6 +241,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         supervisor = (single["supervisor"] if supervisor is None
                       else dataclasses.replace(supervisor, adaptation=adaptation))
         release_after = single["release_after"] if release_after is None else release_after
+    if controller in SHAPER_KINDS:
+        return _shaped(arm, controller, maneuver, MotorLoop(arm, motor_loop, friction_sign=friction_sign),
+                       general=general, start=start, initial_angle=initial_angle,
+                       settle_time=settle_time, transition=transition, safety=safety)
     reduction = _reduction(arm, motor_loop, design_modes, sensor_positions) if general else None
     full = arm
     if reduction is not None:
@@ -427,3 +445,41 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,
                              target_poles=lqr.poles, safety=safety,
                              measurement_filter=measurement_filter)
+
+
+def _shaped(arm: Arm, kind: str, maneuver: Maneuver, loop: MotorLoop, *, general: bool,
+            start: float, initial_angle: float, settle_time: float, transition: float | None,
+            safety: SafetySettings) -> ShapedMotorController:
+    """The motor loop following the scheme's own profile (parabolic, or quasi-parabolic on
+    a general arm) shaped for the nominal arm's first clamped mode."""
+    if general:
+        transition = maneuver.duration / 3.0 if transition is None else transition
+        profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                        transition=transition, start=start, initial=initial_angle)
+    else:
+        profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                   start=start, initial=initial_angle)
+    design = shaper(kind, float(arm.natural_frequencies()[0]), arm.beam.damping)
+    return ShapedMotorController(arm, profile, loop, design, settle_time=settle_time,
+                                 safety=safety)
+
+
+def _robust(arguments: dict):
+    """The nominal design for the tip mass of the best worst case
+    (:func:`~flexarm.control.robust.robust_design_mass`); the minimum-phase scheme keeps
+    the nominal design's tip PD, so only the gain ``m̂_n`` changes."""
+    arm = arguments["arm"]
+    options = {**arguments, "controller": "nominal"}
+    nominal = build_controller(**options)
+    if isinstance(nominal, MinimumPhaseController):
+        options["pd"] = nominal.pd
+
+    def design(mass: float):
+        return build_controller(**{**options, "arm": arm.with_tip_mass(mass)})
+
+    mass, worst = robust_design_mass(
+        design, lambda controller, payload: running_loop_poles(controller, tip_mass=payload),
+        arm.tip_mass)
+    controller = design(mass)
+    controller.robust_design = {"design_mass_kg": mass, "worst_slowest_pole_per_s": worst}
+    return controller

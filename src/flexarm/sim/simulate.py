@@ -41,6 +41,7 @@ import numpy as np
 from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, Controller)
 from ..control.general import general_step
 from ..control.minimum_phase import minimum_phase_step
+from ..control.shaped import shaped_step
 from ..errors import SimulationError, describe
 from ..jit import inline, jit, part
 from ..model.arm import Arm
@@ -403,6 +404,8 @@ def _storm(run: _Run):
 def _controller_step(kind, d, s, log, t, motor_angle, masses):
     if kind == 0:
         return minimum_phase_step(d, s, log, t, motor_angle, masses)
+    if kind == 2:
+        return shaped_step(d, s, log, t, motor_angle, masses)
     return general_step(d, s, log, t, motor_angle, masses)
 
 

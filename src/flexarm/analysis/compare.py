@@ -1,0 +1,228 @@
+"""Is adaptation worth it? The paper's controllers against the practitioner's baselines
+over the payload range (issue 15, ``flexarm compare``; docs/comparison.md).
+
+- :func:`compare_scenarios`: payload × controller × seed on one arm, each run with a
+  hold after its controller's horizon (so that every controller is judged over the same
+  quiet time after its own planned motion, and the residual vibration is measured);
+- the runs go through the sweep machinery (:func:`~flexarm.analysis.sweep.run_sweep`:
+  Dask, Parquet/CSV);
+- :func:`compare_summary`: one row per payload and controller — mean RMS and maximum
+  tip error, settling time, peak current, residual vibration over the seeds, and the
+  fraction of stable runs;
+- :func:`compare_figure`: RMS tip error, residual vibration and settling time against
+  the payload, one line per controller, unstable points marked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+
+from ..errors import FlexarmValueError
+from ..outputs import check_destination, temporary_beside
+from .batch import CONTROLLERS, ScenarioError
+from .sweep import (MAX_SWEEP_RUNS, MAX_WORKERS_PER_CORE, SWEEP_SUFFIXES, _bounded_range, _count,
+                    run_sweep, scenario_grid)
+
+__all__ = ["compare_scenarios", "compare_summary", "compare_figure", "add_compare_command",
+           "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
+
+DEFAULT_CONTROLLERS = ("nominal", "adaptive", "zvd", "ei", "robust", "oracle")
+#: Quiet time simulated after each controller's horizon [s] (the residual window).
+DEFAULT_HOLD = 1.0
+
+SUMMARY_COLUMNS = ("arm", "payload_kg", "controller", "runs", "stable_fraction",
+                   "rms_tip_error_rad", "max_tip_error_rad", "settling_time_s",
+                   "max_current_A", "residual_vibration_rad")
+
+
+def compare_scenarios(arm: str, payloads, controllers=DEFAULT_CONTROLLERS, *, noise: float = 1e-4,
+                      seeds=(0,), hold: float = DEFAULT_HOLD):
+    """The runs of a comparison: every payload [kg] × controller × seed, mass-sensor
+    noise ``noise`` [rad], each simulated ``hold`` [s] past its controller's horizon."""
+    grid = scenario_grid(arm, payloads, controllers, noises=(noise,), seeds=seeds)
+    return [dataclasses.replace(scenario, hold_s=hold) for scenario in grid]
+
+
+def compare_summary(table):
+    """One row per (payload, controller), in the table's order: the means over the
+    seeds of the RMS and maximum tip error (evaluation window, docs/sweeps.md), the
+    settling time (NaN if any run did not settle), the peak current and the residual
+    vibration, with the number of runs and the fraction judged stable."""
+    import numpy as np
+    import pandas as pd
+
+    rows = []
+    for (payload, controller), group in table.groupby(["payload_kg", "controller"], sort=False):
+        settling = group["settling_time_s"].astype(float)
+        rows.append({
+            "arm": group["arm"].iloc[0], "payload_kg": payload, "controller": controller,
+            "runs": len(group), "stable_fraction": float(group["stable"].mean()),
+            "rms_tip_error_rad": float(group["rms_tip_error_rad"].mean()),
+            "max_tip_error_rad": float(group["max_tip_error_rad"].mean()),
+            "settling_time_s": float(settling.mean()) if settling.notna().all() else np.nan,
+            "max_current_A": float(group["max_current_A"].max()),
+            "residual_vibration_rad": float(group["residual_vibration_rad"].mean()),
+        })
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+_PANELS = (("rms_tip_error_rad", "RMS tip error [mrad]", 1e3, True),
+           ("residual_vibration_rad", "residual vibration after the move [mrad]", 1e3, True),
+           ("settling_time_s", "settling time (2 % band) [s]", 1.0, False))
+
+
+def compare_figure(summary):
+    """Three panels against the payload [g] — RMS tip error, residual vibration, settling
+    time — one line per controller; a point where any run was unstable (or did not
+    settle, for the settling time) is marked with a red ×. Returns a
+    ``matplotlib.figure.Figure`` (Agg canvas)."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    if len(summary) == 0:
+        raise ScenarioError("summary: the comparison is empty; nothing to plot")
+    figure = Figure(figsize=(13, 4.4))
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(1, len(_PANELS))
+    controllers = list(dict.fromkeys(summary["controller"]))
+    styles = {c: (f"C{i}", "os^vDP*X"[i % 8], "-" if i % 2 == 0 else "--")
+              for i, c in enumerate(controllers)}
+    for ax, (column, label, scale, log) in zip(axes, _PANELS):
+        values = summary[column].to_numpy(dtype=float) * scale
+        top = float(np.nanmax(values)) * 1.08 if np.isfinite(values).any() else 1.0
+        for controller in controllers:
+            rows = summary[summary["controller"] == controller].sort_values("payload_kg")
+            x = rows["payload_kg"].to_numpy() * 1e3
+            y = rows[column].to_numpy(dtype=float) * scale
+            unstable = rows["stable_fraction"].to_numpy() < 1.0
+            if column == "settling_time_s":  # an unsettled run has no settling time: top edge
+                unstable = unstable | ~np.isfinite(y)
+                y = np.where(np.isfinite(y), y, top)
+            colour, marker, line = styles[controller]
+            ax.plot(x, y, marker=marker, linestyle=line, color=colour, label=controller,
+                    markersize=4)
+            ax.plot(x[unstable], y[unstable], "x", color="red", markersize=9, mew=2)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("tip mass (payload included) [g]")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    handles.append(Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
+    labels.append("unstable or not settled (settling time: drawn at the top)")
+    figure.legend(handles, labels, loc="upper center", ncol=len(labels), frameon=False,
+                  bbox_to_anchor=(0.5, 0.93), fontsize=9)
+    arm = summary["arm"].iloc[0]
+    figure.suptitle(f"{arm}: controllers over the payload range (means over the seeds)",
+                    fontsize=11)
+    figure.tight_layout(rect=(0, 0, 1, 0.86))
+    return figure
+
+
+# --------------------------------------------------------------------------------- CLI
+
+def add_compare_command(subparsers):
+    """Add ``flexarm compare`` to an ``argparse`` subparsers object; returns its parser."""
+    cmp = subparsers.add_parser(
+        "compare", help="the paper's controllers against input shaping, a robust fixed "
+                        "controller and the oracle over the payload range (Dask)")
+    cmp.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+    cmp.add_argument("--payload", required=True,
+                     help="tip masses: start:stop:count (18g:162g:10), a list or one value")
+    cmp.add_argument("--controller", default=",".join(DEFAULT_CONTROLLERS),
+                     help=f"comma list of {', '.join(CONTROLLERS)} (default "
+                          f"{','.join(DEFAULT_CONTROLLERS)})")
+    cmp.add_argument("--noise", default="0.1mrad",
+                     help="mass-angle sensor noise std. dev. (default 0.1mrad)")
+    cmp.add_argument("--seeds", default="1", help="number of noise seeds 0..N-1 (default 1)")
+    cmp.add_argument("--hold", default=f"{DEFAULT_HOLD:g}s",
+                     help=f"time simulated after each controller's own horizon, over which "
+                          f"the residual vibration is measured (default {DEFAULT_HOLD:g}s)")
+    cmp.add_argument("--out", help="write the table of every run to this .parquet or .csv file")
+    cmp.add_argument("--summary", help="write the summary (one row per payload and "
+                                       "controller) to this .csv file")
+    cmp.add_argument("--plot", help="write the figure to this .png, .pdf or .svg file")
+    cmp.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port)")
+    cmp.add_argument("--workers", default="2", help="worker processes of the local cluster (default 2)")
+    cmp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    cmp.set_defaults(func=cmd_compare)
+    return cmp
+
+
+def cmd_compare(args) -> int:
+    """Handler of ``flexarm compare``: every argument checked before any run; prints the
+    summary and writes ``--out``, ``--summary``, ``--plot``."""
+    from ..model.presets import load_arm
+    from ..units import parse_quantity
+    from .batch import available_cores
+
+    load_arm(args.arm)
+    payloads = _bounded_range(args.payload, "kg", "--payload", positive=True)
+    noises = _bounded_range(args.noise, "rad", "--noise", non_negative=True)
+    if len(noises) != 1:
+        raise FlexarmValueError(f"--noise: expected one noise level, got {args.noise!r}")
+    controllers = [c.strip() for c in str(args.controller).split(",")]
+    for controller in controllers:
+        if controller not in CONTROLLERS:
+            raise FlexarmValueError(f"--controller: expected a comma list of "
+                                    f"{', '.join(CONTROLLERS)}, got {args.controller!r}")
+    seeds = range(_count(args.seeds, "--seeds", maximum=MAX_SWEEP_RUNS))
+    hold = float(parse_quantity(str(args.hold), "s", field="--hold"))
+    if not (math.isfinite(hold) and hold > 0):
+        raise FlexarmValueError(f"--hold: expected a time > 0 s, got {args.hold!r}")
+    cores = available_cores()
+    workers = _count(args.workers, "--workers", maximum=MAX_WORKERS_PER_CORE * cores,
+                     limit=f" ({MAX_WORKERS_PER_CORE} × the {cores} usable cores)")
+    if args.out is not None and Path(args.out).suffix.lower() not in SWEEP_SUFFIXES:
+        raise FlexarmValueError(f"--out: expected a .parquet or .csv path, got {args.out!r}")
+    if args.summary is not None and Path(args.summary).suffix.lower() != ".csv":
+        raise FlexarmValueError(f"--summary: expected a .csv path, got {args.summary!r}")
+    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise FlexarmValueError(f"--plot: expected a .png, .pdf or .svg path, got {args.plot!r}")
+    for option in ("out", "summary", "plot"):
+        if getattr(args, option) is not None:
+            check_destination(Path(getattr(args, option)), f"--{option}")
+    total = len(payloads) * len(controllers) * len(seeds)
+    if total > MAX_SWEEP_RUNS:
+        raise FlexarmValueError(f"--payload × --controller × --seeds: {total} runs; expected at "
+                                f"most {MAX_SWEEP_RUNS}")
+    scenarios = compare_scenarios(args.arm, payloads, controllers, noise=noises[0], seeds=seeds,
+                                  hold=hold)
+    started = time.perf_counter()
+    table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers,
+                      progress=not args.no_progress, out=args.out)
+    wall = time.perf_counter() - started
+    summary = compare_summary(table)
+    failed = int(table["error"].notna().sum())
+    print(f"{len(table)} runs in {wall:.1f} s (cluster start-up included); {failed} failed")
+    shown = summary.assign(payload_g=summary["payload_kg"] * 1e3,
+                           rms_mrad=summary["rms_tip_error_rad"] * 1e3,
+                           max_mrad=summary["max_tip_error_rad"] * 1e3,
+                           residual_mrad=summary["residual_vibration_rad"] * 1e3)
+    print(shown[["payload_g", "controller", "stable_fraction", "rms_mrad", "max_mrad",
+                 "settling_time_s", "max_current_A", "residual_mrad"]]
+          .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if args.summary is not None:
+        path = Path(args.summary)
+        drawn = temporary_beside(path, "--summary")
+        summary.to_csv(drawn, index=False, float_format="%.17g")
+        os.replace(drawn, path)
+        print(f"wrote {args.summary}")
+    if args.out is not None:
+        print(f"wrote {args.out}")
+    if args.plot is not None:
+        path = Path(args.plot)
+        drawn = temporary_beside(path, "--plot")
+        try:
+            compare_figure(summary).savefig(drawn, dpi=110)
+            os.replace(drawn, path)
+        finally:
+            drawn.unlink(missing_ok=True)
+        print(f"wrote {args.plot}")
+    return 0
