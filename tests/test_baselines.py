@@ -131,6 +131,23 @@ def test_ei_refuses_a_damped_mode():
     assert isinstance(build_controller(damped, "zvd"), ShapedMotorController)
 
 
+def test_compare_summary_and_figure_from_a_batch():
+    from flexarm.analysis.batch import run_batch
+    from flexarm.analysis.compare import compare_scenarios
+
+    scenarios = compare_scenarios("single-mass", [0.018, 0.054], ["nominal", "ei"], seeds=(0, 1))
+    assert {s.hold_s for s in scenarios} == {1.0}
+    table = run_batch(scenarios, workers=1)
+    rows = compare_summary(table)
+    assert list(rows["controller"]) == ["nominal", "ei"] * 2 and set(rows["runs"]) == {2}
+    first = table[(table["payload_kg"] == 0.054) & (table["controller"] == "ei")]
+    assert_allclose(rows.iloc[3]["residual_vibration_rad"], first["residual_vibration_rad"].mean())
+    assert rows.iloc[0]["stable_fraction"] == 0.0 and math.isnan(rows.iloc[0]["settling_time_s"])
+    figure = compare_figure(rows)
+    assert [ax.get_xlabel() for ax in figure.axes] == ["tip mass (payload included) [g]"] * 3
+
+
+@pytest.mark.slow
 def test_compare_command_writes_table_summary_and_figure(tmp_path, capsys):
     out, summary, plot = tmp_path / "c.csv", tmp_path / "s.csv", tmp_path / "c.png"
     code = main(["compare", "single-mass", "--payload", "18g,162g", "--controller",

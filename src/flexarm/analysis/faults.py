@@ -189,7 +189,7 @@ def run_fault_set(arm: Arm, controller: str = "adaptive", *, seed: int = 0, safe
     """
     import pandas as pd
 
-    from ..control.design import CONTROLLER_KINDS, build_controller
+    from ..control.design import PAPER_CONTROLLER_KINDS as CONTROLLER_KINDS, build_controller
     from ..sim.simulate import simulate
 
     if not isinstance(arm, Arm):

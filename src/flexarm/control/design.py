@@ -31,6 +31,8 @@ __all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_
 
 #: ``"zv"``, ``"zvd"``, ``"ei"``: input shaping on the motor loop; ``"robust"``: the fixed
 #: design of the best worst case over 1/3-3x the payload (docs/comparison.md).
+#: The paper's two (the fault table, docs/robustness.md, runs these).
+PAPER_CONTROLLER_KINDS = ("nominal", "adaptive")
 CONTROLLER_KINDS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust")
 FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
