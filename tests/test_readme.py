@@ -41,7 +41,7 @@ COMMANDS = _commands()
 
 def test_the_readme_has_the_commands_it_documents():
     verbs = {shlex.split(c)[0] for c in COMMANDS}
-    assert {"reproduce", "simulate", "faults", "design", "sweep"} <= verbs
+    assert {"reproduce", "simulate", "faults", "design", "sweep", "compare"} <= verbs
     assert len(COMMANDS) >= 10
 
 
@@ -53,7 +53,7 @@ def test_every_readme_command_runs(command, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "examples").symlink_to(ROOT / "examples")
     argv = shlex.split(command.replace("--samples 2000", "--samples 20"))
-    if argv[0] == "sweep":
+    if argv[0] in ("sweep", "compare"):
         argv += ["--no-progress", "--workers", "1"]
     assert main(argv) == 0, capsys.readouterr().err
 
