@@ -29,8 +29,9 @@ import numpy as np
 
 from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
-from ..jit import pack, view
-from .guard import ESTIMATE_RELEASED, MeasurementGuard
+from ..jit import jit, pack, part, view
+from .guard import (ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE, MeasurementGuard,
+                    guard_rest_current)
 
 __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
@@ -43,6 +44,19 @@ STATUS_PYTHON = 2
 # parts every controller's design and state arrays begin with
 D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
 S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
+
+
+@jit
+def rest_current(d, s, own, motor_angle, masses, tip_reference, motor_reference):
+    """The guard's rest mode for a controller whose own state holds a tip and a motor
+    reference (at indices ``tip_reference``, ``motor_reference``): the current that holds
+    the motor at its last good angle, both references reporting that angle."""
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    current = guard_rest_current(gd, gs, part(d, D_MOTOR), part(s, S_MOTOR), motor_angle, masses)
+    if gs[HAS_REST_ANGLE] != 0.0:
+        own[tip_reference] = gs[REST_ANGLE]
+    own[motor_reference] = own[tip_reference]
+    return current
 
 
 class Event(NamedTuple):

@@ -45,12 +45,11 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
 from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_FILTER,
-                         S_GUARD, S_MOTOR, S_OWN, Controller)
+                         S_GUARD, S_MOTOR, S_OWN, Controller, rest_current)
 from .discrete import DiscreteFilter, filter_step
-from .guard import (HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
-                    MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_gain_limited,
-                    log_refined, log_status)
+from .guard import (MODE, MODE_NOMINAL, MODE_REST, READY, MeasurementGuard, SafetySettings,
+                    guard_output_failed, guard_screen, guard_screened, log_estimate,
+                    log_gain_limited, log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_loop import MotorLoop, motor_loop_step
 from .profiles import ParabolicProfile, parabolic_at
@@ -326,13 +325,8 @@ def noise_limited_gain(masses, gains, estimate, noise, budget):
 @jit
 def _rest(d, s, own, motor_angle, masses):
     """The rest mode's current; the signals report the angle the motor is held at."""
-    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
-    current = guard_rest_current(gd, gs, part(d, D_MOTOR), part(s, S_MOTOR), motor_angle, masses)
-    if gs[HAS_REST_ANGLE] != 0.0:
-        own[TIP_REFERENCE] = gs[REST_ANGLE]
-    own[MOTOR_REFERENCE] = own[TIP_REFERENCE]
     own[ETA] = 0.0
-    return current
+    return rest_current(d, s, own, motor_angle, masses, TIP_REFERENCE, MOTOR_REFERENCE)
 
 
 @inline

@@ -35,10 +35,9 @@ import numpy as np
 from ..errors import DesignError, describe
 from ..jit import jit, part
 from ..model.arm import Arm
-from .controller import D_GUARD, D_MOTOR, D_OWN, S_GUARD, S_MOTOR, S_OWN, Controller
-from .guard import (HAS_REST_ANGLE, MODE, MODE_REST, READY, REST_ANGLE, MeasurementGuard,
-                    SafetySettings, guard_output_failed, guard_rest_current, guard_screen,
-                    guard_screened, log_status)
+from .controller import D_GUARD, D_MOTOR, D_OWN, S_GUARD, S_MOTOR, S_OWN, Controller, rest_current
+from .guard import (MODE, MODE_REST, READY, MeasurementGuard, SafetySettings,
+                    guard_output_failed, guard_screen, guard_screened, log_status)
 from .input_shaping import InputShaper
 from .measurement_filter import MeasurementFilter
 from .motor_loop import MotorLoop, motor_loop_step
@@ -138,12 +137,7 @@ def _table_at(table, t, period):
 
 @jit
 def _rest(d, s, own, motor_angle, masses):
-    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
-    current = guard_rest_current(gd, gs, part(d, D_MOTOR), part(s, S_MOTOR), motor_angle, masses)
-    if gs[HAS_REST_ANGLE] != 0.0:
-        own[TIP_REFERENCE] = gs[REST_ANGLE]
-    own[MOTOR_REFERENCE] = own[TIP_REFERENCE]
-    return current
+    return rest_current(d, s, own, motor_angle, masses, TIP_REFERENCE, MOTOR_REFERENCE)
 
 
 @jit
