@@ -207,3 +207,27 @@ def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
         ctrl.reduction.full_tip_mass(ctrl.payload_estimate))
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 1e-3
+
+
+def test_a_full_arm_state_weight_is_restricted_to_the_reduced_models_points():
+    """R1 given for the full arm's 2n states (as an arm file's [controller] state_weight
+    naturally is) weighs the kept points' angles and rates: the same design as R1 given
+    for the reduced model's 2k states; a weight of neither size is refused by name."""
+    arm = beam_arm(10, damping=0.005)
+    reference = flexarm.build_controller(arm, "nominal")
+    reduction = reference.reduction
+    assert reduction is not None and reduction.modes < arm.n
+    # distinct position weights around the default's (the mapping shows), no rate weights
+    full = np.concatenate([np.linspace(0.5, 2.0, arm.n), np.zeros(arm.n)])
+    kept = np.concatenate([reduction.indices, arm.n + reduction.indices])
+    by_full = flexarm.build_controller(arm, "nominal", state_weight=full)
+    by_reduced = flexarm.build_controller(arm, "nominal", state_weight=full[kept])
+    assert_allclose(by_full.feedback.gains, by_reduced.feedback.gains, rtol=1e-12)
+    assert_allclose(np.diag(by_full.feedback.state_weight), full[kept])
+    reversed_positions = np.concatenate([full[:arm.n][::-1], full[arm.n:]])
+    other = flexarm.build_controller(arm, "nominal", state_weight=reversed_positions)
+    assert np.max(np.abs(other.feedback.gains / by_full.feedback.gains - 1)) > 1e-3
+    with pytest.raises(DesignError, match=rf"^state_weight: the design is on a reduced model of "
+                                          rf"{reduction.modes} of the arm's 10 masses; expected "
+                                          rf"{2 * reduction.modes} entries \(its states\) or 20"):
+        flexarm.build_controller(arm, "nominal", state_weight=np.ones(7))

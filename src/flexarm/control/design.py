@@ -264,6 +264,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if noise_budget is not None:
         noise_budget = positive_number("noise_budget", noise_budget, error=DesignError,
                                        unit="(fraction of the current limit)")
+    if reduction is not None and state_weight is not None:
+        state_weight = _reduced_state_weight(state_weight, reduction)
     if general:
         return _checked(_general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
                         settle_time=settle_time, estimator=estimator, release_after=release_after,
@@ -292,6 +294,27 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                                            measurement_filter=measurement_filter,
                                            noise_budget=None if noise_budget is None
                                            else noise_budget * arm.motor.current_limit), None)
+
+
+def _reduced_state_weight(state_weight, reduction: ReducedModel):
+    """``R1`` for a design on ``reduction``: given for the reduced model's ``2k`` states, or
+    for the full arm's ``2n`` (diagonal or matrix) and then restricted to the kept points'
+    angles and rates."""
+    try:
+        weight = np.asarray(state_weight, dtype=float)
+    except (TypeError, ValueError):
+        return state_weight           # lqr_design names what is wrong with it
+    n, k = reduction.full.n, reduction.modes
+    if weight.shape in ((2 * k,), (2 * k, 2 * k)):
+        return state_weight
+    kept = np.concatenate([reduction.indices, n + reduction.indices])
+    if weight.shape == (2 * n,):
+        return weight[kept]
+    if weight.shape == (2 * n, 2 * n):
+        return weight[np.ix_(kept, kept)]
+    raise DesignError(f"state_weight: the design is on a reduced model of {k} of the arm's {n} "
+                      f"masses; expected {2 * k} entries (its states) or {2 * n} (the full arm's, "
+                      f"restricted to the kept points), got shape {weight.shape}")
 
 
 def _reduction(arm: Arm, motor_loop: MotorLoopDesign, design_modes, sensor_positions):
