@@ -495,3 +495,20 @@ def test_simulate_timeseries_writes_every_signal(tmp_path, suffix):
                               seed=1)
     np.testing.assert_array_equal(frame["mass1_angle_rad"], result.mass_angles[:, 0])
     assert main([*SINGLE, "--timeseries", str(tmp_path / "r.txt")]) == 2
+
+
+def test_the_estimate_figure_marks_the_release_and_the_refinement(logs):
+    """Single-mass: released at 0.198 s, refined at 0.231 s; the figure draws both
+    instants, labels the final value as the refined one and shows the trace to the end."""
+    from flexarm.analysis.run_log import estimate_figure
+
+    folder, records = logs
+    arm = flexarm.load_arm("single-mass")
+    estimator, _ = offline_estimator(arm)
+    outcome = estimate_from_log(estimator, read_run_log(folder / "single.csv", arm.n))
+    fig = estimate_figure(outcome, title="t", start=0.1)
+    top, zoom = fig.axes[:2]
+    labels = top.get_legend_handles_labels()[1]
+    assert "released at t = 0.198 s" in labels and "refined at t = 0.231 s" in labels
+    assert f"refined estimate {outcome.estimate * 1e3:.4g} g" in labels
+    assert zoom.get_xlim()[1] > 0.231

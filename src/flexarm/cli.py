@@ -780,8 +780,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="estimator of 5.1 (default: the adaptive controller's for the arm)")
     est.add_argument("--start", help="time the motion starts, with its unit (e.g. 0.1s); default: the "
                      "controller's (0.1 s)")
-    est.add_argument("--release-after", help="identification time after the start (e.g. 150ms); "
-                     "default: the controller's (0.15 s)")
+    est.add_argument("--release-after", help="earliest release after the start (e.g. 150ms); "
+                     "default: the controller's (0.05 s on the minimum-phase scheme, 0.15 s on "
+                     "the general one)")
     est.add_argument("--json", help="write the estimate and its trace to this JSON file")
     est.add_argument("--plot", help="write a figure of the running estimate to this PNG file")
     est.set_defaults(func=_cmd_estimate)

@@ -606,7 +606,8 @@ def estimate_figure(outcome: OfflineEstimate, *, title: str, start: float | None
                     true_mass: float | None = None,
                     mass_range: tuple[float, float] | None = None):
     """The running estimate [g] against time [s]: the whole trace (top) and a close-up
-    of ±15 % about its final value (bottom), with the release (or rejection) instant, the
+    of ±15 % about its final value (bottom), with the release (and refinement, or the
+    rejection) instant, the
     motion's ``start`` [s] and ``true_mass`` [kg] marked where given. Early values
     outside ``mass_range`` [kg] (the least squares is ill-conditioned over the first
     samples) are left out of the top panel's range, and said so.
@@ -632,10 +633,15 @@ def estimate_figure(outcome: OfflineEstimate, *, title: str, start: float | None
             ax.axhline(true_mass * 1e3, color="0.3", ls=":", lw=1.4,
                        label=f"true tip mass {true_mass * 1e3:.4g} g (log metadata)")
         if outcome.status == "released":
+            refined = outcome.refined_at is not None
             ax.axhline(outcome.estimate * 1e3, color="tab:green", ls="--", lw=1.0,
-                       label=f"released estimate {outcome.estimate * 1e3:.4g} g")
+                       label=f"{'refined' if refined else 'released'} estimate "
+                             f"{outcome.estimate * 1e3:.4g} g")
             ax.axvline(outcome.released_at, color="tab:green", lw=1.4,
                        label=f"released at t = {outcome.released_at:.4g} s")
+            if refined:
+                ax.axvline(outcome.refined_at, color="tab:olive", lw=1.4,
+                           label=f"refined at t = {outcome.refined_at:.4g} s")
         elif outcome.status == "rejected":
             ax.axvline(outcome.rejected_at, color="tab:red", lw=1.4,
                        label=f"rejected at t = {outcome.rejected_at:.4g} s")
@@ -656,13 +662,15 @@ def estimate_figure(outcome: OfflineEstimate, *, title: str, start: float | None
                      va="bottom", ha="left")
     if final is not None and final > 0:
         zoom.set_ylim(final * 1e3 * 0.85, final * 1e3 * 1.15)
-        zoom.set_title(f"close-up: ±15 % about the {'released' if outcome.estimate is not None else 'last'} "
-                       "value", fontsize=9)
+        which = ("last" if outcome.estimate is None else
+                 "refined" if outcome.refined_at is not None else "released")
+        zoom.set_title(f"close-up: ±15 % about the {which} value", fontsize=9)
     if outcome.status == "incomplete":
         top.text(1.01, 0.5, "the log ends\nbefore the release", transform=top.transAxes,
                  ha="left", va="center", fontsize=8, color="tab:red")
     if outcome.t.size:
-        end = outcome.released_at or outcome.rejected_at or float(outcome.t[-1])
+        end = (outcome.refined_at or outcome.released_at or outcome.rejected_at
+               or float(outcome.t[-1]))
         first = min(float(outcome.t[0]), start if start is not None else math.inf)
         margin = 0.03 * max(end - first, 1e-3)
         zoom.set_xlim(first - margin, end + margin)
