@@ -124,6 +124,41 @@ lumps = 40
         read_arm_file(_write(tmp_path, text.replace("lumps = 40", "lumps = 40\npositions = []")))
 
 
+def test_sensors_anywhere_on_a_distributed_beam(tmp_path):
+    """`[sensors] positions` off the lumps' grid (issue 12): a node is added there, the
+    controller measures it and the simulator reads the plant's angle of that node."""
+    from flexarm.sim.sensors import Sensors
+    text = MOTOR + """
+[beam]
+length = "0.5 m"
+flexural_rigidity = "0.1 N*m^2"
+linear_density = "0.12 kg/m"
+tip_mass = "54 g"
+lumps = 10
+damping = 0.005
+
+[maneuver]
+distance = "200 mrad"
+duration = "0.8 s"
+
+[sensors]
+positions = ["0.33 m", "0.5 m"]
+"""
+    arm = read_arm_file(_write(tmp_path, text))
+    x = flexarm.model.geometry.radius_from_identified(arm.beam)
+    assert arm.n == 11
+    node = int(np.argmin(np.abs(x - 0.33)))
+    assert x[node] == pytest.approx(0.33, rel=1e-9)
+    ctrl = flexarm.build_controller(arm, "nominal")
+    assert_allclose(ctrl.reduction.positions, [0.33, 0.5], rtol=1e-9)
+    result = flexarm.simulate(arm, ctrl, duration=0.5, sensors=Sensors.ideal())
+    assert_allclose(result.measured_mass_angles, result.mass_angles[:, [node, arm.n - 1]],
+                    rtol=0, atol=0)
+    assert np.ptp(result.mass_angles[:, node]) > 0.05        # it moved: the check can fail
+    with pytest.raises(ModelError, match=r"\[sensors\] positions: \[0.6\] m is not on the beam"):
+        read_arm_file(_write(tmp_path, text.replace('"0.33 m", "0.5 m"', '"0.6 m", "0.5 m"')))
+
+
 def test_example_arm_file_loads():
     from pathlib import Path
     arm = flexarm.load_arm(Path(__file__).parents[1] / "examples" / "three-mass.toml")

@@ -345,3 +345,41 @@ def test_lumped_beam_converges_to_euler_bernoulli(tip):
     assert_allclose(by_n[10]["frequencies"], Arm("b", beam, MOTOR).natural_frequencies()[:3],
                     rtol=1e-9)
     assert_allclose(rows[0]["exact"], euler_bernoulli_frequencies(0.5, 2.0, 0.12, tip, 2), rtol=1e-12)
+
+
+def test_nodes_at_sensor_radii_are_exact_points_of_the_beam():
+    """A node added at a sensor's radius (issue 12): the lumped beam keeps the continuous
+    beam's statics exactly there and converges to its frequencies like the uniform one."""
+    length, ei, rho, tip = 0.5, 0.1, 0.12, 0.054
+    beam, x = lumped_distributed_beam(length, ei, rho, tip, 40, nodes=[0.333, 0.25, 0.5])
+    assert x.size == 41 and np.count_nonzero(np.isclose(x, 0.333, rtol=0, atol=1e-15)) == 1
+    assert np.all(np.diff(x) > 0) and x[-1] == length
+    # the two unequal segments around 0.333 m give half their mass to each end node
+    i = int(np.flatnonzero(np.isclose(x, 0.333, rtol=0, atol=1e-15))[0])
+    assert_allclose(beam.masses[i], 0.5 * rho * (x[i + 1] - x[i - 1]), rtol=1e-12)
+    assert_allclose(beam.masses[i - 1], 0.5 * rho * (x[i] - x[i - 2]), rtol=1e-12)
+    # total: the beam less the hub half segment, plus the tip mass
+    assert_allclose(beam.masses.sum(), rho * (length - 0.5 * x[0]) + tip, rtol=1e-12)
+    # statics: a tip force P deflects the node by the cantilever's P r²(3L − r)/(6EI)
+    kc = -(x[:, None] * beam.stiffness) / x[None, :]
+    force = np.zeros(x.size)
+    force[-1] = 1e-3
+    w = np.linalg.solve(kc, force)
+    r = 0.333
+    assert_allclose(w[i], 1e-3 * r**2 * (3 * length - r) / (6 * ei), rtol=1e-9)
+    # dynamics: first three clamped frequencies within 0.5 % of Euler-Bernoulli (as 40
+    # uniform lumps are)
+    exact = euler_bernoulli_frequencies(length, ei, rho, tip, 3)
+    lumped = Arm("b", beam, MOTOR).natural_frequencies()[:3]
+    assert np.all(np.abs(lumped / exact - 1) < 5e-3)
+    # a node on the grid (0.25 m, the tip) is that node: no duplicate
+    same, x0 = lumped_distributed_beam(length, ei, rho, tip, 40, nodes=[0.25, 0.5])
+    uniform, xu = lumped_distributed_beam(length, ei, rho, tip, 40)
+    assert_allclose(x0, xu, rtol=0, atol=0)
+    assert_allclose(same.masses, uniform.masses, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("nodes", [[0.0], [-0.1], [0.6], [float("nan")]])
+def test_nodes_off_the_beam_are_refused(nodes):
+    with pytest.raises(ModelError, match=r"nodes: expected radii in \(0, 0.5\] m"):
+        lumped_distributed_beam(0.5, 0.1, 0.12, 0.054, 10, nodes=nodes)

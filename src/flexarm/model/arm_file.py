@@ -30,8 +30,10 @@
     duration = "0.4 s"
 
     [sensors]                                    # optional; where the beam angles are
-    positions = ["0.25 m", "0.5 m"]              # measured (radii of masses, tip last):
-                                                 # the points of the reduced design model
+    positions = ["0.25 m", "0.5 m"]              # measured (radii, tip last): the points
+                                                 # of the reduced design model; masses'
+                                                 # radii, or anywhere on a distributed
+                                                 # beam (a node is added there)
 
     [controller]                                 # optional; build_controller defaults
     feedback = "sampled"                         # "auto" (default) | "lqr" (paper) | "sampled"
@@ -300,7 +302,7 @@ def _beam_form(beam: dict) -> str:
                      "coupling (identified matrices) or length/linear_density/lumps (distributed beam)")
 
 
-def _parse_beam(beam: dict) -> Beam:
+def _parse_beam(beam: dict, sensors=None) -> Beam:
     form = _beam_form(beam)
     units, optional = _FORMS[form]
     beam = dict(beam)
@@ -311,10 +313,13 @@ def _parse_beam(beam: dict) -> Beam:
     if not 0.0 <= damping < 1.0:
         raise ModelError(f"[beam] damping: expected a modal damping ratio 0 <= zeta < 1, got "
                          f"{describe(damping)}")
-    return dataclasses.replace(_parse_undamped_beam(beam, form, units), damping=float(damping))
+    return dataclasses.replace(_parse_undamped_beam(beam, form, units, sensors),
+                               damping=float(damping))
 
 
-def _parse_undamped_beam(beam: dict, form: str, units: dict) -> Beam:
+def _parse_undamped_beam(beam: dict, form: str, units: dict, sensors=None) -> Beam:
+    """The beam of ``[beam]`` in its ``form``; a distributed beam gets a node at each of
+    the ``sensors`` radii [m] (``[sensors] positions``), so that they are measured there."""
     _check_keys(beam, [*units, "damping"], "beam", form=form)   # (damping taken out above)
     if form == "identified":
         masses = _vector(beam, "masses", "kg", "beam")
@@ -342,9 +347,15 @@ def _parse_undamped_beam(beam: dict, form: str, units: dict) -> Beam:
     if not 1 <= lumps <= MAX_MASSES:
         raise ModelError(f"[beam] lumps: expected an integer from 1 to {MAX_MASSES}, got {describe(lumps)}")
     tip = _scalar(beam, "tip_mass", "kg", "beam") if "tip_mass" in beam else 0.0
-    built, _ = lumped_distributed_beam(_scalar(beam, "length", "m", "beam"),
-                                       _scalar(beam, "flexural_rigidity", "N*m^2", "beam"),
-                                       _scalar(beam, "linear_density", "kg/m", "beam"), tip, lumps)
+    length = _scalar(beam, "length", "m", "beam")
+    if sensors is not None:
+        outside = [float(r) for r in sensors if not 0.0 < r <= length * (1 + 1e-9)]
+        if outside:
+            raise ModelError(f"[sensors] positions: {describe(outside)} m is not on the beam; "
+                             f"expected radii in (0, {length:g}] m (the length)")
+    built, _ = lumped_distributed_beam(length, _scalar(beam, "flexural_rigidity", "N*m^2", "beam"),
+                                       _scalar(beam, "linear_density", "kg/m", "beam"), tip, lumps,
+                                       nodes=sensors)
     return built
 
 
@@ -381,7 +392,13 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
             raise ModelError(f"[motor] {key}: missing (expected a quantity in {_MOTOR_UNITS[key]})")
     motor = Motor(**{key: _scalar(motor_table, key, unit, "motor")
                      for key, unit in _MOTOR_UNITS.items() if key in motor_table})
-    beam = _parse_beam(_table(data, "beam", where))
+    sensors = None
+    sensors_table = _table(data, "sensors", where, required=False)
+    if sensors_table is not None:
+        _check_keys(sensors_table, ("positions",), "sensors")
+        if "positions" in sensors_table:
+            sensors = _vector(sensors_table, "positions", "m", "sensors")
+    beam = _parse_beam(_table(data, "beam", where), sensors)
     maneuver = None
     maneuver_table = _table(data, "maneuver", where, required=False)
     if maneuver_table is not None:
@@ -390,11 +407,8 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
                                for key, unit in _MANEUVER_UNITS.items()})
     controller_table = _table(data, "controller", where, required=False)
     options = {} if controller_table is None else _parse_controller(controller_table, beam.n)
-    sensors_table = _table(data, "sensors", where, required=False)
-    if sensors_table is not None:
-        _check_keys(sensors_table, ("positions",), "sensors")
-        if "positions" in sensors_table:
-            options["sensor_positions"] = _vector(sensors_table, "positions", "m", "sensors")
+    if sensors is not None:
+        options["sensor_positions"] = sensors
     return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
 
 

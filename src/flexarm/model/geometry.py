@@ -232,7 +232,7 @@ def _distributed_inputs(length, flexural_rigidity, linear_density, tip_mass):
 
 
 def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_density: float,
-                            tip_mass: float, lumps: int) -> tuple[Beam, np.ndarray]:
+                            tip_mass: float, lumps: int, *, nodes=None) -> tuple[Beam, np.ndarray]:
     """Lump a uniform Euler–Bernoulli beam with a tip mass into ``lumps`` point masses.
 
     Part I, section 4 models distributed beams by lumping; Part I is not available here,
@@ -243,6 +243,11 @@ def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_dens
     (``ρL/(2n)`` at ``x = 0``) sits on the motor axis, where the clamped beam does not
     move, so it is dropped from the beam (its inertia belongs to the motor's ``J``, and
     as a point on the axis it has none).
+
+    ``nodes`` adds nodes at given radii (where a user's sensors are): the grid becomes
+    ``{kL/n} ∪ nodes`` and each of its (now unequal) segments again gives half its mass
+    ``ρ·Δx`` to each end node. Between nodes the lumped beam is the massless beam, so the
+    angle of a node is an angle of the model, measured exactly where the sensor is.
 
     Parameters
     ----------
@@ -255,26 +260,43 @@ def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_dens
     tip_mass
         Point mass at the tip [kg], may be 0.
     lumps
-        Number of segments ``n >= 1`` (= number of lumped masses and of modes).
+        Number of segments ``n >= 1`` of the uniform grid.
+    nodes
+        Optional further node radii [m], each ``0 < r <= L``; one within ``1e-9·L`` of a
+        grid node is that node.
 
     Returns
     -------
     beam : Beam
-        From :func:`beam_from_geometry`.
+        From :func:`beam_from_geometry`; one mass (and mode) per node.
     positions : numpy.ndarray
-        The node radii ``x_k = kL/n``, ``k = 1 … n`` [m].
+        The node radii, ascending [m]: ``x_k = kL/n``, ``k = 1 … n``, and ``nodes``.
 
     Raises
     ------
     ModelError
-        On a non-positive length, rigidity or density, a negative tip mass, or ``lumps``
-        that is not an integer >= 1.
+        On a non-positive length, rigidity or density, a negative tip mass, ``lumps``
+        that is not an integer >= 1, or a node radius outside ``(0, L]``.
     """
     length, ei, rho, tip = _distributed_inputs(length, flexural_rigidity, linear_density, tip_mass)
     n = _count("lumps", lumps)
     positions = length * np.arange(1, n + 1) / n
-    masses = np.full(n, rho * length / n)
-    masses[-1] = rho * length / (2 * n) + tip
+    if nodes is not None:
+        extra = np.atleast_1d(np.asarray(nodes, dtype=float)).ravel()
+        bad = extra[~(np.isfinite(extra) & (extra > 0.0) & (extra <= length * (1 + 1e-9)))]
+        if bad.size:
+            raise ModelError(f"nodes: expected radii in (0, {length:g}] m (on the beam), got "
+                             f"{describe(bad.tolist())} m")
+        for r in extra:
+            if np.min(np.abs(positions - r)) > 1e-9 * length:
+                positions = np.sort(np.append(positions, r))
+    if positions.size == n:
+        masses = np.full(n, rho * length / n)
+        masses[-1] = rho * length / (2 * n) + tip
+    else:
+        segments = np.diff(np.concatenate([[0.0], positions]))
+        masses = 0.5 * rho * (segments + np.append(segments[1:], 0.0))
+        masses[-1] += tip
     return beam_from_geometry(ei, positions, masses), positions
 
 

@@ -115,7 +115,9 @@ def measurement_points(arm: Arm, count: int, positions=None) -> np.ndarray:
         index = int(np.argmin(np.abs(x - value)))
         if positions is not None and abs(x[index] - value) > 1e-9 * x[-1]:
             raise ModelError(f"sensor positions: {value:g} m is not the radius of a mass of the "
-                             f"model; expected one of {describe(np.round(x, 6).tolist())} m")
+                             f"model; expected one of {describe(np.round(x, 6).tolist())} m (a "
+                             "distributed beam gets a node at each sensor: [sensors] positions "
+                             "in an arm file, or lumped_distributed_beam(..., nodes=...))")
         indices.append(index)
     indices = np.array(indices)
     if np.any(np.diff(indices) <= 0) or indices[-1] != x.size - 1:
