@@ -168,3 +168,42 @@ def test_compare_command_rejects_bad_input(capsys):
     assert "--controller" in capsys.readouterr().err
     assert main(["compare", "single-mass", "--payload", "54g", "--hold", "-1s"]) == 2
     assert "--hold" in capsys.readouterr().err
+
+
+def test_two_mass_robust_feedback_is_tuned_for_the_whole_range():
+    """General scheme: the gains of (14) are tuned for the worst case over 1/3-3x the
+    payload (multi-model), better than the LQR family's best design mass alone, and a
+    local optimum of that worst case (perturbing any gain makes it worse)."""
+    arm = flexarm.load_arm("two-mass")
+    robust = build_controller(arm, "robust")
+    mass = robust.robust_design["design_mass_kg"]
+    payloads = np.geomspace(0.018, 0.162, 9)
+
+    def worst(ctrl):
+        return max(running_loop_poles(ctrl, tip_mass=p).real.max() for p in payloads)
+
+    assert robust.feedback.tuning == "given"
+    assert_allclose(worst(robust), robust.robust_design["worst_slowest_pole_per_s"], rtol=1e-9)
+    family = build_controller(arm.with_tip_mass(mass), "nominal")   # LQR for m̂ only
+    assert worst(robust) < -2.5 and worst(family) > -1.0
+    gains = robust.feedback.gains
+    for i in range(gains.size):
+        for factor in (0.95, 1.05):
+            other = gains.copy()
+            other[i] *= factor
+            moved = build_controller(arm.with_tip_mass(mass), "nominal", feedback=other)
+            assert worst(moved) > worst(robust)
+
+
+def test_feedback_gains_can_be_given():
+    arm = flexarm.load_arm("two-mass")
+    gains = [-0.9, 0.6, 0.1, 0.15]
+    ctrl = build_controller(arm, "nominal", feedback=gains)
+    assert_allclose(ctrl.feedback.gains, gains, rtol=0)
+    assert ctrl.feedback.tuning == "given"
+    with pytest.raises(DesignError, match=r"feedback: expected .* 4 finite numbers for the 2-mass"):
+        build_controller(arm, "nominal", feedback=[1.0, 2.0])
+    with pytest.raises(DesignError, match=r"feedback: gains Lambda are for the general scheme"):
+        build_controller(flexarm.load_arm("single-mass"), "nominal", feedback=[1.0])
+    with pytest.raises(DesignError, match=r"no stable design found: with the feedback \(the given"):
+        build_controller(arm, "nominal", feedback=[50.0, 50.0, 0.0, 0.0])

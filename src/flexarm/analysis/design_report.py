@@ -27,7 +27,7 @@ import numpy as np
 
 from ..adapt.retune import pole_deviation, retune
 from ..control.discrete import DiscreteFilter
-from ..control.feedback import closed_loop_poles
+from ..control.feedback import TUNING_TEXT, closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
 from ..control.design import check_plant
@@ -168,8 +168,7 @@ def design_report(arm: Arm, controller) -> dict:
         method = controller.retune_method
         report.update({
             "outer_period_s": controller.outer_period,
-            "feedback_form": ("LQR (13)-(14)" if controller.feedback.tuning == "lqr" else
-                              "LQR (13)-(14) re-tuned on the sampled loop (feedback=\"sampled\")")
+            "feedback_form": TUNING_TEXT[controller.feedback.tuning]
                              + ": theta_mr = ff + Lambda1 (Theta_r - Theta) + Lambda2 (Theta_r' - Theta')",
             "feedback_gains": [float(g) for g in gains],
             "lqr_state_weight": np.diag(controller.feedback.state_weight).tolist(),

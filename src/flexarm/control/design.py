@@ -15,8 +15,9 @@ from ..model.geometry import radius_from_identified
 from ..model.reduction import ReducedModel, design_mode_count, measurement_points, reduce_arm
 from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
-from .feedback import closed_loop_poles, lqr_design
-from .sampled_loop import general_scheme_poles, minimum_phase_scheme_poles, tune_on_sampled_loop
+from .feedback import TUNING_TEXT, closed_loop_poles, lqr_design
+from .sampled_loop import (GeneralSchemeLoop, general_scheme_poles, minimum_phase_scheme_poles,
+                           tune_on_sampled_loop)
 from .general import GENERAL_RETUNE_METHODS, GeneralController
 from .guard import SafetySettings
 from .measurement_filter import MeasurementFilter
@@ -24,7 +25,7 @@ from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 from .input_shaping import SHAPER_KINDS, shaper
-from .robust import robust_design_mass
+from .robust import multi_model_gains, payload_grid, robust_design_mass, worst_abscissa
 from .shaped import ShapedMotorController
 
 __all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
@@ -51,7 +52,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD | None = None,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
-                     retune: str | None = None, feedback: str | None = None,
+                     retune: str | None = None, feedback=None,
                      max_identification_time: float = 0.3,
                      supervisor: SupervisorSettings | None = None,
                      adaptation: str = "four-phase",
@@ -151,7 +152,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         :func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`) or ``"auto"``
         (default): the LQR when the loop that runs with its gains has every pole at
         ``Re ≤ −STABILITY_MARGIN`` (1/s; true of the paper's two-mass arm, whose
-        reproduction is kept), the re-tuned gains otherwise.
+        reproduction is kept), the re-tuned gains otherwise. Or the gains themselves,
+        ``Λ = (Λ1, Λ2)`` (``2k`` numbers for a ``k``-mass design model), e.g. tuned on
+        the bench; the loop that runs with them is checked like any other.
     max_identification_time
         General scheme: if (18) is not consistent this long after the motion starts,
         the estimate is rejected and the nominal tuning kept [s].
@@ -227,8 +230,13 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     maneuver = maneuver if maneuver is not None else arm.maneuver
     if maneuver is None:
         raise DesignError(f"arm {arm.name!r}: no maneuver given and the arm has no default maneuver")
-    if feedback not in FEEDBACK_KINDS:
-        raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)}, got {describe(feedback)}")
+    if isinstance(feedback, str):
+        if feedback not in FEEDBACK_KINDS:
+            raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)} or the gains "
+                              f"Lambda, got {describe(feedback)}")
+    elif not general:
+        raise DesignError(f"feedback: gains Lambda are for the general scheme; arm {arm.name!r} "
+                          f"is minimum phase (its tip PD is the pd option), got {describe(feedback)}")
     if retune is None:
         retune = "auto"
     if retune not in GENERAL_RETUNE_METHODS:
@@ -415,7 +423,7 @@ def _checked(controller, reduction):
         advice = ("a feedback of lower bandwidth (a larger input_weight R2, or a smaller "
                   "state_weight R1), a faster inner loop (motor_loop), or another number of "
                   f"design modes (design_modes; this design used {modes} of the arm's {arm.n})")
-        what = (f"the feedback ({'LQR (13)-(14)' if controller.feedback.tuning == 'lqr' else 'LQR re-tuned on the sampled loop'})")
+        what = f"the feedback ({TUNING_TEXT[controller.feedback.tuning]})"
     else:
         advice = ("a tip PD of lower gain (pd), a faster inner loop (motor_loop), or a "
                   "general-scheme design")
@@ -425,6 +433,21 @@ def _checked(controller, reduction):
         f"(inner loop, delay, outer sampling) is unstable on the nominal arm "
         f"({arm.tip_mass * 1e3:.4g} g tip mass), slowest poles {_slowest_text(poles)} 1/s; "
         f"expected every pole at Re < 0. Change: {advice}")
+
+
+def _given_gains(gains, n: int) -> np.ndarray:
+    """``feedback`` given as the gains ``Λ = (Λ1, Λ2)`` of (14): ``2n`` finite numbers."""
+    try:
+        values = np.asarray(gains, dtype=float)
+    except (TypeError, ValueError):
+        values = None
+    if values is None or values.shape != (2 * n,) or not np.all(np.isfinite(values)):
+        raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)} or the gains "
+                          f"Lambda = (Lambda1, Lambda2) of (14), {2 * n} finite numbers for the "
+                          f"{n}-mass design model, got {describe(gains)}")
+    values = values.copy()
+    values.setflags(write=False)
+    return values
 
 
 def default_state_weight(n: int):
@@ -448,13 +471,17 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     design = lqr
     check = {} if reduction is None else dict(zip(("plant", "measurement"),
                                                    check_plant(reduction)[:2]))
-    if feedback == "auto":
+    if not isinstance(feedback, str):
+        design = dataclasses.replace(lqr, gains=_given_gains(feedback, arm.n),
+                                     tuning="given")
+        design = dataclasses.replace(design, poles=closed_loop_poles(arm, design.gains))
+    elif feedback == "auto":
         running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
                                        outer_ratio=outer_ratio,
                                        model=arm if check else None,
                                        measurement=check.get("measurement"))
         feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
-    if feedback == "sampled":
+    if isinstance(feedback, str) and feedback == "sampled":
         tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
                                      outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
         design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
@@ -492,7 +519,10 @@ def _shaped(arm: Arm, kind: str, maneuver: Maneuver, loop: MotorLoop, *, general
 def _robust(arguments: dict):
     """The nominal design for the tip mass of the best worst case
     (:func:`~flexarm.control.robust.robust_design_mass`); the minimum-phase scheme keeps
-    the nominal design's tip PD, so only the gain ``m̂_n`` changes."""
+    the nominal design's tip PD, so only the gain ``m̂_n`` changes; the general scheme's
+    feedback gains are then tuned for the worst case over the payload range
+    (:func:`~flexarm.control.robust.multi_model_gains`, on the loop that runs: the arm's
+    own, or the plant a reduced design is tuned on, :func:`check_plant`)."""
     arm = arguments["arm"]
     options = {**arguments, "controller": "nominal"}
     nominal = build_controller(**options)
@@ -502,9 +532,27 @@ def _robust(arguments: dict):
     def design(mass: float):
         return build_controller(**{**options, "arm": arm.with_tip_mass(mass)})
 
-    mass, worst = robust_design_mass(
-        design, lambda controller, payload: running_loop_poles(controller, tip_mass=payload),
-        arm.tip_mass)
+    def poles_of(controller, payload: float):
+        return running_loop_poles(controller, tip_mass=payload)
+
+    mass, worst = robust_design_mass(design, poles_of, arm.tip_mass)
     controller = design(mass)
+    if isinstance(controller, GeneralController):
+        reduction = controller.reduction
+        plant, measurement, offset = ((controller.arm, None, 0.0) if reduction is None
+                                      else check_plant(reduction))
+        loops = [GeneralSchemeLoop(plant.with_tip_mass(payload - offset),
+                                   design=controller.motor_loop.design,
+                                   outer_ratio=controller.outer_ratio,
+                                   model=None if reduction is None else controller.arm,
+                                   measurement=measurement).poles
+                 for payload in payload_grid(arm.tip_mass)]
+        gains = multi_model_gains(loops, controller.feedback.gains)
+        if not np.array_equal(gains, controller.feedback.gains):
+            tuned = build_controller(**{**options, "arm": arm.with_tip_mass(mass),
+                                        "feedback": gains})
+            tuned_worst = worst_abscissa(tuned, payload_grid(arm.tip_mass), poles_of)
+            if tuned_worst < worst:
+                controller, worst = tuned, tuned_worst
     controller.robust_design = {"design_mass_kg": mass, "worst_slowest_pole_per_s": worst}
     return controller

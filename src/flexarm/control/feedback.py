@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import DesignError, DesignTypeError, check_numbers, describe, positive_number
 from ..model.arm import Arm
 
-__all__ = ["FeedbackDesign", "lqr_design", "closed_loop_matrix", "closed_loop_poles"]
+__all__ = ["FeedbackDesign", "lqr_design", "closed_loop_matrix", "closed_loop_poles", "TUNING_TEXT"]
 
 
 def _arm(arm) -> Arm:
@@ -73,6 +73,12 @@ def closed_loop_poles(arm: Arm, gains) -> np.ndarray:
     return np.array(sorted(poles, key=lambda p: (round(abs(p), 9), p.imag)))
 
 
+#: How each :attr:`FeedbackDesign.tuning` is described in reports and messages.
+TUNING_TEXT = {"lqr": "LQR (13)-(14)",
+               "sampled": "LQR (13)-(14) re-tuned on the sampled loop (feedback=\"sampled\")",
+               "given": "the given gains (feedback=[...])"}
+
+
 @dataclass(frozen=True, eq=False)
 class FeedbackDesign:
     """An LQR design (13)–(14).
@@ -89,7 +95,10 @@ class FeedbackDesign:
         The tip mass [kg] of the arm the design is for.
     tuning
         ``"lqr"``: the gains of (13); ``"sampled"``: those gains re-tuned on the loop that
-        runs (:func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`).
+        runs (:func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`); ``"given"``:
+        gains given to :func:`~flexarm.control.design.build_controller` (e.g. the robust
+        design's, :func:`~flexarm.control.robust.multi_model_gains`). The text for each:
+        :data:`TUNING_TEXT`.
     """
 
     gains: np.ndarray

@@ -15,6 +15,14 @@ Candidates: a log grid over the range, then a bounded scalar search
 (``scipy.optimize.minimize_scalar``) in log ``m`` between the best grid point's
 neighbours. A candidate whose design fails (:class:`~flexarm.errors.DesignError`) is
 skipped.
+
+General scheme: the feedback gains ``Λ`` of (14) are then tuned for the range itself
+(:func:`multi_model_gains`, ``build_controller(..., feedback="multi-model")``): the same
+min-max over the payloads, but over all ``2n`` gains of the loop that runs, from the LQR
+design for ``m̂``, instead of over the one parameter ``m̂`` of the LQR family. On the
+two-mass arm this moves the worst slowest pole over 18–162 g from −0.80 to −2.97 1/s
+and lowers the RMS tip error at every payload (docs/comparison.md). The feedforward
+(21)/(22) stays the one for ``m̂``: a fixed controller cannot follow the payload there.
 """
 
 from __future__ import annotations
@@ -25,10 +33,20 @@ import numpy as np
 
 from ..errors import DesignError
 
-__all__ = ["robust_design_mass", "worst_abscissa", "PAYLOAD_RANGE"]
+__all__ = ["robust_design_mass", "multi_model_gains", "payload_grid", "worst_abscissa",
+           "PAYLOAD_RANGE", "PAYLOAD_COUNT"]
 
 #: Payload range of the robust design, as factors on the nominal tip mass (1/3 … 3).
 PAYLOAD_RANGE = (1.0 / 3.0, 3.0)
+#: Payloads of the range checked (a log grid, its ends included).
+PAYLOAD_COUNT = 9
+
+
+def payload_grid(nominal_mass: float, *, factors=PAYLOAD_RANGE,
+                 count: int = PAYLOAD_COUNT) -> np.ndarray:
+    """The payloads [kg] a robust design is checked on: ``count`` on a log grid over
+    ``factors`` times ``nominal_mass``, the ends included."""
+    return np.geomspace(factors[0] * nominal_mass, factors[1] * nominal_mass, count)
 
 
 def worst_abscissa(controller, payloads, poles_of) -> float:
@@ -44,7 +62,7 @@ def worst_abscissa(controller, payloads, poles_of) -> float:
 
 
 def robust_design_mass(design, poles_of, nominal_mass: float, *, factors=PAYLOAD_RANGE,
-                       payload_count: int = 9, grid: int = 9) -> tuple[float, float]:
+                       payload_count: int = PAYLOAD_COUNT, grid: int = 9) -> tuple[float, float]:
     """``(m̂, worst)``: the design mass [kg] of the best worst case and its worst slowest
     pole [1/s] (module notes).
 
@@ -67,7 +85,7 @@ def robust_design_mass(design, poles_of, nominal_mass: float, *, factors=PAYLOAD
     from scipy.optimize import minimize_scalar
 
     low, high = factors[0] * nominal_mass, factors[1] * nominal_mass
-    payloads = np.geomspace(low, high, payload_count)
+    payloads = payload_grid(nominal_mass, factors=factors, count=payload_count)
 
     def cost(log_mass: float) -> float:
         try:
@@ -87,3 +105,41 @@ def robust_design_mass(design, poles_of, nominal_mass: float, *, factors=PAYLOAD
     if found.fun < costs[best]:
         return float(math.exp(found.x)), float(found.fun)
     return float(math.exp(logs[best])), float(costs[best])
+
+
+def multi_model_gains(poles_of_payloads, start, *, max_evaluations: int = 4000) -> np.ndarray:
+    """Feedback gains ``Λ`` of (14) with the fastest worst case over several plants:
+    ``argmin_Λ max_p max Re λ(p, Λ)`` (module notes).
+
+    Parameters
+    ----------
+    poles_of_payloads
+        One ``poles(Λ)`` per plant (payload): the poles [1/s] of the loop that runs
+        with gains ``Λ`` (e.g. :meth:`~flexarm.control.sampled_loop.GeneralSchemeLoop.poles`).
+    start
+        The gains to start from (the LQR design for the design mass).
+    max_evaluations
+        Budget of the adaptive Nelder-Mead search (deterministic).
+
+    Returns
+    -------
+    numpy.ndarray
+        The gains found, or ``start`` if nothing better was found.
+    """
+    from scipy.optimize import minimize
+
+    start = np.asarray(start, dtype=float).ravel()
+
+    def worst(values: np.ndarray) -> float:
+        value = -math.inf
+        for poles_of in poles_of_payloads:
+            poles = np.asarray(poles_of(values))
+            if not np.all(np.isfinite(poles)):
+                return math.inf
+            value = max(value, float(poles.real.max()))
+        return value
+
+    found = minimize(worst, start, method="Nelder-Mead",
+                     options={"maxfev": max_evaluations, "adaptive": True, "xatol": 1e-6,
+                              "fatol": 1e-9})
+    return np.asarray(found.x if found.fun < worst(start) else start, dtype=float)
