@@ -159,6 +159,28 @@ positions = ["0.33 m", "0.5 m"]
         read_arm_file(_write(tmp_path, text.replace('"0.33 m", "0.5 m"', '"0.6 m", "0.5 m"')))
 
 
+def test_one_lump_of_a_distributed_beam_warns_of_the_hidden_zero(tmp_path):
+    """One lump has a minimum-phase tip; the beam (any finer lumping) has not (issue 12):
+    the file loads, with a warning that names the zero."""
+    from flexarm.errors import ModelConsistencyWarning
+    text = MOTOR + """
+[beam]
+length = "0.5 m"
+flexural_rigidity = "0.1 N*m^2"
+linear_density = "0.12 kg/m"
+tip_mass = "54 g"
+lumps = 1
+"""
+    with pytest.warns(ModelConsistencyWarning, match=r"lumps = 1: .* tip zero is at 41.17 rad/s"):
+        arm = read_arm_file(_write(tmp_path, text))
+    assert arm.n == 1 and arm.is_minimum_phase()
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        two = read_arm_file(_write(tmp_path, text.replace("lumps = 1", "lumps = 2")))
+    assert not two.is_minimum_phase()
+
+
 def test_example_arm_file_loads():
     from pathlib import Path
     arm = flexarm.load_arm(Path(__file__).parents[1] / "examples" / "three-mass.toml")

@@ -75,7 +75,7 @@ import stat
 import tomllib
 from pathlib import Path
 
-from ..errors import ModelError, ModelTypeError, describe, positive_number
+from ..errors import ModelConsistencyWarning, ModelError, ModelTypeError, describe, positive_number
 from ..units import parse_quantity
 from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
 
@@ -353,10 +353,39 @@ def _parse_undamped_beam(beam: dict, form: str, units: dict, sensors=None) -> Be
         if outside:
             raise ModelError(f"[sensors] positions: {describe(outside)} m is not on the beam; "
                              f"expected radii in (0, {length:g}] m (the length)")
-    built, _ = lumped_distributed_beam(length, _scalar(beam, "flexural_rigidity", "N*m^2", "beam"),
-                                       _scalar(beam, "linear_density", "kg/m", "beam"), tip, lumps,
-                                       nodes=sensors)
+    ei, rho = (_scalar(beam, "flexural_rigidity", "N*m^2", "beam"),
+               _scalar(beam, "linear_density", "kg/m", "beam"))
+    built, x = lumped_distributed_beam(length, ei, rho, tip, lumps, nodes=sensors)
+    if x.size == 1:
+        _warn_one_lump(length, ei, rho, tip)
     return built
+
+
+#: Lumps of the finer model :func:`_warn_one_lump` looks at a one-lump beam with.
+_CHECK_LUMPS = 10
+
+
+def _warn_one_lump(length: float, ei: float, rho: float, tip: float) -> None:
+    """A distributed beam lumped into one mass has a minimum-phase tip, so that
+    :func:`~flexarm.control.design.build_controller` picks the minimum-phase scheme;
+    every finer lumping of the beam (and the beam itself) has non-minimum-phase tip
+    zeros. Say where they are (issue 12)."""
+    import warnings
+
+    from .geometry import lumped_distributed_beam
+
+    fine, _ = lumped_distributed_beam(length, ei, rho, tip, _CHECK_LUMPS)
+    # the tip zeros and clamped modes are the beam's alone (any motor)
+    probe = Arm("probe", fine, Motor(inertia=1.0, viscous_friction=0.0, torque_constant=1.0,
+                                     coulomb_friction=0.0))
+    zeros = probe.non_minimum_phase_zeros()
+    warnings.warn(f"[beam] lumps = 1: one lump has a minimum-phase tip, but this beam's is not "
+                  f"(lumped into {_CHECK_LUMPS}, its slowest right half-plane tip zero is at "
+                  f"{zeros.min():.4g} rad/s, its first clamped mode at "
+                  f"{probe.natural_frequencies()[0]:.4g} rad/s); the design will use the "
+                  "minimum-phase scheme of the one-lump model: expected lumps >= 2 unless "
+                  "that zero is far above the loops' bandwidth",
+                  ModelConsistencyWarning, stacklevel=2)
 
 
 def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
