@@ -124,17 +124,21 @@ lumps = 40
         read_arm_file(_write(tmp_path, text.replace("lumps = 40", "lumps = 40\npositions = []")))
 
 
-def test_sensors_anywhere_on_a_distributed_beam(tmp_path):
-    """`[sensors] positions` off the lumps' grid (issue 12): a node is added there, the
-    controller measures it and the simulator reads the plant's angle of that node."""
-    from flexarm.sim.sensors import Sensors
-    text = MOTOR + """
+#: The distributed beam of examples/distributed-beam.toml, without its lumps.
+EXAMPLE_BEAM = """
 [beam]
 length = "0.5 m"
 flexural_rigidity = "0.1 N*m^2"
 linear_density = "0.12 kg/m"
 tip_mass = "54 g"
-lumps = 10
+"""
+
+
+def test_sensors_anywhere_on_a_distributed_beam(tmp_path):
+    """`[sensors] positions` off the lumps' grid (issue 12): a node is added there, the
+    controller measures it and the simulator reads the plant's angle of that node."""
+    from flexarm.sim.sensors import Sensors
+    text = MOTOR + EXAMPLE_BEAM + """lumps = 10
 damping = 0.005
 
 [maneuver]
@@ -163,14 +167,7 @@ def test_one_lump_of_a_distributed_beam_warns_of_the_hidden_zero(tmp_path):
     """One lump has a minimum-phase tip; the beam (any finer lumping) has not (issue 12):
     the file loads, with a warning that names the zero."""
     from flexarm.errors import ModelConsistencyWarning
-    text = MOTOR + """
-[beam]
-length = "0.5 m"
-flexural_rigidity = "0.1 N*m^2"
-linear_density = "0.12 kg/m"
-tip_mass = "54 g"
-lumps = 1
-"""
+    text = MOTOR + EXAMPLE_BEAM + "lumps = 1\n"
     with pytest.warns(ModelConsistencyWarning, match=r"lumps = 1: .* tip zero is at 41.17 rad/s"):
         arm = read_arm_file(_write(tmp_path, text))
     assert arm.n == 1 and arm.is_minimum_phase()
