@@ -40,28 +40,38 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
-           "supervisor_reset", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER"]
+           "supervisor_reset", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
+           "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY"]
 
 #: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
 ADAPTATIONS = ("four-phase", "single-move")
 #: Earliest release of the estimate in the single move [s after the motion starts]: the
 #: sooner the switch, the less the nominal feedforward has drifted from ``θnr`` (the
 #: estimate must still be consistent and certain to be released).
-SINGLE_MOVE_RELEASE_AFTER = 0.06
+SINGLE_MOVE_RELEASE_AFTER = 0.03
+#: The single move's first release is early and rough (relative standard deviation up to
+#: 25 %, the last 3 running estimates within ±15 %: ``(samples, tolerance)``); the
+#: identification goes on, and the move is retuned and replanned again once the estimate
+#: is certain to 3 % (docs/single-move.md).
+SINGLE_MOVE_MAX_UNCERTAINTY = 0.25
+SINGLE_MOVE_CONSISTENCY = (3, 0.15)
+SINGLE_MOVE_REFINE_TO = 0.03
 
 
 def adaptation_options(adaptation: str) -> dict:
     """Keyword arguments of :func:`~flexarm.control.design.build_controller` for an
     adaptive general-scheme controller running ``adaptation`` (one of
-    :data:`ADAPTATIONS`): ``{}`` for the paper's four phases; the supervisor settings
-    and the earlier release for the single move."""
+    :data:`ADAPTATIONS`): ``{}`` for the paper's four phases; the supervisor settings,
+    the early, rough release and its refinement for the single move (whose consistency
+    rule, :data:`SINGLE_MOVE_CONSISTENCY`, ``build_controller`` sets itself)."""
     if adaptation not in ADAPTATIONS:
         raise DesignError(f"adaptation: expected one of {', '.join(ADAPTATIONS)}, "
                           f"got {describe(adaptation)}")
     if adaptation == "four-phase":
         return {}
     return {"supervisor": SupervisorSettings(adaptation="single-move"),
-            "release_after": SINGLE_MOVE_RELEASE_AFTER}
+            "release_after": SINGLE_MOVE_RELEASE_AFTER,
+            "max_uncertainty": SINGLE_MOVE_MAX_UNCERTAINTY, "refine_to": SINGLE_MOVE_REFINE_TO}
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
 # design array

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
-from ..adapt.supervisor import SupervisorSettings, adaptation_options
+from ..adapt.supervisor import SINGLE_MOVE_CONSISTENCY, SupervisorSettings, adaptation_options
 from ..determinism import one_blas_thread
 from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
@@ -45,7 +45,7 @@ STABILITY_MARGIN = 1.0
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
                      estimator: str | None = None, release_after: float | None = None,
-                     regression: str = "compliance", max_uncertainty: float = 0.05,
+                     regression: str = "compliance", max_uncertainty: float | None = None,
                      measurement_filter: float | str | None = "auto",
                      noise_budget: float | None = 0.8, refine_to: float | None = None,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD | None = None,
@@ -89,9 +89,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         (:class:`~flexarm.adapt.payload_estimator.PayloadEstimator`): ``"compliance"``
         (the noisy tip signal on the left, unbiased under noise; default) or ``"mass"``
         (the paper's form, biased low under noise); an estimate whose relative standard
-        deviation exceeds ``max_uncertainty`` (default 5 %) is not released, and is
-        rejected if still so at the end of the identification (0: no check, the paper's
-        release at ``release_after``).
+        deviation exceeds ``max_uncertainty`` (default 5 %; 25 % for the single move's
+        first, rough release) is not released, and is rejected if still so at the end of
+        the identification (0: no check, the paper's release at ``release_after``).
     measurement_filter
         Corner frequency [rad/s] of a first-order low-pass filter of the measured angles
         before the tip loop uses them (the paper filtered its camera at 100 rad/s;
@@ -105,11 +105,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         current limit as current noise (standard deviation;
         :func:`~flexarm.control.minimum_phase.noise_limited_gain`), or ``None``.
     refine_to
-        Minimum-phase scheme: after the release the identification goes on, and the
-        controller retunes once more when the estimate's relative standard deviation is
-        within ``refine_to`` (or at the end of the identification, 0.4 s); 0: the
-        released estimate is final (the paper's). Default: 0.02 with the early release
-        below, else 0.
+        Minimum-phase scheme and the single move: after the release the identification
+        goes on, and the controller retunes (single move: and replans) once more when the
+        estimate's relative standard deviation is within ``refine_to`` (or at the end of
+        the identification); 0: the released estimate is final (the paper's). Default:
+        0.02 with the early release below, 0.03 for the single move, else 0.
     release_after
         Earliest release of the estimate after the motion starts [s]. Default: 0.05 s
         on the minimum-phase scheme with (19) solved for the compliance and an
@@ -160,8 +160,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     adaptation
         General scheme, adaptive: ``"four-phase"`` (the paper's: identify, return, move,
         hold) or ``"single-move"`` (retune and replan in the middle of the move,
-        docs/single-move.md; it sets the supervisor's ``adaptation`` and an earlier
-        release, :func:`~flexarm.adapt.supervisor.adaptation_options`).
+        docs/single-move.md; it sets the supervisor's ``adaptation``, an early, rough
+        release and its refinement, :func:`~flexarm.adapt.supervisor.adaptation_options`).
     safety
         Measurement screening, fallback and the physical range of the tip mass
         (:class:`~flexarm.control.guard.SafetySettings`); ``None``: the defaults. Its
@@ -243,6 +243,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         supervisor = (single["supervisor"] if supervisor is None
                       else dataclasses.replace(supervisor, adaptation=adaptation))
         release_after = single["release_after"] if release_after is None else release_after
+        max_uncertainty = single["max_uncertainty"] if max_uncertainty is None else max_uncertainty
+        refine_to = single["refine_to"] if refine_to is None else refine_to
+    if max_uncertainty is None:
+        max_uncertainty = 0.05
     if controller in SHAPER_KINDS:
         return _shaped(arm, controller, maneuver, MotorLoop(arm, motor_loop, friction_sign=friction_sign),
                        general=general, start=start, initial_angle=initial_angle,
@@ -273,8 +277,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
                         feedback=feedback,
                         max_identification_time=max_identification_time, supervisor=supervisor,
-                        safety=safety, estimation={"regression": regression,
-                                                   "max_uncertainty": max_uncertainty},
+                        safety=safety, estimation=_estimation(
+                            adaptation if supervisor is None else supervisor.adaptation,
+                            regression, max_uncertainty, refine_to),
                         measurement_filter=measurement_filter, reduction=reduction), reduction)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
@@ -294,6 +299,18 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                                            measurement_filter=measurement_filter,
                                            noise_budget=None if noise_budget is None
                                            else noise_budget * arm.motor.current_limit), None)
+
+
+def _estimation(adaptation: str, regression: str, max_uncertainty: float,
+                refine_to: float) -> dict:
+    """The general scheme's estimator settings: the single move's adds its rough
+    consistency rule and the refinement (:data:`SINGLE_MOVE_CONSISTENCY`)."""
+    settings = {"regression": regression, "max_uncertainty": max_uncertainty}
+    if adaptation == "single-move":
+        samples, tolerance = SINGLE_MOVE_CONSISTENCY
+        settings.update(consistency_samples=samples, consistency_tolerance=tolerance,
+                        refine_to=refine_to)
+    return settings
 
 
 def _reduced_state_weight(state_weight, reduction: ReducedModel):

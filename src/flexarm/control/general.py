@@ -44,8 +44,10 @@ import math
 import numpy as np
 
 from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
+                                       RESIDUAL_STD,
                                        REJECTED_VALUE, UNCERTAINTY, RELEASED_AT, RUNNING, S_SCALARS,
-                                       PayloadEstimator, estimator_done, estimator_update)
+                                       PayloadEstimator, estimator_done, estimator_refined,
+                                       estimator_update)
 from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
                                 REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
@@ -62,7 +64,7 @@ from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
 from .guard import (ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_status)
+                    guard_screen, guard_screened, log_estimate, log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
@@ -86,7 +88,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
- SWITCH_INDEX) = range(20)
+ SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY) = range(24)
 S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 # the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
 # model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
@@ -94,6 +96,14 @@ S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
 # the plan's predicted states and the gain of the LQ feedback about them
 S_PLAN_STATES, S_TRACKING_GAIN = range(15, 17)
 CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
+#: Single move with a refinement to come: an estimate released this many of its standard
+#: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass
+#: waits for the refinement before anything is switched.
+SIGNIFICANCE = 2.0
+#: …and, when the fit's residuals exceed this [rad] (a noisy tip sensor, whose early
+#: estimates are biased: 23 g ± 24 % for 54 g at 1 mrad), until its relative standard
+#: deviation is within :data:`NOISY_UNCERTAINTY`.
+EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.05
 
 
 class GeneralController(Controller):
@@ -330,10 +340,13 @@ class GeneralController(Controller):
     def service(self) -> None:
         """The gains for the just released estimate and, when planning, the plan from the
         state at the switch (the kernel then resumes)."""
-        gains, self.retune_used = self._retuned(self.estimator.estimate, self.retune_method)
+        # the single move may switch to a running estimate (clearly off the nominal)
+        estimate = (float(self._own[SWITCH_ESTIMATE]) if self.single_move
+                    else self.estimator.estimate)
+        gains, self.retune_used = self._retuned(estimate, self.retune_method)
         self._pending[:] = gains
         if self.planning:
-            self._plan_at_switch(self.estimator.estimate)
+            self._plan_at_switch(estimate)
         self._own[PENDING_READY] = 1.0
 
     @property
@@ -547,8 +560,10 @@ def _observe(d, s, own, motor_angle, masses):
     phase = part(s, S_SUPERVISOR)[PHASE]
     count = int(own[HISTORY_COUNT])
     identifying = phase == IDENTIFY or (own_d[SINGLE] != 0.0 and phase == MOVE)
-    if identifying and own[RETUNED] == 0.0 and own[PLAN_ACTIVE] == 0.0 \
-            and count < int(own_d[HISTORY_ROWS]):
+    # single move: recorded while the estimator runs (up to its refinement, if any)
+    recording = (own[ESTIMATING] != 0.0 if own_d[SINGLE] != 0.0
+                 else own[RETUNED] == 0.0 and own[PLAN_ACTIVE] == 0.0)
+    if identifying and recording and count < int(own_d[HISTORY_ROWS]):
         if count == 0:
             part(s, S_HISTORY_START)[:] = x
         row = part(s, S_HISTORY)[count * (n + 2):(count + 1) * (n + 2)]
@@ -586,14 +601,22 @@ def _play_plan(d, s, own, phase):
 
 @jit
 def _switch_single_move(s, own, log, t):
-    """Single move: the retuned gains and tip-mass model take over at the release (the
-    plan, made by ``service()``, starts at this sample)."""
-    e = part(part(s, S_ESTIMATOR), S_SCALARS)
+    """Single move: the retuned gains and tip-mass model take over at the release, and
+    again at its refinement (the plan, made by ``service()``, starts at this sample); the
+    estimator goes on after the release while a refinement is to come."""
+    es = part(s, S_ESTIMATOR)
+    e = part(es, S_SCALARS)
     part(s, S_GAINS)[:] = part(s, S_PENDING)
+    estimate, uncertainty = own[SWITCH_ESTIMATE], own[SWITCH_UNCERTAINTY]
+    own[TIP_MASS_MODEL] = estimate
+    if own[REFINING] != 0.0:
+        own[REFINING] = 0.0
+        own[ESTIMATING] = 0.0
+        log_refined(log, t, estimate, uncertainty)
+        return
     own[RETUNED] = 1.0
-    own[ESTIMATING] = 0.0
-    own[TIP_MASS_MODEL] = e[ESTIMATE]
-    log_estimate(log, t, True, e[ESTIMATE], e[REJECTED], e[UNCERTAINTY])
+    own[ESTIMATING] = 0.0 if estimator_done(es) else 1.0
+    log_estimate(log, t, True, estimate, e[REJECTED], uncertainty)
 
 
 @jit
@@ -602,6 +625,30 @@ def _keeps_nominal(own_d, e):
     tip mass (then the nominal tuning and feedforward stay and nothing is replanned)?"""
     return (own_d[SINGLE] != 0.0 and own_d[KEEP_NOMINAL] >= 0.0
             and abs(e[ESTIMATE] - own_d[NOMINAL_MASS]) <= own_d[KEEP_NOMINAL] * own_d[NOMINAL_MASS])
+
+
+@jit
+def _undecided(own_d, estimate, uncertainty, residual):
+    """Single move, a refinement to come: is ``estimate`` (relative standard deviation
+    ``uncertainty``), give or take :data:`SIGNIFICANCE` standard deviations, possibly
+    within ``keep_nominal_within`` of the nominal tip mass? (Then nothing is switched until
+    the running estimate is clearly off the nominal, or refined.)"""
+    if own_d[SINGLE] == 0.0 or own_d[KEEP_NOMINAL] < 0.0:
+        return False
+    if residual > EARLY_NOISE and uncertainty > NOISY_UNCERTAINTY:
+        return True
+    spread = SIGNIFICANCE * uncertainty * abs(estimate)
+    return (abs(estimate - own_d[NOMINAL_MASS]) - spread
+            <= own_d[KEEP_NOMINAL] * own_d[NOMINAL_MASS])
+
+
+@inline
+def _pause(own, own_d, ss, t, clean, log):
+    """Stop the kernel for ``service()`` (retuning, replanning) and resume this sample."""
+    own[RESUME] = 1.0
+    own[CLEAN] = 1.0 if clean else 0.0
+    own[SWITCH_INDEX] = np.rint((t - ss[PHASE_START]) / own_d[PERIOD])
+    return 0.0, STATUS_PYTHON | log_status(log)
 
 
 @jit
@@ -648,7 +695,8 @@ def general_step(d, s, log, t, motor_angle, masses):
         if not clean:
             screened = guard_screened(gd, gs)
             motor_angle, masses = screened[0], screened[1:]
-        if own_d[SINGLE] != 0.0 and own[PENDING_READY] != 0.0 and own[RETUNED] == 0.0:
+        if own_d[SINGLE] != 0.0 and own[PENDING_READY] != 0.0 and (
+                own[RETUNED] == 0.0 or own[REFINING] != 0.0):
             _switch_single_move(s, own, log, t)
     else:
         clean = guard_screen(gd, gs, log, t, motor_angle, masses)
@@ -676,15 +724,29 @@ def general_step(d, s, log, t, motor_angle, masses):
             es = part(s, S_ESTIMATOR)
             estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
             e = part(es, S_SCALARS)
-            if e[HAS_ESTIMATE] != 0.0 and e[RELEASED_AT] == t and own[PENDING_READY] == 0.0:
+            done = estimator_done(es)
+            released = e[HAS_ESTIMATE] != 0.0 and own[PENDING_READY] == 0.0 and (
+                e[RELEASED_AT] == t or (own[DEFERRED] != 0.0 and done))
+            own[SWITCH_ESTIMATE], own[SWITCH_UNCERTAINTY] = e[ESTIMATE], e[UNCERTAINTY]
+            if released and not done and _undecided(own_d, e[ESTIMATE], e[UNCERTAINTY], e[RESIDUAL_STD]):
+                own[DEFERRED] = 1.0       # single move: decided later
+            elif released:
                 if _keeps_nominal(own_d, e):
                     _keep_nominal(own, own_d, log, t, e)
                 else:
-                    own[RESUME] = 1.0
-                    own[CLEAN] = 1.0 if clean else 0.0
-                    own[SWITCH_INDEX] = np.rint((t - ss[PHASE_START]) / own_d[PERIOD])
-                    return 0.0, STATUS_PYTHON | log_status(log)
-            if own_d[SINGLE] != 0.0 and e[HAS_ESTIMATE] == 0.0 and estimator_done(es):
+                    return _pause(own, own_d, ss, t, clean, log)
+            elif own[DEFERRED] != 0.0 and own[RETUNED] == 0.0 and e[HAS_RUNNING] != 0.0 \
+                    and not _undecided(own_d, e[RUNNING], e[UNCERTAINTY], e[RESIDUAL_STD]):
+                # the running estimate is now clearly off the nominal: switch to it
+                own[SWITCH_ESTIMATE], own[SWITCH_UNCERTAINTY] = e[RUNNING], e[UNCERTAINTY]
+                return _pause(own, own_d, ss, t, clean, log)
+            elif own_d[SINGLE] != 0.0 and own[RETUNED] != 0.0 and done:
+                if estimator_refined(es) and own[TIP_MASS_MODEL] != e[ESTIMATE]:
+                    own[REFINING] = 1.0   # refined: retuned and replanned again from here
+                    own[PENDING_READY] = 0.0
+                    return _pause(own, own_d, ss, t, clean, log)
+                own[ESTIMATING] = 0.0
+            elif own_d[SINGLE] != 0.0 and e[HAS_ESTIMATE] == 0.0 and estimator_done(es):
                 # rejected: the move goes on with the nominal tuning, and says so
                 own[ESTIMATING] = 0.0
                 log_estimate(log, t, False, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
