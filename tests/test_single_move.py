@@ -158,12 +158,21 @@ def test_single_move_has_no_return_and_a_bumpless_switch():
     phases = set(np.unique(result.signals["phase"]).astype(int))
     assert phases == {Phase.REST, Phase.MOVE, Phase.HOLD}
     assert plan is not None
-    (released,) = [e.time for e in result.controller_events if e.kind == "estimate-released"]
-    k = int(round(released / PERIOD))
+    # two switches: the early, rough release, then its refinement (replanned again)
+    kinds = [e.kind for e in result.controller_events]
+    assert kinds == ["estimate-released", "estimate-refined"]
+    released, refined = (e.time for e in result.controller_events)
+    assert released - 0.1 < 0.06 < refined - 0.1       # motion starts at 0.1 s
+    model = result.signals["tip_mass_model_kg"]
+    # the refined estimate, certain to 3 % (127.8 g here), replaces the rough one
+    before, after = model[int(round(refined / PERIOD)) - 1], model[int(round(refined / PERIOD)) + 1]
+    assert after == pytest.approx(0.133, rel=0.06) and before != after
     steps = np.abs(np.diff(result.current_command))
     moving = (result.t[1:] > 0.1) & (result.t[1:] < 0.6)
-    # the current's increments around the switch are those of the move, not a jump
-    assert np.max(steps[k - 1:k + 3]) <= np.percentile(steps[moving], 95)
+    # the current's increments around each switch are those of the move, not a jump
+    for switch in (released, refined):
+        k = int(round(switch / PERIOD))
+        assert np.max(steps[k - 1:k + 3]) <= np.percentile(steps[moving], 95)
     # the tip reference is θnr throughout (payload-free), then the target
     nominal, _ = _run("nominal", 0.054)
     assert_allclose(result.tip_reference, nominal.tip_reference, atol=1e-15)
@@ -197,22 +206,50 @@ def test_single_move_targets_met_on_10_seeds(payload, noise):
         assert tip_metrics(result).stable, seed
 
 
-# Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
-@pytest.mark.xfail(strict=True, reason="max |θnr − θn| is 74-105 mrad at 133 g: the state the "
-                                       "nominal feedforward leaves the beam in at the switch "
-                                       "cannot be undone quickly by the non-minimum-phase arm "
-                                       "(the plan itself predicts 73 mrad)")
-def test_target_max_tip_error_60_mrad_at_133_g():
-    result, _ = _run("single-move", 0.133)
+@pytest.mark.parametrize("payload", TARGET_PAYLOADS)
+def test_target_max_tip_error_60_mrad_on_seed_0(payload):
+    # default sensors (0.1 mrad): 48, 23, 1.6, 30, 42, 60 mrad at worst over 10 seeds
+    result, _ = _run("single-move", payload)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
-@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 6-15x the oracle's at 133 g "
-                                       "(4.5-54x at 18-162 g, 1.0x at 54 g)")
-def test_target_rms_within_3x_the_oracle_at_133_g():
-    result, _ = _run("single-move", 0.133)
-    oracle = flexarm.simulate(ARM.with_tip_mass(0.133),
-                              single_move.comparison_controller("oracle", 0.133), seed=0,
+@pytest.mark.slow
+@pytest.mark.parametrize("payload", TARGET_PAYLOADS)
+def test_target_max_tip_error_60_mrad_on_10_seeds(payload):
+    for seed in range(10):
+        result, _ = _run("single-move", payload, seed=seed)
+        assert motion_metrics(result).motion_max_tip_error_rad <= 0.060, seed
+
+
+def test_max_tip_error_without_the_early_release_misses_60_mrad():
+    # the check above can fail: the release at 5 % uncertainty and no refinement (the
+    # previous defaults) leave 74 mrad at 133 g on seed 0
+    ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
+                                    release_after=0.06, max_uncertainty=0.05, refine_to=0.0)
+    result = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0, duration=2.0)
+    assert motion_metrics(result).motion_max_tip_error_rad > 0.060
+
+
+# Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
+@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise the estimate is certain "
+                                       "only 0.10-0.16 s into the move: max |θnr − θn| is "
+                                       "94-97 mrad at 133 g (112-136 at 18 g); a switch "
+                                       "0.10 s in with the true mass and state already "
+                                       "leaves >= 55 mrad (docs/single-move.md)")
+def test_target_max_tip_error_60_mrad_at_133_g_with_1_mrad():
+    result, _ = _run("single-move", 0.133, noise=1e-3)
+    assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
+
+
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 13-20x the oracle's at 18 g "
+                                       "(2.0-20x at 18-162 g, 1.0x at 54 g): even switching "
+                                       "with the true mass and state, with unlimited current, "
+                                       "3x needs the switch within 0.035 s of the motion "
+                                       "start at 18 g (docs/single-move.md)")
+def test_target_rms_within_3x_the_oracle_at_18_g():
+    result, _ = _run("single-move", 0.018)
+    oracle = flexarm.simulate(ARM.with_tip_mass(0.018),
+                              single_move.comparison_controller("oracle", 0.018), seed=0,
                               duration=2.0)
     ours = motion_metrics(result, window=1.0).motion_rms_tip_error_rad
     assert ours <= 3 * motion_metrics(oracle, window=1.0).motion_rms_tip_error_rad
@@ -224,8 +261,9 @@ def _rms_1s(result):
 
 @pytest.mark.parametrize("noise", [None, 1e-3])
 def test_target_no_worse_than_nominal_at_54_g(noise):
-    # no payload change: the estimate (53.6 g, 54.8 g on seed 0) is within the paper's 10 %
-    # of the nominal 54 g, so the nominal tuning and feedforward are kept, and said so
+    # no payload change: the rough early estimate is not clearly off the nominal, and the
+    # refined one is within the paper's 10 % of the nominal 54 g, so the nominal tuning
+    # and feedforward are kept, and said so
     result, _ = _run("single-move", 0.054, noise=noise)
     nominal, _ = _run("nominal", 0.054, noise=noise)
     assert _rms_1s(result) <= 1.2 * _rms_1s(nominal)
