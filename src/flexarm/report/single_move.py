@@ -24,7 +24,7 @@ FIGURE_PAYLOAD = 0.133
 XLIM = 2.0
 
 _STYLES = {"four-phase": ("tab:red", "four phases (paper, planned return)"),
-           "single-move": ("tab:blue", "single move (replanned at the release)"),
+           "single-move": ("tab:blue", "single move (replanned at the release and refinement)"),
            "oracle": ("tab:green", "oracle (designed for the true mass)")}
 
 
@@ -43,10 +43,17 @@ def comparison_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
         settling = motion_metrics(result).settling_time_s
         if settling is not None:
             top.axvline(start + settling, color=color, lw=0.8, ls=":")
+        if kind == "single-move":      # its switches: the rough release, the refinement
+            for event in result.controller_events:
+                if event.kind in ("estimate-released", "estimate-refined"):
+                    middle.axvline(event.time, color=color, lw=0.8, ls="-.")
     top.plot([], [], color="k", lw=0.9, ls="--", label=r"tip reference $\theta_{nr}$ (dashed)")
     top.plot([], [], color="k", lw=0.8, ls=":", label="settled within 2 % (dotted)")
     top.set_ylabel("tip angle [mrad]")
     top.legend(loc="lower right", fontsize=8)
+    (switches,) = middle.plot([], [], color="tab:blue", lw=0.8, ls="-.",
+                              label="single move retuned and replanned (dash-dot)")
+    middle.legend(handles=[switches], loc="upper right", fontsize=8)
     middle.set_ylabel("tip error [mrad]")
     bottom.set_ylabel("current [A]")
     bottom.set_xlabel(f"time [s] (the runs last {runs[0][1].t[-1]:.3g} s; all settled by "
