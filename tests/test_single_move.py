@@ -231,18 +231,20 @@ def test_max_tip_error_without_the_early_release_misses_60_mrad():
 
 
 # Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
-@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise the estimate is certain "
-                                       "only 0.10-0.16 s into the move: max |θnr − θn| is "
-                                       "94-97 mrad at 133 g (112-136 at 18 g); a switch "
-                                       "0.10 s in with the true mass and state already "
-                                       "leaves >= 55 mrad (docs/single-move.md)")
+@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise the early estimates are "
+                                       "biased and the switch waits for 12 %, 0.11-0.12 s "
+                                       "into the move: max |θnr − θn| is 74-83 mrad at "
+                                       "133 g (56-114 at 18 g); a switch 0.10 s in with the "
+                                       "true mass and state already leaves >= 55 mrad "
+                                       "(docs/single-move.md)")
 def test_target_max_tip_error_60_mrad_at_133_g_with_1_mrad():
     result, _ = _run("single-move", 0.133, noise=1e-3)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
 @pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 13-20x the oracle's at 18 g "
-                                       "(2.0-20x at 18-162 g, 1.0x at 54 g): even switching "
+                                       "(2.0-20x at 18-162 g, 1.0x at 54 g; 3.9-27x with "
+                                       "1 mrad): even switching "
                                        "with the true mass and state, with unlimited current, "
                                        "3x needs the switch within 0.035 s of the motion "
                                        "start at 18 g (docs/single-move.md)")

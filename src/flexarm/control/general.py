@@ -103,7 +103,7 @@ SIGNIFICANCE = 2.0
 #: …and, when the fit's residuals exceed this [rad] (a noisy tip sensor, whose early
 #: estimates are biased: 23 g ± 24 % for 54 g at 1 mrad), until its relative standard
 #: deviation is within :data:`NOISY_UNCERTAINTY`.
-EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.05
+EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
 
 
 class GeneralController(Controller):
