@@ -244,10 +244,10 @@ def test_target_max_tip_error_60_mrad_at_133_g_with_1_mrad():
 
 @pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 13-20x the oracle's at 18 g "
                                        "(2.0-20x at 18-162 g, 1.0x at 54 g; 3.9-27x with "
-                                       "1 mrad): even switching "
-                                       "with the true mass and state, with unlimited current, "
-                                       "3x needs the switch within 0.035 s of the motion "
-                                       "start at 18 g (docs/single-move.md)")
+                                       "1 mrad): a switch 0.035 s into "
+                                       "the move with the true mass and state, within 3 A, "
+                                       "already leaves 4.5 mrad RMS at 18 g, 2.7x the "
+                                       "1.6 mrad of 3x the oracle's (docs/single-move.md)")
 def test_target_rms_within_3x_the_oracle_at_18_g():
     result, _ = _run("single-move", 0.018)
     oracle = flexarm.simulate(ARM.with_tip_mass(0.018),
@@ -329,3 +329,34 @@ def test_comparison_rows_and_figure(tmp_path):
     path = tmp_path / "fig.png"
     fig.savefig(path)
     assert path.stat().st_size > 10_000
+
+
+# -- the lower bound of a switch (why the two targets are not met) --------------------------
+def test_switch_bound_is_zero_without_a_switch_delay_and_grows_with_it():
+    bounds = [single_move.switch_bound(0.090, t) for t in (0.0, 0.05, 0.1)]
+    assert bounds[0]["max_error_rad"] < 5e-4 and bounds[0]["rms_error_rad"] < 1e-4
+    for key in ("max_error_rad", "rms_error_rad"):
+        assert bounds[0][key] < bounds[1][key] < bounds[2][key]
+    with pytest.raises(DesignError, match="switch_time"):
+        single_move.switch_bound(0.090, -0.1)
+
+
+def test_no_single_move_beats_the_bound_of_its_first_switch():
+    # 133 g, seed 0: first switch 0.050 s into the move; the run (41.5 mrad, 11.6 mrad RMS)
+    # is no better than the best any plan could do from there (19.4 mrad, 4.8 mrad RMS)
+    result, _ = _run("single-move", 0.133)
+    first = min(e.time for e in result.controller_events) - 0.1
+    bound = single_move.switch_bound(0.133, first)
+    assert motion_metrics(result).motion_max_tip_error_rad >= bound["max_error_rad"]
+    assert _rms_1s(result) >= bound["rms_error_rad"]
+
+
+def test_rms_target_is_out_of_reach_at_18_g():
+    # even switching 0.035 s into the move (the earliest release, the estimate then
+    # 13-19 % uncertain) with the true mass and state, the RMS over 1 s is 2.7x the
+    # 3x-oracle target at 18 g (4.5 mrad against 1.6)
+    oracle = flexarm.simulate(ARM.with_tip_mass(0.018),
+                              single_move.comparison_controller("oracle", 0.018), seed=0,
+                              duration=2.0)
+    bound = single_move.switch_bound(0.018, 0.035)
+    assert bound["rms_error_rad"] > 2.5 * 3 * _rms_1s(oracle)

@@ -419,6 +419,11 @@ class GeneralController(Controller):
         own[PLAN_START] = own[COUNT]
         own[PLAN_ACTIVE] = 1.0
 
+    def open_loop_command(self, tip_mass: float) -> np.ndarray:
+        """Motor references of the open-loop move on the inner grid for a tip-mass model
+        [kg]: the feedforward (21) through the inner-loop preview (as ``MOVE`` plays it)."""
+        return self._command_free + tip_mass * self._command_coefficient
+
     def retuned_gains_for(self, estimate: float) -> np.ndarray:
         """The feedback gains the ``retune_method`` gives for a tip-mass ``estimate`` [kg]."""
         return self._retuned(estimate, self.retune_method)[0]

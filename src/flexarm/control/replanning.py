@@ -57,7 +57,7 @@ from ..model.arm import Arm
 from .sampled_loop import general_scheme_matrices
 
 __all__ = ["LoopModel", "loop_model", "observer_gain", "observer_update", "observer_replay",
-           "plan_move", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
+           "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
 
 
 @dataclass(frozen=True)
@@ -285,6 +285,30 @@ def return_trajectory(position: float, velocity: float, final: float, duration: 
     return position + v * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
 
 
+def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
+              final: float) -> tuple[np.ndarray, np.ndarray]:
+    """States ``z_j = free_j + Σ_i response[j, i] r_i`` (``j = 0 … total``) of ``model``
+    from ``z0`` under free references ``r_0 … r_{count−1}``, then ``r = final`` held:
+    ``free`` (shape ``(total+1, size)``) and ``response`` (``(total+1, count, size)``)."""
+    a, b = model.a, model.b
+    size = a.shape[0]
+    free = np.empty((total + 1, size))
+    z = np.array(z0, dtype=float)
+    for j in range(total + 1):
+        free[j] = z
+        z = a @ z + b * (final if j >= count else 0.0)
+    pulse = np.empty((total + 1, size))   # response at lag m to a unit reference
+    z = b.copy()
+    pulse[0] = 0.0
+    for m in range(1, total + 1):
+        pulse[m] = z
+        z = a @ z
+    lag = np.arange(total + 1)[:, None] - np.arange(count)[None, :]   # j − i
+    mask = lag >= 1
+    lag = np.where(mask, lag, 0)
+    return free, pulse[lag] * mask[..., None]
+
+
 def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desired: np.ndarray,
               final: float, limit: float, settings: PlanSettings) -> tuple[np.ndarray, np.ndarray]:
     """Motor references from the state ``z0`` along the tip trajectory ``desired`` to rest
@@ -318,26 +342,9 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     period_count = desired.size
     settle = max(1, int(round(settings.settle_time / model.period)))
     total = period_count + settle
-    a, b = model.a, model.b
-    size = a.shape[0]
     tip = 2 + n - 1
     nx = model.plant_size
-    # free response and impulse responses of the full state, r_j = final for j >= N
-    free = np.empty((total + 1, size))
-    z = np.array(z0, dtype=float)
-    for j in range(total + 1):
-        free[j] = z
-        z = a @ z + b * (final if j >= period_count else 0.0)
-    pulse = np.empty((total + 1, size))   # response at lag m to a unit reference
-    z = b.copy()
-    pulse[0] = 0.0
-    for m in range(1, total + 1):
-        pulse[m] = z
-        z = a @ z
-    lag = np.arange(total + 1)[:, None] - np.arange(period_count)[None, :]   # j − i
-    mask = lag >= 1
-    lag = np.where(mask, lag, 0)
-    response = pulse[lag] * mask[..., None]              # (j, i, state)
+    free, response = responses(model, z0, period_count, total, final)
     c_row = model.current[:-1]
     c_ref = model.current[-1]
     rows, targets = [], []

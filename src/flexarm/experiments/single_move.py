@@ -18,16 +18,22 @@ experiment's length in ``reproduce two-mass``) and is judged from the motion sta
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
+import numpy as np
+import scipy.optimize
+
 from ..analysis.metrics import motion_metrics, tip_metrics
+from ..control.replanning import loop_model, responses
+from ..errors import DesignError, describe
 from ..control.design import build_controller
 from ..model.presets import load_arm
 from ..sim.sensors import Sensors
 from ..sim.simulate import SimulationResult, simulate
 
 __all__ = ["PAYLOADS", "CONTROLLERS", "DURATION", "comparison_controller", "run_comparison",
-           "comparison_row", "markdown_table", "TABLE_COLUMNS"]
+           "comparison_row", "markdown_table", "TABLE_COLUMNS", "switch_bound"]
 
 ARM = "two-mass"
 #: True tip masses of the table [kg] (nominal 54 g).
@@ -112,3 +118,63 @@ def markdown_table(rows: list[dict]) -> str:
     for row in rows:
         lines.append("| " + " | ".join(_format(c, row[c]) for c in TABLE_COLUMNS) + " |")
     return "\n".join(lines) + "\n"
+
+
+def switch_bound(payload_kg: float, switch_time: float, *, horizon: float = 0.7,
+                 window: float = RMS_WINDOW) -> dict:
+    """Lower bounds of the tip error of any move that runs the nominal feedforward until
+    ``switch_time`` after the motion start and then the best motor references there are,
+    knowing the true tip mass ``payload_kg`` and the state exactly.
+
+    On the linear loop model of :mod:`flexarm.control.replanning` (the open-loop phases'
+    loop for the true mass; no noise, friction compensated), the references are free
+    from the switch to ``horizon`` after the start, then the target held; the currents
+    stay within the amplifier limit. ``max_error_rad``: the least possible largest
+    ``|θnr − θn|`` over the first ``window`` seconds (a linear program);
+    ``rms_error_rad``: the least possible RMS error over them (a least-squares problem
+    with the currents bounded). No controller of that structure, however good its
+    estimate, its observer and its plan, can do better (docs/single-move.md).
+    """
+    for name, value in (("switch_time", switch_time), ("horizon", horizon), ("window", window)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise DesignError(f"{name}: expected a time >= 0 s, got {describe(value)}")
+    nominal = load_arm(ARM)
+    ctrl = build_controller(nominal, "nominal")
+    model = loop_model(nominal.with_tip_mass(payload_kg), ctrl.motor_loop.design, model=nominal)
+    period = ctrl.period
+    k, free_end, total = (int(round(v / period)) for v in (switch_time, horizon, window))
+    if not k < free_end <= total:
+        raise DesignError(f"switch_time, horizon, window: expected switch < horizon <= window, "
+                          f"got {switch_time:g}, {horizon:g}, {window:g} s")
+    tip, final, limit = model.n + 1, ctrl.target, nominal.motor.current_limit
+    desired = np.concatenate([ctrl.feedforward.tip_reference, np.full(total + 1, final)])
+    z = np.zeros(model.a.shape[0])
+    before = [0.0]                                   # θnr − θn at samples 0 … k
+    for r in ctrl.open_loop_command(nominal.tip_mass)[:k]:
+        z = model.a @ z + model.b * r
+        before.append(desired[len(before)] - z[tip])
+    count, steps = free_end - k, total - k
+    free, response = responses(model, z, count, steps, final)
+    tips, target = response[1:, :, tip], desired[k + 1:total + 1] - free[1:, tip]
+    c_row, c_ref = model.current[:-1], model.current[-1]
+    currents = response[:count, :, :] @ c_row + c_ref * np.eye(count)   # at samples k … free_end−1
+    current_free = free[:count] @ c_row
+    worst_before = float(np.max(np.abs(before)))
+    # min t: |target − tips·r| <= t, |currents·r + current_free| <= limit
+    ones, zeros = np.ones((steps, 1)), np.zeros((count, 1))
+    program = scipy.optimize.linprog(
+        np.r_[np.zeros(count), 1.0],
+        A_ub=np.vstack([np.hstack([-tips, -ones]), np.hstack([tips, -ones]),
+                        np.hstack([currents, zeros]), np.hstack([-currents, zeros])]),
+        b_ub=np.concatenate([-target, target, limit - current_free, limit + current_free]),
+        bounds=[(None, None)] * (count + 1), method="highs")
+    if not program.success:
+        raise DesignError(f"switch_bound: the linear program failed ({program.message})")
+    # least squares in the currents u = currents·r + current_free, bounded by the limit
+    to_tip = tips @ np.linalg.inv(currents)
+    fit = scipy.optimize.lsq_linear(to_tip, target + to_tip @ current_free,
+                                    bounds=(-limit, limit), method="bvls")
+    after = target + to_tip @ current_free - to_tip @ fit.x
+    squares = np.sum(np.square(before)) + np.sum(after**2)
+    return {"max_error_rad": max(worst_before, float(program.x[-1])),
+            "rms_error_rad": float(np.sqrt(squares / (total + 1)))}
