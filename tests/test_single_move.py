@@ -232,10 +232,10 @@ def test_max_tip_error_without_the_early_release_misses_60_mrad():
 
 # Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
 @pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise the early estimates are "
-                                       "biased and the switch waits for 12 %, 0.11-0.12 s "
-                                       "into the move: max |θnr − θn| is 74-83 mrad at "
-                                       "133 g (56-114 at 18 g); a switch 0.10 s in with the "
-                                       "true mass and state already leaves >= 55 mrad "
+                                       "biased and the switch waits for 12 %, 0.113-0.125 "
+                                       "s into the move: max |θnr − θn| is 74-83 mrad at "
+                                       "133 g (56-114 at 18 g); a switch 0.113 s in with the "
+                                       "true mass and state already leaves 64 mrad "
                                        "(docs/single-move.md)")
 def test_target_max_tip_error_60_mrad_at_133_g_with_1_mrad():
     result, _ = _run("single-move", 0.133, noise=1e-3)
@@ -282,7 +282,7 @@ def test_target_no_worse_than_nominal_at_54_g(noise):
 
 def test_replanning_at_54_g_would_miss_the_nominal_target():
     # the check above can fail: replanning for every estimate (keep_nominal_within=0) makes
-    # the 54 g move 1.7-9x the nominal RMS (docs/single-move.md), here 4.4x on seed 0
+    # the 54 g move 1.3-7.2x the nominal RMS (docs/single-move.md), here 7.2x on seed 0
     ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
                                     supervisor=SupervisorSettings(keep_nominal_within=0.0))
     result = flexarm.simulate(ARM.with_tip_mass(0.054), ctrl, seed=0, duration=2.0)
