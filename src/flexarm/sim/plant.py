@@ -61,15 +61,20 @@ _MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
 #: (:func:`_jump`): stiff, many-lump arms. Below (the paper's arms: 12 steps of 0.25 ms)
 #: every step is taken, so their results stay those of single steps to the last bit.
 _MIN_JUMP_STEPS = 64
+#: Rows of an interval's check summed at once (:func:`_holding`).
+_CHECK_BLOCK = 64
 
-#: What the kernels know of a plant for sample intervals of ``period``.
+#: What the kernels know of a plant for sample intervals of ``period``. The step and
+#: interval maps (``t_*``, ``p_*``, ``pow_*``) are stored transposed and the check rows
+#: as columns (``cols_*``), for the column-wise products of :func:`_product` and
+#: :func:`_holding`.
 PlantTables = namedtuple("PlantTables", [
     "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
-    "composed", "p_slip", "q_slip", "rows_v", "rv", "p_stick", "rows_tau", "margin_v",
+    "composed", "p_slip", "q_slip", "cols_v", "rv", "p_stick", "cols_tau", "margin_v",
     "margin_tau", "t_slip", "s_slip", "t_stick", "pow_slip", "pow_q", "pow_stick"])
 
 #: Scratch arrays of the plant kernels (allocated once per run).
-Work = namedtuple("Work", ["rows", "x1", "poly", "y"])
+Work = namedtuple("Work", ["rows", "x1", "poly", "y", "acc"])
 
 
 @dataclass
@@ -268,11 +273,11 @@ def _substep(pt, x, regime, current, h, t, events, counts, work, maps):
         if maps and remaining == h:  # a whole step: the step's affine map (same polynomial)
             if regime[0] == 1:
                 u = (pt.k * current - regime[1] * pt.cf) / pt.j
+                _product(pt.t_slip, x, x1)
                 for i in range(x.size):
-                    x1[i] = _dot(pt.t_slip[i], x) + pt.s_slip[i] * u
+                    x1[i] += pt.s_slip[i] * u
             else:
-                for i in range(x.size):
-                    x1[i] = _dot(pt.t_stick[i], x)
+                _product(pt.t_stick, x, x1)
         else:
             _coefficients(pt, x, regime[0], regime[1], current, rows)
             _evaluate(rows, remaining, x1)
@@ -326,55 +331,90 @@ def _substep(pt, x, regime, current, h, t, events, counts, work, maps):
 
 
 @inline
-def _rows_hold(rows, x, count, scale, offset, d, limit):
-    """True if ``d·(rows[i]·x + offset[i]·scale) > limit`` for the first ``count`` rows
-    (``d = 0``: ``|rows[i]·x + scale| < limit`` instead)."""
+def _holding(cols, x, count, scale, offset, d, limit, acc):
+    """How many of the first ``count`` rows ``r_i`` hold — ``d·(r_i·x + offset[i]·scale) >
+    limit`` (``d = 0``: ``|r_i·x + scale| < limit`` instead) — before the first that does
+    not. The rows are the columns of ``cols`` (shape ``(size, rows)``): blocks of
+    :data:`_CHECK_BLOCK` rows are summed column by column, a loop the compiler
+    vectorises, each row's sum still in the order ``j = 0, 1, …`` of a dot product (the
+    same bits); a block with a failing row ends the check."""
     size = x.size
-    for i in range(count):
-        total = 0.0
+    start = 0
+    while start < count:
+        stop = min(start + _CHECK_BLOCK, count)
+        width = stop - start
+        for i in range(width):
+            acc[i] = 0.0
         for j in range(size):
-            total += rows[i, j] * x[j]
-        if d == 0:
-            if abs(total + scale) >= limit:
-                return False
-        elif d * (total + offset[i] * scale) <= limit:
-            return False
-    return True
+            xj = x[j]
+            column = cols[j, start:stop]
+            for i in range(width):
+                acc[i] += column[i] * xj
+        for i in range(width):
+            if d == 0:
+                if abs(acc[i] + scale) >= limit:
+                    return start + i
+            elif d * (acc[i] + offset[start + i] * scale) <= limit:
+                return start + i
+        start = stop
+    return count
 
 
 @inline
-def _affine(matrix, x, vector, scale, y):
-    """``x ← matrix·x + vector·scale`` (``y`` scratch)."""
+def _product(columns, x, out):
+    """``out = M·x`` for the map ``M`` stored transposed (``columns[j]`` is ``M``'s column
+    ``j``, as the tables hold every map): summed column by column, a loop the compiler
+    vectorises, each entry still summed in the order ``j = 0, 1, …`` of a dot product of
+    ``M``'s row with ``x`` (the same bits). ``out`` is not ``x``."""
     size = x.size
     for i in range(size):
-        total = 0.0
-        for j in range(size):
-            total += matrix[i, j] * x[j]
-        y[i] = total + vector[i] * scale
+        out[i] = 0.0
+    for j in range(size):
+        xj = x[j]
+        column = columns[j]
+        for i in range(size):
+            out[i] += column[i] * xj
+
+
+@inline
+def _affine(columns, x, vector, scale, y):
+    """``x ← M·x + vector·scale``, ``M`` stored transposed (:func:`_product`; ``y``
+    scratch)."""
+    size = x.size
+    _product(columns, x, y)
     for i in range(size):
-        x[i] = y[i]
+        x[i] = y[i] + vector[i] * scale
 
 
 @inline
 def _jump(pt, x, regime, torque, left, work):
-    """Steps (a power of two, at most ``left``, 0 if none) over which the regime holds at
-    every step's end — checked with the interval's rows, which hold from any state
-    because the plant is time-invariant — applied to ``x`` with their composed map."""
+    """Steps (a power of two ≥ 2, at most ``left``, 0 if none) over which the regime holds
+    at every step's end — checked with the interval's rows, which hold from any state
+    because the plant is time-invariant — applied to ``x`` with their composed map: the
+    longest such power (the rows are checked once, up to the longest power that fits)."""
     level = pt.pow_slip.shape[0] - 1
-    while level >= 1:
-        span = 1 << level
-        if span <= left:
-            if regime[0] == 1:
-                d = regime[1]
-                u = (torque - d * pt.cf) / pt.j
-                if _rows_hold(pt.rows_v, x, span, u, pt.rv, d, pt.margin_v):
-                    _affine(pt.pow_slip[level], x, pt.pow_q[level], u, work.y)
-                    return span
-            elif _rows_hold(pt.rows_tau, x, span + 1, torque, pt.rv, 0, pt.cs - pt.margin_tau):
-                _affine(pt.pow_stick[level], x, pt.pow_q[level], 0.0, work.y)
-                return span
+    while level >= 1 and (1 << level) > left:
         level -= 1
-    return 0
+    if level < 1:
+        return 0
+    top = 1 << level
+    if regime[0] == 1:
+        d = regime[1]
+        u = (torque - d * pt.cf) / pt.j
+        quiet = _holding(pt.cols_v, x, top, u, pt.rv, d, pt.margin_v, work.acc)
+    else:  # the torque at the run's start too: rows 0 … span
+        u = 0.0
+        quiet = _holding(pt.cols_tau, x, top + 1, torque, pt.rv, 0, pt.cs - pt.margin_tau,
+                         work.acc) - 1
+    while level >= 1 and (1 << level) > quiet:
+        level -= 1
+    if level < 1:
+        return 0
+    if regime[0] == 1:
+        _affine(pt.pow_slip[level], x, pt.pow_q[level], u, work.y)
+    else:
+        _affine(pt.pow_stick[level], x, pt.pow_q[level], 0.0, work.y)
+    return 1 << level
 
 
 @jit
@@ -398,12 +438,12 @@ def _stepwise(pt, x, regime, current, t0, events, counts, work):
         quiet = False
         if regime[0] == 1:
             u = (torque - regime[1] * pt.cf) / pt.j
+            _product(pt.t_slip, x, x1)
             for i in range(size):
-                x1[i] = _dot(pt.t_slip[i], x) + pt.s_slip[i] * u
+                x1[i] += pt.s_slip[i] * u
             quiet = x1[1] * regime[1] > 0.0
         elif abs(torque + _dot(pt.drive, x)) <= pt.cs:
-            for i in range(size):
-                x1[i] = _dot(pt.t_stick[i], x)
+            _product(pt.t_stick, x, x1)
             quiet = abs(torque + _dot(pt.drive, x1)) <= pt.cs
         if quiet:
             for i in range(size):
@@ -427,11 +467,12 @@ def advance(pt, x, regime, current, t0, events, counts, work):
         if regime[0] == 1:
             d = regime[1]
             u = (pt.k * current - d * pt.cf) / pt.j
-            if _rows_hold(pt.rows_v, x, pt.steps, u, pt.rv, d, pt.margin_v):
+            if _holding(pt.cols_v, x, pt.steps, u, pt.rv, d, pt.margin_v,
+                        work.acc) == pt.steps:
                 _affine(pt.p_slip, x, pt.q_slip, u, work.y)
                 return True
-        elif _rows_hold(pt.rows_tau, x, pt.steps + 1, pt.k * current, pt.rv, 0,
-                        pt.cs - pt.margin_tau):
+        elif _holding(pt.cols_tau, x, pt.steps + 1, pt.k * current, pt.rv, 0,
+                      pt.cs - pt.margin_tau, work.acc) == pt.steps + 1:
             _affine(pt.p_stick, x, pt.q_slip, 0.0, work.y)
             return True
     return _stepwise(pt, x, regime, current, t0, events, counts, work)
@@ -455,7 +496,8 @@ def advance_by(pt, x, regime, current, duration, t0, events, counts, work):
 @jit
 def work_arrays(size):
     """Scratch arrays of the plant kernels for a state of ``size``."""
-    return Work(np.empty((5, size)), np.empty(size), np.empty(5), np.empty(size))
+    return Work(np.empty((5, size)), np.empty(size), np.empty(5), np.empty(size),
+                np.empty(_CHECK_BLOCK))
 
 
 # ---------------------------------------------------------------------------------------
@@ -523,18 +565,23 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
             t_slip, s, t_stick, drive, steps)
         if steps < _MIN_JUMP_STEPS:   # no jumps (see _MIN_JUMP_STEPS)
             pow_slip, pow_q, pow_stick = pow_slip[:1], pow_q[:1], pow_stick[:1]
+        cols_v, cols_tau = np.ascontiguousarray(rows_v.T), np.ascontiguousarray(rows_tau.T)
     else:
-        p = rows_v = rows_tau = p_st = np.zeros((1, 1))
+        p = cols_v = cols_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
         pow_slip = pow_stick = np.zeros((1, 1, 1))
         pow_q = np.zeros((1, 1))
     scale = max(1.0, float(np.max(np.abs(f_slip))))
+    # every map stored transposed, for the column-wise products (_product)
+    t_slip, t_stick, p, p_st = (np.ascontiguousarray(m.T) for m in (t_slip, t_stick, p, p_st))
+    pow_slip, pow_stick = (np.ascontiguousarray(m.transpose(0, 2, 1))
+                           for m in (pow_slip, pow_stick))
     return PlantTables(
         f_stick=f_stick, f_slip=f_slip, drive=drive,
         k=float(plant._k), j=float(plant._j), cf=float(plant._cf), cs=float(plant._cs),
         limit=float(plant._limit), steps=int(steps), h=float(h), max_step=float(plant.max_step),
-        composed=bool(composed), p_slip=p, q_slip=q, rows_v=rows_v, rv=rv,
-        p_stick=p_st, rows_tau=rows_tau, margin_v=1e-9 * scale * 1e-3,
+        composed=bool(composed), p_slip=p, q_slip=q, cols_v=cols_v, rv=rv,
+        p_stick=p_st, cols_tau=cols_tau, margin_v=1e-9 * scale * 1e-3,
         margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip, s_slip=s,
         t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q, pow_stick=pow_stick)
 
