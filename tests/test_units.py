@@ -73,3 +73,49 @@ def test_ambiguous_unit_symbols_are_refused(text, token, reading, require_unit):
 ])
 def test_spelled_out_units_and_ounces_are_accepted(text, expected):
     assert_allclose(parse_quantity(text, "kg", field="x", require_unit=True), expected, rtol=1e-6)
+
+
+_CONVERSIONS = [("133g", "kg"), ("0.674 lbf*in/rad", "N*m/rad"), ("6 in", "m"), ("10 deg", "rad"),
+                ("0.5mrad", "rad"), ("300 ms", "s"), ("3 oz", "kg"), ("1.5 kgf*cm", "N*m")]
+
+
+def _converted(registry):
+    return [registry.Quantity(text).to(unit).magnitude for text, unit in _CONVERSIONS]
+
+
+def test_the_unit_cache_gives_the_same_conversions_to_the_bit(tmp_path, monkeypatch):
+    import pint
+
+    from flexarm import units
+
+    plain = _converted(pint.UnitRegistry())
+    folder = tmp_path / "cache"
+    monkeypatch.setattr(units, "unit_cache_folder", lambda: folder)
+    units._registry.cache_clear()
+    try:
+        written = units._registry()              # parses the definitions, writes the cache
+        assert list(folder.glob("*.pickle")) and written.cache_folder == folder
+        units._registry.cache_clear()
+        read = units._registry()                 # from the cache
+        assert _converted(written) == plain and _converted(read) == plain
+        assert parse_quantity("133 g", "kg", field="x") == 0.133
+    finally:
+        units._registry.cache_clear()
+    # the comparison sees a changed definition
+    changed = pint.UnitRegistry()
+    changed.define("inch = 2.55 cm = in")
+    assert _converted(changed) != plain
+
+
+def test_an_unusable_unit_cache_falls_back_to_parsing(tmp_path, monkeypatch):
+    from flexarm import units
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setattr(units, "unit_cache_folder", lambda: blocker / "pint")
+    units._registry.cache_clear()
+    try:
+        assert units._registry().cache_folder is None
+        assert parse_quantity("54 g", "kg", field="x") == 0.054
+    finally:
+        units._registry.cache_clear()

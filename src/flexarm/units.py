@@ -32,7 +32,7 @@ from functools import lru_cache
 
 from .errors import UnitError, UnitTypeError, describe
 
-__all__ = ["AMBIGUOUS_SYMBOLS", "parse_quantity"]
+__all__ = ["AMBIGUOUS_SYMBOLS", "parse_quantity", "unit_cache_folder"]
 
 #: pint unit (as pint names it) → (spelled-out names accepted, what pint reads the
 #: symbol as). A symbol (or prefixed symbol) reading as one of these units is refused.
@@ -53,14 +53,35 @@ _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:na
                      re.IGNORECASE)
 
 
+def unit_cache_folder():
+    """Where pint keeps its parsed unit definitions for flexarm (``pathlib.Path``): the
+    user's cache folder (``platformdirs``), ``flexarm/pint`` below it."""
+    import platformdirs
+
+    return platformdirs.user_cache_path("flexarm", appauthor=False) / "pint"
+
+
 @lru_cache(maxsize=1)
 def _registry():
     """pint's unit registry, built on first use: pint is imported only when a quantity
     with units is parsed (it imports dask when dask is installed, which the arm side
-    must not load)."""
+    must not load).
+
+    Parsing pint's definition files takes about 0.25 s; pint keeps the parsed result
+    in :func:`unit_cache_folder` (``cache_folder``: files named by the hash of the
+    definitions, pint's and Python's versions; local files only, no network), which
+    makes later builds about 0.02 s. The cached registry holds the same definitions, so
+    every conversion is the same to the bit (tested). If the cache cannot be used (a
+    read-only home, a file another process is still writing) the registry is built
+    from the definitions, as without a cache."""
     import pint
 
-    return pint.UnitRegistry()
+    try:
+        folder = unit_cache_folder()
+        folder.mkdir(parents=True, exist_ok=True)
+        return pint.UnitRegistry(cache_folder=folder)
+    except Exception:  # noqa: BLE001 - any failure of the cache: build without it
+        return pint.UnitRegistry()
 
 
 def _dimensionality_error() -> type:
