@@ -186,6 +186,37 @@ def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch)
     assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-12)
 
 
+@pytest.mark.slow
+def test_a_40_lump_beam_jumps_to_its_stops_as_single_steps_do(tmp_path, monkeypatch):
+    """The example beam in 40 lumps (2422 steps per sample): the jumps, with their
+    rounding-bound velocity margin, go up to each stop of a slowly slipping motor; against
+    single steps everywhere the same events (to 1e-8 s) and trajectory (to 1e-8 rad)."""
+    import flexarm.sim.plant as plant
+    from flexarm.sim import Sensors
+
+    path = tmp_path / "beam40.toml"
+    with open(EXAMPLE, encoding="utf-8") as handle:
+        path.write_text(handle.read().replace("lumps = 10", "lumps = 40"))
+    assert plant_steps(str(path)) == 2422
+    arm = flexarm.load_arm(str(path))
+    ctrl = flexarm.build_controller(arm, "nominal")
+    fast = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
+    tables = plant.Plant.tables
+    monkeypatch.setattr(plant.Plant, "tables",
+                        lambda self, period: tables(self, period)._replace(composed=False))
+    slow = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
+    assert len(fast.events) == len(slow.events) > 10
+    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
+    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-8)
+    assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-8)
+    # the comparison sees jumps that ignore the velocity (a margin of -inf): stops missed
+    monkeypatch.setattr(plant.Plant, "tables", lambda self, period: tables(self, period)._replace(
+        jump_margin_v=-np.inf))
+    blind = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
+    assert len(blind.events) != len(slow.events) or not np.allclose(
+        blind.mass_angles, slow.mass_angles, atol=1e-8)
+
+
 def plant_steps(preset) -> int:
     from flexarm.sim.plant import Plant
     return Plant(flexarm.load_arm(preset)).tables(0.003).steps

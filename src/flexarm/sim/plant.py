@@ -32,8 +32,17 @@ velocities, or drive torques, are linear in ``x``), with a margin. An interval t
 the check is integrated step by step, events located by :func:`first_root`, except that
 on stiff arms (at least :data:`_MIN_JUMP_STEPS` steps per interval) runs of steps without
 an event at their ends are jumped over with the maps of ``2^b`` steps (:func:`_jump`;
-the same rows check them, from any state since the plant is time-invariant). Composing changes rounding only (about 1e-15 rad; 3e-13 rad over a 3 s
-run of a 10-lump beam with 74 friction events).
+the same rows check them, from any state since the plant is time-invariant, with a
+velocity margin of a bound on their rounding instead of the interval check's: a motor
+slipping slowly is jumped over up to its stop, not stepped through). Composing changes
+rounding only (about 1e-15 rad; 3e-13 rad over a 3 s run of a 10-lump beam with 74
+friction events).
+
+Speed (issue 12): the checks and the step maps are summed column by column
+(:func:`_holding`, :func:`_product`), loops the compiler vectorises, each sum in the
+order of a dot product — the same bits as row by row. A 40-lump beam (2422 steps per
+3 ms sample), 5.9 s simulated with 787 friction events: 0.8 s of CPU before, 0.3 s
+after (benchmarks/distributed_beam.md).
 """
 
 from __future__ import annotations
@@ -71,7 +80,8 @@ _CHECK_BLOCK = 64
 PlantTables = namedtuple("PlantTables", [
     "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
     "composed", "p_slip", "q_slip", "cols_v", "rv", "p_stick", "cols_tau", "margin_v",
-    "margin_tau", "t_slip", "s_slip", "t_stick", "pow_slip", "pow_q", "pow_stick"])
+    "margin_tau", "t_slip", "s_slip", "t_stick", "pow_slip", "pow_q", "pow_stick",
+    "jump_margin_v"])
 
 #: Scratch arrays of the plant kernels (allocated once per run).
 Work = namedtuple("Work", ["rows", "x1", "poly", "y", "acc"])
@@ -401,7 +411,11 @@ def _jump(pt, x, regime, torque, left, work):
     if regime[0] == 1:
         d = regime[1]
         u = (torque - d * pt.cf) / pt.j
-        quiet = _holding(pt.cols_v, x, top, u, pt.rv, d, pt.margin_v, work.acc)
+        big = abs(u)
+        for i in range(x.size):
+            big = max(big, abs(x[i]))
+        margin = min(pt.margin_v, pt.jump_margin_v * big)
+        quiet = _holding(pt.cols_v, x, top, u, pt.rv, d, margin, work.acc)
     else:  # the torque at the run's start too: rows 0 … span
         u = 0.0
         quiet = _holding(pt.cols_tau, x, top + 1, torque, pt.rv, 0, pt.cs - pt.margin_tau,
@@ -566,7 +580,12 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
         if steps < _MIN_JUMP_STEPS:   # no jumps (see _MIN_JUMP_STEPS)
             pow_slip, pow_q, pow_stick = pow_slip[:1], pow_q[:1], pow_stick[:1]
         cols_v, cols_tau = np.ascontiguousarray(rows_v.T), np.ascontiguousarray(rows_tau.T)
+        # the rounding of a row's value (and of the maps composed over the interval),
+        # bounded by 8·m·ε·(|r_k|₁ + |rv_k|) per unit of max(|x|, |u|)
+        jump_margin_v = 8.0 * steps * np.finfo(float).eps * float(
+            np.max(np.abs(rows_v).sum(axis=1) + np.abs(rv)))
     else:
+        jump_margin_v = 0.0
         p = cols_v = cols_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
         pow_slip = pow_stick = np.zeros((1, 1, 1))
@@ -583,7 +602,8 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
         composed=bool(composed), p_slip=p, q_slip=q, cols_v=cols_v, rv=rv,
         p_stick=p_st, cols_tau=cols_tau, margin_v=1e-9 * scale * 1e-3,
         margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip, s_slip=s,
-        t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q, pow_stick=pow_stick)
+        t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q, pow_stick=pow_stick,
+        jump_margin_v=jump_margin_v)
 
 
 class Plant:
