@@ -168,3 +168,47 @@ def test_compare_command_rejects_bad_input(capsys):
     assert "--controller" in capsys.readouterr().err
     assert main(["compare", "single-mass", "--payload", "54g", "--hold", "-1s"]) == 2
     assert "--hold" in capsys.readouterr().err
+
+
+def test_compare_summary_and_figure_of_two_arms():
+    from flexarm.analysis.batch import run_batch
+    from flexarm.analysis.compare import compare_scenarios
+
+    scenarios = (compare_scenarios("single-mass", [0.054, 0.1], ["nominal"])
+                 + compare_scenarios("two-mass", [0.054, 0.1], ["nominal"]))
+    table = run_batch(scenarios, workers=1)
+    rows = compare_summary(table)
+    assert list(rows["arm"]) == ["single-mass"] * 2 + ["two-mass"] * 2
+    two = table[table["arm"] == "two-mass"]
+    assert_allclose(rows.iloc[2]["rms_tip_error_rad"], two["rms_tip_error_rad"].iloc[0])
+    figure = compare_figure(rows)
+    assert len(figure.axes) == 6
+    assert [figure.axes[i].get_title() for i in (1, 4)] == ["single-mass", "two-mass"]
+    assert all(ax.get_xlabel() == "tip mass (payload included) [g]" for ax in figure.axes)
+
+
+@pytest.mark.slow
+def test_compare_command_takes_both_arms_in_one_call(tmp_path, capsys):
+    out, plot = tmp_path / "both.parquet", tmp_path / "both.png"
+    code = main(["compare", "single-mass", "two-mass", "--payload", "54g,133g", "--controller",
+                 "nominal,zvd", "--no-progress", "--out", str(out), "--plot", str(plot)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "\nsingle-mass:\n" in printed and "\ntwo-mass:\n" in printed
+    table = flexarm.analysis.sweep.read_sweep(out)
+    assert list(dict.fromkeys(table["arm"])) == ["single-mass", "two-mass"] and len(table) == 8
+    alone = flexarm.analysis.batch.run_batch(
+        [Scenario("two-mass", 0.133, "zvd", hold_s=1.0)], workers=1)
+    assert_allclose(table.iloc[-1]["rms_tip_error_rad"], alone.iloc[0]["rms_tip_error_rad"],
+                    rtol=0, atol=0)
+    assert plot.stat().st_size > 0
+
+
+def test_compare_refuses_two_arms_of_one_name(tmp_path, capsys):
+    with open("examples/three-mass.toml", encoding="utf-8") as handle:
+        text = handle.read()
+    for name in ("a.toml", "b.toml"):
+        (tmp_path / name).write_text(text)
+    assert main(["compare", str(tmp_path / "a.toml"), str(tmp_path / "b.toml"),
+                 "--payload", "54g"]) == 2
+    assert "distinct names" in capsys.readouterr().err

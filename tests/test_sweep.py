@@ -242,7 +242,7 @@ def test_run_batch_rejects_bad_input():
 
 def test_run_sweep_local_cluster_matches_batch(scenarios, serial, tmp_path):
     out = tmp_path / "sub" / "sweep.parquet"
-    table = run_sweep(scenarios, workers=2, progress=False, out=out)
+    table = run_sweep(scenarios, workers=2, progress=False, out=out, engine="dask")
     pd.testing.assert_frame_equal(serial[COMPARED], table[COMPARED], check_exact=True)
     assert table.attrs["partial"] is False
     written = pd.read_parquet(out)
@@ -278,7 +278,7 @@ def test_ctrl_c_leaves_one_line(monkeypatch, capfd, tmp_path):
     grid = scenario_grid("single-mass", [0.03, 0.054, 0.1, 0.142], ["nominal", "adaptive"],
                          seeds=range(3))
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(grid, workers=2, chunk_size=1, out=out)
+        run_sweep(grid, workers=2, chunk_size=1, out=out, engine="dask")
     err = capfd.readouterr().err
     table = read_sweep(out)
     assert table.attrs["partial"] is True and table.attrs["total"] == 24
@@ -288,11 +288,83 @@ def test_ctrl_c_leaves_one_line(monkeypatch, capfd, tmp_path):
     assert lines == [f"flexarm: interrupted; wrote {len(table)} of 24 runs to {out} (partial)"], err
 
 
+def test_a_small_sweep_runs_in_this_process_and_matches_batch(scenarios, serial, monkeypatch):
+    import distributed
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started for a small sweep")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)
+    for engine in ("auto", "local"):
+        table = run_sweep(scenarios, workers=2, progress=False, engine=engine)
+        pd.testing.assert_frame_equal(serial[COMPARED], table[COMPARED], check_exact=True)
+
+
+def test_auto_hands_the_rest_to_a_cluster_when_that_pays(scenarios, serial, monkeypatch):
+    """With no start-up cost and no probe time, ``auto`` projects after the second run
+    of a kind and hands every run left to the cluster: the same table."""
+    import distributed
+
+    from flexarm.analysis import sweep
+
+    started = []
+    real = distributed.LocalCluster
+
+    def counted(*args, **kwargs):
+        started.append(kwargs["n_workers"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "LocalCluster", counted)
+    monkeypatch.setattr(sweep, "LOCAL_PROBE_S", 0.0)
+    monkeypatch.setattr(sweep, "CLUSTER_OVERHEAD_S", 0.0)
+    local = []
+    real_chunk = sweep.run_chunk
+    monkeypatch.setattr(sweep, "run_chunk", lambda chunk: local.append(chunk) or real_chunk(chunk))
+    table = run_sweep(scenarios, workers=2, progress=False)
+    assert started == [2] and 2 <= len(local) < len(scenarios)
+    pd.testing.assert_frame_equal(serial[COMPARED], table[COMPARED], check_exact=True)
+
+
+def test_a_cluster_pays_past_its_start_up():
+    """Two workers halve the runs left: worth it past twice the start-up cost (10 s);
+    one worker never is."""
+    from flexarm.analysis.sweep import CLUSTER_OVERHEAD_S, _worth_a_cluster
+
+    assert CLUSTER_OVERHEAD_S == 5.0
+    assert not _worth_a_cluster(9.9, 2) and _worth_a_cluster(10.1, 2)
+    assert _worth_a_cluster(7.6, 3) and not _worth_a_cluster(7.4, 3)
+    assert not _worth_a_cluster(1e9, 1)
+
+
+def test_ctrl_c_in_this_process_writes_the_runs_done(monkeypatch, capsys, tmp_path):
+    from flexarm.analysis import sweep
+
+    calls = []
+    real_chunk = sweep.run_chunk
+
+    def interrupted(chunk):
+        calls.append(chunk)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real_chunk(chunk)
+
+    monkeypatch.setattr(sweep, "run_chunk", interrupted)
+    out = tmp_path / "partial.csv"
+    grid = scenario_grid("single-mass", [0.054, 0.1], ["nominal", "zvd"])
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(grid, out=out, engine="local")
+    table = read_sweep(out)
+    assert table.attrs == {"partial": True, "completed": 2, "total": 4}
+    assert f"wrote 2 of 4 runs to {out} (partial)" in capsys.readouterr().err
+
+
 def test_run_sweep_checks_arguments_before_starting(scenarios, tmp_path):
     with pytest.raises(ScenarioError, match=r"out: expected the path of a \.parquet or \.csv file"):
         run_sweep(scenarios, out=tmp_path / "x.json")
     with pytest.raises(ScenarioError, match="chunk_size: expected an integer >= 1"):
         run_sweep(scenarios, chunk_size=0)
+    with pytest.raises(ScenarioError, match="engine: expected one of auto, local, dask, got 'threads'"):
+        run_sweep(scenarios, engine="threads")
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet", ".CSV"])

@@ -14,10 +14,12 @@
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
                       [--controller nominal,adaptive] [--seeds N | --samples N]
                       [--out FILE.parquet] [--plot FILE.png] [--scheduler tcp://host:port]
-                      [--workers N]
-    flexarm compare ARM --payload 18g:162g:10 [--controller nominal,adaptive,zvd,ei,robust,oracle]
+                      [--workers N] [--engine auto|local|dask]
+    flexarm compare ARM [ARM ...] --payload 18g:162g:10
+                      [--controller nominal,adaptive,zvd,ei,robust,oracle]
                       [--noise 0.1mrad] [--seeds N] [--hold 1s] [--out FILE.parquet]
                       [--summary FILE.csv] [--plot FILE.png] [--workers N]
+                      [--engine auto|local|dask]
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 

@@ -1,16 +1,18 @@
 """Is adaptation worth it? The paper's controllers against the practitioner's baselines
 over the payload range (issue 15, ``flexarm compare``; docs/comparison.md).
 
-- :func:`compare_scenarios`: payload × controller × seed on one arm, each run with a
+- :func:`compare_scenarios`: payload × controller × seed on an arm, each run with a
   hold after its controller's horizon (so that every controller is judged over the same
   quiet time after its own planned motion, and the residual vibration is measured);
 - the runs go through the sweep machinery (:func:`~flexarm.analysis.sweep.run_sweep`:
-  Dask, Parquet/CSV);
-- :func:`compare_summary`: one row per payload and controller — mean RMS and maximum
+  in this process or on Dask by the sweep's size, Parquet/CSV); ``flexarm compare``
+  takes several arms in one call (one table of runs, one summary, one figure);
+- :func:`compare_summary`: one row per arm, payload and controller — mean RMS and maximum
   tip error, settling time, peak current, residual vibration over the seeds, and the
   fraction of stable runs;
 - :func:`compare_figure`: RMS tip error, residual vibration and settling time against
-  the payload, one line per controller, unstable points marked.
+  the payload, one line per controller, unstable points marked; one row of panels per
+  arm.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from ..errors import FlexarmValueError
 from ..outputs import check_destination, temporary_beside
 from .batch import CONTROLLERS, ScenarioError
 from .sweep import (MAX_SWEEP_RUNS, MAX_WORKERS_PER_CORE, SWEEP_SUFFIXES, _bounded_range, _count,
-                    run_sweep, scenario_grid)
+                    add_engine_option, run_sweep, scenario_grid)
 
 __all__ = ["compare_scenarios", "compare_summary", "compare_figure", "add_compare_command",
            "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
@@ -48,7 +50,7 @@ def compare_scenarios(arm: str, payloads, controllers=DEFAULT_CONTROLLERS, *, no
 
 
 def compare_summary(table):
-    """One row per (payload, controller), in the table's order: the means over the
+    """One row per (arm, payload, controller), in the table's order: the means over the
     seeds of the RMS and maximum tip error (evaluation window, docs/sweeps.md), the
     settling time (NaN if any run did not settle), the peak current and the residual
     vibration, with the number of runs and the fraction judged stable."""
@@ -56,10 +58,11 @@ def compare_summary(table):
     import pandas as pd
 
     rows = []
-    for (payload, controller), group in table.groupby(["payload_kg", "controller"], sort=False):
+    for (arm, payload, controller), group in table.groupby(["arm", "payload_kg", "controller"],
+                                                           sort=False):
         settling = group["settling_time_s"].astype(float)
         rows.append({
-            "arm": group["arm"].iloc[0], "payload_kg": payload, "controller": controller,
+            "arm": arm, "payload_kg": payload, "controller": controller,
             "runs": len(group), "stable_fraction": float(group["stable"].mean()),
             "rms_tip_error_rad": float(group["rms_tip_error_rad"].mean()),
             "max_tip_error_rad": float(group["max_tip_error_rad"].mean()),
@@ -77,9 +80,9 @@ _PANELS = (("rms_tip_error_rad", "RMS tip error [mrad]", 1e3, True),
 
 def compare_figure(summary):
     """Three panels against the payload [g] — RMS tip error, residual vibration, settling
-    time — one line per controller; a point where any run was unstable (or did not
-    settle, for the settling time) is marked with a red ×. Returns a
-    ``matplotlib.figure.Figure`` (Agg canvas)."""
+    time — one line per controller, one row of panels per arm of the summary; a point
+    where any run was unstable (or did not settle, for the settling time) is marked with
+    a red ×. Returns a ``matplotlib.figure.Figure`` (Agg canvas)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -87,41 +90,51 @@ def compare_figure(summary):
 
     if len(summary) == 0:
         raise ScenarioError("summary: the comparison is empty; nothing to plot")
-    figure = Figure(figsize=(13, 4.4))
+    arms = list(dict.fromkeys(summary["arm"]))
+    height = 0.75 + 3.5 * len(arms)      # inches: the title and legend, then a row per arm
+    figure = Figure(figsize=(13, height))
     FigureCanvasAgg(figure)
-    axes = figure.subplots(1, len(_PANELS))
+    grid = np.asarray(figure.subplots(len(arms), len(_PANELS), squeeze=False))
     controllers = list(dict.fromkeys(summary["controller"]))
     styles = {c: (f"C{i}", "os^vDP*X"[i % 8], "-" if i % 2 == 0 else "--")
               for i, c in enumerate(controllers)}
-    for ax, (column, label, scale, log) in zip(axes, _PANELS):
-        values = summary[column].to_numpy(dtype=float) * scale
-        top = float(np.nanmax(values)) * 1.08 if np.isfinite(values).any() else 1.0
-        for controller in controllers:
-            rows = summary[summary["controller"] == controller].sort_values("payload_kg")
-            x = rows["payload_kg"].to_numpy() * 1e3
-            y = rows[column].to_numpy(dtype=float) * scale
-            unstable = rows["stable_fraction"].to_numpy() < 1.0
-            if column == "settling_time_s":  # an unsettled run has no settling time: top edge
-                unstable = unstable | ~np.isfinite(y)
-                y = np.where(np.isfinite(y), y, top)
-            colour, marker, line = styles[controller]
-            ax.plot(x, y, marker=marker, linestyle=line, color=colour, label=controller,
-                    markersize=4)
-            ax.plot(x[unstable], y[unstable], "x", color="red", markersize=9, mew=2)
-        if log:
-            ax.set_yscale("log")
-        ax.set_xlabel("tip mass (payload included) [g]")
-        ax.set_ylabel(label)
-        ax.grid(True, which="both", alpha=0.3)
-    handles, labels = axes[0].get_legend_handles_labels()
+    for arm, axes in zip(arms, grid):
+        of_arm = summary[summary["arm"] == arm]
+        for ax, (column, label, scale, log) in zip(axes, _PANELS):
+            values = of_arm[column].to_numpy(dtype=float) * scale
+            top = float(np.nanmax(values)) * 1.08 if np.isfinite(values).any() else 1.0
+            for controller in controllers:
+                rows = of_arm[of_arm["controller"] == controller].sort_values("payload_kg")
+                x = rows["payload_kg"].to_numpy() * 1e3
+                y = rows[column].to_numpy(dtype=float) * scale
+                unstable = rows["stable_fraction"].to_numpy() < 1.0
+                if column == "settling_time_s":  # an unsettled run has no settling time: top
+                    unstable = unstable | ~np.isfinite(y)
+                    y = np.where(np.isfinite(y), y, top)
+                colour, marker, line = styles[controller]
+                ax.plot(x, y, marker=marker, linestyle=line, color=colour, label=controller,
+                        markersize=4)
+                ax.plot(x[unstable], y[unstable], "x", color="red", markersize=9, mew=2)
+            if log:
+                ax.set_yscale("log")
+            ax.set_xlabel("tip mass (payload included) [g]")
+            ax.set_ylabel(label)
+            ax.grid(True, which="both", alpha=0.3)
+        if len(arms) > 1:
+            axes[1].set_title(arm, fontsize=11)
+    handles, labels = [], []
+    for controller in controllers:
+        colour, marker, line = styles[controller]
+        handles.append(Line2D([], [], marker=marker, linestyle=line, color=colour, markersize=4))
+        labels.append(controller)
     handles.append(Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
     labels.append("unstable or not settled (settling time: drawn at the top)")
+    band = 0.75 / height
     figure.legend(handles, labels, loc="upper center", ncol=len(labels), frameon=False,
-                  bbox_to_anchor=(0.5, 0.93), fontsize=9)
-    arm = summary["arm"].iloc[0]
-    figure.suptitle(f"{arm}: controllers over the payload range (means over the seeds)",
-                    fontsize=11)
-    figure.tight_layout(rect=(0, 0, 1, 0.86))
+                  bbox_to_anchor=(0.5, 1 - 0.4 * band), fontsize=9)
+    figure.suptitle(f"{', '.join(arms)}: controllers over the payload range (means over the "
+                    f"seeds)", fontsize=11)
+    figure.tight_layout(rect=(0, 0, 1, 1 - 0.6 * band))
     return figure
 
 
@@ -131,8 +144,11 @@ def add_compare_command(subparsers):
     """Add ``flexarm compare`` to an ``argparse`` subparsers object; returns its parser."""
     cmp = subparsers.add_parser(
         "compare", help="the paper's controllers against input shaping, a robust fixed "
-                        "controller and the oracle over the payload range (Dask)")
-    cmp.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
+                        "controller and the oracle over the payload range, on one or "
+                        "more arms")
+    cmp.add_argument("arm", nargs="+",
+                     help="preset names (single-mass, two-mass) or arm files (.toml); several "
+                          "arms are compared in one call (one table, summary and figure)")
     cmp.add_argument("--payload", required=True,
                      help="tip masses: start:stop:count (18g:162g:10), a list or one value")
     cmp.add_argument("--controller", default=",".join(DEFAULT_CONTROLLERS),
@@ -145,12 +161,13 @@ def add_compare_command(subparsers):
                      help=f"time simulated after each controller's own horizon, over which "
                           f"the residual vibration is measured (default {DEFAULT_HOLD:g}s)")
     cmp.add_argument("--out", help="write the table of every run to this .parquet or .csv file")
-    cmp.add_argument("--summary", help="write the summary (one row per payload and "
+    cmp.add_argument("--summary", help="write the summary (one row per arm, payload and "
                                        "controller) to this .csv file")
     cmp.add_argument("--plot", help="write the figure to this .png, .pdf or .svg file")
     cmp.add_argument("--scheduler", help="existing Dask scheduler (tcp://host:port)")
     cmp.add_argument("--workers", default="2", help="worker processes of the local cluster (default 2)")
     cmp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_engine_option(cmp)
     cmp.set_defaults(func=cmd_compare)
     return cmp
 
@@ -162,7 +179,12 @@ def cmd_compare(args) -> int:
     from ..units import parse_quantity
     from .batch import available_cores
 
-    load_arm(args.arm)
+    arms = list(dict.fromkeys(args.arm))
+    names = [load_arm(arm).name for arm in arms]
+    for arm, name in zip(arms, names):
+        if names.count(name) > 1:
+            raise FlexarmValueError(f"ARM: {arm!r} is another arm named {name!r}; expected arms "
+                                    f"with distinct names (the tables tell them apart by name)")
     payloads = _bounded_range(args.payload, "kg", "--payload", positive=True)
     noises = _bounded_range(args.noise, "rad", "--noise", non_negative=True)
     if len(noises) != 1:
@@ -188,26 +210,29 @@ def cmd_compare(args) -> int:
     for option in ("out", "summary", "plot"):
         if getattr(args, option) is not None:
             check_destination(Path(getattr(args, option)), f"--{option}")
-    total = len(payloads) * len(controllers) * len(seeds)
+    total = len(arms) * len(payloads) * len(controllers) * len(seeds)
     if total > MAX_SWEEP_RUNS:
-        raise FlexarmValueError(f"--payload × --controller × --seeds: {total} runs; expected at "
-                                f"most {MAX_SWEEP_RUNS}")
-    scenarios = compare_scenarios(args.arm, payloads, controllers, noise=noises[0], seeds=seeds,
-                                  hold=hold)
+        raise FlexarmValueError(f"ARM × --payload × --controller × --seeds: {total} runs; "
+                                f"expected at most {MAX_SWEEP_RUNS}")
+    scenarios = [scenario for arm in arms
+                 for scenario in compare_scenarios(arm, payloads, controllers, noise=noises[0],
+                                                   seeds=seeds, hold=hold)]
     started = time.perf_counter()
     table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers,
-                      progress=not args.no_progress, out=args.out)
+                      progress=not args.no_progress, out=args.out, engine=args.engine)
     wall = time.perf_counter() - started
     summary = compare_summary(table)
     failed = int(table["error"].notna().sum())
-    print(f"{len(table)} runs in {wall:.1f} s (cluster start-up included); {failed} failed")
+    print(f"{len(table)} runs in {wall:.1f} s (any cluster's start-up included); {failed} failed")
     shown = summary.assign(payload_g=summary["payload_kg"] * 1e3,
                            rms_mrad=summary["rms_tip_error_rad"] * 1e3,
                            max_mrad=summary["max_tip_error_rad"] * 1e3,
                            residual_mrad=summary["residual_vibration_rad"] * 1e3)
-    print(shown[["payload_g", "controller", "stable_fraction", "rms_mrad", "max_mrad",
-                 "settling_time_s", "max_current_A", "residual_mrad"]]
-          .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    for arm, rows in shown.groupby("arm", sort=False):
+        print(f"\n{arm}:")
+        print(rows[["payload_g", "controller", "stable_fraction", "rms_mrad", "max_mrad",
+                    "settling_time_s", "max_current_A", "residual_mrad"]]
+              .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     if args.summary is not None:
         path = Path(args.summary)
         drawn = temporary_beside(path, "--summary")

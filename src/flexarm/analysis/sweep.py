@@ -3,10 +3,11 @@
 - :func:`scenario_grid` builds the list of :class:`~flexarm.analysis.batch.Scenario`;
   :func:`random_scenarios` draws them at random (Monte Carlo) over the same ranges;
 - :func:`parse_range` reads ``"20g:200g:10"`` (start:stop:count), ``"54g,133g"`` or ``"0.1mrad"``;
-- :func:`run_sweep` runs the scenarios on Dask — an embedded ``LocalCluster`` bound to
-  127.0.0.1 with no dashboard, or an existing scheduler — in chunks, each chunk one task
-  that calls :func:`~flexarm.analysis.batch.run_scenario` serially, and optionally
-  writes the table to Parquet or CSV (:func:`write_sweep`; :func:`read_sweep` reads both);
+- :func:`run_sweep` runs the scenarios in this process while that is faster, then on
+  Dask — an embedded ``LocalCluster`` bound to 127.0.0.1 with no dashboard, or an
+  existing scheduler — in chunks, each chunk one task that calls
+  :func:`~flexarm.analysis.batch.run_scenario` serially, and optionally writes the
+  table to Parquet or CSV (:func:`write_sweep`; :func:`read_sweep` reads both);
 - :func:`sweep_map_figure` draws heat maps of the tracking error (reads the table only);
 - :func:`add_sweep_command` / :func:`cmd_sweep` wire ``flexarm sweep`` into the CLI.
 
@@ -36,7 +37,7 @@ from .batch import (CONTROLLERS, Scenario, ScenarioError, _error_record,
 
 __all__ = ["scenario_grid", "random_scenarios", "sweep_scatter_figure", "parse_range", "run_sweep", "default_chunk_size", "read_sweep",
            "sweep_map_figure", "add_sweep_command", "cmd_sweep", "PARQUET_METADATA_KEY",
-           "write_sweep", "write_csv", "write_parquet", "SWEEP_SUFFIXES"]
+           "write_sweep", "write_csv", "write_parquet", "SWEEP_SUFFIXES", "ENGINES"]
 
 PARQUET_METADATA_KEY = b"flexarm.sweep"
 MIN_CHUNK = 4    # runs per task when there are enough of them
@@ -429,9 +430,112 @@ def _connect(scheduler, workers: int):
         raise ScenarioError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
 
 
+ENGINES = ("auto", "local", "dask")
+"""Where :func:`run_sweep` runs the scenarios: ``"auto"`` (in this process while that is
+faster, then on Dask), ``"local"`` (all in this process) or ``"dask"`` (all on Dask)."""
+CLUSTER_OVERHEAD_S = 5.0
+"""What an embedded cluster costs before and after its runs, measured on the 2-core
+machine of docs/performance.md (idle): its start 0.8 s, each worker's imports about 3 s
+(two workers importing at once), the kernels and designs loaded again in every worker
+0.4–0.7 s, its close 0.9 s."""
+LOCAL_PROBE_S = 1.0
+"""``engine="auto"`` runs at least this long [s] in this process before it projects the
+rest of the sweep (the first runs of each arm and controller also pay the kernels'
+loading and the design)."""
+
+
+LOCAL_RECHECK_S = 0.25
+"""... and projects it again this often [s]."""
+
+
+def _kind(scenario: Scenario) -> tuple[str, str]:
+    return scenario.arm, scenario.controller
+
+
+def _worth_a_cluster(projected: float, workers: int) -> bool:
+    """True if ``projected`` s of runs left in this process take longer than on
+    ``workers`` cluster processes, the cluster's start-up included:
+    ``projected > CLUSTER_OVERHEAD_S + projected/workers``."""
+    return workers >= 2 and projected > CLUSTER_OVERHEAD_S * workers / (workers - 1)
+
+
+def _run_local(items: Sequence[Scenario], done: dict[int, dict], bar, *, workers: int,
+               auto: bool) -> int:
+    """Run ``items`` in this process in order into ``done``; returns the first index not
+    run. With ``auto``, from :data:`LOCAL_PROBE_S` on, it projects the runs left — each
+    at the median wall time of the runs of its arm and controller so far (of all runs,
+    for a kind with none yet), the first run of each kind left out (it also pays the
+    imports, the kernels' loading and the design) — and stops when they are worth a
+    cluster (:func:`_worth_a_cluster`)."""
+    import statistics
+    from collections import Counter
+
+    check = time.perf_counter() + LOCAL_PROBE_S   # then every LOCAL_RECHECK_S
+    left = Counter(_kind(scenario) for scenario in items)
+    times: dict[tuple[str, str], list[float]] = {}   # each kind's runs after its first
+    every: list[float] = []
+    for index, scenario in enumerate(items):
+        if auto and workers >= 2 and every and time.perf_counter() >= check:
+            typical = statistics.median(every)
+            projected = sum(count * (statistics.median(times[kind]) if times.get(kind)
+                                     else typical)
+                            for kind, count in left.items() if count)
+            if _worth_a_cluster(projected, workers):
+                return index
+            check = time.perf_counter() + LOCAL_RECHECK_S
+        begun = time.perf_counter()
+        done[index] = run_chunk((scenario,))[0]
+        spent = time.perf_counter() - begun
+        kind = _kind(scenario)
+        if kind in times:
+            times[kind].append(spent)
+            every.append(spent)
+        else:
+            times[kind] = []
+        left[kind] -= 1
+        bar.update(1)
+    return len(items)
+
+
+def _run_dask(items: Sequence[Scenario], first_index: int, done: dict[int, dict], bar,
+              client, chunk_size: int) -> None:
+    """Run ``items[first_index:]`` on ``client`` in chunks of ``chunk_size`` into ``done``
+    (a lost task gives error rows for its scenarios)."""
+    from distributed import as_completed
+
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    for number, first in enumerate(range(first_index, len(items), chunk_size)):
+        chunk = tuple(items[first:first + chunk_size])
+        future = client.submit(run_chunk, chunk, key=f"flexarm-sweep-{token}-{number}",
+                               pure=False)
+        futures[future] = first
+    try:
+        for future in as_completed(list(futures), loop=client.loop):
+            first = futures[future]
+            chunk = items[first:first + chunk_size]
+            try:
+                records = future.result()
+            except Exception as exc:  # lost task, killed worker: error rows, go on
+                message = f"dask task failed: {type(exc).__name__}: {exc}"
+                records = [_error_record(s, message, math.nan) for s in chunk]
+            for offset, record in enumerate(records):
+                done[first + offset] = record
+            bar.update(len(records))
+    except KeyboardInterrupt:
+        pending = [f for f in futures if not f.done()]
+        with _silenced_logs():
+            try:
+                client.cancel(pending, force=True)
+            except Exception:
+                pass
+        raise
+
+
 def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, workers: int = 2,
-              chunk_size: int | None = None, progress: bool = True, out=None):
-    """Run ``scenarios`` on Dask; the same table as :func:`~flexarm.analysis.batch.run_batch`.
+              chunk_size: int | None = None, progress: bool = True, out=None,
+              engine: str = "auto"):
+    """Run ``scenarios``; the same table as :func:`~flexarm.analysis.batch.run_batch`.
 
     Parameters
     ----------
@@ -439,17 +543,29 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         The runs; rows come back in this order (column ``scenario_index``).
     scheduler
         Address of an existing Dask scheduler (``"tcp://host:8786"``); its workers need
-        flexarm installed. ``None``: an embedded ``LocalCluster`` of ``workers``
-        single-threaded processes on 127.0.0.1, no dashboard, closed on return.
+        flexarm installed; every run goes there. ``None``: an embedded ``LocalCluster``
+        of ``workers`` single-threaded processes on 127.0.0.1, no dashboard, closed on
+        return, when the ``engine`` uses one.
     workers
         Worker processes of the embedded cluster (ignored with ``scheduler``).
     chunk_size
-        Runs per task; default :func:`default_chunk_size`.
+        Runs per Dask task; default :func:`default_chunk_size`.
     progress
         Show a tqdm progress bar on stderr.
     out
         A ``.parquet`` or ``.csv`` path: the table is written there (atomically; CSV
         with the floats in full precision, see :func:`write_csv`).
+    engine
+        One of :data:`ENGINES`. ``"auto"`` (without ``scheduler``): the runs start in
+        this process, in order; once it has run for :data:`LOCAL_PROBE_S` and the rest,
+        projected at its pace, would take longer than the cluster's start-up
+        (:data:`CLUSTER_OVERHEAD_S`) plus the rest shared by ``workers`` processes, the
+        rest goes to an embedded cluster. A small sweep (the comparison of
+        docs/comparison.md) thus never waits for a cluster; a large one loses about a
+        second. ``workers=1`` runs everything here. ``"local"``: everything in this
+        process; ``"dask"``: everything on Dask. With ``scheduler``, ``"auto"`` is
+        ``"dask"``. Each run is seeded and independent, so the table (except
+        ``wall_time_s``) is the same whichever runs where.
 
     On ``KeyboardInterrupt`` the tasks not yet finished are cancelled, the finished runs
     are written to ``out`` (metadata ``partial: true``; the returned table would carry
@@ -461,6 +577,8 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
     workers = check_workers(workers)
     if chunk_size is not None:
         chunk_size = check_workers(chunk_size, field="chunk_size")
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine: expected one of {', '.join(ENGINES)}, got {describe(engine)}")
     path = _check_out(out)
     if not items:
         frame = records_frame([])
@@ -468,70 +586,46 @@ def run_sweep(scenarios: Iterable[Scenario], *, scheduler: str | None = None, wo
         if path is not None:
             write_sweep(frame, path, partial=False, total=0)
         return frame
+    if scheduler is not None:
+        engine = "dask"
 
-    from distributed import as_completed
     from tqdm import tqdm
 
-    client, cluster = _connect(scheduler, workers)
-    bar = None
+    client = cluster = None
     done: dict[int, dict] = {}
+    bar = tqdm(total=len(items), unit="run", desc="sweep", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
     try:
-        if chunk_size is None:
-            threads = sum(client.nthreads().values()) or workers
-            chunk_size = default_chunk_size(len(items), threads)
-        starts = range(0, len(items), chunk_size)
-        token = uuid.uuid4().hex[:8]
-        futures = {}
-        for number, first in enumerate(starts):
-            chunk = tuple(items[first:first + chunk_size])
-            future = client.submit(run_chunk, chunk, key=f"flexarm-sweep-{token}-{number}",
-                                   pure=False)
-            futures[future] = first
-        bar = tqdm(total=len(items), unit="run", desc="sweep", file=sys.stderr,
-                   disable=not progress, dynamic_ncols=True)
-        try:
-            for future in as_completed(list(futures), loop=client.loop):
-                first = futures[future]
-                chunk = items[first:first + chunk_size]
-                try:
-                    records = future.result()
-                except Exception as exc:  # lost task, killed worker: error rows, go on
-                    message = f"dask task failed: {type(exc).__name__}: {exc}"
-                    records = [_error_record(s, message, math.nan) for s in chunk]
-                for offset, record in enumerate(records):
-                    done[first + offset] = record
-                bar.update(len(records))
-        except KeyboardInterrupt:
-            pending = [f for f in futures if not f.done()]
-            with _silenced_logs():
-                try:
-                    client.cancel(pending, force=True)
-                except Exception:
-                    pass
-            frame = _frame(done, total=len(items))
-            if path is not None:
-                write_sweep(frame, path, partial=True, total=len(items))
-            bar.close()
-            bar = None
-            _close_quietly(client, cluster)  # before the message: nothing printed under it
-            client = cluster = None
-            if path is not None and progress:
-                print(f"flexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
-                      f"{path} (partial)", file=sys.stderr, flush=True)
-            raise
+        first = 0
+        if engine != "dask":
+            first = _run_local(items, done, bar, workers=workers, auto=engine == "auto")
+        if first < len(items):
+            client, cluster = _connect(scheduler, workers)
+            if chunk_size is None:
+                threads = sum(client.nthreads().values()) or workers
+                chunk_size = default_chunk_size(len(items) - first, threads)
+            _run_dask(items, first, done, bar, client, chunk_size)
+    except KeyboardInterrupt:
+        frame = _frame(done, total=len(items))
+        if path is not None:
+            write_sweep(frame, path, partial=True, total=len(items))
+        bar.close()
+        _close_quietly(client, cluster)  # before the message: nothing printed under it
+        if path is not None and progress:
+            print(f"flexarm: interrupted; wrote {len(done)} of {len(items)} runs to "
+                  f"{path} (partial)", file=sys.stderr, flush=True)
+        raise
     except BaseException:
-        if bar is not None:
-            bar.close()
+        bar.close()
         _close_quietly(client, cluster)  # no worker's complaint under the one message
         raise
-    else:
-        if bar is not None:
-            bar.close()
-        try:
+    bar.close()
+    try:
+        if client is not None:
             client.close()
-        finally:
-            if cluster is not None:
-                cluster.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
     frame = _frame(done, total=len(items))
     if path is not None:
         write_sweep(frame, path, partial=False, total=len(items))
@@ -870,11 +964,20 @@ def add_sweep_command(subparsers):
                        help=f"worker processes of the local cluster (default 2, at most "
                             f"{MAX_WORKERS_PER_CORE} × the usable cores)")
     sweep.add_argument("--chunk-size", default=None, help="runs per Dask task (default: automatic)")
+    add_engine_option(sweep)
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sweep.epilog = (f"At most {MAX_SWEEP_RUNS} runs per sweep (grid size × controllers × "
                     "seeds, or samples × controllers).")
     sweep.set_defaults(func=cmd_sweep)
     return sweep
+
+
+def add_engine_option(parser) -> None:
+    """The ``--engine`` option of ``flexarm sweep`` and ``flexarm compare`` (:data:`ENGINES`)."""
+    parser.add_argument("--engine", default="auto", choices=ENGINES,
+                        help="auto (default): in this process while that is faster, the rest "
+                             "on the Dask cluster; local: all in this process; dask: all on "
+                             "the cluster (--scheduler implies dask)")
 
 
 def _count(text, field: str, *, minimum: int = 1, maximum: int | None = None,
@@ -993,14 +1096,14 @@ def cmd_sweep(args) -> int:
         scenarios = scenario_grid(args.arm, payloads, controllers, frictions, noises, seeds)
     started = time.perf_counter()
     table = run_sweep(scenarios, scheduler=args.scheduler, workers=workers, chunk_size=chunk_size,
-                      progress=not args.no_progress, out=args.out)
+                      progress=not args.no_progress, out=args.out, engine=args.engine)
     wall = time.perf_counter() - started
     failed = int(table["error"].notna().sum())
     unstable = int((~table["stable"]).sum()) - failed
     simulated = float(table["duration_s"].sum(skipna=True))
     print(f"{len(table)} runs in {wall:.1f} s: {len(table) - unstable - failed} stable, "
           f"{unstable} unstable, {failed} failed; {simulated:.0f} simulated s "
-          f"({simulated / wall:.0f} per wall s, cluster start-up included)")
+          f"({simulated / wall:.0f} per wall s, any cluster's start-up included)")
     if out is None:
         columns = ["payload_kg", "friction_scale", "mass_noise_rad", "controller", "seed",
                    "rms_tip_error_rad", "stable"]
