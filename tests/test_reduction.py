@@ -163,6 +163,28 @@ def test_run_log_of_a_reduced_design_holds_what_its_sensors_measured(tmp_path):
     assert sum(c.startswith("true_mass") for c in columns) == 10
 
 
+def _with_tables(monkeypatch, arm, duration, **changes):
+    """The nominal run of ``arm`` with ideal sensors, the plant's tables changed by
+    ``changes`` (e.g. ``composed=False``: single steps everywhere)."""
+    import flexarm.sim.plant as plant
+    from flexarm.sim import Sensors
+
+    ctrl = flexarm.build_controller(arm, "nominal")
+    with monkeypatch.context() as patch:
+        if changes:
+            tables = plant.Plant.tables
+            patch.setattr(plant.Plant, "tables",
+                          lambda self, period: tables(self, period)._replace(**changes))
+        return flexarm.simulate(arm, ctrl, duration=duration, sensors=Sensors.ideal())
+
+
+def _assert_same_run(fast, slow, tolerance, events):
+    assert len(fast.events) == len(slow.events) > events
+    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
+    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=tolerance)
+    assert_allclose(fast.mass_angles, slow.mass_angles, atol=tolerance)
+
+
 @pytest.mark.parametrize("preset", [EXAMPLE])
 def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch):
     """On a stiff arm (147 steps per sample) the stepwise intervals (those with friction
@@ -170,20 +192,9 @@ def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch)
     steps everywhere (the composed tables switched off), the same events and the same
     trajectory to 1e-12 rad."""
     assert plant_steps(preset) >= 64
-    import flexarm.sim.plant as plant
-    from flexarm.sim import Sensors
-
     arm = flexarm.load_arm(preset)
-    ctrl = flexarm.build_controller(arm, "nominal")
-    fast = flexarm.simulate(arm, ctrl, duration=3.0, sensors=Sensors.ideal())
-    tables = plant.Plant.tables
-    monkeypatch.setattr(plant.Plant, "tables",
-                        lambda self, period: tables(self, period)._replace(composed=False))
-    slow = flexarm.simulate(arm, ctrl, duration=3.0, sensors=Sensors.ideal())
-    assert len(fast.events) == len(slow.events) > 50
-    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
-    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-12)
-    assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-12)
+    _assert_same_run(_with_tables(monkeypatch, arm, 3.0),
+                     _with_tables(monkeypatch, arm, 3.0, composed=False), 1e-12, 50)
 
 
 @pytest.mark.slow
@@ -191,30 +202,17 @@ def test_a_40_lump_beam_jumps_to_its_stops_as_single_steps_do(tmp_path, monkeypa
     """The example beam in 40 lumps (2422 steps per sample): the jumps, with their
     rounding-bound velocity margin, go up to each stop of a slowly slipping motor; against
     single steps everywhere the same events (to 1e-8 s) and trajectory (to 1e-8 rad)."""
-    import flexarm.sim.plant as plant
-    from flexarm.sim import Sensors
-
     path = tmp_path / "beam40.toml"
     with open(EXAMPLE, encoding="utf-8") as handle:
         path.write_text(handle.read().replace("lumps = 10", "lumps = 40"))
     assert plant_steps(str(path)) == 2422
     arm = flexarm.load_arm(str(path))
-    ctrl = flexarm.build_controller(arm, "nominal")
-    fast = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
-    tables = plant.Plant.tables
-    monkeypatch.setattr(plant.Plant, "tables",
-                        lambda self, period: tables(self, period)._replace(composed=False))
-    slow = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
-    assert len(fast.events) == len(slow.events) > 10
-    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
-    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=1e-8)
-    assert_allclose(fast.mass_angles, slow.mass_angles, atol=1e-8)
+    slow = _with_tables(monkeypatch, arm, 1.4, composed=False)
+    _assert_same_run(_with_tables(monkeypatch, arm, 1.4), slow, 1e-8, 10)
     # the comparison sees jumps that ignore the velocity (a margin of -inf): stops missed
-    monkeypatch.setattr(plant.Plant, "tables", lambda self, period: tables(self, period)._replace(
-        jump_margin_v=-np.inf))
-    blind = flexarm.simulate(arm, ctrl, duration=1.4, sensors=Sensors.ideal())
-    assert len(blind.events) != len(slow.events) or not np.allclose(
-        blind.mass_angles, slow.mass_angles, atol=1e-8)
+    with pytest.raises(AssertionError):
+        _assert_same_run(_with_tables(monkeypatch, arm, 1.4, jump_margin_v=-np.inf), slow,
+                         1e-8, 10)
 
 
 def plant_steps(preset) -> int:
