@@ -129,12 +129,15 @@ def compare_figure(summary):
         labels.append(controller)
     handles.append(Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
     labels.append("unstable or not settled (settling time: drawn at the top)")
-    band = 0.75 / height
     figure.legend(handles, labels, loc="upper center", ncol=len(labels), frameon=False,
-                  bbox_to_anchor=(0.5, 1 - 0.4 * band), fontsize=9)
+                  bbox_to_anchor=(0.5, 1 - 0.3 / height), fontsize=9)
     figure.suptitle(f"{', '.join(arms)}: controllers over the payload range (means over the "
                     f"seeds)", fontsize=11)
-    figure.tight_layout(rect=(0, 0, 1, 1 - 0.6 * band))
+    # fixed margins in inches (tight_layout would draw the figure once more: ~0.5 s):
+    # 1.05 in above the panels (title, legend, row title), 0.55 in below, 0.85 in between
+    # rows (axis label, next row's title), axes 2.65 in high
+    figure.subplots_adjust(left=0.06, right=0.99, bottom=0.55 / height, top=1 - 1.05 / height,
+                           wspace=0.28, hspace=0.85 / 2.65)
     return figure
 
 
