@@ -434,18 +434,16 @@ ENGINES = ("auto", "local", "dask")
 """Where :func:`run_sweep` runs the scenarios: ``"auto"`` (in this process while that is
 faster, then on Dask), ``"local"`` (all in this process) or ``"dask"`` (all on Dask)."""
 CLUSTER_OVERHEAD_S = 5.0
-"""What an embedded cluster costs before and after its runs, measured on the 2-core
-machine of docs/performance.md (idle): its start 0.8 s, each worker's imports about 3 s
-(two workers importing at once), the kernels and designs loaded again in every worker
-0.4–0.7 s, its close 0.9 s."""
+"""What an embedded 2-worker cluster costs before and after its runs, measured on the
+2-core machine of docs/performance.md (load average about 2): its start 0.8 s, each
+worker's imports about 3 s (two workers importing at once), the kernels and designs
+loaded again in every worker 0.4–0.7 s, its close 0.9 s."""
 LOCAL_PROBE_S = 1.0
 """``engine="auto"`` runs at least this long [s] in this process before it projects the
 rest of the sweep (the first runs of each arm and controller also pay the kernels'
 loading and the design)."""
-
-
 LOCAL_RECHECK_S = 0.25
-"""... and projects it again this often [s]."""
+"""How often [s] ``engine="auto"`` projects the rest again after that."""
 
 
 def _kind(scenario: Scenario) -> tuple[str, str]:
