@@ -208,13 +208,13 @@ def design_report(arm: Arm, controller) -> dict:
         design, ratio = loop, controller.outer_ratio
 
         # the scans run on the plant the feedback was tuned on (for a reduced design of a
-        # many-mass arm its CHECK_MODES-mode model, modes to ~2000 rad/s); the verdict at
+        # many-mass arm its modal truncation, modes to ~3000 rad/s); the verdict at
         # the nominal tip mass and the ends of the stable ranges on the full arm
         scan, scan_measurement, scan_offset = ((arm, None, 0.0) if reduction is None
-                                               else check_plant(reduction))
+                                               else check_plant(reduction, design.period))
         loops: dict = {}
 
-        def loop_at(plant: Arm, mass: float, plant_measurement) -> GeneralSchemeLoop:
+        def loop_at(plant, mass: float, plant_measurement) -> GeneralSchemeLoop:
             key = (id(plant), mass)
             if key not in loops:
                 loops[key] = GeneralSchemeLoop(plant.with_tip_mass(mass), design=design,

@@ -12,11 +12,11 @@ from ..determinism import one_blas_thread
 from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
 from ..model.geometry import radius_from_identified
-from ..model.reduction import ReducedModel, design_mode_count, measurement_points, reduce_arm
+from ..model.reduction import ReducedModel, design_mode_count, modal_plant, reduce_arm
 from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
 from .feedback import closed_loop_poles, lqr_design
-from .sampled_loop import general_scheme_poles, minimum_phase_scheme_poles, tune_on_sampled_loop
+from .sampled_loop import general_scheme_poles, lqr_on_sampled_loop, minimum_phase_scheme_poles
 from .general import GENERAL_RETUNE_METHODS, GeneralController
 from .guard import SafetySettings
 from .measurement_filter import MeasurementFilter
@@ -334,31 +334,24 @@ def _reduction(arm: Arm, motor_loop: MotorLoopDesign, design_modes, sensor_posit
     return None if reduced.arm is arm else reduced
 
 
-#: Modes of the plant a reduced design is tuned on (:func:`check_plant`): 8 reach
-#: ~2000 rad/s on the example beams, far above the outer loop's Nyquist frequency.
+#: Masses up to which a reduced design is tuned on the full arm itself (:func:`check_plant`).
 CHECK_MODES = 8
+#: Above :data:`CHECK_MODES` masses, the plant tuned on keeps the full arm's modes up to
+#: this many times the inner loop's Nyquist frequency ``π/T`` (3 × 1047 rad/s at 3 ms).
+CHECK_NYQUIST_MULTIPLE = 3.0
 
 
-def check_plant(reduction: ReducedModel) -> tuple[Arm, np.ndarray, float]:
-    """``(plant, C, offset)``: the arm a reduced design's feedback is tuned on, how the
-    controller measures it, and ``full tip mass − plant tip mass`` [kg] — the full arm
-    if it has at most :data:`CHECK_MODES` masses, else its reduced model of that many
-    modes (:func:`~flexarm.model.reduction.reduce_arm`) whose points include the
-    sensors', with the full arm's beam damping."""
+def check_plant(reduction: ReducedModel, period: float) -> tuple[object, np.ndarray, float]:
+    """``(plant, C, offset)``: the plant a reduced design's feedback is tuned on, how the
+    controller measures it (``Θ_p = C Θ`` of the full arm's angles), and ``full tip mass −
+    plant tip mass`` [kg] (0) — the full arm if it has at most :data:`CHECK_MODES`
+    masses, else the full arm's modal truncation to ``|s| <`` :data:`CHECK_NYQUIST_MULTIPLE`
+    ``· π/period`` (:func:`~flexarm.model.reduction.modal_plant`: its own modes, shapes
+    and damping; the loop's slow poles to a few 1e-3 1/s, docs/distributed-beams.md)."""
     full = reduction.full
     if full.n <= CHECK_MODES:
         return full, reduction.measurement, 0.0
-    x = radius_from_identified(full.beam)
-    points = np.union1d(measurement_points(full, CHECK_MODES), reduction.indices)
-    try:
-        check = reduce_arm(full, points.size, x[points])
-    except ModelError:
-        return full, reduction.measurement, 0.0
-    measurement = np.zeros((reduction.modes, points.size))
-    measurement[np.arange(reduction.modes), np.searchsorted(points, reduction.indices)] = 1.0
-    plant = dataclasses.replace(check.arm, beam=dataclasses.replace(
-        check.arm.beam, damping=full.beam.damping))    # the plant's damping, as given
-    return plant, measurement, check.tip_offset
+    return (modal_plant(full, CHECK_NYQUIST_MULTIPLE * np.pi / period), reduction.measurement, 0.0)
 
 
 def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | None = None):
@@ -447,7 +440,7 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
     lqr = lqr_design(arm, weights, input_weight)
     design = lqr
     check = {} if reduction is None else dict(zip(("plant", "measurement"),
-                                                   check_plant(reduction)[:2]))
+                                                   check_plant(reduction, loop.period)[:2]))
     if feedback == "auto":
         running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
                                        outer_ratio=outer_ratio,
@@ -455,8 +448,9 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
                                        measurement=check.get("measurement"))
         feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
     if feedback == "sampled":
-        tuned = tune_on_sampled_loop(arm, lqr.gains, design=loop.design, target_poles=lqr.poles,
-                                     outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
+        tuned = lqr_on_sampled_loop(arm, lqr.gains, design=loop.design,
+                                    state_weight=lqr.state_weight, input_weight=lqr.input_weight,
+                                    outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
         design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
                                      tuning="sampled")
     payload = None

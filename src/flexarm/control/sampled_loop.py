@@ -27,7 +27,7 @@ from ..model.arm import Arm
 __all__ = ["GeneralSchemeLoop", "general_scheme_matrices", "general_scheme_poles",
            "minimum_phase_scheme_matrices", "minimum_phase_scheme_poles", "current_noise_gain",
            "general_scheme_noise_gain",
-           "tune_on_sampled_loop"]
+           "tune_on_sampled_loop", "lqr_on_sampled_loop"]
 
 
 def _plant(arm: Arm, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,15 +46,33 @@ def _continuous(mu: np.ndarray, period: float) -> np.ndarray:
     return np.log(mu.astype(complex)) / period
 
 
-def _compensation(model: Arm, size: int, measurement: np.ndarray | None = None) -> np.ndarray:
+def _compensation(model: Arm, size: int, angles: np.ndarray | None = None,
+                  motor: np.ndarray | None = None) -> np.ndarray:
     """Row of the coupling compensation current ``(H Θ_p + h θm)/K`` of (4) (model
-    values, on the measured angles ``Θ_p = C Θ``; ``C = I`` by default)."""
-    n = model.n if measurement is None else measurement.shape[1]
-    coupling = model.beam.coupling if measurement is None else model.beam.coupling @ measurement
-    row = np.zeros(size)
-    row[0] = model.beam.coupling_motor / model.motor.torque_constant
-    row[2:2 + n] = coupling / model.motor.torque_constant
-    return row
+    values) on a state of ``size``: the measured angles ``Θ_p = angles·z`` and
+    ``θm = motor·z`` (rows of ``size``; default the model's own ``θm = z[0]`` and
+    ``Θ = z[2:2+n]``)."""
+    if motor is None:
+        motor = np.zeros(size)
+        motor[0] = 1.0
+    if angles is None:
+        angles = np.zeros((model.n, size))
+        angles[:, 2:2 + model.n] = np.eye(model.n)
+    return (model.beam.coupling_motor * motor + model.beam.coupling @ angles) / model.motor.torque_constant
+
+
+def _outputs(plant) -> np.ndarray:
+    """``(n + 1) × (2n + 2)`` rows giving ``θm`` and the ``n`` mass angles from the plant's
+    state: for an :class:`~flexarm.model.arm.Arm` its own coordinates, for a
+    :class:`~flexarm.model.reduction.ModalPlant` its ``outputs``."""
+    rows = getattr(plant, "outputs", None)
+    if rows is not None:
+        return np.asarray(rows)
+    n = plant.n
+    rows = np.zeros((n + 1, 2 * n + 2))
+    rows[0, 0] = 1.0
+    rows[1:, 2:2 + n] = np.eye(n)
+    return rows
 
 
 class GeneralSchemeLoop:
@@ -70,25 +88,29 @@ class GeneralSchemeLoop:
     Parameters are those of :func:`general_scheme_matrices` (without the gains).
     """
 
-    def __init__(self, arm: Arm, *, design, outer_ratio: int = 2, model: Arm | None = None,
+    def __init__(self, arm, *, design, outer_ratio: int = 2, model: Arm | None = None,
                  measurement=None) -> None:
         model = arm if model is None else model
-        n = arm.n
+        outputs = _outputs(arm)
+        n = outputs.shape[0] - 1
         c = np.eye(n) if measurement is None else np.asarray(measurement, dtype=float)
         k = c.shape[0]
         T = design.period
         phi, gamma = _plant(arm, T)
-        nx = 2 * n + 2
+        nx = phi.shape[0]
         ip, it, iw, ir, io = nx, nx + 1, nx + 2, nx + 3, nx + 4
         size = io + k
-        compensation = _compensation(model, size, None if measurement is None else c)
+        motor = np.zeros(size)
+        motor[:nx] = outputs[0]
+        angles = np.zeros((k, size))      # Θ_p = C Θ from the state
+        angles[:, :nx] = c @ outputs[1:]
+        compensation = _compensation(model, size, angles, motor)
 
         def step(update: bool) -> np.ndarray:
             theta_r = np.zeros(size)
             if not update:
                 theta_r[ir] = 1.0     # θmr held; at an update it is v(Λ)·z (added below)
-            theta_m = np.zeros(size)
-            theta_m[0] = 1.0
+            theta_m = motor.copy()
             w = theta_r - design.b0 * theta_m
             w[it] -= design.b1
             i_cmd = design.a0 * w + compensation
@@ -101,7 +123,7 @@ class GeneralSchemeLoop:
             m[iw] = w
             m[ir] = theta_r
             if update:
-                m[io:io + k, 2:2 + n] = c
+                m[io:io + k] = angles
             else:
                 m[io:io + k, io:io + k] = np.eye(k)
             return m
@@ -114,18 +136,17 @@ class GeneralSchemeLoop:
             power = self.hold @ power
         self._base = power @ self.base_update
         self._column = power @ self.direction
-        self._c, self._k, self._n, self._io = c, k, n, io
+        self._angles, self._k, self._io = angles, k, io
         self._outer_period = outer_ratio * T
         self._size = size
 
     def reference_row(self, gains) -> np.ndarray:
         """``v(Λ)``: ``θmr = v·z = −Λ1 Θ_p[k] − Λ2 (Θ_p[k] − Θ_p[k−R])/(R T)``."""
         lam = np.asarray(gains, dtype=float).ravel()
-        k, n, io, To = self._k, self._n, self._io, self._outer_period
+        k, io, To = self._k, self._io, self._outer_period
         l1, l2 = lam[:k], lam[k:]
-        row = np.zeros(self._size)
-        row[2:2 + n] = (-l1 - l2 / To) @ self._c
-        row[io:io + k] = l2 / To
+        row = (-l1 - l2 / To) @ self._angles
+        row[io:io + k] += l2 / To
         return row
 
     def matrices(self, gains) -> tuple[np.ndarray, np.ndarray]:
@@ -381,3 +402,87 @@ def _stabilised(poles_of, start: np.ndarray, goal: float, max_evaluations: int) 
     scipy.optimize.minimize(abscissa, start, method="Nelder-Mead", callback=stop,
                             options={"maxfev": max_evaluations, "adaptive": True})
     return best["x"]
+
+
+def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: float,
+                        outer_ratio: int = 2, plant=None, measurement=None, margin: float = 1.0,
+                        max_stages: int = 40) -> np.ndarray:
+    """Feedback gains ``Λ`` minimising the LQR cost (13) *on the loop that runs*, with a
+    prescribed degree of stability ``margin`` [1/s], by continuation from the LQR gains
+    ``gains`` (deterministic; a smooth problem solved to tight tolerance, so the gains
+    depend continuously on the plant and converge as a beam's lumps grow).
+
+    The loop is :class:`GeneralSchemeLoop` on ``plant`` (default ``arm``) measured by
+    ``measurement``, its outer-period map ``z ← M(Λ) z`` (``M`` affine in ``Λ``). The cost
+
+        J_α(Λ) = Σ_j e^{2αjR T} z_jᵀ Q z_j,   Q = R T (Sᵀ R1 S + R2 mᵀ m),
+
+    with ``S z = (Θ_p, Θ_p')`` the measured angles and their rates (the design model's
+    state of (14)), ``m z = θm`` (its input) and ``R1 = state_weight``, ``R2 =
+    input_weight``, summed from a unit impulse of motor torque (``z_0`` the plant's input
+    column: every mode the hub drives is excited), is ``tr(Q X)`` with ``X = A X Aᵀ + z_0
+    z_0ᵀ``, ``A = e^{α R T} M(Λ)`` — finite exactly when those poles lie left of
+    ``Re = −α`` (Anderson and Moore's degree of stability), with the gradient
+    ``2 e^{αRT} Vᵀ X Aᵀ P e`` (``P = Aᵀ P A + Q``, ``M = M_0 + e (VΛ)ᵀ``).
+
+    The LQR gains of the design model may leave the loop that runs unstable, so ``α``
+    starts negative (the LQR's slowest pole plus 0.5 1/s: a discounted cost its loop has)
+    and each stage minimises ``J_α`` by BFGS from the previous stage's gains, then moves
+    ``α`` 90 % of the way to the slowest pole just reached, up to ``margin``; the last
+    stage is solved to a gradient of 1e-9. If ``margin`` is not reached in
+    ``max_stages`` stages, the gains of the last stage are returned (the caller's check
+    of the loop that runs then decides).
+    """
+    import scipy.optimize
+
+    model = arm
+    loop = GeneralSchemeLoop(model if plant is None else plant, design=design,
+                             outer_ratio=outer_ratio, model=model, measurement=measurement)
+    plant = model if plant is None else plant
+    k = model.n
+    outputs = _outputs(plant)
+    f, g = plant.plant_matrices()
+    nx = f.shape[0]
+    c = np.eye(k) if measurement is None else np.asarray(measurement, dtype=float)
+    size, period = loop._size, loop._outer_period
+    rows = np.zeros((2 * k, size))
+    rows[:k, :nx] = c @ outputs[1:]
+    rows[k:, :nx] = c @ outputs[1:] @ f           # Θ_p' (the current does not drive angles)
+    motor = np.zeros(size)
+    motor[:nx] = outputs[0]
+    r1 = np.asarray(state_weight, dtype=float)
+    r1 = np.diag(r1) if r1.ndim == 1 else r1
+    weight = period * (rows.T @ r1 @ rows + float(input_weight) * np.outer(motor, motor))
+    kick = np.zeros(size)
+    kick[:nx] = g
+    initial = np.outer(kick, kick)
+    reference = np.array([loop.reference_row(e) for e in np.eye(2 * k)]).T   # V
+    start = np.asarray(gains, dtype=float).ravel()
+    scale = np.maximum(np.abs(start), 1e-2 * np.abs(start).max())
+
+    def cost(u: np.ndarray, alpha: float):
+        shift = math.exp(alpha * period)
+        a = shift * (loop._base + np.outer(loop._column, reference @ (start + scale * u)))
+        if np.max(np.abs(np.linalg.eigvals(a))) >= 1.0 - 1e-9:
+            return math.inf, np.zeros_like(u)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            x = scipy.linalg.solve_discrete_lyapunov(a, initial)
+            p = scipy.linalg.solve_discrete_lyapunov(a.T, weight)
+        gradient = 2.0 * shift * reference.T @ (x @ (a.T @ (p @ loop._column)))
+        return float(np.sum(weight * x)), gradient * scale
+
+    u = np.zeros(start.size)
+    alpha = min(margin, -(float(loop.poles(start).real.max()) + 0.5))
+    for _ in range(max_stages):
+        last = alpha >= margin
+        result = scipy.optimize.minimize(cost, u, args=(alpha,), jac=True, method="BFGS",
+                                         options={"gtol": 1e-9 if last else 1e-2,
+                                                  "maxiter": 500 if last else 30})
+        if np.isfinite(result.fun):
+            u = result.x
+        if last:
+            break
+        slowest = float(loop.poles(start + scale * u).real.max())
+        alpha = min(margin, alpha + 0.9 * (-slowest - alpha))
+    return start + scale * u

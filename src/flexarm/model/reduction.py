@@ -38,7 +38,8 @@ from ..errors import ModelError, ModelTypeError, describe
 from .arm import Arm
 from .geometry import beam_from_stiffness, radius_from_identified
 
-__all__ = ["ReducedModel", "reduce_arm", "measurement_points", "design_mode_count"]
+__all__ = ["ReducedModel", "reduce_arm", "measurement_points", "design_mode_count", "ModalPlant",
+           "modal_plant"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,3 +206,77 @@ def design_mode_count(arm: Arm, bandwidth: float) -> int:
     bandwidth the loops can act on), at least 1 and at most ``arm.n``."""
     omega = arm.natural_frequencies()
     return int(min(arm.n, max(1, np.count_nonzero(omega < bandwidth))))
+
+
+@dataclass(frozen=True, eq=False)
+class ModalPlant:
+    """The plant of an arm — motor (2) with its coupling torque (3), beam (1), its
+    damping — truncated to its modes slower than a cutoff (:func:`modal_plant`).
+
+    What a reduced design is tuned on and scanned over (the loop that runs,
+    :class:`~flexarm.control.sampled_loop.GeneralSchemeLoop`): unlike a reduced *arm*,
+    whose masses are fitted to the frequencies only, the kept modes are the full arm's
+    own — frequencies, shapes, hub coupling and damping —, so the loop's slow poles
+    converge to the full arm's as the cutoff grows (for the example beam, modes to
+    3000 rad/s give them to 4e-3 1/s, docs/distributed-beams.md).
+
+    Attributes
+    ----------
+    arm
+        The full arm.
+    cutoff
+        Modes with ``|s| <`` this [rad/s] are kept.
+    f, g
+        ``z' = F z + g i`` on the kept modes' real coordinates ``z`` (no Coulomb friction).
+    outputs
+        ``(n + 1) × size``: ``θm`` then the arm's ``n`` mass angles ``Θ`` from ``z``.
+    """
+
+    arm: Arm
+    cutoff: float
+    f: np.ndarray
+    g: np.ndarray
+    outputs: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Flexible modes kept (pairs of states beyond the motor's two)."""
+        return (self.f.shape[0] - 2) // 2
+
+    @property
+    def tip_mass(self) -> float:
+        return self.arm.tip_mass
+
+    def plant_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, g)`` of the truncated plant (fresh arrays)."""
+        return self.f.copy(), self.g.copy()
+
+    def with_tip_mass(self, tip_mass: float) -> "ModalPlant":
+        """The same truncation of the arm carrying ``tip_mass`` [kg]."""
+        return modal_plant(self.arm.with_tip_mass(tip_mass), self.cutoff)
+
+
+def modal_plant(arm: Arm, cutoff: float) -> ModalPlant:
+    """Modal truncation of ``arm``'s plant (:meth:`~.arm.Arm.plant_matrices`) to the
+    modes with ``|s| < cutoff`` [rad/s].
+
+    The ordered real Schur form ``F = Z T Zᵀ`` puts the kept eigenvalues first; the
+    Sylvester equation ``T11 X − X T22 = T12`` decouples the kept block
+    (``w = y1 + X y2``, ``y = Zᵀ x``, evolves as ``w' = T11 w + (B1 + X B2) i`` exactly),
+    and the truncation sets the discarded modes ``y2`` to zero: ``x ≈ Z1 w``. No static
+    correction of the discarded modes (they are faster than ``cutoff``).
+    """
+    f, g = arm.plant_matrices()
+    cut = float(cutoff)
+    t, z, kept = scipy.linalg.schur(f, output="real", sort=lambda re, im: re * re + im * im < cut * cut)
+    if kept == f.shape[0]:
+        f_r, g_r, basis = f, g, np.eye(f.shape[0])
+    else:
+        x = scipy.linalg.solve_sylvester(t[:kept, :kept], -t[kept:, kept:], t[:kept, kept:])
+        y = z.T @ g
+        f_r, g_r, basis = t[:kept, :kept], y[:kept] + x @ y[kept:], z[:, :kept]
+    n = arm.n
+    outputs = np.vstack([basis[0], basis[2:2 + n]])
+    for array in (f_r, g_r, outputs):
+        array.setflags(write=False)
+    return ModalPlant(arm=arm, cutoff=cut, f=f_r, g=g_r, outputs=outputs)
