@@ -75,6 +75,53 @@ def test_reduced_designs_converge_as_lumps_grow():
     assert np.max(np.abs(coarse / gains[1] - 1)) > 1e-3   # the check can fail
 
 
+def test_retuned_designs_converge_as_lumps_grow():
+    """Issue 12 target: the gains re-tuned on the loop that runs (the LQR cost (13) on it
+    with a degree of stability of 1/s, continued from the LQR gains) at 40 and 100 lumps
+    differ by < 1 % of the largest gain (measured: 0.05 %); deterministic; the 3-lump
+    design, whose full arm differs, is not within 1 % (the check can fail)."""
+    designs = {n: flexarm.build_controller(beam_arm(n, damping=0.005), "nominal")
+               for n in (3, 40, 100)}
+    assert all(c.feedback.tuning == "sampled" for c in designs.values())
+    g40, g100 = designs[40].feedback.gains, designs[100].feedback.gains
+    scale = np.abs(g100).max()
+    assert_allclose(g40, g100, rtol=0, atol=0.01 * scale)
+    assert np.abs(designs[3].feedback.gains - g100).max() > 0.01 * scale
+    again = flexarm.build_controller(beam_arm(100, damping=0.005), "nominal")
+    assert np.array_equal(again.feedback.gains, g100)
+    for ctrl in designs.values():
+        assert running_loop_poles(ctrl).real.max() <= -1.0
+
+
+def test_modal_plant_gives_the_full_loop_that_runs():
+    """The plant a reduced design is tuned on: the full arm's modes to 3x the inner
+    loop's Nyquist frequency give the slow poles of the loop that runs on the full
+    40-lump arm to 0.01 1/s; an 8-mass reduced arm (masses fitted to the frequencies
+    only, the previous tuning plant) misplaces them by more than 1 1/s."""
+    from flexarm.control.sampled_loop import general_scheme_poles
+    from flexarm.model.reduction import modal_plant
+
+    full = beam_arm(40, damping=0.005)
+    reduced = reduce_arm(full, 2)
+    gains = lqr_design(reduced.arm, default_state_weight(2)).gains
+    design = flexarm.control.PAPER_MOTOR_LOOP
+
+    def slow(plant, measurement):
+        poles = general_scheme_poles(plant, gains, design=design, model=reduced.arm,
+                                     measurement=measurement)
+        poles = poles[np.argsort(-poles.real)][:6]
+        return poles[np.argsort(poles.imag)]
+
+    exact = slow(full, reduced.measurement)
+    plant = modal_plant(full, 3 * np.pi / design.period)
+    assert plant.n < 12 and plant.f.shape[0] < 2 * full.n + 2
+    assert_allclose(slow(plant, reduced.measurement), exact, atol=1e-2)
+    eight = reduce_arm(full, 8)
+    points = np.zeros((2, 8))
+    points[[0, 1], np.searchsorted(eight.indices, reduced.indices)] = 1.0
+    assert np.abs(slow(eight.arm, points).real - exact.real).max() > 1.0
+
+
 def test_sensor_positions_must_be_mass_radii():
     full = beam_arm(10)
     reduced = reduce_arm(full, 2, [0.25, 0.5])
