@@ -278,3 +278,59 @@ def test_a_full_arm_state_weight_is_restricted_to_the_reduced_models_points():
                                           rf"{reduction.modes} of the arm's 10 masses; expected "
                                           rf"{2 * reduction.modes} entries \(its states\) or 20"):
         flexarm.build_controller(arm, "nominal", state_weight=np.ones(7))
+
+
+def example_beam(lumps):
+    """The example beam (0.5 % damping, sensors at 0.25 m and the tip) with ``lumps``."""
+    arm = flexarm.load_arm(EXAMPLE)
+    beam, _ = lumped_distributed_beam(L, EI, RHO, TIP, lumps)
+    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=arm.beam.damping))
+
+
+def move_start(result):
+    return int(np.nonzero(result.signals["phase"] == 3)[0][0])
+
+
+def test_the_move_starts_from_rest():
+    """Phase 2's rest test spans a period of the design's slowest closed-loop oscillation
+    (0.86 s here): the move starts with the tip within 0.5 mrad of its initial position
+    (measured 0.13 mrad at 18 g); with the paper's 0.1 s test alone (rest_periods=0) it
+    starts with the beam still ringing, 2.7 mrad."""
+    from flexarm.adapt.supervisor import SupervisorSettings
+
+    arm = flexarm.load_arm(EXAMPLE)
+    plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.018)
+    for periods, within in ((1.0, True), (0.0, False)):
+        ctrl = flexarm.build_controller(arm, "adaptive",
+                                        supervisor=SupervisorSettings(rest_periods=periods))
+        result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon)
+        assert (abs(result.tip_error[move_start(result)]) < 5e-4) == within
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lumps", [10, 40, 100])
+def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
+    """Issue 12 targets at 18, 54, 162 g, sensors at 0.25 m and the tip, 0.5 % damping,
+    5 s hold: stable (the tip within 1 mrad of the target over the last second), the
+    payload estimate within 10 % (or 3 g). The move's RMS tip error is that of a nominal
+    controller designed for the tip mass estimated, to 1.3x (the four phases add nothing
+    to the estimate's error; measured 0.95-1.13x): the target "within 2x of the
+    controller designed for the true tip mass" is not met (measured 4.8-5.1x at 10
+    lumps): the open-loop feedforward of this beam doubles its RMS error per 2 % of
+    tip-mass error, and the estimate is 4-9 % low (docs/distributed-beams.md)."""
+    from flexarm.analysis.metrics import phase_rms_tip_error
+
+    arm = example_beam(lumps)
+    share = arm.tip_mass - TIP
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    for payload in (0.018, 0.054, 0.162):
+        plant = arm.with_tip_mass(share + payload)
+        result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
+        assert result.t[-1] - ctrl.horizon > 3.9
+        late = result.t > result.t[-1] - 1.0
+        assert np.abs(result.tip_error[late]).max() < 1e-3
+        estimate = result.payload_estimate - share
+        assert abs(estimate - payload) <= max(0.1 * payload, 0.003)
+        own = flexarm.build_controller(arm.with_tip_mass(result.payload_estimate), "nominal")
+        reference = flexarm.simulate(plant, own, seed=0, duration=own.horizon)
+        assert phase_rms_tip_error(result) < 1.3 * phase_rms_tip_error(reference)

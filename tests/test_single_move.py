@@ -50,9 +50,11 @@ def test_phase_2_is_a_smooth_planned_return(payload):
     assert np.max(np.abs(np.diff(reference))) < 5e-3
     returning = result.signals["phase"] == Phase.RETURN
     assert np.max(np.abs(result.tip_error[returning])) < 0.06
-    # and the arm is back and moving again well before the paper's 2.5-3.7 s (measured
-    # 1.2-1.6 s; 1.60 s at 133 g with the LQR retuned for the estimate, retune="auto")
-    assert motion_metrics(result).settling_time_s < 1.7
+    # and the arm is back and moving again before the paper's 2.5-3.7 s (measured 1.99 s
+    # at 54 g, 2.31 s at 133 g: phase 2's rest test spans a period of the slowest
+    # closed-loop oscillation, 0.85 s, so that the move starts from rest; 1.2-1.6 s with
+    # the 0.1 s test alone, rest_periods=0)
+    assert motion_metrics(result).settling_time_s < 2.4
     assert tip_metrics(result).stable
 
 

@@ -79,6 +79,26 @@ def test_return_ends_after_rest_time_of_continuous_rest():
     assert "rest" in reason and "timed out" not in reason
 
 
+def test_rest_window_spans_a_period_of_the_slowest_oscillation():
+    """rest_periods: the rest test lasts max(rest_time, rest_periods·2π/ω) of the design's
+    slowest closed-loop oscillation ω; rest_periods = 0 (the paper's) or no oscillation:
+    rest_time alone."""
+    omega = 2 * math.pi / (50 * DT)                       # a period of 0.3 s
+    done = lambda t: t >= 0.3 - 1e-9
+    rest = lambda t: t >= 0.6 - 1e-9
+    for periods, window in ((1.0, 50 * DT), (2.0, 100 * DT), (0.0, 16 * DT), (0.1, 16 * DT)):
+        sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT, rest_periods=periods),
+                                  start=0.102, motion_time=0.4, oscillation=omega)
+        assert sup.rest_window == pytest.approx(window)
+        times, phases = _drive(sup, 3.0, done=done, rest=rest)
+        assert _first(times, phases, Phase.MOVE) == pytest.approx(0.6 + window, abs=1e-9)
+    sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT), start=0.102,
+                              motion_time=0.4)
+    assert sup.rest_window == pytest.approx(16 * DT)
+    with pytest.raises(DesignError, match="oscillation"):
+        FourPhaseSupervisor(SupervisorSettings(), start=0.1, motion_time=0.4, oscillation=-1.0)
+
+
 def test_a_break_in_the_rest_resets_the_timer():
     sup = _supervisor(rest_time=16 * DT, return_timeout=3.0)   # 0.096 s
     done = lambda t: t >= 0.3 - 1e-9
@@ -140,8 +160,8 @@ def test_nominal_goes_rest_move_hold():
     assert [t for t, *_ in sup.transitions] == pytest.approx([0.102, 0.606], abs=1e-9)
 
 
-@pytest.mark.parametrize("name", ["rest_position_tolerance", "rest_time", "return_timeout",
-                                  "move_tail"])
+@pytest.mark.parametrize("name", ["rest_position_tolerance", "rest_time", "rest_periods",
+                                  "return_timeout", "move_tail"])
 @pytest.mark.parametrize("value", [-0.1, math.nan, math.inf, "0.1", None])
 def test_settings_validation_names_the_field(name, value):
     with pytest.raises(DesignError, match=rf"supervisor\.{name}"):
@@ -151,8 +171,8 @@ def test_settings_validation_names_the_field(name, value):
 def test_settings_accept_zero_and_defaults():
     assert SupervisorSettings(rest_time=0, move_tail=0.0).rest_time == 0
     s = SupervisorSettings()
-    assert (s.rest_position_tolerance, s.rest_time, s.return_timeout, s.move_tail) == \
-        (5e-3, 0.1, 3.0, 0.1)
+    assert (s.rest_position_tolerance, s.rest_time, s.rest_periods, s.return_timeout,
+            s.move_tail) == (5e-3, 0.1, 1.0, 3.0, 0.1)
 
 
 # -- PayloadEstimator, release="consistent" -----------------------------------------------

@@ -97,7 +97,14 @@ class SupervisorSettings:
     rest_time
         …for this long [s] (which bounds the mean velocity by
         ``2·rest_position_tolerance/rest_time``; velocities from (17) are too noisy to
-        test sample by sample).
+        test sample by sample)…
+    rest_periods
+        …and for at least this many periods ``2π/ω`` of the design's slowest closed-loop
+        oscillation (the controller's design poles; ``FourPhaseSupervisor(oscillation=)``),
+        so that the arm still ringing in that mode with an amplitude above the tolerance
+        cannot pass the test between two of its peaks and phase 3 starts from rest
+        (measured on the distributed beam of examples/distributed-beam.toml:
+        docs/distributed-beams.md). 0: ``rest_time`` alone (the paper's test).
     return_timeout
         Phase 2 ends after this long [s] in any case (reported as a timeout).
     move_tail
@@ -120,6 +127,7 @@ class SupervisorSettings:
 
     rest_position_tolerance: float = 5e-3
     rest_time: float = 0.1
+    rest_periods: float = 1.0
     return_timeout: float = 3.0
     move_tail: float = 0.1
     adaptation: str = "four-phase"
@@ -133,8 +141,8 @@ class SupervisorSettings:
         if not isinstance(self.planned_return, bool):
             raise DesignError(f"supervisor.planned_return: expected True or False, "
                               f"got {describe(self.planned_return)}")
-        for name in ("rest_position_tolerance", "rest_time", "return_timeout", "move_tail",
-                     "keep_nominal_within"):
+        for name in ("rest_position_tolerance", "rest_time", "rest_periods", "return_timeout",
+                     "move_tail", "keep_nominal_within"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)):  # no strings, None or arrays
                 raise DesignError(f"supervisor.{name}: expected a finite number >= 0, got {describe(value)}")
@@ -157,18 +165,29 @@ class FourPhaseSupervisor(Block):
         ``False`` for the nominal controller, which runs only ``MOVE`` and ``HOLD``
         with its nominal tuning, starting at ``start`` (as does the single-move
         adaptation, whose controller retunes during ``MOVE``).
+    oscillation
+        Angular frequency [rad/s] of the design's slowest closed-loop oscillation, or
+        ``None`` (no oscillatory pole): phase 2's rest test then lasts
+        ``max(rest_time, rest_periods·2π/oscillation)`` (:attr:`rest_window`).
     """
 
     def __init__(self, settings: SupervisorSettings, *, start: float, motion_time: float,
-                 adaptive: bool = True) -> None:
+                 adaptive: bool = True, oscillation: float | None = None) -> None:
         self.settings = settings
         self.start = float(start)
         self.motion_time = float(motion_time)
         self.adaptive = bool(adaptive)
+        window = settings.rest_time
+        if oscillation is not None:
+            frequency = positive_number("oscillation", oscillation, error=DesignError,
+                                        unit="rad/s")
+            window = max(window, settings.rest_periods * 2.0 * math.pi / frequency)
+        #: How long phase 2's rest test lasts [s].
+        self.rest_window = float(window)
         d = np.empty(8)
         d[START], d[MOTION_TIME], d[ADAPTIVE] = self.start, self.motion_time, self.adaptive
         d[REST_TOLERANCE] = settings.rest_position_tolerance
-        d[REST_TIME], d[RETURN_TIMEOUT] = settings.rest_time, settings.return_timeout
+        d[REST_TIME], d[RETURN_TIMEOUT] = self.rest_window, settings.return_timeout
         d[MOVE_TAIL] = settings.move_tail
         d[SINGLE_MOVE] = settings.adaptation == "single-move"
         self.parameters = d

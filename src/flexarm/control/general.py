@@ -221,9 +221,13 @@ class GeneralController(Controller):
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
+        oscillating = np.abs(self.target_poles.imag)
+        oscillating = oscillating[oscillating > 0.0]
         self.supervisor = FourPhaseSupervisor(self.settings, start=self.start,
                                               motion_time=self.profile.duration,
-                                              adaptive=self.adaptive)
+                                              adaptive=self.adaptive,
+                                              oscillation=float(oscillating.min())
+                                              if oscillating.size else None)
         own = np.zeros(12)
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period

@@ -150,7 +150,8 @@ PAPER_ESTIMATION = {
                     "release_after": 0.15, "measurement_filter": None, "noise_budget": None},
     "two-mass": {"estimator": "acceleration", "regression": "mass", "max_uncertainty": 0.0,
                  "release_after": 0.15, "measurement_filter": None, "noise_budget": None,
-                 "retune": "poles", "supervisor": SupervisorSettings(planned_return=False)},
+                 "retune": "poles",
+                 "supervisor": SupervisorSettings(planned_return=False, rest_periods=0.0)},
 }
 
 

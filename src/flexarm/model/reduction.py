@@ -101,7 +101,9 @@ def _stiffness(arm: Arm, x: np.ndarray) -> np.ndarray:
 
 def measurement_points(arm: Arm, count: int, positions=None) -> np.ndarray:
     """Indices of the ``count`` masses of ``arm`` at ``positions`` [m] (each a mass's
-    radius, to 1e-9 relative), or by default at the masses nearest ``j·L/count``,
+    radius, to 1e-6 relative: the radii :func:`~.geometry.radius_from_identified` recovers
+    carry rounding errors of 1e-9 at 100 lumps), or by default at the masses nearest
+    ``j·L/count``,
     ``j = 1 … count`` (``L`` the tip radius): distinct, ascending, the tip last."""
     x = _radii(arm)
     if positions is None:
@@ -114,7 +116,7 @@ def measurement_points(arm: Arm, count: int, positions=None) -> np.ndarray:
     indices = []
     for value in wanted:
         index = int(np.argmin(np.abs(x - value)))
-        if positions is not None and abs(x[index] - value) > 1e-9 * x[-1]:
+        if positions is not None and abs(x[index] - value) > 1e-6 * x[-1]:
             raise ModelError(f"sensor positions: {value:g} m is not the radius of a mass of the "
                              f"model; expected one of {describe(np.round(x, 6).tolist())} m")
         indices.append(index)
