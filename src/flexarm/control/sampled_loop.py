@@ -382,6 +382,29 @@ def tune_on_sampled_loop(arm: Arm, gains, *, design, target_poles, outer_ratio: 
     return np.asarray(best, dtype=float)
 
 
+def _stein_pair(a: np.ndarray, w: np.ndarray, q: np.ndarray):
+    """``(X, P)`` with ``X = A X Aᵀ + W`` and ``P = Aᵀ P A + Q`` by doubling
+    (``X = Σ A^k W A^kᵀ`` summed over ``2^j`` terms with ``A^{2^j}``: a few dozen matrix
+    products, no eigenvalue problem), or ``None`` if the sums do not converge in 64
+    doublings — ``A`` is not stable (spectral radius ``≥ 1``, or within about 1e-15
+    of it)."""
+    x, p, power = w.copy(), q.copy(), a
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(64):
+            dx = power @ x @ power.T
+            dp = power.T @ p @ power
+            x += dx
+            p += dp
+            step = max(np.abs(dx).max() / np.abs(x).max(), np.abs(dp).max() / np.abs(p).max())
+            if not step <= 1e-16:          # also false for inf and nan
+                if not math.isfinite(step):
+                    return None
+                power = power @ power
+                continue
+            return x, p
+    return None
+
+
 def _stabilised(poles_of, start: np.ndarray, goal: float, max_evaluations: int) -> np.ndarray:
     """Gains near ``start`` whose slowest pole is at ``Re ≤ goal`` if the search finds
     them (else the most stable gains it found): Nelder–Mead on the slowest real part."""
@@ -423,11 +446,13 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
     column: every mode the hub drives is excited), is ``tr(Q X)`` with ``X = A X Aᵀ + z_0
     z_0ᵀ``, ``A = e^{α R T} M(Λ)`` — finite exactly when those poles lie left of
     ``Re = −α`` (Anderson and Moore's degree of stability), with the gradient
-    ``2 e^{αRT} Vᵀ X Aᵀ P e`` (``P = Aᵀ P A + Q``, ``M = M_0 + e (VΛ)ᵀ``).
+    ``2 e^{αRT} Vᵀ X Aᵀ P e`` (``P = Aᵀ P A + Q``, ``M = M_0 + e (VΛ)ᵀ``; both sums by
+    doubling, :func:`_stein_pair`).
 
     The LQR gains of the design model may leave the loop that runs unstable, so ``α``
     starts negative (the LQR's slowest pole plus 0.5 1/s: a discounted cost its loop has)
-    and each stage minimises ``J_α`` by BFGS from the previous stage's gains, then moves
+    and each stage minimises ``J_α`` by BFGS (10 iterations at most, a gradient of 1e-2)
+    from the previous stage's gains, then moves
     ``α`` 90 % of the way to the slowest pole just reached, up to ``margin``; the last
     stage is solved to a gradient of 1e-9. If ``margin`` is not reached in
     ``max_stages`` stages, the gains of the last stage are returned (the caller's check
@@ -463,12 +488,10 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
     def cost(u: np.ndarray, alpha: float):
         shift = math.exp(alpha * period)
         a = shift * (loop._base + np.outer(loop._column, reference @ (start + scale * u)))
-        if np.max(np.abs(np.linalg.eigvals(a))) >= 1.0 - 1e-9:
+        solved = _stein_pair(a, initial, weight)
+        if solved is None:
             return math.inf, np.zeros_like(u)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-            x = scipy.linalg.solve_discrete_lyapunov(a, initial)
-            p = scipy.linalg.solve_discrete_lyapunov(a.T, weight)
+        x, p = solved
         gradient = 2.0 * shift * reference.T @ (x @ (a.T @ (p @ loop._column)))
         return float(np.sum(weight * x)), gradient * scale
 
@@ -478,7 +501,7 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
         last = alpha >= margin
         result = scipy.optimize.minimize(cost, u, args=(alpha,), jac=True, method="BFGS",
                                          options={"gtol": 1e-9 if last else 1e-2,
-                                                  "maxiter": 500 if last else 30})
+                                                  "maxiter": 500 if last else 10})
         if np.isfinite(result.fun):
             u = result.x
         if last:
