@@ -455,8 +455,8 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
     from the previous stage's gains, then moves
     ``α`` 90 % of the way to the slowest pole just reached, up to ``margin``; the last
     stage is solved to a gradient of 1e-9. If ``margin`` is not reached in
-    ``max_stages`` stages, the gains of the last stage are returned (the caller's check
-    of the loop that runs then decides).
+    ``max_stages`` stages, or a stage moves ``α`` by less than 1e-3 1/s, the gains of the
+    last stage are returned (the caller's check of the loop that runs then decides).
     """
     import scipy.optimize
 
@@ -507,5 +507,8 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
         if last:
             break
         slowest = float(loop.poles(start + scale * u).real.max())
-        alpha = min(margin, alpha + 0.9 * (-slowest - alpha))
+        step = min(margin, alpha + 0.9 * (-slowest - alpha)) - alpha
+        if step < 1e-3:         # stalled: the gains do not move the slowest pole further
+            break
+        alpha += step
     return start + scale * u
