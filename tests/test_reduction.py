@@ -94,9 +94,9 @@ def test_retuned_designs_converge_as_lumps_grow():
 
 
 def test_modal_plant_gives_the_full_loop_that_runs():
-    """The plant a reduced design is tuned on: the full arm's modes to 3x the inner
-    loop's Nyquist frequency give the slow poles of the loop that runs on the full
-    40-lump arm to 0.01 1/s; an 8-mass reduced arm (masses fitted to the frequencies
+    """The plant a reduced design is tuned on: the hub and the full arm's clamped modes to
+    3x the inner loop's Nyquist frequency give the slow poles of the loop that runs on
+    the full 40-lump arm to 0.01 1/s (measured 1e-4), at any tip mass; an 8-mass reduced arm (masses fitted to the frequencies
     only, the previous tuning plant) misplaces them by more than 1 1/s."""
     from flexarm.control.sampled_loop import general_scheme_poles
     from flexarm.model.reduction import modal_plant
@@ -114,8 +114,16 @@ def test_modal_plant_gives_the_full_loop_that_runs():
 
     exact = slow(full, reduced.measurement)
     plant = modal_plant(full, 3 * np.pi / design.period)
-    assert plant.n < 12 and plant.f.shape[0] < 2 * full.n + 2
+    assert plant.n == 10 and plant.f.shape == (22, 22)
     assert_allclose(slow(plant, reduced.measurement), exact, atol=1e-2)
+    # another tip mass: its own modes (1/3 and 3 times the payload)
+    for tip in (full.tip_mass - 0.036, full.tip_mass + 0.108):
+        assert_allclose(slow(plant.with_tip_mass(tip), reduced.measurement),
+                        slow(full.with_tip_mass(tip), reduced.measurement), atol=1e-2)
+    # every mode kept: the plant (2)-(3)-(1) itself, to rounding
+    whole = modal_plant(full, np.inf)
+    eig = [np.sort_complex(np.linalg.eigvals(f)) for f in (whole.f, full.plant_matrices()[0])]
+    assert_allclose(eig[0], eig[1], rtol=0, atol=1e-9 * np.abs(eig[1]).max())
     eight = reduce_arm(full, 8)
     points = np.zeros((2, 8))
     points[[0, 1], np.searchsorted(eight.indices, reduced.indices)] = 1.0

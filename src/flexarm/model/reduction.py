@@ -213,72 +213,100 @@ def design_mode_count(arm: Arm, bandwidth: float) -> int:
 @dataclass(frozen=True, eq=False)
 class ModalPlant:
     """The plant of an arm — motor (2) with its coupling torque (3), beam (1), its
-    damping — truncated to its modes slower than a cutoff (:func:`modal_plant`).
+    damping — on the hub rotation and the arm's clamped modes slower than a cutoff
+    (:func:`modal_plant`).
 
     What a reduced design is tuned on and scanned over (the loop that runs,
     :class:`~flexarm.control.sampled_loop.GeneralSchemeLoop`): unlike a reduced *arm*,
     whose masses are fitted to the frequencies only, the kept modes are the full arm's
     own — frequencies, shapes, hub coupling and damping —, so the loop's slow poles
-    converge to the full arm's as the cutoff grows (for the example beam, modes to
-    3000 rad/s give them to 4e-3 1/s, docs/distributed-beams.md).
+    converge to the full arm's as the cutoff grows (docs/distributed-beams.md).
 
     Attributes
     ----------
     arm
-        The full arm.
+        The full arm (its nominal tip mass).
     cutoff
-        Modes with ``|s| <`` this [rad/s] are kept.
+        Clamped modes with ``ω <`` this [rad/s] are kept.
+    tip_mass
+        The tip mass [kg] of this plant (:meth:`with_tip_mass`; ``arm``'s by default).
+    radii
+        The arm's mass radii [m].
     f, g
-        ``z' = F z + g i`` on the kept modes' real coordinates ``z`` (no Coulomb friction).
+        ``z' = F z + g i``, ``z = (θm, q, θm', q')`` (no Coulomb friction).
     outputs
-        ``(n + 1) × size``: ``θm`` then the arm's ``n`` mass angles ``Θ`` from ``z``.
+        ``(n + 1) × size``: ``θm`` then the arm's ``n`` mass angles ``Θ = θm·1 + Φ q``.
+    frequencies
+        ``ω`` [rad/s] of the kept clamped modes.
     """
 
     arm: Arm
     cutoff: float
+    tip_mass: float
+    radii: np.ndarray
     f: np.ndarray
     g: np.ndarray
     outputs: np.ndarray
+    frequencies: np.ndarray
 
     @property
     def n(self) -> int:
-        """Flexible modes kept (pairs of states beyond the motor's two)."""
-        return (self.f.shape[0] - 2) // 2
-
-    @property
-    def tip_mass(self) -> float:
-        return self.arm.tip_mass
+        """Clamped modes kept."""
+        return int(self.frequencies.size)
 
     def plant_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """``(F, g)`` of the truncated plant (fresh arrays)."""
         return self.f.copy(), self.g.copy()
 
     def with_tip_mass(self, tip_mass: float) -> "ModalPlant":
-        """The same truncation of the arm carrying ``tip_mass`` [kg]."""
-        return modal_plant(self.arm.with_tip_mass(tip_mass), self.cutoff)
+        """The same truncation of the arm carrying ``tip_mass`` [kg] (its own modes)."""
+        return _modal_plant(self.arm, self.cutoff, float(tip_mass), self.radii)
 
 
 def modal_plant(arm: Arm, cutoff: float) -> ModalPlant:
-    """Modal truncation of ``arm``'s plant (:meth:`~.arm.Arm.plant_matrices`) to the
-    modes with ``|s| < cutoff`` [rad/s].
+    """``arm``'s plant on the hub rotation and its clamped modes with ``ω < cutoff``
+    [rad/s] (a Craig–Bampton reduction with the hub as the one boundary coordinate).
 
-    The ordered real Schur form ``F = Z T Zᵀ`` puts the kept eigenvalues first; the
-    Sylvester equation ``T11 X − X T22 = T12`` decouples the kept block
-    (``w = y1 + X y2``, ``y = Zᵀ x``, evolves as ``w' = T11 w + (B1 + X B2) i`` exactly),
-    and the truncation sets the discarded modes ``y2`` to zero: ``x ≈ Z1 w``. No static
-    correction of the discarded modes (they are faster than ``cutoff``).
+    With ``M_g = diag(m_i x_i²)`` and ``K_g = −diag(x²)·EI·A`` (symmetric: ``K_g = X Kc
+    X``) the arm is ``[[J + 1ᵀM_g1, 1ᵀM_g], [M_g1, M_g]]·(θm, δ)'' + diag(V, D)·(θm, δ)' +
+    diag(0, K_g)·(θm, δ) = (K i, 0)`` in the deflections ``δ = Θ − θm·1`` — the hub row is
+    (2) with the coupling torque (3), ``Ct = H δ = −1ᵀK_g δ`` — and the modal damping of
+    :class:`~.arm.Beam` is ``ΦᵀDΦ = 2ζΩ``. With ``δ = Φ q`` on the kept modes
+    (``K_g Φ = M_g Φ Ω²``, ``Φᵀ M_g Φ = I``) the rigid rotation and the static gain are
+    kept exactly; keeping every mode gives :meth:`~.arm.Arm.plant_matrices` to rounding
+    (``tests/test_reduction.py``). One ``n × n`` symmetric eigenproblem: milliseconds at
+    100 lumps.
     """
-    f, g = arm.plant_matrices()
-    cut = float(cutoff)
-    t, z, kept = scipy.linalg.schur(f, output="real", sort=lambda re, im: re * re + im * im < cut * cut)
-    if kept == f.shape[0]:
-        f_r, g_r, basis = f, g, np.eye(f.shape[0])
-    else:
-        x = scipy.linalg.solve_sylvester(t[:kept, :kept], -t[kept:, kept:], t[:kept, kept:])
-        y = z.T @ g
-        f_r, g_r, basis = t[:kept, :kept], y[:kept] + x @ y[kept:], z[:, :kept]
-    n = arm.n
-    outputs = np.vstack([basis[0], basis[2:2 + n]])
-    for array in (f_r, g_r, outputs):
+    return _modal_plant(arm, float(cutoff), arm.tip_mass, _radii(arm))
+
+
+def _modal_plant(arm: Arm, cutoff: float, tip_mass: float, x: np.ndarray) -> ModalPlant:
+    mass = arm.beam.masses * x**2
+    mass[-1] = tip_mass * x[-1] ** 2
+    stiffness = -(x**2)[:, None] * arm.beam.stiffness
+    lam, shapes = scipy.linalg.eigh(0.5 * (stiffness + stiffness.T), np.diag(mass))
+    omega = np.sqrt(np.maximum(lam, 0.0))
+    r = max(1, int(np.count_nonzero(omega < cutoff)))
+    shapes, omega = shapes[:, :r], omega[:r]
+    inertia = np.eye(r + 1)
+    inertia[0, 0] = arm.motor.inertia + mass.sum()
+    inertia[0, 1:] = inertia[1:, 0] = mass @ shapes
+    stiffness = np.diag(np.concatenate([[0.0], omega**2]))
+    damping = np.diag(np.concatenate([[arm.motor.viscous_friction],
+                                      2.0 * arm.beam.damping * omega]))
+    size = 2 * (r + 1)
+    f = np.zeros((size, size))
+    f[:r + 1, r + 1:] = np.eye(r + 1)
+    f[r + 1:, :r + 1] = -np.linalg.solve(inertia, stiffness)
+    f[r + 1:, r + 1:] = -np.linalg.solve(inertia, damping)
+    force = np.zeros(r + 1)
+    force[0] = arm.motor.torque_constant
+    g = np.concatenate([np.zeros(r + 1), np.linalg.solve(inertia, force)])
+    outputs = np.zeros((arm.n + 1, size))
+    outputs[0, 0] = 1.0
+    outputs[1:, 0] = 1.0
+    outputs[1:, 1:r + 1] = shapes
+    for array in (f, g, outputs):
         array.setflags(write=False)
-    return ModalPlant(arm=arm, cutoff=cut, f=f_r, g=g_r, outputs=outputs)
+    return ModalPlant(arm=arm, cutoff=cutoff, tip_mass=tip_mass, radii=x, f=f, g=g,
+                      outputs=outputs, frequencies=omega)
