@@ -328,7 +328,9 @@ EXPECTED = {
     # payload → 135 g: still oscillating beyond 10 % of the move at the end (metrics' size limit)
     ("two-mass", "nominal"): ("yes yes yes yes yes yes yes yes yes NO NO NO yes",
                               "- - rest - - - - - - - - - -"),
-    ("two-mass", "adaptive"): ("yes yes yes yes yes yes yes yes yes NO yes NO yes",
+    # payload → 135 g: as the nominal controller (the move starts after phase 2's longer
+    # rest test, so the hold is shorter)
+    ("two-mass", "adaptive"): ("yes yes yes yes yes yes yes yes yes NO NO NO yes",
                                "- - rest - - - - - - - - - -"),
 }
 

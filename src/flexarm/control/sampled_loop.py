@@ -445,7 +445,7 @@ def lqr_on_sampled_loop(arm: Arm, gains, *, design, state_weight, input_weight: 
     input_weight``, summed from a unit impulse of motor torque (``z_0`` the plant's input
     column: every mode the hub drives is excited), is ``tr(Q X)`` with ``X = A X Aᵀ + z_0
     z_0ᵀ``, ``A = e^{α R T} M(Λ)`` — finite exactly when those poles lie left of
-    ``Re = −α`` (Anderson and Moore's degree of stability), with the gradient
+    ``Re = −α`` (a prescribed degree of stability), with the gradient
     ``2 e^{αRT} Vᵀ X Aᵀ P e`` (``P = Aᵀ P A + Q``, ``M = M_0 + e (VΛ)ᵀ``; both sums by
     doubling, :func:`_stein_pair`).
 
