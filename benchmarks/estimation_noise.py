@@ -29,8 +29,10 @@ CASES = [("single-mass", 0.054), ("single-mass", 0.142), ("single-mass", 0.01573
 NOISES = (1e-4, 3e-4, 1e-3, 3e-3)
 PAPER = {"regression": "mass", "max_uncertainty": 0.0, "release_after": 0.15,
          "measurement_filter": None, "noise_budget": None, "retune": "poles"}
-#: the paper's phase 2 on the two-mass arm: a step of the reference, feedback on (17)
-PAPER_TWO_MASS = {**PAPER, "supervisor": flexarm.adapt.supervisor.SupervisorSettings(planned_return=False)}
+#: the paper's phase 2 on the two-mass arm: a step of the reference, feedback on (17), the
+#: paper's rest test (0.1 s, no wait for a period of the slowest oscillation)
+PAPER_TWO_MASS = {**PAPER, "supervisor": flexarm.adapt.supervisor.SupervisorSettings(
+    planned_return=False, rest_periods=0.0)}
 FORMS = {"paper's conditions": PAPER, "defaults": {}}
 
 
