@@ -75,6 +75,61 @@ def test_reduced_designs_converge_as_lumps_grow():
     assert np.max(np.abs(coarse / gains[1] - 1)) > 1e-3   # the check can fail
 
 
+def test_retuned_designs_converge_as_lumps_grow():
+    """Issue 12 target: the gains re-tuned on the loop that runs (the LQR cost (13) on it
+    with a degree of stability of 1/s, continued from the LQR gains) at 40 and 100 lumps
+    differ by < 1 % of the largest gain (measured: 0.05 %); deterministic; the 3-lump
+    design, whose full arm differs, is not within 1 % (the check can fail)."""
+    designs = {n: flexarm.build_controller(beam_arm(n, damping=0.005), "nominal")
+               for n in (3, 40, 100)}
+    assert all(c.feedback.tuning == "sampled" for c in designs.values())
+    g40, g100 = designs[40].feedback.gains, designs[100].feedback.gains
+    scale = np.abs(g100).max()
+    assert_allclose(g40, g100, rtol=0, atol=0.01 * scale)
+    assert np.abs(designs[3].feedback.gains - g100).max() > 0.01 * scale
+    again = flexarm.build_controller(beam_arm(100, damping=0.005), "nominal")
+    assert np.array_equal(again.feedback.gains, g100)
+    for ctrl in designs.values():
+        assert running_loop_poles(ctrl).real.max() <= -1.0
+
+
+def test_modal_plant_gives_the_full_loop_that_runs():
+    """The plant a reduced design is tuned on: the hub and the full arm's clamped modes to
+    3x the inner loop's Nyquist frequency give the slow poles of the loop that runs on
+    the full 40-lump arm to 0.01 1/s (measured 1e-4), at any tip mass; an 8-mass reduced arm (masses fitted to the frequencies
+    only, the previous tuning plant) misplaces them by more than 1 1/s."""
+    from flexarm.control.sampled_loop import general_scheme_poles
+    from flexarm.model.reduction import modal_plant
+
+    full = beam_arm(40, damping=0.005)
+    reduced = reduce_arm(full, 2)
+    gains = lqr_design(reduced.arm, default_state_weight(2)).gains
+    design = flexarm.control.PAPER_MOTOR_LOOP
+
+    def slow(plant, measurement):
+        poles = general_scheme_poles(plant, gains, design=design, model=reduced.arm,
+                                     measurement=measurement)
+        poles = poles[np.argsort(-poles.real)][:6]
+        return poles[np.argsort(poles.imag)]
+
+    exact = slow(full, reduced.measurement)
+    plant = modal_plant(full, 3 * np.pi / design.period)
+    assert plant.n == 10 and plant.f.shape == (22, 22)
+    assert_allclose(slow(plant, reduced.measurement), exact, atol=1e-2)
+    # another tip mass: its own modes (1/3 and 3 times the payload)
+    for tip in (full.tip_mass - 0.036, full.tip_mass + 0.108):
+        assert_allclose(slow(plant.with_tip_mass(tip), reduced.measurement),
+                        slow(full.with_tip_mass(tip), reduced.measurement), atol=1e-2)
+    # every mode kept: the plant (2)-(3)-(1) itself, to rounding
+    whole = modal_plant(full, np.inf)
+    eig = [np.sort_complex(np.linalg.eigvals(f)) for f in (whole.f, full.plant_matrices()[0])]
+    assert_allclose(eig[0], eig[1], rtol=0, atol=1e-9 * np.abs(eig[1]).max())
+    eight = reduce_arm(full, 8)
+    points = np.zeros((2, 8))
+    points[[0, 1], np.searchsorted(eight.indices, reduced.indices)] = 1.0
+    assert np.abs(slow(eight.arm, points).real - exact.real).max() > 1.0
+
+
 def test_sensor_positions_must_be_mass_radii():
     full = beam_arm(10)
     reduced = reduce_arm(full, 2, [0.25, 0.5])
@@ -260,3 +315,60 @@ def test_a_full_arm_state_weight_is_restricted_to_the_reduced_models_points():
                                           rf"{reduction.modes} of the arm's 10 masses; expected "
                                           rf"{2 * reduction.modes} entries \(its states\) or 20"):
         flexarm.build_controller(arm, "nominal", state_weight=np.ones(7))
+
+
+def example_beam(lumps):
+    """The example beam (0.5 % damping, sensors at 0.25 m and the tip) with ``lumps``."""
+    arm = flexarm.load_arm(EXAMPLE)
+    beam, _ = lumped_distributed_beam(L, EI, RHO, TIP, lumps)
+    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=arm.beam.damping))
+
+
+def move_start(result):
+    return int(np.nonzero(result.signals["phase"] == 3)[0][0])
+
+
+def test_the_move_starts_from_rest():
+    """Phase 2's rest test spans a period of the design's slowest closed-loop oscillation
+    (0.86 s here): the move starts with the tip within 0.5 mrad of its initial position
+    (measured 0.13 mrad at 18 g); with the paper's 0.1 s test alone (rest_periods=0) it
+    starts with the beam still ringing, 2.7 mrad."""
+    from flexarm.adapt.supervisor import SupervisorSettings
+
+    arm = flexarm.load_arm(EXAMPLE)
+    plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.018)
+    for periods, within in ((1.0, True), (0.0, False)):
+        ctrl = flexarm.build_controller(arm, "adaptive",
+                                        supervisor=SupervisorSettings(rest_periods=periods))
+        result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon)
+        assert (abs(result.tip_error[move_start(result)]) < 5e-4) == within
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lumps", [10, 40])
+def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
+    """Issue 12 targets at 18, 54, 162 g, sensors at 0.25 m and the tip, 0.5 % damping,
+    5 s hold: stable (the tip within 1 mrad of the target over the last second), the
+    payload estimate within 10 % (or 3 g). The move's RMS tip error is that of a nominal
+    controller designed for the tip mass estimated, to 1.3x (the four phases add nothing
+    to the estimate's error; measured 0.98-1.10x): the target "within 2x of the
+    controller designed for the true tip mass" is not met (measured 4.8-5.1x at 10
+    lumps): the open-loop feedforward of this beam doubles its RMS error per 2 % of
+    tip-mass error, and the estimate is 4-9 % low (docs/distributed-beams.md). 100 lumps
+    is left out: its simulation takes minutes."""
+    from flexarm.analysis.metrics import phase_rms_tip_error
+
+    arm = example_beam(lumps)
+    share = arm.tip_mass - TIP
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    for payload in (0.018, 0.054, 0.162):
+        plant = arm.with_tip_mass(share + payload)
+        result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
+        assert result.t[-1] - ctrl.horizon > 3.9
+        late = result.t > result.t[-1] - 1.0
+        assert np.abs(result.tip_error[late]).max() < 1e-3
+        estimate = result.payload_estimate - share
+        assert abs(estimate - payload) <= max(0.1 * payload, 0.003)
+        own = flexarm.build_controller(arm.with_tip_mass(result.payload_estimate), "nominal")
+        reference = flexarm.simulate(plant, own, seed=0, duration=own.horizon)
+        assert phase_rms_tip_error(result) < 1.3 * phase_rms_tip_error(reference)

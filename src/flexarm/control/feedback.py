@@ -95,7 +95,7 @@ class FeedbackDesign:
         The tip mass [kg] of the arm the design is for.
     tuning
         ``"lqr"``: the gains of (13); ``"sampled"``: those gains re-tuned on the loop that
-        runs (:func:`~flexarm.control.sampled_loop.tune_on_sampled_loop`); ``"given"``:
+        runs (:func:`~flexarm.control.sampled_loop.lqr_on_sampled_loop`); ``"given"``:
         gains given to :func:`~flexarm.control.design.build_controller` (e.g. the robust
         design's, :func:`~flexarm.control.robust.multi_model_gains`). The text for each:
         :data:`TUNING_TEXT`.
