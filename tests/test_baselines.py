@@ -251,3 +251,20 @@ def test_compare_refuses_two_arms_of_one_name(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "a.toml"), str(tmp_path / "b.toml"),
                  "--payload", "54g"]) == 2
     assert "distinct names" in capsys.readouterr().err
+
+
+def test_comparison_tables_in_the_docs_are_those_of_its_data():
+    """docs/comparison.md's tables are generated from docs/data/comparison.csv
+    (compare_markdown); a changed number in either fails here."""
+    import pandas as pd
+    from pathlib import Path
+    from flexarm.analysis.compare import compare_markdown
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "docs" / "comparison.md").read_text()
+    summary = pd.read_csv(root / "docs" / "data" / "comparison.csv")
+    for arm in ("single-mass", "two-mass"):
+        assert compare_markdown(summary, arm, [0.018, 0.050, 0.098, 0.162]) in text
+    changed = summary.copy()
+    changed.loc[0, "rms_tip_error_rad"] *= 1.01
+    assert compare_markdown(changed, "single-mass", [0.018, 0.050, 0.098, 0.162]) not in text

@@ -29,8 +29,8 @@ from .batch import CONTROLLERS, ScenarioError
 from .sweep import (MAX_SWEEP_RUNS, MAX_WORKERS_PER_CORE, SWEEP_SUFFIXES, _bounded_range, _count,
                     add_engine_option, run_sweep, scenario_grid)
 
-__all__ = ["compare_scenarios", "compare_summary", "compare_figure", "add_compare_command",
-           "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
+__all__ = ["compare_scenarios", "compare_summary", "compare_figure", "compare_markdown",
+           "add_compare_command", "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
 
 DEFAULT_CONTROLLERS = ("nominal", "adaptive", "zvd", "ei", "robust", "oracle")
 #: Quiet time simulated after each controller's horizon [s] (the residual window).
@@ -71,6 +71,43 @@ def compare_summary(table):
             "residual_vibration_rad": float(group["residual_vibration_rad"].mean()),
         })
     return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def compare_markdown(summary, arm: str, payloads) -> str:
+    """The summary of ``arm`` as a Markdown table (docs/comparison.md): a row per
+    controller, a column per payload of ``payloads`` [kg] (each the nearest in the
+    summary) with ``RMS / residual vibration [mrad] / settling time``, "**unstable**" (and
+    the fraction of seeds, if some were stable) where a run was judged unstable, and the
+    number of payloads at which every run was stable."""
+    import numpy as np
+
+    of_arm = summary[summary["arm"] == arm]
+    if len(of_arm) == 0:
+        raise ScenarioError(f"arm: {arm!r} is not in the summary")
+    available = np.unique(of_arm["payload_kg"].to_numpy(dtype=float))
+    shown = [float(available[np.argmin(np.abs(available - p))]) for p in payloads]
+    header = ("| controller | " + " | ".join(f"{p * 1e3:.3g} g" for p in shown)
+              + " | stable payloads |")
+    lines = [header, "|---" * (len(shown) + 2) + "|"]
+    for controller in dict.fromkeys(of_arm["controller"]):
+        rows = of_arm[of_arm["controller"] == controller]
+        cells = []
+        for payload in shown:
+            row = rows[np.isclose(rows["payload_kg"].to_numpy(dtype=float), payload,
+                                  rtol=0, atol=1e-12)].iloc[0]
+            settling = float(row["settling_time_s"])
+            cell = (f"{row['rms_tip_error_rad'] * 1e3:.3g} / "
+                    f"{row['residual_vibration_rad'] * 1e3:.2g} / "
+                    + (f"{settling:.2f} s" if math.isfinite(settling) else "—"))
+            fraction = float(row["stable_fraction"])
+            if fraction < 1.0:
+                cell += (" **unstable**" if fraction == 0.0 else
+                         f" **unstable** ({round((1 - fraction) * row['runs'])} of {row['runs']})")
+            cells.append(cell)
+        stable = int(np.count_nonzero(rows["stable_fraction"].to_numpy(dtype=float) == 1.0))
+        lines.append(f"| {controller} | " + " | ".join(cells)
+                     + f" | {stable} of {len(rows)} |")
+    return "\n".join(lines) + "\n"
 
 
 _PANELS = (("rms_tip_error_rad", "RMS tip error [mrad]", 1e3, True),

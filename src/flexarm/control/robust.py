@@ -20,7 +20,7 @@ General scheme: the feedback gains ``Λ`` of (14) are then tuned for the range i
 (:func:`multi_model_gains`, ``build_controller(..., feedback="multi-model")``): the same
 min-max over the payloads, but over all ``2n`` gains of the loop that runs, from the LQR
 design for ``m̂``, instead of over the one parameter ``m̂`` of the LQR family. On the
-two-mass arm this moves the worst slowest pole over 18–162 g from −0.80 to −2.97 1/s
+two-mass arm this moves the worst slowest pole over 18–162 g from −0.85 to −2.86 1/s
 and lowers the RMS tip error at every payload (docs/comparison.md). The feedforward
 (21)/(22) stays the one for ``m̂``: a fixed controller cannot follow the payload there.
 """
