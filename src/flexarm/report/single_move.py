@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import csv
 import json
+
+import numpy as np
 from pathlib import Path
 
 from ..analysis.metrics import motion_metrics
@@ -20,8 +22,8 @@ __all__ = ["comparison_figure", "reproduce_single_move", "FIGURE_PAYLOAD"]
 
 #: Payload of the figure [kg].
 FIGURE_PAYLOAD = 0.133
-#: Time axis of the figure [s].
-XLIM = 2.0
+#: The time axis runs to the last settling (rounded up to this step, plus one) [s].
+XLIM_STEP = 0.5
 
 _STYLES = {"four-phase": ("tab:red", "four phases (paper, planned return)"),
            "single-move": ("tab:blue", "single move (replanned at the release and refinement)"),
@@ -33,6 +35,7 @@ def comparison_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True,
                              gridspec_kw={"height_ratios": [3, 2, 2]})
     top, middle, bottom = axes
+    settled_by = 0.0     # when the last run settled [s], inf if one did not
     for kind, result in runs:
         color, label = _STYLES[kind]
         start = motion_metrics(result).motion_start_s
@@ -43,6 +46,9 @@ def comparison_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
         settling = motion_metrics(result).settling_time_s
         if settling is not None:
             top.axvline(start + settling, color=color, lw=0.8, ls=":")
+            settled_by = max(settled_by, start + settling)
+        else:
+            settled_by = float("inf")
         if kind == "single-move":      # its switches: the rough release, the refinement
             for event in result.controller_events:
                 if event.kind in ("estimate-released", "estimate-refined"):
@@ -56,9 +62,11 @@ def comparison_figure(runs: list[tuple[str, SimulationResult]], *, title: str):
     middle.legend(handles=[switches], loc="upper right", fontsize=8)
     middle.set_ylabel("tip error [mrad]")
     bottom.set_ylabel("current [A]")
-    bottom.set_xlabel(f"time [s] (the runs last {runs[0][1].t[-1]:.3g} s; all settled by "
-                      f"{XLIM:g} s)" if runs[0][1].t[-1] > XLIM else "time [s]")
-    bottom.set_xlim(0.0, min(XLIM, float(runs[0][1].t[-1])))
+    end = float(runs[0][1].t[-1])
+    shown = min(end, XLIM_STEP * (np.floor(settled_by / XLIM_STEP) + 2)) if np.isfinite(settled_by) else end
+    bottom.set_xlabel(f"time [s] (the runs last {end:.3g} s; all settled by {settled_by:.2f} s)"
+                      if shown < end else "time [s]")
+    bottom.set_xlim(0.0, shown)
     for ax in axes:
         ax.grid(True, alpha=0.3)
     _set_title(top, title)
