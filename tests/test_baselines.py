@@ -265,6 +265,8 @@ def test_comparison_tables_in_the_docs_are_those_of_its_data():
     summary = pd.read_csv(root / "docs" / "data" / "comparison.csv")
     for arm in ("single-mass", "two-mass"):
         assert compare_markdown(summary, arm, [0.018, 0.050, 0.098, 0.162]) in text
+    beam = pd.read_csv(root / "docs" / "data" / "comparison_beam.csv")
+    assert compare_markdown(beam, "distributed beam", [0.018, 0.050, 0.098, 0.162]) in text
     changed = summary.copy()
     changed.loc[0, "rms_tip_error_rad"] *= 1.01
     assert compare_markdown(changed, "single-mass", [0.018, 0.050, 0.098, 0.162]) not in text

@@ -133,8 +133,11 @@ def compare_figure(summary):
     FigureCanvasAgg(figure)
     grid = np.asarray(figure.subplots(len(arms), len(_PANELS), squeeze=False))
     controllers = list(dict.fromkeys(summary["controller"]))
-    styles = {c: (f"C{i}", "os^vDP*X"[i % 8], "-" if i % 2 == 0 else "--")
-              for i, c in enumerate(controllers)}
+    # one style per controller whatever the selection (red is the unstable marker's)
+    known = list(dict.fromkeys([*CONTROLLERS, *controllers]))
+    colours = [f"C{i}" for i in range(10) if i != 3]
+    styles = {c: (colours[i % len(colours)], "os^vDP*X"[i % 8], "-" if i % 2 == 0 else "--")
+              for i, c in enumerate(known) if c in controllers}
     for arm, axes in zip(arms, grid):
         of_arm = summary[summary["arm"] == arm]
         for ax, (column, label, scale, log) in zip(axes, _PANELS):
