@@ -30,7 +30,7 @@ from ..control.discrete import DiscreteFilter
 from ..control.feedback import TUNING_TEXT, closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
-from ..control.design import check_plant
+from ..control.design import check_plant, tuning_loop
 from ..control.sampled_loop import GeneralSchemeLoop, minimum_phase_scheme_poles
 
 __all__ = ["design_report", "format_report", "payload_range", "stable_range",
@@ -204,22 +204,19 @@ def design_report(arm: Arm, controller) -> dict:
         elif method in ("auto", "lqr"):
             retune_note = ("the LQR redesigned for a heavy estimate (retune=auto/lqr) moves the "
                            "poles away from the nominal design's, on purpose: less current noise")
-        design, ratio = loop, controller.outer_ratio
 
         # the scans run on the plant the feedback was tuned on (for a reduced design of a
         # many-mass arm its modal truncation, modes to ~3000 rad/s); the verdict at
         # the nominal tip mass and the ends of the stable ranges on the full arm
         scan, scan_measurement, scan_offset = ((arm, None, 0.0) if reduction is None
-                                               else check_plant(reduction, design.period))
+                                               else check_plant(reduction, loop.period))
         loops: dict = {}
 
         def loop_at(plant, mass: float, plant_measurement) -> GeneralSchemeLoop:
             key = (id(plant), mass)
             if key not in loops:
-                loops[key] = GeneralSchemeLoop(plant.with_tip_mass(mass), design=design,
-                                               outer_ratio=ratio,
-                                               model=None if reduction is None else model,
-                                               measurement=plant_measurement)
+                loops[key] = tuning_loop(controller, mass, plant=plant,
+                                         measurement=plant_measurement)
             return loops[key]
 
         def sampled(mass, gains_for, *, full=False):

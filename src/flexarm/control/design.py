@@ -28,7 +28,8 @@ from .input_shaping import SHAPER_KINDS, shaper
 from .robust import multi_model_gains, payload_grid, robust_design_mass, worst_abscissa
 from .shaped import ShapedMotorController
 
-__all__ = ["build_controller", "running_loop_poles", "check_plant", "CONTROLLER_KINDS", "STABILITY_MARGIN"]
+__all__ = ["build_controller", "running_loop_poles", "check_plant", "tuning_loop", "CONTROLLER_KINDS",
+           "STABILITY_MARGIN"]
 
 #: ``"zv"``, ``"zvd"``, ``"ei"``: input shaping on the motor loop; ``"robust"``: the fixed
 #: design of the best worst case over 1/3-3x the payload (docs/comparison.md).
@@ -380,6 +381,23 @@ def check_plant(reduction: ReducedModel, period: float) -> tuple[object, np.ndar
     return (modal_plant(full, CHECK_NYQUIST_MULTIPLE * np.pi / period), reduction.measurement, 0.0)
 
 
+def tuning_loop(controller: GeneralController, tip_mass: float, *, plant=None,
+                measurement=None) -> GeneralSchemeLoop:
+    """The loop that runs of the general-scheme ``controller``, for any gains, on ``plant``
+    measured by ``measurement`` — by default the plant its feedback is tuned on: its own
+    arm, or for a reduced design that of :func:`check_plant` — carrying ``tip_mass`` [kg]
+    (the full arm's: :func:`check_plant`'s plants carry the full tip mass)."""
+    reduction = controller.reduction
+    if plant is None:
+        plant, measurement = ((controller.arm, None) if reduction is None else
+                              check_plant(reduction, controller.motor_loop.period)[:2])
+    return GeneralSchemeLoop(plant.with_tip_mass(tip_mass),
+                             design=controller.motor_loop.design,
+                             outer_ratio=controller.outer_ratio,
+                             model=None if reduction is None else controller.arm,
+                             measurement=measurement)
+
+
 def running_loop_poles(controller, arm: Arm | None = None, *, tip_mass: float | None = None):
     """Poles [1/s] of the loop that runs: ``controller`` (its nominal tuning) regulating
     ``arm`` (default: the controller's own, nominal arm) to rest.
@@ -550,15 +568,7 @@ def _robust(arguments: dict):
     mass, worst = robust_design_mass(design, poles_of, arm.tip_mass)
     controller = design(mass)
     if isinstance(controller, GeneralController):
-        reduction = controller.reduction
-        plant, measurement, offset = ((controller.arm, None, 0.0) if reduction is None
-                                      else check_plant(reduction, controller.motor_loop.period))
-        loops = [GeneralSchemeLoop(plant.with_tip_mass(payload - offset),
-                                   design=controller.motor_loop.design,
-                                   outer_ratio=controller.outer_ratio,
-                                   model=None if reduction is None else controller.arm,
-                                   measurement=measurement).poles
-                 for payload in payload_grid(arm.tip_mass)]
+        loops = [tuning_loop(controller, payload).poles for payload in payload_grid(arm.tip_mass)]
         gains = multi_model_gains(loops, controller.feedback.gains)
         if not np.array_equal(gains, controller.feedback.gains):
             tuned = build_controller(**{**options, "arm": arm.with_tip_mass(mass),

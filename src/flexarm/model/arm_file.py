@@ -73,6 +73,7 @@ import os
 import re
 import stat
 import tomllib
+import warnings
 from pathlib import Path
 
 from ..errors import ModelConsistencyWarning, ModelError, ModelTypeError, describe, positive_number
@@ -370,8 +371,6 @@ def _warn_one_lump(length: float, ei: float, rho: float, tip: float) -> None:
     :func:`~flexarm.control.design.build_controller` picks the minimum-phase scheme;
     every finer lumping of the beam (and the beam itself) has non-minimum-phase tip
     zeros. Say where they are (issue 12)."""
-    import warnings
-
     from .geometry import lumped_distributed_beam
 
     fine, _ = lumped_distributed_beam(length, ei, rho, tip, _CHECK_LUMPS)
