@@ -349,13 +349,13 @@ def test_the_move_starts_from_rest():
 def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
     """Issue 12 targets at 18, 54, 162 g, sensors at 0.25 m and the tip, 0.5 % damping,
     5 s hold: stable (the tip within 1 mrad of the target over the last second), the
-    payload estimate within 10 % (or 3 g). The move's RMS tip error is that of a nominal
-    controller designed for the tip mass estimated, to 1.3x (the four phases add nothing
-    to the estimate's error; measured 0.98-1.10x): the target "within 2x of the
-    controller designed for the true tip mass" is not met (measured 4.8-5.1x at 10
-    lumps): the open-loop feedforward of this beam doubles its RMS error per 2 % of
-    tip-mass error, and the estimate is 4-9 % low (docs/distributed-beams.md). 100 lumps
-    is left out: its simulation takes minutes."""
+    payload estimate within 10 % (or 3 g) — here within 2 % (measured −1.1 to −0.25 %:
+    (19) corrected for the beam between the points, refined through phase 2) — and the
+    move's RMS tip error within 2x that of a controller designed for the true tip mass
+    (measured 1.04-1.20x at 10 and 40 lumps; it was 4.7-5.1x with the reduced model's own
+    relation, whose estimate was 2-7 % low: this beam's open-loop feedforward doubles its
+    RMS error per 2 % of tip-mass error, docs/distributed-beams.md). 100 lumps is left
+    out: its simulation takes minutes."""
     from flexarm.analysis.metrics import phase_rms_tip_error
 
     arm = example_beam(lumps)
@@ -368,7 +368,7 @@ def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
         late = result.t > result.t[-1] - 1.0
         assert np.abs(result.tip_error[late]).max() < 1e-3
         estimate = result.payload_estimate - share
-        assert abs(estimate - payload) <= max(0.1 * payload, 0.003)
-        own = flexarm.build_controller(arm.with_tip_mass(result.payload_estimate), "nominal")
-        reference = flexarm.simulate(plant, own, seed=0, duration=own.horizon)
-        assert phase_rms_tip_error(result) < 1.3 * phase_rms_tip_error(reference)
+        assert abs(estimate - payload) <= 0.02 * payload
+        truth = flexarm.build_controller(plant, "nominal")
+        reference = flexarm.simulate(plant, truth, seed=0, duration=truth.horizon)
+        assert phase_rms_tip_error(result) < 2.0 * phase_rms_tip_error(reference)

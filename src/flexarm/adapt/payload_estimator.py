@@ -52,6 +52,17 @@ waits for the uncertainty (above). A released value must be finite and within
 ``mass_range``, else it is rejected, ``estimate`` stays ``None`` and the controller
 keeps its nominal tuning.
 
+A reduced design model (``reduction=``, issue 12). A distributed beam designed on a few
+of its points has mass and damping between them that the reduced model's massless beam
+leaves out: its tip relation is then 15-40 % off on the example beam
+(tests/test_beam_estimation.py). With the reduced model the estimator corrects (19) for
+both (:func:`~flexarm.model.reduction.tip_relation`: Guyan's consistent mass between the
+points, terms in the measured angles' changes; the tip row of the modal damping, in
+their once-integrated deflections, tabulated over the tip mass and weighted for the
+running estimate, two passes per sample), so the double integration still needs no
+derivative of a measured angle; the fitted value is the full arm's tip inertia, and the
+estimate the reduced model's tip mass it implies.
+
 The estimator is the compiled block :func:`estimator_update` over a design array and a
 state array (packed by :func:`flexarm.jit.pack`; layouts below); the controllers call it
 from their compiled steps, :meth:`PayloadEstimator.update` from Python.
@@ -67,10 +78,10 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, inline, jit, pack, part
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
+from ..model.reduction import ReducedModel, TipRelation, tip_relation
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
-           "estimator_reset", "estimator_done",
-           "estimator_refined"]
+           "estimator_reset", "estimator_done", "estimator_refined", "estimator_conclude"]
 
 ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
 RELEASE_RULES = ("time", "consistent")
@@ -90,13 +101,20 @@ REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTA
 # part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
  CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY, REFINE_TO) = range(17)
-D_SCALARS, D_ROW_A, D_FIT, D_FILTER = range(4)
+ MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL, REFINE_UNTIL) = range(22)
+# part 4 the tip relation's corrections (relation=, :class:`~flexarm.model.reduction.TipRelation`):
+# the inertia row (n + 1), log of the table's masses (GRID), the damping table (GRID × n)
+D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION = range(5)
 # state: part 0 the scalars below, then the arrays
 (ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
  REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
  HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT) = range(23)
 S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
+# then: the Gram matrix of the relation's terms z (S_GRAM, z·z; z = the force side's EXTRA + 1
+# terms, the tip side, the nuisance unknowns), z itself (S_Z), the force side's weights
+# (S_WEIGHTS, EXTRA + 1) and the corrections' state (S_RELATION: the angles at the start
+# (n + 1), the last deflections (n), their running integrals (n))
+S_GRAM, S_Z, S_WEIGHTS, S_RELATION = range(9, 13)
 
 
 class PayloadEstimator(Block):
@@ -139,7 +157,17 @@ class PayloadEstimator(Block):
     refine_to
         After the release, identification goes on and the running estimate replaces the
         released one once its relative standard deviation is within ``refine_to``, or
-        at ``max_time`` (:attr:`refined_at`); 0 (default): the released estimate is final.
+        at ``refine_until`` (:attr:`refined_at`); 0 (default): the released estimate is
+        final.
+    refine_until
+        Seconds after ``start`` by which a refinement ends (default ``max_time``; ``inf``:
+        when the user of the estimator concludes it, :func:`estimator_conclude`).
+    reduction
+        When ``arm`` is a reduced design model (``reduction.arm``) measuring its full arm
+        at its points: the tip relation (19) is corrected for the beam between the points
+        and its damping (:func:`~flexarm.model.reduction.tip_relation`, tabulated over
+        ``mass_range``; double integration only), and the estimate stays the reduced
+        model's tip mass. Default ``None``: the relation of ``arm`` itself.
 
     Attributes
     ----------
@@ -156,7 +184,8 @@ class PayloadEstimator(Block):
                  release: str = "time", consistency_samples: int = 10,
                  consistency_tolerance: float = 0.03, max_time: float = 0.4,
                  regression: str = "compliance", max_uncertainty: float = 0.05,
-                 refine_to: float = 0.0) -> None:
+                 refine_to: float = 0.0, refine_until: float | None = None,
+                 reduction: ReducedModel | None = None) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -203,7 +232,27 @@ class PayloadEstimator(Block):
         unknowns = _UNKNOWNS[method]
         self.refine_to = positive_number("estimator.refine_to", refine_to, error=DesignError,
                                          allow_zero=True, unit="(relative standard deviation; 0: off)")
-        scalars = np.zeros(17)
+        if refine_until is None:
+            refine_until = self.max_time
+        if (isinstance(refine_until, bool) or not isinstance(refine_until, (int, float))
+                or math.isnan(refine_until) or refine_until < self.max_time):
+            raise DesignError(f"estimator.refine_until: expected a time after the start in s, "
+                              f"at least max_time ({self.max_time:g} s; inf: until "
+                              f"concluded), got {describe(refine_until)}")
+        self.refine_until = float(refine_until)
+        self.relation = _relation(reduction, method, arm, self.mass_range)
+        extra = 0 if self.relation is None else arm.n
+        scalars = np.zeros(22)
+        scalars[REFINE_UNTIL] = self.refine_until
+        scalars[EXTRA] = extra
+        scalars[NOMINAL] = arm.tip_mass
+        if self.relation is None:
+            corrections = np.zeros(1)
+        else:
+            scalars[MASS_OFFSET] = self.relation.mass_offset
+            scalars[GRID] = self.relation.masses.size
+            corrections = np.concatenate([self.relation.inertia, np.log(self.relation.masses),
+                                          self.relation.damping.ravel()])
         scalars[REFINE_TO] = self.refine_to
         scalars[COMPLIANCE] = regression == "compliance"
         scalars[MAX_UNCERTAINTY] = self.max_uncertainty
@@ -225,11 +274,14 @@ class PayloadEstimator(Block):
         signal_filter = MeasurementFilter(None if method == "double-integration" else filter_cutoff,
                                           period=period, n=arm.n)
         self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
-                                  signal_filter.parameters)
+                                  signal_filter.parameters, corrections)
+        terms = extra + unknowns + 1
         self.state, _ = pack(np.zeros(23), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
                              np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
                              np.zeros(unknowns), np.zeros(consistency_samples),
-                             np.zeros(7 * unknowns + 2 * unknowns * unknowns))
+                             np.zeros(7 * unknowns + 2 * unknowns * unknowns),
+                             np.zeros(terms * terms), np.zeros(terms), np.zeros(extra + 1),
+                             np.zeros(3 * arm.n + 1))
         self.reset()
 
     def reset(self) -> None:
@@ -319,6 +371,25 @@ class PayloadEstimator(Block):
                     f"{100 * value:.3g} % exceeds the {100 * self.max_uncertainty:g} % allowed")
         raise DesignError(f"reason: expected inconsistent, no-motion, range or uncertain, "
                           f"got {describe(reason)}")
+
+
+def _relation(reduction, method: str, arm: Arm, mass_range) -> TipRelation | None:
+    """The tip relation's corrections for an estimator on ``reduction.arm``, or ``None``
+    (no reduction, or a reduced model that is its full arm)."""
+    if reduction is None:
+        return None
+    if not isinstance(reduction, ReducedModel):
+        raise DesignError(f"estimator.reduction: expected a flexarm ReducedModel "
+                          f"(flexarm.model.reduction.reduce_arm), got {describe(reduction)}")
+    if reduction.arm is not arm and reduction.modes != arm.n:
+        raise DesignError(f"estimator.reduction: expected the reduced model the estimator's "
+                          f"arm is ({arm.n} masses), got one of {reduction.modes}")
+    if reduction.modes == reduction.full.n:
+        return None
+    if method != "double-integration":
+        raise DesignError(f"estimator.reduction: the tip relation's corrections are for the "
+                          f"double-integration method (19), got method {method!r}")
+    return tip_relation(reduction, mass_range)
 
 
 # ---------------------------------------------------------------------------------------
@@ -460,22 +531,27 @@ def _solve(u, normal, rhs, target_squares, samples, scratch):
 
 
 @jit
-def _accumulate(d, state, force, tip, elapsed):
-    """Add one sample to the normal equations of the method's relation."""
+def _accumulate(d, state, force, tip, elapsed, angles):
+    """Add one sample to the Gram matrix of the method's relation: ``z`` = the force
+    side's terms (the relation's, then with ``relation=`` the ``EXTRA`` damping integrals),
+    the tip side, the nuisance regressors."""
     p = part(d, D_SCALARS)
     s = part(state, S_SCALARS)
     u = int(p[UNKNOWNS])
+    extra = int(p[EXTRA])
     period = p[PERIOD]
     previous_i1 = s[I1]
     s[I1] += 0.5 * period * (force + s[PREVIOUS_F])
     s[PREVIOUS_F] = force
-    regressors = part(state, S_SCRATCH)[:u]
+    z = part(state, S_Z)
+    tip_side = extra + 1
     method = int(p[METHOD])
     if method == DOUBLE_INTEGRATION:
         s[I2] += 0.5 * period * (s[I1] + previous_i1)
         # ∫∫f = m·θn(t) + (−m θ0)·1 + (−m v0)·(t − t0)           (19)
-        regressors[0], regressors[1], regressors[2] = tip, 1.0, elapsed
-        target = s[I2]
+        z[0], z[tip_side], z[tip_side + 1], z[tip_side + 2] = s[I2], tip, 1.0, elapsed
+        if extra > 0:
+            _corrections(d, state, angles, z)
     else:
         window = int(p[WINDOW])
         tips = part(state, S_TIPS)
@@ -492,21 +568,112 @@ def _accumulate(d, state, force, tip, elapsed):
             value = _get(tips, s, TIPS_N, TIPS_HEAD, i)
             c1 += fit[window + i] * value
             c2 += fit[2 * window + i] * value
-        target = _get(terms, s, TIPS_N, TIPS_HEAD, (window - 1) // 2)
+        z[0] = _get(terms, s, TIPS_N, TIPS_HEAD, (window - 1) // 2)
         if method == INTERMEDIATE:  # ∫f = m·θn' + (−m v0)
-            regressors[0], regressors[1] = c1, 1.0
+            z[tip_side], z[tip_side + 1] = c1, 1.0
         else:  # f = m·θn''                                          (18)
-            regressors[0] = 2.0 * c2
-    if p[COMPLIANCE] != 0.0:  # the noisy tip signal to the left: fit 1/m
-        regressors[0], target = target, regressors[0]
+            z[tip_side] = 2.0 * c2
+    size = extra + u + 1
+    gram = part(state, S_GRAM)
+    for i in range(size):
+        for j in range(size):
+            gram[i * size + j] += z[i] * z[j]
+    s[SAMPLES] += 1.0
+
+
+@jit
+def _corrections(d, state, angles, z):
+    """The tip relation's corrections for the beam between the points (``relation=``):
+    the inertia row on the angles' changes since the start, added to ``∬f`` (``z[0]``),
+    and the integrals ``−∫(Δθ_j − Δθm)`` the damping forces multiply (``z[1 … n]``)."""
+    n = angles.size - 1
+    period = part(d, D_SCALARS)[PERIOD]
+    inertia = part(d, D_RELATION)[:n + 1]
+    r = part(state, S_RELATION)
+    initial, last, integral = r[:n + 1], r[n + 1:2 * n + 1], r[2 * n + 1:3 * n + 1]
+    if r[3 * n] == 0.0:       # the first sample: the start
+        r[3 * n] = 1.0
+        initial[:] = angles
+    total = 0.0
+    for i in range(n + 1):
+        total += inertia[i] * (angles[i] - initial[i])
+    z[0] += total
+    motor = angles[0] - initial[0]
+    for j in range(n):
+        deflection = angles[1 + j] - initial[1 + j] - motor
+        integral[j] -= 0.5 * period * (deflection + last[j])
+        last[j] = deflection
+        z[1 + j] = integral[j]
+
+
+@jit
+def _damping_weights(d, state, mass):
+    """The force side's weights ``(1, d_1(m) … d_n(m))``: the damping table interpolated
+    linearly in ``log m`` (the nearest entry outside it)."""
+    p = part(d, D_SCALARS)
+    extra = int(p[EXTRA])
+    weights = part(state, S_WEIGHTS)
+    weights[0] = 1.0
+    if extra == 0:
+        return weights
+    grid = int(p[GRID])
+    rel = part(d, D_RELATION)
+    logs = rel[extra + 1:extra + 1 + grid]
+    table = rel[extra + 1 + grid:]
+    x = math.log(mass) if mass > 0 and math.isfinite(mass) else logs[0]
+    k = 0
+    while k < grid - 2 and x > logs[k + 1]:
+        k += 1
+    w = min(1.0, max(0.0, (x - logs[k]) / (logs[k + 1] - logs[k])))
+    for j in range(extra):
+        weights[1 + j] = (1.0 - w) * table[k * extra + j] + w * table[(k + 1) * extra + j]
+    return weights
+
+
+@jit
+def _contract(d, state, weights):
+    """The normal equations of the ``u`` unknowns from the Gram matrix, the force side
+    weighted by ``weights``: ``(normal, rhs, Σ target²)``. Compliance: regressors (force
+    side, nuisances), target the tip side; the paper's form: regressors (tip side,
+    nuisances), target the force side."""
+    p = part(d, D_SCALARS)
+    u = int(p[UNKNOWNS])
+    extra = int(p[EXTRA])
+    size = extra + u + 1
+    gram = part(state, S_GRAM)
     normal = part(state, S_NORMAL)
     rhs = part(state, S_RHS)
+    tip_side = extra + 1
+    # the force side's weighted products with itself and with each other term
+    force_force = 0.0
+    for a in range(extra + 1):
+        for b in range(extra + 1):
+            force_force += weights[a] * gram[a * size + b] * weights[b]
+    force_with = part(state, S_SCRATCH)[:u + 1]     # with the tip side, then the nuisances
+    for c in range(u):
+        total = 0.0
+        for a in range(extra + 1):
+            total += weights[a] * gram[a * size + tip_side + c]
+        force_with[c] = total
+    compliance = p[COMPLIANCE] != 0.0
     for i in range(u):
         for j in range(u):
-            normal[i * u + j] += regressors[i] * regressors[j]
-        rhs[i] += regressors[i] * target
-    s[SAMPLES] += 1.0
-    s[TARGET_SQUARES] += target * target
+            if i == 0 and j == 0:
+                value = force_force if compliance else gram[tip_side * size + tip_side]
+            elif i == 0 or j == 0:
+                other = tip_side + max(i, j)
+                value = force_with[max(i, j)] if compliance else gram[tip_side * size + other]
+            else:
+                value = gram[(tip_side + i) * size + tip_side + j]
+            normal[i * u + j] = value
+    if compliance:
+        rhs[0] = force_with[0]
+        for i in range(1, u):
+            rhs[i] = gram[(tip_side + i) * size + tip_side]
+        return gram[tip_side * size + tip_side]
+    for i in range(u):
+        rhs[i] = force_with[i]
+    return force_force
 
 
 @jit
@@ -548,11 +715,27 @@ def _release(p, s, t):
 def _refine(p, s, t, elapsed):
     """After a release with ``refine_to``: the running estimate replaces the released one
     once its relative standard deviation is within ``refine_to``, or at ``max_time``
-    (if it is then within the range)."""
+    (if it is then within the range; :func:`estimator_conclude` ends it earlier)."""
     value = s[RUNNING]
     certain = s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[REFINE_TO]
-    if not certain and elapsed < p[MAX_TIME] - 1e-12:
+    if not certain and elapsed < p[REFINE_UNTIL] - 1e-12:
         return
+    if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
+        s[ESTIMATE] = value
+        s[REFINED_AT] = t
+    s[FINAL] = 1.0
+
+
+@jit
+def estimator_conclude(d, state, t):
+    """End a refinement at ``t``: the running estimate replaces the released one if it is
+    valid and within the range (:func:`_refine`'s rule at its deadline). Nothing to do
+    unless an estimate has been released and is not final."""
+    p = part(d, D_SCALARS)
+    s = part(state, S_SCALARS)
+    if s[HAS_ESTIMATE] == 0.0 or s[FINAL] != 0.0:
+        return
+    value = s[RUNNING]
     if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
         s[ESTIMATE] = value
         s[REFINED_AT] = t
@@ -609,17 +792,35 @@ def estimator_update(d, state, t, motor_angle, masses):
             else:
                 s[OFFSET] = force
         s[PREVIOUS_F] = force - s[OFFSET]
-    _accumulate(d, state, force - s[OFFSET], tip, t - start)
-    first, variance, residual_std, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL), part(state, S_RHS),
-                                 s[TARGET_SQUARES], s[SAMPLES], part(state, S_SCRATCH))
-    if p[COMPLIANCE] != 0.0:  # m = 1/c, std(m)/m = std(c)/c
-        running = 1.0 / first if first != 0.0 else math.nan
-    else:
-        running = first
+    _accumulate(d, state, force - s[OFFSET], tip, t - start, f)
+    # with damping corrections their weights depend on the mass: a second pass with the first's
+    prior = s[RUNNING] if s[HAS_RUNNING] != 0.0 and s[RUNNING] > 0.0 else p[NOMINAL]
+    offset = p[MASS_OFFSET]
+    running, first, variance, residual_std, ok = math.nan, math.nan, math.nan, math.nan, False
+    for _ in range(1 if p[EXTRA] == 0 else 2):
+        s[TARGET_SQUARES] = _contract(d, state, _damping_weights(d, state, prior))
+        first, variance, residual_std, ok = _solve(int(p[UNKNOWNS]), part(state, S_NORMAL),
+                                                   part(state, S_RHS), s[TARGET_SQUARES],
+                                                   s[SAMPLES], part(state, S_SCRATCH))
+        if p[COMPLIANCE] != 0.0:  # m = 1/c, std(m)/m = std(c)/c
+            running = 1.0 / first if first != 0.0 else math.nan
+        else:
+            running = first
+        if offset != 0.0:         # the fitted tip inertia, less what is not the tip mass
+            running -= offset
+        if ok and running > 0.0:
+            prior = running
     ok = ok and math.isfinite(running)
     s[RUNNING] = running
     s[HAS_RUNNING] = 1.0 if ok else 0.0
-    s[UNCERTAINTY] = math.sqrt(variance) / abs(first) if ok else math.inf
+    if not ok:
+        s[UNCERTAINTY] = math.inf
+    elif offset == 0.0:
+        s[UNCERTAINTY] = math.sqrt(variance) / abs(first)
+    elif p[COMPLIANCE] != 0.0:    # std(1/c) = std(c)/c², relative to the tip mass
+        s[UNCERTAINTY] = math.sqrt(variance) / (first * first) / abs(running)
+    else:
+        s[UNCERTAINTY] = math.sqrt(variance) / abs(running)
     s[RESIDUAL_STD] = residual_std if ok else math.nan
     history = part(state, S_HISTORY)
     samples = int(p[CONSISTENCY_SAMPLES])

@@ -30,8 +30,8 @@ import numpy as np
 from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
 from ..jit import jit, pack, part, view
-from .guard import (ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE, MeasurementGuard,
-                    guard_rest_current)
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE,
+                    MeasurementGuard, guard_rest_current, refined_text)
 
 __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
@@ -198,6 +198,8 @@ class Controller:
 
     # -- events ---------------------------------------------------------------------------
     def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
+        if kind == ESTIMATE_REFINED:
+            return "estimate-refined", refined_text(row)
         if kind == ESTIMATE_RELEASED:
             return self.estimate_event(row[2], None, row[3])
         reason = self.estimator.rejection(REJECTIONS[int(row[2])],

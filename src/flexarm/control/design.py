@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -41,6 +42,9 @@ FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: (13)-(14) is kept as it is (``feedback="auto"``): a pole slower than ``-1/s`` decays
 #: by less than ``e`` per second, so a hold of a few seconds does not show it settle.
 STABILITY_MARGIN = 1.0
+#: The four phases on a reduced design model refine the estimate through phase 2 until its
+#: relative standard deviation is within this, or phase 3 starts (:func:`_estimation`).
+REDUCED_REFINE_TO = 0.002
 
 
 @one_blas_thread
@@ -110,8 +114,14 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         Minimum-phase scheme and the single move: after the release the identification
         goes on, and the controller retunes (single move: and replans) once more when the
         estimate's relative standard deviation is within ``refine_to`` (or at the end of
-        the identification); 0: the released estimate is final (the paper's). Default:
-        0.02 with the early release below, 0.03 for the single move, else 0.
+        the identification); 0: the released estimate is final (the paper's). The general
+        scheme's four phases: the identification goes on through phase 2 until then, or
+        until phase 3 starts, whose feedforward (21) takes the estimate as it stands (the
+        gains stay those of the release). Default: 0.02 with the early release below,
+        0.03 for the single move, :data:`REDUCED_REFINE_TO` for the four phases on a
+        reduced design model (``design_modes``; there (19) is also corrected for the
+        beam between the measured points, :func:`~flexarm.model.reduction.tip_relation`),
+        else 0.
     release_after
         Earliest release of the estimate after the motion starts [s]. Default: 0.05 s
         on the minimum-phase scheme with (19) solved for the compliance and an
@@ -273,6 +283,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
               and bool(max_uncertainty))
     if release_after is None:
         release_after = 0.05 if honest else 0.15
+    refine_given = refine_to
     if refine_to is None:
         refine_to = 0.02 if honest else 0.0
     if noise_budget is not None:
@@ -289,7 +300,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                         max_identification_time=max_identification_time, supervisor=supervisor,
                         safety=safety, estimation=_estimation(
                             adaptation if supervisor is None else supervisor.adaptation,
-                            regression, max_uncertainty, refine_to),
+                            regression, max_uncertainty,
+                            refine_to if adaptation != "four-phase" else refine_given,
+                            reduced=reduction is not None),
                         measurement_filter=measurement_filter, reduction=reduction), reduction)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=initial_angle)
@@ -312,14 +325,22 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
 
 
 def _estimation(adaptation: str, regression: str, max_uncertainty: float,
-                refine_to: float) -> dict:
+                refine_to: float | None, *, reduced: bool) -> dict:
     """The general scheme's estimator settings: the single move's adds its rough
-    consistency rule and the refinement (:data:`SINGLE_MOVE_CONSISTENCY`)."""
+    consistency rule and the refinement (:data:`SINGLE_MOVE_CONSISTENCY`); the four
+    phases refine through phase 2 when ``refine_to`` asks it, and by default on a reduced
+    design model (:data:`REDUCED_REFINE_TO`; the move's feedforward is what the tracking
+    of a lightly damped beam hangs on, docs/distributed-beams.md)."""
     settings = {"regression": regression, "max_uncertainty": max_uncertainty}
     if adaptation == "single-move":
         samples, tolerance = SINGLE_MOVE_CONSISTENCY
         settings.update(consistency_samples=samples, consistency_tolerance=tolerance,
                         refine_to=refine_to)
+    else:
+        if refine_to is None:
+            refine_to = REDUCED_REFINE_TO if reduced else 0.0
+        if refine_to > 0.0:
+            settings.update(refine_to=refine_to, refine_until=math.inf)
     return settings
 
 
@@ -518,10 +539,13 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
                                      tuning="sampled")
     payload = None
     if controller == "adaptive":
+        # on a reduced model (19) is corrected for the beam between the points (the
+        # other methods take the reduced model's relation as it is)
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, release="consistent",
                                    max_time=max_identification_time, mass_range=safety.mass_range,
-                                   **estimation)
+                                   reduction=reduction if estimator == "double-integration"
+                                   else None, **estimation)
     return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,

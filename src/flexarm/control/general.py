@@ -46,7 +46,8 @@ import numpy as np
 from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJECTED,
                                        RESIDUAL_STD,
                                        REJECTED_VALUE, UNCERTAINTY, RELEASED_AT, RUNNING, S_SCALARS,
-                                       PayloadEstimator, estimator_done, estimator_refined,
+                                       PayloadEstimator, estimator_conclude, estimator_done,
+                                       estimator_refined,
                                        estimator_update)
 from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
@@ -62,7 +63,7 @@ from .controller import (STATUS_PYTHON, D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR,
                          S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, Controller)
 from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
-from .guard import (ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
                     guard_screen, guard_screened, log_estimate, log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
@@ -81,7 +82,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL) = range(12)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN) = range(13)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS) = range(6, 13)
 # own state scalars (the signals among them); parts after the common ones
@@ -238,7 +239,13 @@ class GeneralController(Controller):
                                               adaptive=self.adaptive,
                                               oscillation=float(oscillating.min())
                                               if oscillating.size else None)
-        own = np.zeros(12)
+        #: Four phases with a refinement (the estimator's ``refine_to``): identification
+        #: goes on through phase 2, and phase 3's feedforward (21) takes the estimate as it
+        #: stands when phase 3 starts (the gains stay those of the release).
+        self.refines_in_return = (self.adaptive and not self.single_move
+                                  and self.estimator.refine_to > 0.0)
+        own = np.zeros(13)
+        own[REFINE_RETURN] = self.refines_in_return
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
@@ -462,6 +469,10 @@ class GeneralController(Controller):
         return self.retune_method
 
     def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
+        if kind == ESTIMATE_REFINED and self.refines_in_return:
+            return ("estimate-refined",
+                    f"{self._estimate_text_of(row[2], row[3])}; refined through phase 2: "
+                    "phase 3's feedforward (21) for it (the gains stay those of the release)")
         if kind == ESTIMATE_RELEASED and math.isfinite(row[4]):   # kept nominal (single move)
             return ("estimate-released",
                     f"{self._estimate_text_of(row[2], row[3])}; within {100 * row[4]:.3g} % "
@@ -522,7 +533,9 @@ def _outer(d, s, own, log, t, masses):
     for i in range(n):
         deviation = max(deviation, abs(masses[i] - own_d[INITIAL]))
     es = part(s, S_ESTIMATOR)
-    done = own[ABANDONED] != 0.0 or (own_d[ADAPTIVE] != 0.0 and estimator_done(es))
+    # (refining through phase 2: phase 1 ends with the release)
+    done = own[ABANDONED] != 0.0 or (own_d[ADAPTIVE] != 0.0 and (estimator_done(es) or (
+        own_d[REFINE_RETURN] != 0.0 and part(es, S_SCALARS)[HAS_ESTIMATE] != 0.0)))
     before = int(ss[PHASE])
     resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
     phase = supervisor_update(sd, ss, t, done, resting)
@@ -535,6 +548,15 @@ def _outer(d, s, own, log, t, masses):
         # rejected: the nominal tuning is kept, and said so
         log_estimate(log, t, e[HAS_ESTIMATE] != 0.0, e[ESTIMATE], e[REJECTED],
                      e[UNCERTAINTY] if e[HAS_ESTIMATE] != 0.0 else e[REJECTED_VALUE])
+    if (phase != before and phase == MOVE and own_d[REFINE_RETURN] != 0.0
+            and own[RETUNED] != 0.0 and own[ABANDONED] == 0.0):
+        # the refinement ends: the move's feedforward for the estimate as it now stands
+        estimator_conclude(part(d, D_ESTIMATOR), es, t)
+        e = part(es, S_SCALARS)
+        own[ESTIMATING] = 0.0
+        if e[ESTIMATE] != own[TIP_MASS_MODEL]:
+            own[TIP_MASS_MODEL] = e[ESTIMATE]
+            log_refined(log, t, e[ESTIMATE], e[UNCERTAINTY])
     if phase != IDENTIFY and phase != MOVE:
         rest = own_d[TARGET] if phase == HOLD else own_d[INITIAL]
         gains = part(s, S_GAINS)
@@ -728,7 +750,8 @@ def general_step(d, s, log, t, motor_angle, masses):
                 part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
                 own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
                 own[PLAN_ACTIVE] = 0.0
-        identifying = ss[PHASE] <= IDENTIFY or (own_d[SINGLE] != 0.0 and ss[PHASE] == MOVE)
+        identifying = ss[PHASE] <= IDENTIFY or (own_d[SINGLE] != 0.0 and ss[PHASE] == MOVE) or (
+            own_d[REFINE_RETURN] != 0.0 and ss[PHASE] == RETURN)
         if own[ESTIMATING] != 0.0 and identifying:  # raw angles: white residuals
             es = part(s, S_ESTIMATOR)
             estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)

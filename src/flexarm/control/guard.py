@@ -392,6 +392,11 @@ def log_status(log):
     return 1 if 2 * log[0, 0] >= log.shape[0] - 1 else 0
 
 
+def refined_text(row: list) -> str:
+    """The detail of an ``estimate-refined`` event (the controller retuned for it)."""
+    return f"{row[2] * 1e3:.4g} g ± {100 * row[3]:.2g} %; retuned for the refined estimate"
+
+
 class EventLog:
     """The numeric event log a compiled controller writes, and its texts.
 
@@ -417,7 +422,8 @@ class EventLog:
         events = []
         for row in a[1:1 + count].tolist():
             kind = int(row[1])
-            if kind in (ESTIMATE_RELEASED, ESTIMATE_REJECTED):
+            if kind in (ESTIMATE_RELEASED, ESTIMATE_REJECTED) or (
+                    kind == ESTIMATE_REFINED and estimate_text is not None):
                 events.append((row[0], *estimate_text(kind, row)))
             else:
                 events.append((row[0], EVENT_NAMES[kind], self.detail(kind, row)))
@@ -438,8 +444,7 @@ class EventLog:
                     parts.append(f"{name} read {row[3 + 3 * c]!r}, {kept}")
             return "; ".join(parts)
         if kind == ESTIMATE_REFINED:
-            return (f"{row[2] * 1e3:.4g} g ± {100 * row[3]:.2g} %; retuned for the refined "
-                    "estimate")
+            return refined_text(row)
         if kind == GAIN_LIMITED:
             return (f"m̂_n retuned to {row[3] * 1e3:.4g} g, not to the estimate "
                     f"{row[2] * 1e3:.4g} g: with the sensor noise the fit shows "

@@ -39,7 +39,7 @@ from .arm import Arm
 from .geometry import beam_from_stiffness, radius_from_identified
 
 __all__ = ["ReducedModel", "reduce_arm", "measurement_points", "design_mode_count", "ModalPlant",
-           "modal_plant"]
+           "modal_plant", "TipRelation", "tip_relation"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,3 +312,122 @@ def _modal_plant(arm: Arm, cutoff: float, tip_mass: float, x: np.ndarray) -> Mod
         array.setflags(write=False)
     return ModalPlant(arm=arm, cutoff=cutoff, tip_mass=tip_mass, radii=x, f=f, g=g,
                       outputs=outputs, frequencies=omega)
+
+
+@dataclass(frozen=True, eq=False)
+class TipRelation:
+    """What the reduced model's tip relation (19) leaves out of the full arm, as the
+    payload estimator adds it back (:func:`tip_relation`).
+
+    In the estimator's double-integrated tip relation, written for the full arm,
+    ``(m_N + g_NN)·θN ≈ ∬f + inertia·(θm, Θ_p) − Σ_j d_j(m)·∫(θ_j − θm)`` (up to the
+    nuisance terms ``θ0 + v0·t``), with ``f`` the reduced model's tip force of (19).
+
+    Attributes
+    ----------
+    inertia
+        ``(k + 1,)``: coefficients on the measured angles ``(θm, θ_1 … θ_k)`` (the tip's
+        own is 0: it is ``self_inertia``, on the left) — the beam's inertia between the
+        points, which the reduced model's massless beam leaves out [kg].
+    self_inertia
+        ``g_NN`` [kg]: the part of the beam's inertia that moves with the tip.
+    tip_offset
+        The reduced model's :attr:`ReducedModel.tip_offset` [kg]: the estimator's value
+        ``m_N + g_NN − self_inertia − tip_offset`` is the reduced model's tip mass.
+    masses
+        ``(G,)``: reduced-model tip masses [kg] of the damping table, ascending (outside
+        it the nearest entry holds).
+    damping
+        ``(G, k)``: ``d_j(m)``, the full arm's modal damping force on the tip per unit
+        deflection rate ``θ_j' − θm'`` at the points [kg/s], for the arm carrying each of
+        ``masses`` (interpolated linearly in ``log m`` between them); zeros for an
+        undamped beam.
+    """
+
+    inertia: np.ndarray
+    self_inertia: float
+    tip_offset: float
+    masses: np.ndarray
+    damping: np.ndarray
+
+    @property
+    def mass_offset(self) -> float:
+        """``self_inertia + tip_offset`` [kg]: subtracted from the fitted tip inertia."""
+        return self.self_inertia + self.tip_offset
+
+
+def tip_relation(reduction: ReducedModel, mass_range: tuple[float, float], *,
+                 grid: int = 16) -> TipRelation:
+    """The corrections of the tip relation (19) for an estimator measuring the full arm of
+    ``reduction`` at its points (docs/distributed-beams.md, "The estimate").
+
+    The reduced model's tip row ``m θN'' = f`` holds exactly for a massless beam between
+    the points; the full arm has mass there, and structural damping. With the points'
+    deflections ``w_p = X_p (Θ_p − θm·1)`` and the others' ``w_q`` (``Kc`` the full arm's
+    transverse stiffness, ``T = −Kc_qq⁻¹ Kc_qp``):
+
+    * quasi-statically ``w_q = T w_p`` (the static condensation the reduced model's
+      stiffness is), and to first order in the inertia of the beam between the points
+      ``w_q = T w_p − Kc_qq⁻¹ M_q (T w_p'' + x_q θm'')`` (Guyan's consistent mass);
+      substituted in the full arm's tip row it adds
+      ``−(Tᵀ M_q T)_N· w_p'' − (Tᵀ M_q x_q)_N θm''`` to the tip force ``x_N f``; the
+      tip's own term ``g_NN = (Tᵀ M_q T)_NN`` joins the tip mass on the left;
+    * the modal damping of :class:`~.arm.Beam` adds the tip row of the damping force,
+      ``C_g = M_g Φ (2ζΩ) Φᵀ M_g`` in the coordinates of :func:`modal_plant`, with the
+      deflections interpolated as above (``C_g`` depends on the tip mass: tabulated over
+      ``mass_range``).
+
+    Integrated twice from the motion's start, the accelerations become angles and the
+    rates once-integrated angles, so the estimator needs no derivative of a measured angle.
+    Neglected: the second order in the inter-point inertia (the interior's clamped modes,
+    327 rad/s and up on the example beam, against the motion's few rad/s; residual bias
+    ≤ 0.6 % there).
+
+    Parameters
+    ----------
+    reduction
+        The reduced design model and its full arm.
+    mass_range
+        ``(low, high)`` reduced-model tip masses [kg] the damping table covers.
+    grid
+        Masses in the table (log-spaced).
+    """
+    full = reduction.full
+    x = _radii(full)
+    k = reduction.modes
+    points = reduction.indices
+    # the table's masses: the full arm's tip mass stays positive (at least 1/20 of its own)
+    low = max(float(mass_range[0]), reduction.reduced_tip_mass(full.tip_mass / 20.0))
+    masses_grid = np.geomspace(low, max(float(mass_range[1]), 2.0 * low), int(grid))
+    if k == full.n:   # the reduced model is the arm: nothing left out
+        return TipRelation(inertia=np.zeros(k + 1), self_inertia=0.0, tip_offset=0.0,
+                           masses=masses_grid, damping=np.zeros((masses_grid.size, k)))
+    kc = _stiffness(full, x)
+    others = np.setdiff1d(np.arange(full.n), points)
+    t = -np.linalg.solve(kc[np.ix_(others, others)], kc[np.ix_(others, points)])
+    m_q = full.beam.masses[others]
+    g = t.T @ (m_q[:, None] * t)                 # Tᵀ M_q T, over w_p''
+    g_motor = t.T @ (m_q * x[others])            # Tᵀ M_q x_q, over θm''
+    xp = x[points]
+    inertia = np.zeros(k + 1)
+    inertia[1:k] = -g[-1, :-1] * xp[:-1] / xp[-1]
+    inertia[0] = (g[-1] @ xp - g_motor[-1]) / xp[-1]
+    # deflection angles of every mass from the points': δ = X⁻¹ T_full X_p δ_p
+    shape = np.zeros((full.n, k))
+    shape[points] = np.eye(k)
+    shape[others] = t * xp[None, :] / x[others, None]
+    damping = np.zeros((masses_grid.size, k))
+    if full.beam.damping > 0.0:
+        stiffness = -(x**2)[:, None] * full.beam.stiffness
+        stiffness = 0.5 * (stiffness + stiffness.T)
+        for row, mass in enumerate(masses_grid):
+            m_g = full.beam.masses * x**2
+            m_g[-1] = reduction.full_tip_mass(mass) * x[-1] ** 2
+            lam, phi = scipy.linalg.eigh(stiffness, np.diag(m_g))
+            omega = np.sqrt(np.maximum(lam, 0.0))
+            tip_row = m_g[-1] * (phi[-1] * 2.0 * full.beam.damping * omega) @ (phi.T * m_g[None, :])
+            damping[row] = tip_row @ shape / x[-1] ** 2
+    for array in (inertia, masses_grid, damping):
+        array.setflags(write=False)
+    return TipRelation(inertia=inertia, self_inertia=float(g[-1, -1]),
+                       tip_offset=reduction.tip_offset, masses=masses_grid, damping=damping)

@@ -1,0 +1,161 @@
+"""Issue 12: the payload estimate of a reduced design model measuring a distributed beam.
+
+The reduced model's tip relation (19) holds for a massless beam between the measured
+points; :func:`~flexarm.model.reduction.tip_relation` adds back the beam's inertia there
+(Guyan's consistent mass) and its modal damping. Checked here on motions computed
+independently of flexarm's simulator and controllers: the linear plant
+(:meth:`~flexarm.model.arm.Arm.plant_matrices`, frictionless) driven by a known current,
+discretised exactly with ``scipy.linalg.expm``, sampled at the points, and fed to a
+:class:`~flexarm.adapt.payload_estimator.PayloadEstimator` on the reduced model. The
+estimate is judged against the true tip mass.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import flexarm
+from flexarm.adapt.payload_estimator import PayloadEstimator
+from flexarm.errors import DesignError
+from flexarm.model.geometry import lumped_distributed_beam
+from flexarm.model.reduction import reduce_arm, tip_relation
+
+EXAMPLE = "examples/distributed-beam.toml"
+L, EI, RHO, TIP = 0.5, 0.1, 0.12, 0.054
+PERIOD, START = 3e-3, 0.05
+
+
+def beam_arm(lumps, payload, damping):
+    """The example beam (``lumps`` lumps) carrying ``payload`` at its tip."""
+    arm = flexarm.load_arm(EXAMPLE)
+    beam, _ = lumped_distributed_beam(L, EI, RHO, payload, lumps)
+    return dataclasses.replace(arm, beam=dataclasses.replace(beam, damping=damping),
+                               controller_options={})
+
+
+def samples(arm, indices, duration=0.5):
+    """``(t, θm, Θ at indices)`` of the frictionless linear plant from rest under a
+    smooth current doublet ``2 A·sin(2πτ)·sin²(πτ)``, ``τ = (t − START)/0.15 s`` (then 0),
+    held over each sample (ZOH, exact: expm of the augmented matrix), sampled every
+    PERIOD from START on."""
+    f, g = arm.plant_matrices()
+    size = f.shape[0]
+    augmented = np.zeros((size + 1, size + 1))
+    augmented[:size, :size], augmented[:size, size] = f, g
+    step = scipy.linalg.expm(augmented * PERIOD)
+    phi, gamma = step[:size, :size], step[:size, size]
+    t = START + PERIOD * np.arange(int(round(duration / PERIOD)) + 1)
+    x = np.zeros(size)
+    rows = []
+    for time in t:
+        rows.append(x.copy())
+        tau = (time - START) / 0.15
+        current = 2.0 * np.sin(2 * np.pi * tau) * np.sin(np.pi * tau) ** 2 if tau < 1 else 0.0
+        x = phi @ x + gamma * current
+    states = np.array(rows)
+    n = arm.n
+    return t, states[:, 0], states[:, 2:2 + n][:, indices]
+
+
+def estimate(reduction, t, motor, masses, *, corrected, release_after):
+    """The released estimate of the full arm's tip mass [kg]."""
+    estimator = PayloadEstimator(reduction.arm, period=PERIOD, start=START,
+                                 release_after=release_after, max_uncertainty=0.0,
+                                 reduction=reduction if corrected else None)
+    for time, angle, angles in zip(t, motor, masses):
+        estimator.update(time, angle, angles)
+    assert estimator.estimate is not None
+    return reduction.full_tip_mass(estimator.estimate)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.005])
+@pytest.mark.parametrize("payload", [0.018, 0.054, 0.162])
+def test_corrected_relation_estimates_the_tip_mass_of_the_distributed_beam(payload, damping):
+    """40 lumps, points at 0.25 m and the tip: the corrected (19) finds the tip mass to
+    1 % after 0.15 s and 0.3 s of motion (measured −0.65 to −0.17 %: the second order of
+    the inertia between the points is left out); the reduced model's own relation is
+    15-41 % off (its massless beam), which is what the correction removes."""
+    nominal = beam_arm(40, TIP, damping)
+    reduction = reduce_arm(nominal, 2, positions=[0.25, 0.5])
+    plant = beam_arm(40, payload, damping)
+    t, motor, masses = samples(plant, reduction.indices)
+    for release_after in (0.15, 0.3):
+        corrected = estimate(reduction, t, motor, masses, corrected=True,
+                             release_after=release_after)
+        assert abs(corrected / plant.tip_mass - 1.0) < 0.01
+        plain = estimate(reduction, t, motor, masses, corrected=False,
+                         release_after=release_after)
+        assert abs(plain / plant.tip_mass - 1.0) > 0.10
+
+
+def test_the_damping_correction_is_needed_on_a_damped_beam():
+    """With 0.5 % damping, 0.1 s into the motion, the relation corrected for the inertia
+    only (the undamped beam's) is 8-14 % off; with the damping's correction 1-2.6 %
+    (measured; 3 % asserted)."""
+    for payload in (0.018, 0.054, 0.162):
+        plant = beam_arm(40, payload, 0.005)
+        damped = reduce_arm(beam_arm(40, TIP, 0.005), 2, positions=[0.25, 0.5])
+        undamped = reduce_arm(beam_arm(40, TIP, 0.0), 2, positions=[0.25, 0.5])
+        t, motor, masses = samples(plant, damped.indices)
+        value = estimate(damped, t, motor, masses, corrected=True, release_after=0.1)
+        assert abs(value / plant.tip_mass - 1.0) < 0.03
+        value = estimate(undamped, t, motor, masses, corrected=True, release_after=0.1)
+        assert abs(value / plant.tip_mass - 1.0) > 0.05
+
+
+def test_tip_relation_of_the_arm_itself_is_empty_and_bad_input_is_refused():
+    arm = beam_arm(10, TIP, 0.005)
+    whole = reduce_arm(arm, arm.n)
+    relation = tip_relation(whole, (0.01, 0.1))
+    assert not relation.inertia.any() and not relation.damping.any()
+    assert relation.mass_offset == 0.0
+    reduction = reduce_arm(arm, 2)
+    with pytest.raises(DesignError, match="double-integration"):
+        PayloadEstimator(reduction.arm, period=PERIOD, start=START, method="acceleration",
+                         reduction=reduction)
+    with pytest.raises(DesignError, match="ReducedModel"):
+        PayloadEstimator(reduction.arm, period=PERIOD, start=START, reduction="beam")
+    with pytest.raises(DesignError, match="refine_until"):
+        PayloadEstimator(reduction.arm, period=PERIOD, start=START, refine_until=0.1)
+
+
+def test_damping_table_follows_the_tip_mass():
+    """The damping force on the tip grows with the tip mass (the first mode slows and
+    carries more of the tip): the table is monotone over the range and zero undamped."""
+    reduction = reduce_arm(beam_arm(40, TIP, 0.005), 2, positions=[0.25, 0.5])
+    relation = tip_relation(reduction, (0.01, 0.5))
+    assert relation.masses[0] >= 0.01 and relation.masses[-1] == pytest.approx(0.5)
+    assert np.all(np.diff(relation.damping[:, -1]) > 0)
+    undamped = reduce_arm(beam_arm(40, TIP, 0.0), 2, positions=[0.25, 0.5])
+    assert not tip_relation(undamped, (0.01, 0.5)).damping.any()
+
+
+def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
+    """The example beam (10 lumps, 0.1 mrad of sensor noise) at 18 g, seed 3: released
+    0.15-0.2 s into the motion the estimate is 3-4 % low; refined through phase 2 it is
+    within 1.5 % when phase 3 starts, and phase 3's feedforward (21) uses it. With
+    ``refine_to=0`` the released estimate stays (the paper's four phases), 3-4 % low; the
+    paper's two-mass arm keeps its four phases as they were."""
+    arm = flexarm.load_arm(EXAMPLE)
+    share = arm.tip_mass - TIP
+    plant = arm.with_tip_mass(share + 0.018)
+    refined = flexarm.build_controller(arm, "adaptive")
+    assert refined.refines_in_return
+    result = flexarm.simulate(plant, refined, seed=3, duration=refined.horizon)
+    kinds = [event.kind for event in result.controller_events]
+    assert kinds.count("estimate-released") == 1 and kinds.count("estimate-refined") == 1
+    at = next(event.time for event in result.controller_events if event.kind == "estimate-refined")
+    phase = result.signals["phase"]
+    move = result.t[np.flatnonzero(phase == float(flexarm.adapt.supervisor.Phase.MOVE))[0]]
+    assert at == pytest.approx(move, abs=PERIOD)
+    assert abs(result.payload_estimate / plant.tip_mass - 1.0) < 0.015
+    model = result.signals["tip_mass_model_kg"][result.t > at]
+    assert np.all(model == refined.reduction.reduced_tip_mass(result.payload_estimate))
+    released = flexarm.build_controller(arm, "adaptive", refine_to=0.0)
+    assert not released.refines_in_return
+    result = flexarm.simulate(plant, released, seed=3, duration=released.horizon)
+    assert "estimate-refined" not in [event.kind for event in result.controller_events]
+    assert abs(result.payload_estimate / plant.tip_mass - 1.0) > 0.025
+    assert not flexarm.build_controller(flexarm.load_arm("two-mass"), "adaptive").refines_in_return
