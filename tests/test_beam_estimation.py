@@ -117,8 +117,6 @@ def test_tip_relation_of_the_arm_itself_is_empty_and_bad_input_is_refused():
                          reduction=reduction)
     with pytest.raises(DesignError, match="ReducedModel"):
         PayloadEstimator(reduction.arm, period=PERIOD, start=START, reduction="beam")
-    with pytest.raises(DesignError, match="refine_until"):
-        PayloadEstimator(reduction.arm, period=PERIOD, start=START, refine_until=0.1)
 
 
 def test_damping_table_follows_the_tip_mass():
@@ -134,10 +132,11 @@ def test_damping_table_follows_the_tip_mass():
 
 def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
     """The example beam (10 lumps, 0.1 mrad of sensor noise) at 18 g, seed 3: released
-    0.15-0.2 s into the motion the estimate is 3-4 % low; refined through phase 2 it is
-    within 1.5 % when phase 3 starts, and phase 3's feedforward (21) uses it. With
-    ``refine_to=0`` the released estimate stays (the paper's four phases), 3-4 % low; the
-    paper's two-mass arm keeps its four phases as they were."""
+    0.15-0.2 s into the motion the estimate is 3-4 % low; refined through phase 2 (up to
+    0.4 s after the start) it is within 1.5 % when phase 3 starts, and phase 3's
+    feedforward (21) uses it. With ``refine_to=0`` the released estimate stays (the
+    paper's four phases), 3-4 % low; the paper's two-mass arm keeps its four phases as
+    they were."""
     arm = flexarm.load_arm(EXAMPLE)
     share = arm.tip_mass - TIP
     plant = arm.with_tip_mass(share + 0.018)

@@ -101,7 +101,7 @@ REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTA
 # part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
  CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL, REFINE_UNTIL) = range(22)
+ MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL) = range(21)
 # part 4 the tip relation's corrections (relation=, :class:`~flexarm.model.reduction.TipRelation`):
 # the inertia row (n + 1), log of the table's masses (GRID), the damping table (GRID × n)
 D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION = range(5)
@@ -157,11 +157,8 @@ class PayloadEstimator(Block):
     refine_to
         After the release, identification goes on and the running estimate replaces the
         released one once its relative standard deviation is within ``refine_to``, or
-        at ``refine_until`` (:attr:`refined_at`); 0 (default): the released estimate is
-        final.
-    refine_until
-        Seconds after ``start`` by which a refinement ends (default ``max_time``; ``inf``:
-        when the user of the estimator concludes it, :func:`estimator_conclude`).
+        at ``max_time`` (:attr:`refined_at`; or earlier, :func:`estimator_conclude`);
+        0 (default): the released estimate is final.
     reduction
         When ``arm`` is a reduced design model (``reduction.arm``) measuring its full arm
         at its points: the tip relation (19) is corrected for the beam between the points
@@ -184,8 +181,7 @@ class PayloadEstimator(Block):
                  release: str = "time", consistency_samples: int = 10,
                  consistency_tolerance: float = 0.03, max_time: float = 0.4,
                  regression: str = "compliance", max_uncertainty: float = 0.05,
-                 refine_to: float = 0.0, refine_until: float | None = None,
-                 reduction: ReducedModel | None = None) -> None:
+                 refine_to: float = 0.0, reduction: ReducedModel | None = None) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
@@ -232,18 +228,9 @@ class PayloadEstimator(Block):
         unknowns = _UNKNOWNS[method]
         self.refine_to = positive_number("estimator.refine_to", refine_to, error=DesignError,
                                          allow_zero=True, unit="(relative standard deviation; 0: off)")
-        if refine_until is None:
-            refine_until = self.max_time
-        if (isinstance(refine_until, bool) or not isinstance(refine_until, (int, float))
-                or math.isnan(refine_until) or refine_until < self.max_time):
-            raise DesignError(f"estimator.refine_until: expected a time after the start in s, "
-                              f"at least max_time ({self.max_time:g} s; inf: until "
-                              f"concluded), got {describe(refine_until)}")
-        self.refine_until = float(refine_until)
         self.relation = _relation(reduction, method, arm, self.mass_range)
         extra = 0 if self.relation is None else arm.n
-        scalars = np.zeros(22)
-        scalars[REFINE_UNTIL] = self.refine_until
+        scalars = np.zeros(21)
         scalars[EXTRA] = extra
         scalars[NOMINAL] = arm.tip_mass
         if self.relation is None:
@@ -718,7 +705,7 @@ def _refine(p, s, t, elapsed):
     (if it is then within the range; :func:`estimator_conclude` ends it earlier)."""
     value = s[RUNNING]
     certain = s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[REFINE_TO]
-    if not certain and elapsed < p[REFINE_UNTIL] - 1e-12:
+    if not certain and elapsed < p[MAX_TIME] - 1e-12:
         return
     if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
         s[ESTIMATE] = value

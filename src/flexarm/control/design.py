@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -43,8 +42,14 @@ FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: by less than ``e`` per second, so a hold of a few seconds does not show it settle.
 STABILITY_MARGIN = 1.0
 #: The four phases on a reduced design model refine the estimate through phase 2 until its
-#: relative standard deviation is within this, or phase 3 starts (:func:`_estimation`).
+#: relative standard deviation is within this, or the identification time ends
+#: (:func:`_estimation`), which is then :data:`REDUCED_IDENTIFICATION_TIME` after the
+#: motion starts: on the example beam (first mode 5.9 rad/s) with 1 mrad of sensor noise
+#: 0.3 s leaves half the estimates at 162 g uncertain (rejected), and refining for longer
+#: than 0.4 s spreads them (the twice-integrated noise of the measured angles: 18 g, 6
+#: seeds, within 3.3 % at 0.4 s, 6.7 % at 0.6 s, 9.6 % at 1 s; at 0.1 mrad within 1.1 %).
 REDUCED_REFINE_TO = 0.002
+REDUCED_IDENTIFICATION_TIME = 0.4
 
 
 @one_blas_thread
@@ -58,7 +63,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
                      retune: str | None = None, feedback=None,
-                     max_identification_time: float = 0.3,
+                     max_identification_time: float | None = None,
                      supervisor: SupervisorSettings | None = None,
                      adaptation: str = "four-phase",
                      safety: SafetySettings | None = None, design_modes: int | None = None,
@@ -169,7 +174,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         the bench; the loop that runs with them is checked like any other.
     max_identification_time
         General scheme: if (18) is not consistent this long after the motion starts,
-        the estimate is rejected and the nominal tuning kept [s].
+        the estimate is rejected and the nominal tuning kept [s]; a refinement ends then.
+        Default 0.3 s, :data:`REDUCED_IDENTIFICATION_TIME` on a reduced design model.
     supervisor
         General scheme: phase-switching settings of the four-phase experiment.
     adaptation
@@ -272,6 +278,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                        general=general, start=start, initial_angle=initial_angle,
                        settle_time=settle_time, transition=transition, safety=safety)
     reduction = _reduction(arm, motor_loop, design_modes, sensor_positions) if general else None
+    if max_identification_time is None:
+        max_identification_time = 0.3 if reduction is None else REDUCED_IDENTIFICATION_TIME
     full = arm
     if reduction is not None:
         arm = reduction.arm
@@ -328,9 +336,10 @@ def _estimation(adaptation: str, regression: str, max_uncertainty: float,
                 refine_to: float | None, *, reduced: bool) -> dict:
     """The general scheme's estimator settings: the single move's adds its rough
     consistency rule and the refinement (:data:`SINGLE_MOVE_CONSISTENCY`); the four
-    phases refine through phase 2 when ``refine_to`` asks it, and by default on a reduced
-    design model (:data:`REDUCED_REFINE_TO`; the move's feedforward is what the tracking
-    of a lightly damped beam hangs on, docs/distributed-beams.md)."""
+    phases refine up to the end of the identification time, through phase 2, when
+    ``refine_to`` asks it, and by default on a reduced design model
+    (:data:`REDUCED_REFINE_TO`; the move's feedforward is what the tracking of a lightly
+    damped beam hangs on, docs/distributed-beams.md)."""
     settings = {"regression": regression, "max_uncertainty": max_uncertainty}
     if adaptation == "single-move":
         samples, tolerance = SINGLE_MOVE_CONSISTENCY
@@ -339,8 +348,7 @@ def _estimation(adaptation: str, regression: str, max_uncertainty: float,
     else:
         if refine_to is None:
             refine_to = REDUCED_REFINE_TO if reduced else 0.0
-        if refine_to > 0.0:
-            settings.update(refine_to=refine_to, refine_until=math.inf)
+        settings.update(refine_to=refine_to)
     return settings
 
 
