@@ -158,3 +158,45 @@ def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
     assert "estimate-refined" not in [event.kind for event in result.controller_events]
     assert abs(result.payload_estimate / plant.tip_mass - 1.0) > 0.025
     assert not flexarm.build_controller(flexarm.load_arm("two-mass"), "adaptive").refines_in_return
+
+
+def test_an_observer_whose_model_is_not_the_arm_is_abandoned_in_phase_2():
+    """The slender example beam (20 lumps, a 3-mode design) at 300 g: the return fed by
+    the observer of the reduced model (planned return) does not bring the arm to rest —
+    its loop diverges slowly, unchecked by the design, which checks the loop on the
+    measured angles (17). After ``return_timeout`` (3 s) the controller goes back to the
+    measured angles and returns again (event ``observer-abandoned``): the move then
+    starts from rest and the hold ends within 1 mrad (measured 0.34 mrad). Kept on the
+    observer (a 10 s timeout), the return grows past 10 mrad and saturates the
+    amplifier (15 mrad at 3 A by 9 s)."""
+    from flexarm.adapt.supervisor import SupervisorSettings
+
+    arm = flexarm.load_arm("examples/slender-beam.toml")
+    plant = arm.with_tip_mass(arm.tip_mass - 0.1 + 0.3)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
+    abandoned = [event for event in result.controller_events if event.kind == "observer-abandoned"]
+    released = next(event.time for event in result.controller_events
+                    if event.kind == "estimate-released")
+    assert len(abandoned) == 1 and abandoned[0].time == pytest.approx(released + 3.0, abs=0.01)
+    late = result.t > result.t[-1] - 1.0
+    assert np.abs(result.tip_error[late]).max() < 1e-3
+    kept = flexarm.build_controller(arm, "adaptive",
+                                    supervisor=SupervisorSettings(return_timeout=10.0))
+    result = flexarm.simulate(plant, kept, seed=0, duration=released + 9.0)
+    assert not any(event.kind == "observer-abandoned" for event in result.controller_events)
+    returning = result.signals["phase"] == 2.0
+    assert np.abs(result.tip_error[returning]).max() > 1e-2
+    assert np.abs(result.current[returning]).max() == pytest.approx(3.0)
+
+
+def test_the_example_beam_keeps_its_observer():
+    """The distributed example (2-mode design) returns on the observer and never abandons
+    it (18 and 162 g, seed 0)."""
+    arm = flexarm.load_arm(EXAMPLE)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    for payload in (0.018, 0.162):
+        result = flexarm.simulate(arm.with_tip_mass(arm.tip_mass - TIP + payload), ctrl,
+                                  seed=0, duration=ctrl.horizon)
+        kinds = [event.kind for event in result.controller_events]
+        assert "observer-abandoned" not in kinds and "estimate-refined" in kinds

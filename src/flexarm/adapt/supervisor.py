@@ -40,7 +40,7 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
-           "supervisor_reset", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
+           "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
            "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY"]
 
 #: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
@@ -252,6 +252,20 @@ def supervisor_reset(s):
 
 
 @jit
+def supervisor_return_overdue(d, s, t):
+    """In phase 2 for ``return_timeout`` already at ``t``: the arm has not come to rest
+    (the machine moves on to phase 3 at this update)."""
+    return s[PHASE] == RETURN and t - s[PHASE_START] >= d[RETURN_TIMEOUT] - 1e-12
+
+
+@jit
+def supervisor_restart_return(s, t):
+    """Phase 2 starts again at ``t``: its timer and its rest test (the recorded
+    transitions are kept)."""
+    s[PHASE_START], s[REST_SINCE] = t, np.nan
+
+
+@jit
 def _switch(s, t, phase, reason):
     count = int(s[TRANSITIONS])
     if count < MAX_TRANSITIONS:
@@ -280,7 +294,7 @@ def supervisor_update(d, s, t, estimator_done, at_initial_rest):
             s[REST_SINCE] = np.nan
         if not math.isnan(s[REST_SINCE]) and t - s[REST_SINCE] >= d[REST_TIME] - 1e-12:
             _switch(s, t, MOVE, BACK_AT_REST)
-        elif t - s[PHASE_START] >= d[RETURN_TIMEOUT] - 1e-12:
+        elif supervisor_return_overdue(d, s, t):
             _switch(s, t, MOVE, RETURN_TIMED_OUT)
     if s[PHASE] == MOVE and t - s[PHASE_START] >= d[MOTION_TIME] + d[MOVE_TAIL] - 1e-12:
         _switch(s, t, HOLD, MOTION_DONE)

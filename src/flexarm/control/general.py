@@ -51,8 +51,9 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
                                        estimator_update)
 from ..adapt.retune import RETUNE_METHODS, retune
 from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN,
-                                REST_TOLERANCE, FourPhaseSupervisor, Phase, SupervisorSettings,
-                                supervisor_update)
+                                RETURN_TIMEOUT, REST_TOLERANCE, FourPhaseSupervisor, Phase,
+                                SupervisorSettings, supervisor_restart_return,
+                                supervisor_return_overdue, supervisor_update)
 from . import replanning
 from .motor_loop import COMPENSATION, H, H_MOTOR, K as TORQUE_CONSTANT, PREVIOUS_MOTOR, PREVIOUS_W
 from ..determinism import one_blas_thread
@@ -65,7 +66,8 @@ from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
 from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_refined, log_status)
+                    guard_screen, guard_screened, log_estimate, log_observer_abandoned,
+                    log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
@@ -89,7 +91,8 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
- SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY) = range(24)
+ SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY,
+ OBSERVER_OFF) = range(25)
 S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 # the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
 # model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
@@ -256,7 +259,7 @@ class GeneralController(Controller):
         observer_model, self._history_rows, plan_size = self._replanning_parts()
         own[HISTORY_ROWS] = self._history_rows
         self._assemble(
-            own, np.zeros(24),
+            own, np.zeros(25),
             design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
                           ff.payload_coefficient, self._command_free, self._command_coefficient,
                           feedback.gains),
@@ -537,6 +540,14 @@ def _outer(d, s, own, log, t, masses):
     done = own[ABANDONED] != 0.0 or (own_d[ADAPTIVE] != 0.0 and (estimator_done(es) or (
         own_d[REFINE_RETURN] != 0.0 and part(es, S_SCALARS)[HAS_ESTIMATE] != 0.0)))
     before = int(ss[PHASE])
+    if (own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0 and own[OBSERVER_OFF] == 0.0
+            and supervisor_return_overdue(sd, ss, t)):
+        # the observer-fed return has not brought the arm to rest: its model is not the
+        # arm's (unchecked on the full arm); back to the measured angles, return again
+        own[OBSERVER_OFF] = 1.0
+        own[PLAN_ACTIVE] = 0.0
+        supervisor_restart_return(ss, t)
+        log_observer_abandoned(log, t, sd[RETURN_TIMEOUT])
     resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
     phase = supervisor_update(sd, ss, t, done, resting)
     if phase != before and phase == RETURN and own[ABANDONED] == 0.0 and own_d[ADAPTIVE] != 0.0:
@@ -561,7 +572,7 @@ def _outer(d, s, own, log, t, masses):
         rest = own_d[TARGET] if phase == HOLD else own_d[INITIAL]
         gains = part(s, S_GAINS)
         position, rate = masses, velocity
-        if own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0:
+        if own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0 and own[OBSERVER_OFF] == 0.0:
             # the observer's state (its model carries the estimate) instead of (17)
             x = part(s, S_OBSERVER)[2:]
             position, rate = x[2:2 + n], x[2 + n:2 + 2 * n]

@@ -99,11 +99,11 @@ GOOD = 11  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
 
 # event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
-GAIN_LIMITED, ESTIMATE_REFINED = 6, 7
+GAIN_LIMITED, ESTIMATE_REFINED, OBSERVER_ABANDONED = 6, 7, 8
 EVENT_NAMES = {BAD_SAMPLE: "bad-sample", FALLBACK: "fallback",
                NON_FINITE_OUTPUT: "non-finite-output", ESTIMATE_RELEASED: "estimate-released",
                ESTIMATE_REJECTED: "estimate-rejected", GAIN_LIMITED: "gain-limited",
-               ESTIMATE_REFINED: "estimate-refined"}
+               ESTIMATE_REFINED: "estimate-refined", OBSERVER_ABANDONED: "observer-abandoned"}
 # why a fallback happened
 WHY_MOTOR, WHY_BAD, WHY_MOTOR_REFERENCE, WHY_CURRENT = 0, 1, 2, 3
 _OUTPUTS = ("motor reference", "current")
@@ -386,6 +386,15 @@ def log_refined(log, t, estimate, uncertainty):
         log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, ESTIMATE_REFINED, estimate, uncertainty
 
 
+@jit
+def log_observer_abandoned(log, t, timeout):
+    """Record that phase 2 did not bring the arm to rest within ``timeout`` [s] on the
+    observer's state, so the feedback goes back to the measured angles."""
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2] = t, OBSERVER_ABANDONED, timeout
+
+
 @inline
 def log_status(log):
     """1 (:data:`flexarm.control.controller.STATUS_LOG`) when the log is half full."""
@@ -445,6 +454,10 @@ class EventLog:
             return "; ".join(parts)
         if kind == ESTIMATE_REFINED:
             return refined_text(row)
+        if kind == OBSERVER_ABANDONED:
+            return (f"phase 2 did not bring the arm to rest within {row[2]:g} s on the "
+                    "observer's state (its model is not the arm's): the feedback (13) takes "
+                    "the measured angles and (17) from here on, and phase 2 starts again")
         if kind == GAIN_LIMITED:
             return (f"m̂_n retuned to {row[3] * 1e3:.4g} g, not to the estimate "
                     f"{row[2] * 1e3:.4g} g: with the sensor noise the fit shows "
