@@ -192,7 +192,9 @@ def test_an_observer_whose_model_is_not_the_arm_is_abandoned_in_phase_2():
 
 def test_the_example_beam_keeps_its_observer():
     """The distributed example (2-mode design) returns on the observer and never abandons
-    it (18 and 162 g, seed 0)."""
+    it (18 and 162 g, seed 0). With 3 mrad of sensor noise its return times out — the
+    rest test (5 mrad) fails on the noise alone — and the observer is kept too, since
+    the fit's residuals show the noise (QUIET_REST); the hold ends within 3 mrad."""
     arm = flexarm.load_arm(EXAMPLE)
     ctrl = flexarm.build_controller(arm, "adaptive")
     for payload in (0.018, 0.162):
@@ -200,3 +202,10 @@ def test_the_example_beam_keeps_its_observer():
                                   seed=0, duration=ctrl.horizon)
         kinds = [event.kind for event in result.controller_events]
         assert "observer-abandoned" not in kinds and "estimate-refined" in kinds
+    result = flexarm.simulate(arm.with_tip_mass(arm.tip_mass - TIP + 0.162), ctrl, seed=0,
+                              duration=ctrl.horizon + 4.0,
+                              sensors=flexarm.Sensors(mass_noise=3e-3))
+    assert any("return timed out" in reason for *_, reason in ctrl.supervisor.transitions)
+    assert "observer-abandoned" not in [event.kind for event in result.controller_events]
+    late = result.t > result.t[-1] - 1.0
+    assert np.abs(result.tip_error[late]).max() < 3e-3

@@ -108,6 +108,10 @@ SIGNIFICANCE = 2.0
 #: estimates are biased: 23 g ± 24 % for 54 g at 1 mrad), until its relative standard
 #: deviation is within :data:`NOISY_UNCERTAINTY`.
 EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
+#: Phase 2 abandons the observer at its timeout only if the sensor noise the estimator's
+#: fit shows (its residuals' standard deviation) is within this fraction of the rest
+#: tolerance: noisier, the rest test itself fails (5 mrad is 1.7 σ of 3 mrad of noise).
+QUIET_REST = 0.25
 
 
 class GeneralController(Controller):
@@ -541,9 +545,11 @@ def _outer(d, s, own, log, t, masses):
         own_d[REFINE_RETURN] != 0.0 and part(es, S_SCALARS)[HAS_ESTIMATE] != 0.0)))
     before = int(ss[PHASE])
     if (own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0 and own[OBSERVER_OFF] == 0.0
-            and supervisor_return_overdue(sd, ss, t)):
-        # the observer-fed return has not brought the arm to rest: its model is not the
-        # arm's (unchecked on the full arm); back to the measured angles, return again
+            and supervisor_return_overdue(sd, ss, t)
+            and part(es, S_SCALARS)[RESIDUAL_STD] <= QUIET_REST * sd[REST_TOLERANCE]):
+        # the observer-fed return has not brought the arm to rest, and the sensor noise
+        # does not explain it: the observer's model is not the arm's (unchecked on the
+        # full arm); back to the measured angles, return again
         own[OBSERVER_OFF] = 1.0
         own[PLAN_ACTIVE] = 0.0
         supervisor_restart_return(ss, t)
