@@ -3,6 +3,9 @@
 - **warm** ``flexarm.build_controller(flexarm.load_arm(preset), kind)`` for both presets
   and both kinds: median (and min, max) of ``--repeat`` builds in a process that has
   already built one (imports done, kernels loaded);
+- **warm, the example beam** (examples/distributed-beam.toml) lumped into each of
+  ``--lumps`` masses (default 10 40 100; issue 12's target: ≤ 0.2 s at 100), adaptive,
+  the same statistics; the load average is printed beside (the machine is shared);
 - **cold compile**: a subprocess with ``NUMBA_CACHE_DIR`` set to a fresh temporary
   directory (nothing cached: every kernel is compiled) that imports flexarm, builds the
   two-mass adaptive controller and simulates once — its wall time is the first-ever
@@ -17,7 +20,8 @@ With ``--compile-profile``, one more cold subprocess records numba's compile eve
 (``numba.core.event``) and prints the 15 kernels with the most compile time of their own
 (exclusive: minus the kernels compiled inside theirs) and inclusive.
 
-    .venv/bin/python benchmarks/build_controller.py [--repeat N] [--no-cold] [--compile-profile]
+    .venv/bin/python benchmarks/build_controller.py [--repeat N] [--lumps N ...] [--no-cold]
+        [--compile-profile]
 """
 
 import argparse
@@ -27,12 +31,38 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 
 import numpy as np
 
 import flexarm
+from flexarm.model.arm_file import parse_arm
 
 ARMS = ("single-mass", "two-mass")
+EXAMPLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples",
+                       "distributed-beam.toml")
+
+
+def example_beam(lumps: int):
+    """The arm of examples/distributed-beam.toml lumped into ``lumps`` masses."""
+    with open(EXAMPLE, "rb") as f:
+        data = tomllib.load(f)
+    data["beam"]["lumps"] = lumps
+    return parse_arm(data)
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def warm_times(build, repeat: int) -> np.ndarray:
+    build()  # imports, kernels
+    times = np.empty(repeat)
+    for i in range(repeat):
+        start = time.perf_counter()
+        build()
+        times[i] = time.perf_counter() - start
+    return times
 KINDS = ("nominal", "adaptive")
 
 CHILD = r"""
@@ -129,23 +159,29 @@ def cache_files(cache: str) -> tuple[int, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=20, help="warm builds per controller (default 20)")
+    parser.add_argument("--lumps", type=int, nargs="*", default=[10, 40, 100],
+                        help="lumps of the example beam to build (default 10 40 100; none: skip)")
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocesses")
     parser.add_argument("--compile-profile", action="store_true",
                         help="also profile a cold compile by kernel")
     args = parser.parse_args()
 
-    print(f"warm build_controller(load_arm(preset), kind), {args.repeat} builds each:")
+    print(f"warm build_controller(load_arm(preset), kind), {args.repeat} builds each ({load()}):")
     print(f"  {'arm':12s} {'kind':9s} {'median ms':>10s} {'min ms':>8s} {'max ms':>8s}")
     for arm_name in ARMS:
         for kind in KINDS:
-            flexarm.build_controller(flexarm.load_arm(arm_name), kind)  # imports, kernels
-            times = np.empty(args.repeat)
-            for i in range(args.repeat):
-                start = time.perf_counter()
-                flexarm.build_controller(flexarm.load_arm(arm_name), kind)
-                times[i] = time.perf_counter() - start
+            times = warm_times(lambda: flexarm.build_controller(flexarm.load_arm(arm_name), kind),
+                               args.repeat)
             print(f"  {arm_name:12s} {kind:9s} {np.median(times) * 1e3:10.1f} "
                   f"{times.min() * 1e3:8.1f} {times.max() * 1e3:8.1f}")
+    if args.lumps:
+        print(f"warm build_controller(example beam, 'adaptive'), {args.repeat} builds each:")
+        print(f"  {'lumps':>5s} {'median ms':>10s} {'min ms':>8s} {'max ms':>8s}")
+        for lumps in args.lumps:
+            arm = example_beam(lumps)
+            times = warm_times(lambda: flexarm.build_controller(arm, "adaptive"), args.repeat)
+            print(f"  {lumps:5d} {np.median(times) * 1e3:10.1f} {times.min() * 1e3:8.1f} "
+                  f"{times.max() * 1e3:8.1f}   ({load()})")
 
     if not args.no_cold:
         others = ["single-mass:nominal", "single-mass:adaptive", "two-mass:nominal"]
