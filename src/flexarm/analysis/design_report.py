@@ -22,6 +22,8 @@ retuned and not.
 
 from __future__ import annotations
 
+import functools
+
 import control
 import numpy as np
 
@@ -190,8 +192,12 @@ def design_report(arm: Arm, controller) -> dict:
                 return np.array([np.inf + 0j])
             return closed_loop_poles(model.with_tip_mass(reduced), gains_for(reduced))
 
+        # the scans revisit tip masses (every range walks out on the same grid), and the
+        # retuned gains of one mass serve the design model, the scan plant and the full arm
+        retuned_gains = functools.cache(controller.retuned_gains_for)
+
         def retuned(mass):
-            return on_model(mass, controller.retuned_gains_for)
+            return on_model(mass, retuned_gains)
 
         def unadapted(mass):
             return on_model(mass, lambda m: gains)
@@ -228,14 +234,16 @@ def design_report(arm: Arm, controller) -> dict:
             return loop_at(scan, mass - scan_offset, scan_measurement).poles(gains_for(reduced))
 
         def full_retuned(mass):
-            return sampled(mass, controller.retuned_gains_for, full=True)
+            return sampled(mass, retuned_gains, full=True)
 
         def full_unadapted(mass):
             return sampled(mass, lambda m: gains, full=True)
 
+        @functools.cache
         def sampled_retuned(mass):
-            return sampled(mass, controller.retuned_gains_for)
+            return sampled(mass, retuned_gains)
 
+        @functools.cache
         def sampled_unadapted(mass):
             return sampled(mass, lambda m: gains)
     else:
