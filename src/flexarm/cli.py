@@ -728,7 +728,19 @@ def _count_of_seeds(text: str) -> int:
     return value
 
 
-def _parser() -> argparse.ArgumentParser:
+#: The commands defined in this module. ``flexarm sweep`` and ``flexarm compare`` are
+#: defined with their modules (flexarm.analysis.sweep, .compare), whose imports (the batch
+#: runner: multiprocessing, concurrent.futures, logging) cost ~50 ms: a command line naming
+#: one of these commands builds a parser without them (:func:`_parser`).
+_OWN_COMMANDS = frozenset({"presets", "reproduce", "simulate", "plot", "estimate", "design",
+                           "faults"})
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``flexarm`` parser; without the sweep and compare commands when ``command`` (the
+    command line's first word) is one of :data:`_OWN_COMMANDS` — so that ``flexarm
+    design`` does not import the batch machinery — and with every command otherwise
+    (``--help``, ``--version``, no command, an unknown one: the choices are all listed)."""
     parser = _Parser(prog="flexarm", description="Adaptive control of single-link flexible arms "
                      "(Feliu, Rattan & Brown, CMU-RI-TR-89-15).",
                      epilog="Quantities take their unit (133g, '0.2 lb', 0.5mrad, 1500ms): a bare "
@@ -806,10 +818,11 @@ def _parser() -> argparse.ArgumentParser:
     flt.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     flt.add_argument("--out", help="write the whole table to this .csv file")
     flt.set_defaults(func=_cmd_faults)
-    from .analysis.sweep import add_sweep_command
-    add_sweep_command(sub)
-    from .analysis.compare import add_compare_command
-    add_compare_command(sub)
+    if command not in _OWN_COMMANDS:
+        from .analysis.sweep import add_sweep_command
+        add_sweep_command(sub)
+        from .analysis.compare import add_compare_command
+        add_compare_command(sub)
     return parser
 
 
@@ -832,7 +845,7 @@ def _run(argv: list[str] | None) -> int:
     sweep_out = None
     try:
         argv = list(sys.argv[1:] if argv is None else argv)
-        args = _parser().parse_args(argv)
+        args = _parser(argv[0] if argv else None).parse_args(argv)
         args.argv = argv
         if args.command == "sweep" and getattr(args, "out", None):
             sweep_out = (Path(args.out), _signature(Path(args.out)))

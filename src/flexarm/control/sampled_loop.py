@@ -131,11 +131,11 @@ class GeneralSchemeLoop:
         self.base_update, self.hold = step(True), step(False)
         self.direction = np.zeros(size)         # e: the rows θmr enters
         self.direction[[ip, iw, ir]] = design.a0, 1.0, 1.0
-        power = np.eye(size)
+        power = None                            # H^{R-1} (None: R = 1, the identity)
         for _ in range(outer_ratio - 1):
-            power = self.hold @ power
-        self._base = power @ self.base_update
-        self._column = power @ self.direction
+            power = self.hold if power is None else self.hold @ power
+        self._base = self.base_update if power is None else power @ self.base_update
+        self._column = self.direction if power is None else power @ self.direction
         self._angles, self._k, self._io = angles, k, io
         self._outer_period = outer_ratio * T
         self._size = size
