@@ -4,7 +4,8 @@ goes, for the example beam (examples/distributed-beam.toml: 10 lumps), the same 
 
 - **command**: ``python -m flexarm.cli design ARM`` in a fresh interpreter, ``--repeat``
   times (after one untimed run that fills the caches: numba's, pint's), min / median /
-  max of the wall time, the load average before each (the 2 cores are shared);
+  max of the wall time, the load average before each (the 2 cores are shared), and the
+  child's CPU time (user + system: less sensitive to the other jobs than the wall time);
 - **split**: one fresh interpreter timing its own parts: ``import flexarm.cli``, the
   modules the design imports (python-control, scipy, numba, flexarm's), ``load_arm``
   (pint and its registry for an arm file), ``build_controller`` (its first call loads
@@ -16,6 +17,7 @@ goes, for the example beam (examples/distributed-beam.toml: 10 lumps), the same 
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -67,19 +69,22 @@ def main() -> None:
         arms = {"example beam (10 lumps)": EXAMPLE, f"example beam ({args.lumps} lumps)": many,
                 "two-mass preset": "two-mass"}
         print(f"`flexarm design ARM`, fresh interpreter, {args.repeat} runs after one untimed:")
-        print("| arm | min s | median s | max s | load average (1 min) |")
-        print("|---|---|---|---|---|")
+        print("| arm | min s | median s | max s | CPU s, min | load average (1 min) |")
+        print("|---|---|---|---|---|---|")
         for name, arm in arms.items():
             command = [sys.executable, "-m", "flexarm.cli", "design", arm]
             subprocess.run(command, env=env, capture_output=True, check=True)
-            times, loads = [], []
+            times, cpus, loads = [], [], []
             for _ in range(args.repeat):
                 loads.append(load())
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
                 start = time.perf_counter()
                 subprocess.run(command, env=env, capture_output=True, check=True)
                 times.append(time.perf_counter() - start)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             print(f"| {name} | {min(times):.2f} | {statistics.median(times):.2f} | "
-                  f"{max(times):.2f} | {min(loads):.2f}–{max(loads):.2f} |")
+                  f"{max(times):.2f} | {min(cpus):.2f} | {min(loads):.2f}–{max(loads):.2f} |")
         print()
         print("split, one fresh interpreter each (s):")
         for name, arm in arms.items():
