@@ -730,8 +730,8 @@ def _count_of_seeds(text: str) -> int:
 
 #: The commands defined in this module. ``flexarm sweep`` and ``flexarm compare`` are
 #: defined with their modules (flexarm.analysis.sweep, .compare), whose imports (the batch
-#: runner: multiprocessing, concurrent.futures, logging) cost ~50 ms: a command line naming
-#: one of these commands builds a parser without them (:func:`_parser`).
+#: runner: multiprocessing, concurrent.futures, logging) cost ~50 ms: a command line whose
+#: command is one of these gets a parser without those two (:func:`_parser`).
 _OWN_COMMANDS = frozenset({"presets", "reproduce", "simulate", "plot", "estimate", "design",
                            "faults"})
 
