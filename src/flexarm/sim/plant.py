@@ -52,6 +52,7 @@ from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from ..errors import SimulationError, describe
 from ..jit import inline, jit
@@ -72,6 +73,14 @@ _MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
 _MIN_JUMP_STEPS = 64
 #: Rows of an interval's check summed at once (:func:`_holding`).
 _CHECK_BLOCK = 64
+#: Largest ``ρ·h`` of an order-4 Taylor step (its local error ≈ (ρh)^5/120 ≈ 3e-9).
+_TAYLOR_RHO_H = 0.05
+#: Exact tables: check points (exact steps) per ``max_step`` of the interval.
+EXACT_CHECKS = 8
+#: Factor on :func:`_curvature`'s bound for the rounding of its eigendecomposition
+#: (residual at most :data:`_BEND_RESIDUAL`).
+_BEND_SAFETY = 1.01
+_BEND_RESIDUAL = 1e-8
 
 #: What the kernels know of a plant for sample intervals of ``period``. The step and
 #: interval maps (``t_*``, ``p_*``, ``pow_*``) are stored transposed and the check rows
@@ -81,10 +90,11 @@ PlantTables = namedtuple("PlantTables", [
     "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
     "composed", "p_slip", "q_slip", "cols_v", "rv", "p_stick", "cols_tau", "margin_v",
     "margin_tau", "t_slip", "s_slip", "t_stick", "pow_slip", "pow_q", "pow_stick",
-    "jump_margin_v"])
+    "jump_margin_v", "exact", "levels", "sub_slip", "sub_q", "sub_stick", "bend_slip_re",
+    "bend_slip_im", "bend_stick_re", "bend_stick_im", "bend_scale"])
 
 #: Scratch arrays of the plant kernels (allocated once per run).
-Work = namedtuple("Work", ["rows", "x1", "poly", "y", "acc"])
+Work = namedtuple("Work", ["rows", "x1", "poly", "y", "acc", "z"])
 
 
 @dataclass
@@ -397,11 +407,13 @@ def _affine(columns, x, vector, scale, y):
 
 
 @inline
-def _jump(pt, x, regime, torque, left, work):
+def _jump(pt, x, regime, torque, left, work, bound):
     """Steps (a power of two ≥ 2, at most ``left``, 0 if none) over which the regime holds
     at every step's end — checked with the interval's rows, which hold from any state
     because the plant is time-invariant — applied to ``x`` with their composed map: the
-    longest such power (the rows are checked once, up to the longest power that fits)."""
+    longest such power (the rows are checked once, up to the longest power that fits).
+    Exact tables (:func:`_exact_tables`) also need the regime to hold *between* the rows:
+    a margin of ``bound·h²/8`` (:func:`_curvature`), the start included."""
     level = pt.pow_slip.shape[0] - 1
     while level >= 1 and (1 << level) > left:
         level -= 1
@@ -415,10 +427,17 @@ def _jump(pt, x, regime, torque, left, work):
         for i in range(x.size):
             big = max(big, abs(x[i]))
         margin = min(pt.margin_v, pt.jump_margin_v * big)
+        if pt.exact:
+            margin = max(margin, bound * pt.h * pt.h / 8.0)
+            if d * x[1] <= margin:
+                return 0
         quiet = _holding(pt.cols_v, x, top, u, pt.rv, d, margin, work.acc)
     else:  # the torque at the run's start too: rows 0 … span
         u = 0.0
-        quiet = _holding(pt.cols_tau, x, top + 1, torque, pt.rv, 0, pt.cs - pt.margin_tau,
+        margin = pt.margin_tau
+        if pt.exact:
+            margin = max(margin, bound * pt.h * pt.h / 8.0)
+        quiet = _holding(pt.cols_tau, x, top + 1, torque, pt.rv, 0, pt.cs - margin,
                          work.acc) - 1
     while level >= 1 and (1 << level) > quiet:
         level -= 1
@@ -431,11 +450,109 @@ def _jump(pt, x, regime, torque, left, work):
     return 1 << level
 
 
+@inline
+def _curvature(pt, x, regime, current, work):
+    """Exact tables: a bound on ``|f''|`` from now on while the regime and the current
+    stay, ``f`` the checked quantity — the motor velocity (slip) or the drive torque
+    (stick).
+
+    ``z = x'`` obeys ``z' = F z`` (the input is constant), so ``f'' = r F e^{F s} z`` with
+    ``r`` the quantity's row; in the eigenvectors ``F = V Λ V⁻¹``
+    ``|f''(s)| ≤ Σ_j |(r V)_j λ_j| · |(V⁻¹ z)_j|`` for every ``s ≥ 0`` (no mode grows;
+    the tables' ``bend_scale`` covers a slightly unstable one over an interval, and
+    rounding). The rows ``(r V)_j λ_j (V⁻¹)_j`` are the tables' ``bend_*`` (real and
+    imaginary parts, one row per conjugate pair)."""
+    z = work.z
+    if regime[0] == 1:
+        f, g_re, g_im = pt.f_slip, pt.bend_slip_re, pt.bend_slip_im
+    else:
+        f, g_re, g_im = pt.f_stick, pt.bend_stick_re, pt.bend_stick_im
+    for i in range(x.size):
+        z[i] = _dot(f[i], x)
+    if regime[0] == 1:
+        z[1] += (pt.k * current - regime[1] * pt.cf) / pt.j
+    total = 0.0
+    for j in range(g_re.shape[0]):
+        re = _dot(g_re[j], z)
+        im = _dot(g_im[j], z)
+        total += math.sqrt(re * re + im * im)
+    return total * pt.bend_scale
+
+
+@inline
+def _held(pt, x, regime, torque, margin):
+    """Whether the regime holds at ``x`` with ``margin``: ``d·ωm > margin`` (slip) or
+    ``|τ| < cs − margin`` (stick)."""
+    if regime[0] == 1:
+        return regime[1] * x[1] > margin
+    return abs(torque + _dot(pt.drive, x)) < pt.cs - margin
+
+
 @jit
-def _stepwise(pt, x, regime, current, t0, events, counts, work):
+def _exact_step(pt, x, regime, current, t, events, counts, work, bound):
+    """Exact tables: one step of ``pt.h`` whose end (or start) did not pass the check,
+    with its friction events located.
+
+    The step is halved down to sub-steps of ``pt.h/2^L`` (``L = pt.levels``,
+    ``ρ·h/2^L ≤ 0.05``): a sub-step of length ``ℓ`` is taken with its exact map when
+    the regime holds at both its ends with the margin ``bound·ℓ²/8`` (then it holds
+    throughout: a function with ``|f''| ≤ M`` lies above the chord minus ``M ℓ²/8``),
+    and halved otherwise; the finest sub-steps are :func:`_substep`'s (the order-4
+    polynomial, valid there, and its :func:`first_root`). After each sub-step the next
+    one is the longest that starts there on the binary grid. ``bound``
+    (:func:`_curvature`) is recomputed after an event. Returns False after more than 8
+    transitions in the step."""
+    levels = pt.levels
+    if levels == 0:
+        return _substep(pt, x, regime, current, pt.h, t, events, counts, work, False)
+    x1 = work.x1
+    torque = pt.k * current
+    units = 1 << levels
+    fine = pt.h / units
+    first = counts[0]
+    pos = 0
+    level = 1
+    while pos < units:
+        if level == levels:
+            before = counts[0]
+            if not _substep(pt, x, regime, current, fine, t + pos * fine, events, counts,
+                            work, False):
+                return False
+            if counts[0] != before:
+                bound = _curvature(pt, x, regime, current, work)
+            pos += 1
+        else:
+            length = pt.h / (1 << level)
+            margin = bound * length * length / 8.0
+            quiet = _held(pt, x, regime, torque, margin)
+            if quiet:
+                if regime[0] == 1:
+                    _product(pt.sub_slip[level - 1], x, x1)
+                    u = (torque - regime[1] * pt.cf) / pt.j
+                    for i in range(x.size):
+                        x1[i] += pt.sub_q[level - 1, i] * u
+                else:
+                    _product(pt.sub_stick[level - 1], x, x1)
+                quiet = _held(pt, x1, regime, torque, margin)
+            if not quiet:
+                level += 1
+                continue
+            for i in range(x.size):
+                x[i] = x1[i]
+            pos += 1 << (levels - level)
+        while level > 1 and pos % (1 << (levels - level + 1)) == 0:
+            level -= 1
+        if counts[0] - first > 8:
+            return False
+    return True
+
+
+@jit
+def _stepwise(pt, x, regime, current, t0, events, counts, work, bound):
     """The interval's ``pt.steps`` steps: runs of quiet steps (no event at their ends)
     jumped over with composed maps of ``2^b`` steps, a step with an event integrated by
-    :func:`_substep`, the others by the step's affine map."""
+    :func:`_substep` (exact tables: :func:`_exact_step`, ``bound`` the
+    :func:`_curvature` at ``x``), the others by the step's affine map."""
     t = t0
     size = x.size
     x1 = work.x1
@@ -443,14 +560,25 @@ def _stepwise(pt, x, regime, current, t0, events, counts, work):
     k = 0
     while k < pt.steps:
         if pt.composed:
-            span = _jump(pt, x, regime, torque, pt.steps - k, work)
+            span = _jump(pt, x, regime, torque, pt.steps - k, work, bound)
             if span:
                 k += span
                 t += span * pt.h
                 continue
         k += 1
         quiet = False
-        if regime[0] == 1:
+        if pt.exact:
+            margin = bound * pt.h * pt.h / 8.0
+            if _held(pt, x, regime, torque, margin):
+                if regime[0] == 1:
+                    u = (torque - regime[1] * pt.cf) / pt.j
+                    _product(pt.t_slip, x, x1)
+                    for i in range(size):
+                        x1[i] += pt.s_slip[i] * u
+                else:
+                    _product(pt.t_stick, x, x1)
+                quiet = _held(pt, x1, regime, torque, margin)
+        elif regime[0] == 1:
             u = (torque - regime[1] * pt.cf) / pt.j
             _product(pt.t_slip, x, x1)
             for i in range(size):
@@ -462,6 +590,10 @@ def _stepwise(pt, x, regime, current, t0, events, counts, work):
         if quiet:
             for i in range(size):
                 x[i] = x1[i]
+        elif pt.exact:
+            if not _exact_step(pt, x, regime, current, t, events, counts, work, bound):
+                return False
+            bound = _curvature(pt, x, regime, current, work)
         elif not _substep(pt, x, regime, current, pt.h, t, events, counts, work, True):
             return False
         t += pt.h
@@ -477,19 +609,28 @@ def advance(pt, x, regime, current, t0, events, counts, work):
     ``(time, code)``, codes of :data:`EVENT_KINDS`; ``counts[0]`` their number, which may
     exceed the buffer). Returns False after more than 8 transitions in one step."""
     current = min(max(current, -pt.limit), pt.limit)
+    bound = _curvature(pt, x, regime, current, work) if pt.exact else 0.0
     if pt.composed:
         if regime[0] == 1:
             d = regime[1]
             u = (pt.k * current - d * pt.cf) / pt.j
-            if _holding(pt.cols_v, x, pt.steps, u, pt.rv, d, pt.margin_v,
-                        work.acc) == pt.steps:
+            margin = pt.margin_v
+            if pt.exact:
+                margin = max(margin, bound * pt.h * pt.h / 8.0)
+            if ((not pt.exact or d * x[1] > margin)
+                    and _holding(pt.cols_v, x, pt.steps, u, pt.rv, d, margin,
+                                 work.acc) == pt.steps):
                 _affine(pt.p_slip, x, pt.q_slip, u, work.y)
                 return True
-        elif _holding(pt.cols_tau, x, pt.steps + 1, pt.k * current, pt.rv, 0,
-                      pt.cs - pt.margin_tau, work.acc) == pt.steps + 1:
-            _affine(pt.p_stick, x, pt.q_slip, 0.0, work.y)
-            return True
-    return _stepwise(pt, x, regime, current, t0, events, counts, work)
+        else:
+            margin = pt.margin_tau
+            if pt.exact:
+                margin = max(margin, bound * pt.h * pt.h / 8.0)
+            if _holding(pt.cols_tau, x, pt.steps + 1, pt.k * current, pt.rv, 0,
+                        pt.cs - margin, work.acc) == pt.steps + 1:
+                _affine(pt.p_stick, x, pt.q_slip, 0.0, work.y)
+                return True
+    return _stepwise(pt, x, regime, current, t0, events, counts, work, bound)
 
 
 @jit
@@ -511,7 +652,7 @@ def advance_by(pt, x, regime, current, duration, t0, events, counts, work):
 def work_arrays(size):
     """Scratch arrays of the plant kernels for a state of ``size``."""
     return Work(np.empty((5, size)), np.empty(size), np.empty(5), np.empty(size),
-                np.empty(_CHECK_BLOCK))
+                np.empty(_CHECK_BLOCK), np.empty(size))
 
 
 # ---------------------------------------------------------------------------------------
@@ -563,16 +704,86 @@ def _compose(t_slip, s, t_stick, drive, steps):
     return p, q, rows_v, rv, p_stick, rows_tau, pow_slip, pow_q, pow_stick
 
 
-def plant_tables(plant: "Plant", period: float) -> PlantTables:
-    """The kernels' description of ``plant`` for sample intervals of ``period`` [s]."""
+def _exact_maps(f, h, slip):
+    """``e^{F h}`` and (``slip``) the input's column ``∫₀ʰ e^{F s} ds · e₁`` of one exact
+    step, from the exponential of the augmented ``[[F h, e₁ h], [0, 0]]``; a stuck step
+    keeps ``θm`` and ``ωm`` (rows 0 and 1 of the identity, as the Taylor map's)."""
+    size = f.shape[0]
+    big = np.zeros((size + 1, size + 1))
+    big[:size, :size] = f * h
+    big[1, size] = h if slip else 0.0
+    e = scipy.linalg.expm(big)
+    t, s = e[:size, :size].copy(), e[:size, size].copy()
+    if not slip:
+        t[:2] = np.eye(size)[:2]
+    return t, s
+
+
+def _bend_rows(f, row, first):
+    """The rows of :func:`_curvature`'s bound for the quantity ``row·x`` of the plant
+    ``x' = F x`` restricted to ``x[first:]`` (the beam alone while the motor sticks):
+    ``(re, im, growth, error)`` with ``re + i·im`` the rows ``|(r V)_j λ_j| (V⁻¹)_j``
+    (one per conjugate pair, doubled), ``growth`` the largest ``Re λ`` (≤ 0 but for
+    rounding) and ``error`` the relative residual of the eigendecomposition."""
+    size = f.shape[0]
+    block = f[first:, first:]
+    lam, v = np.linalg.eig(block)
+    w = np.linalg.inv(v)
+    error = max(float(np.abs(v @ np.diag(lam) @ w - block).max() / np.abs(block).max()),
+                float(np.abs(v @ w - np.eye(block.shape[0])).max()))
+    weight = np.abs((row[first:] @ v) * lam)
+    keep = lam.imag >= 0.0
+    weight = np.where(lam.imag > 0.0, 2.0 * weight, weight)[keep]
+    rows = np.zeros((int(keep.sum()), size), dtype=complex)
+    rows[:, first:] = weight[:, None] * w[keep]
+    return (np.ascontiguousarray(rows.real), np.ascontiguousarray(rows.imag),
+            float(lam.real.max()), error)
+
+
+def _interval_maps(plant: "Plant", period: float):
+    """``(steps, h, t_slip, s, t_stick)``: the interval's step maps — the order-4 Taylor
+    step of :meth:`Plant.steps_per`, or (``plant.exact``) the exact step of
+    ``period / (EXACT_CHECKS · ⌈period / max_step⌉)``."""
+    f_stick, f_slip = plant._f
+    if plant.exact:
+        steps = EXACT_CHECKS * max(1, math.ceil(period / plant.requested_step - 1e-9))
+        h = period / steps
+        t_slip, s = _exact_maps(f_slip, h, True)
+        t_stick, _ = _exact_maps(f_stick, h, False)
+        return steps, h, t_slip, s, t_stick
     steps = plant.steps_per(period)
     h = period / steps
+    t_slip, s_slip = _taylor_maps(f_slip, h)
+    t_stick, _ = _taylor_maps(f_stick, h)
+    return steps, h, t_slip, np.ascontiguousarray(s_slip[:, 1]), t_stick
+
+
+def _sub_steps(plant: "Plant", h: float):
+    """Exact tables: ``(levels, sub_slip, sub_q, sub_stick)``, the exact maps of
+    ``h/2^k`` (``k = 1 … levels``, stored transposed), ``levels`` the fewest halvings
+    that bring ``ρ·h/2^levels`` to at most 0.05 (:func:`_exact_step`'s finest sub-step,
+    where the order-4 polynomial is valid)."""
+    levels = 0
+    while plant.spectral_radius * h / (1 << levels) > _TAYLOR_RHO_H:
+        levels += 1
+    size = 2 * plant.n + 2
+    count = max(levels, 1)
+    sub_slip, sub_stick = np.zeros((count, size, size)), np.zeros((count, size, size))
+    sub_q = np.zeros((count, size))
+    f_stick, f_slip = plant._f
+    for k in range(1, levels + 1):
+        t, q = _exact_maps(f_slip, h / (1 << k), True)
+        sub_slip[k - 1], sub_q[k - 1] = t.T, q
+        sub_stick[k - 1] = _exact_maps(f_stick, h / (1 << k), False)[0].T
+    return levels, sub_slip, sub_q, sub_stick
+
+
+def plant_tables(plant: "Plant", period: float) -> PlantTables:
+    """The kernels' description of ``plant`` for sample intervals of ``period`` [s]."""
+    steps, h, t_slip, s, t_stick = _interval_maps(plant, period)
     size = 2 * plant.n + 2
     f_stick, f_slip = (np.ascontiguousarray(m) for m in plant._f)
     composed = steps * size <= _MAX_COMPOSED
-    t_slip, s_slip = _taylor_maps(f_slip, h)
-    t_stick, _ = _taylor_maps(f_stick, h)
-    s = np.ascontiguousarray(s_slip[:, 1])
     drive = np.ascontiguousarray(plant._drive)
     if composed:
         p, q, rows_v, rv, p_st, rows_tau, pow_slip, pow_q, pow_stick = _compose(
@@ -582,15 +793,25 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
         cols_v, cols_tau = np.ascontiguousarray(rows_v.T), np.ascontiguousarray(rows_tau.T)
         # the rounding of a row's value (and of the maps composed over the interval),
         # bounded by 8·m·ε·(|r_k|₁ + |rv_k|) per unit of max(|x|, |u|)
-        jump_margin_v = 8.0 * steps * np.finfo(float).eps * float(
-            np.max(np.abs(rows_v).sum(axis=1) + np.abs(rv)))
+        row_size = float(np.max(np.abs(rows_v).sum(axis=1) + np.abs(rv)))
+        jump_margin_v = 8.0 * steps * np.finfo(float).eps * row_size
     else:
-        jump_margin_v = 0.0
+        jump_margin_v = row_size = 0.0
         p = cols_v = cols_tau = p_st = np.zeros((1, 1))
         q, rv = np.zeros(1), np.zeros(1)
         pow_slip = pow_stick = np.zeros((1, 1, 1))
         pow_q = np.zeros((1, 1))
-    scale = max(1.0, float(np.max(np.abs(f_slip))))
+    if plant.exact:   # the interval check's rounding guard, from its rows' size
+        margin_v = 1e-12 * max(1.0, row_size)
+        levels, sub_slip, sub_q, sub_stick = _sub_steps(plant, h)
+        bend = plant._bend
+        bend_scale = _BEND_SAFETY * math.exp(max(bend[4], 0.0) * period)
+    else:
+        margin_v = 1e-9 * max(1.0, float(np.max(np.abs(f_slip)))) * 1e-3
+        levels, sub_slip, sub_stick, sub_q = 0, np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), \
+            np.zeros((1, 1))
+        bend = (np.zeros((0, size)),) * 4 + (0.0,)
+        bend_scale = 0.0
     # every map stored transposed, for the column-wise products (_product)
     t_slip, t_stick, p, p_st = (np.ascontiguousarray(m.T) for m in (t_slip, t_stick, p, p_st))
     pow_slip, pow_stick = (np.ascontiguousarray(m.transpose(0, 2, 1))
@@ -600,10 +821,13 @@ def plant_tables(plant: "Plant", period: float) -> PlantTables:
         k=float(plant._k), j=float(plant._j), cf=float(plant._cf), cs=float(plant._cs),
         limit=float(plant._limit), steps=int(steps), h=float(h), max_step=float(plant.max_step),
         composed=bool(composed), p_slip=p, q_slip=q, cols_v=cols_v, rv=rv,
-        p_stick=p_st, cols_tau=cols_tau, margin_v=1e-9 * scale * 1e-3,
-        margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip, s_slip=s,
-        t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q, pow_stick=pow_stick,
-        jump_margin_v=jump_margin_v)
+        p_stick=p_st, cols_tau=cols_tau, margin_v=margin_v,
+        margin_tau=1e-9 * max(float(plant._cs), 1e-12), t_slip=t_slip,
+        s_slip=np.ascontiguousarray(s), t_stick=t_stick, pow_slip=pow_slip, pow_q=pow_q,
+        pow_stick=pow_stick, jump_margin_v=jump_margin_v, exact=bool(plant.exact),
+        levels=int(levels), sub_slip=sub_slip, sub_q=sub_q, sub_stick=sub_stick,
+        bend_slip_re=bend[0], bend_slip_im=bend[1], bend_stick_re=bend[2],
+        bend_stick_im=bend[3], bend_scale=float(bend_scale))
 
 
 class Plant:
@@ -619,11 +843,14 @@ class Plant:
         stiff arms (long distributed beams) stay accurate.
     """
 
-    def __init__(self, arm: Arm, *, max_step: float = 2.5e-4) -> None:
+    def __init__(self, arm: Arm, *, max_step: float = 2.5e-4, exact: bool | None = None) -> None:
         if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
             raise SimulationError(f"max_step: expected a positive time in s, got {describe(max_step)}")
+        if exact not in (None, True, False):
+            raise SimulationError(f"exact: expected None, True or False, got {describe(exact)}")
         self.arm = arm
         self.max_step = float(max_step)
+        self.requested_step = float(max_step)
         n = arm.n
         self.n = n
         motor, beam = arm.motor, arm.beam
@@ -648,7 +875,23 @@ class Plant:
         radius = max(float(np.max(np.abs(np.linalg.eigvals(m)))) for m in self._f)
         self.spectral_radius = radius
         if radius > 0:
-            self.max_step = min(self.max_step, 0.05 / radius)
+            self.max_step = min(self.max_step, _TAYLOR_RHO_H / radius)
+        #: Whether the step is bounded by the fastest mode rather than by ``max_step``.
+        self.stiff = self.max_step < self.requested_step
+        self.exact = self.stiff if exact is None else exact
+        self._bend = None
+        if self.exact:
+            slip = _bend_rows(f, np.eye(2 * n + 2)[1], 0)
+            stick = _bend_rows(f_stick, c, 2)
+            if max(slip[3], stick[3]) > _BEND_RESIDUAL:
+                if exact:
+                    raise SimulationError(
+                        f"exact: arm {arm.name!r}: its plant matrix is not diagonalisable to "
+                        f"{_BEND_RESIDUAL:g} (residual {max(slip[3], stick[3]):.3g}); "
+                        "expected exact=None or False for it")
+                self.exact = False
+            else:
+                self._bend = (slip[0], slip[1], stick[0], stick[1], max(slip[2], stick[2]))
         self._tables: dict[float, PlantTables] = {}
         self._work = None
 
