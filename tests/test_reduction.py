@@ -13,6 +13,9 @@ from flexarm.control.feedback import lqr_design
 from flexarm.errors import DesignError, ModelError
 from flexarm.model.geometry import lumped_distributed_beam
 from flexarm.model.reduction import reduce_arm
+from plant_runs import assert_same_run as _assert_same_run
+from plant_runs import example_beam_file
+from plant_runs import run_with_tables as _with_tables
 
 EXAMPLE = "examples/distributed-beam.toml"
 L, EI, RHO, TIP = 0.5, 0.1, 0.12, 0.054
@@ -218,50 +221,26 @@ def test_run_log_of_a_reduced_design_holds_what_its_sensors_measured(tmp_path):
     assert sum(c.startswith("true_mass") for c in columns) == 10
 
 
-def _with_tables(monkeypatch, arm, duration, **changes):
-    """The nominal run of ``arm`` with ideal sensors, the plant's tables changed by
-    ``changes`` (e.g. ``composed=False``: single steps everywhere)."""
-    import flexarm.sim.plant as plant
-    from flexarm.sim import Sensors
-
-    ctrl = flexarm.build_controller(arm, "nominal")
-    with monkeypatch.context() as patch:
-        if changes:
-            tables = plant.Plant.tables
-            patch.setattr(plant.Plant, "tables",
-                          lambda self, period: tables(self, period)._replace(**changes))
-        return flexarm.simulate(arm, ctrl, duration=duration, sensors=Sensors.ideal())
-
-
-def _assert_same_run(fast, slow, tolerance, events):
-    assert len(fast.events) == len(slow.events) > events
-    assert [kind for _, kind in fast.events] == [kind for _, kind in slow.events]
-    assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events], atol=tolerance)
-    assert_allclose(fast.mass_angles, slow.mass_angles, atol=tolerance)
-
-
-@pytest.mark.parametrize("preset", [EXAMPLE])
-def test_jumps_over_quiet_steps_change_nothing_but_rounding(preset, monkeypatch):
-    """On a stiff arm (147 steps per sample) the stepwise intervals (those with friction
-    events) jump over runs of quiet steps with composed maps of 2^b steps: against single
-    steps everywhere (the composed tables switched off), the same events and the same
-    trajectory to 1e-12 rad."""
-    assert plant_steps(preset) >= 64
-    arm = flexarm.load_arm(preset)
-    _assert_same_run(_with_tables(monkeypatch, arm, 3.0),
-                     _with_tables(monkeypatch, arm, 3.0, composed=False), 1e-12, 50)
+@pytest.mark.parametrize("exact", [False, True])
+def test_jumps_over_quiet_steps_change_nothing_but_rounding(exact, monkeypatch):
+    """On a stiff arm (147 Taylor steps per sample; 96 exact steps) the stepwise
+    intervals (those with friction events) jump over runs of quiet steps with composed
+    maps of 2^b steps: against single steps everywhere (the composed tables switched
+    off), the same events and the same trajectory to 1e-12 rad."""
+    assert plant_steps(EXAMPLE, exact) == (96 if exact else 147)
+    arm = flexarm.load_arm(EXAMPLE)
+    _assert_same_run(_with_tables(monkeypatch, arm, 3.0, exact),
+                     _with_tables(monkeypatch, arm, 3.0, exact, composed=False), 1e-12, 50)
 
 
 @pytest.mark.slow
 def test_a_40_lump_beam_jumps_to_its_stops_as_single_steps_do(tmp_path, monkeypatch):
-    """The example beam in 40 lumps (2422 steps per sample): the jumps, with their
+    """The example beam in 40 lumps (2422 Taylor steps per sample): the jumps, with their
     rounding-bound velocity margin, go up to each stop of a slowly slipping motor; against
     single steps everywhere the same events (to 1e-8 s) and trajectory (to 1e-8 rad)."""
-    path = tmp_path / "beam40.toml"
-    with open(EXAMPLE, encoding="utf-8") as handle:
-        path.write_text(handle.read().replace("lumps = 10", "lumps = 40"))
-    assert plant_steps(str(path)) == 2422
-    arm = flexarm.load_arm(str(path))
+    path = example_beam_file(tmp_path, 40)
+    assert plant_steps(path, False) == 2422
+    arm = flexarm.load_arm(path)
     slow = _with_tables(monkeypatch, arm, 1.4, composed=False)
     _assert_same_run(_with_tables(monkeypatch, arm, 1.4), slow, 1e-8, 10)
     # the comparison sees jumps that ignore the velocity (a margin of -inf): stops missed
@@ -270,9 +249,9 @@ def test_a_40_lump_beam_jumps_to_its_stops_as_single_steps_do(tmp_path, monkeypa
                          1e-8, 10)
 
 
-def plant_steps(preset) -> int:
+def plant_steps(preset, exact) -> int:
     from flexarm.sim.plant import Plant
-    return Plant(flexarm.load_arm(preset)).tables(0.003).steps
+    return Plant(flexarm.load_arm(preset), exact=exact).tables(0.003).steps
 
 
 def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
