@@ -43,6 +43,30 @@ Speed (issue 12): the checks and the step maps are summed column by column
 order of a dot product — the same bits as row by row. A 40-lump beam (2422 steps per
 3 ms sample), 5.9 s simulated with 787 friction events: 0.8 s of CPU before, 0.3 s
 after (benchmarks/distributed_beam.md).
+
+Stiff arms (issue 12): where the Taylor step is bounded by ``0.05/ρ`` rather than by
+``max_step`` (``Plant.stiff``; the lumped distributed beams, not the paper's arms, whose
+path above is untouched to the bit), the steps are *exact* instead
+(``Plant(exact=None)``, the default, picks them; :func:`_interval_maps` and
+:func:`_sub_steps`, the ``exact`` fields of :class:`PlantTables`): the step map of
+``h = period/m`` is ``e^{F h}``, with the input column from the exponential of the
+augmented ``[[F, e₁], [0, 0]]`` (scipy), and
+``m = EXACT_CHECKS·⌈period/max_step⌉`` (96 per 3 ms sample), or the Taylor steps'
+number if fewer — whatever ρ, so the steps no longer grow like ``n²``. The interval
+maps, their check rows and the jumps are built from these maps as above (and are now
+exact). Between its check points the regime is guaranteed by a margin: with ``M`` a
+bound on ``|f''|`` of the checked quantity ``f`` (motor velocity while slipping, drive
+torque while stuck) from the current state on (:func:`_curvature`, from the plant's
+eigenvectors: no mode grows), ``f`` stays above the chord between two points ``ℓ``
+apart minus ``M ℓ²/8``, so checking ``f > M ℓ²/8`` at both ends excludes a double zero
+crossing (a velocity dip, a torque burst) between them (about 1e-5 rad/s for
+``ℓ = h``; the bound is 2–7 times the largest ``|f''|`` in practice). A step that fails
+its check (:func:`_exact_step`) is halved, with precomputed exact maps of ``h/2^k``,
+down to ``ρ·h/2^L ≤ 0.05`` where the order-4 polynomial is valid and
+:func:`_substep` locates the event with :func:`first_root` as before. The 100-lump
+example beam, 5.9 s simulated: 173 s of CPU before, 0.9 s after; 40 lumps 0.23–0.35 s
+before, 0.12 s after (benchmarks/distributed_beam.md). Jittered sample intervals
+(:func:`advance_by`) keep Taylor steps of at most ``0.05/ρ`` (slow on stiff arms).
 """
 
 from __future__ import annotations
@@ -64,6 +88,10 @@ __all__ = ["Plant", "PlantState", "PlantTables", "STICK", "SLIP", "EVENT_KINDS",
 STICK = 0
 SLIP = 1
 MAX_STEPS_PER_INTERVAL = 20_000
+#: The same limit on the finest sub-steps' number per interval of the exact tables
+#: (:func:`_exact_step`: ρ·h ≤ 0.05), which cost little more than the 96 exact steps: a
+#: 200-lump example beam has 60,700, the single-mass arm with a 1e-9 g tip 92,000.
+MAX_FINE_STEPS_PER_INTERVAL = 80_000
 #: Friction events as logged by the kernels (code 0, 1, 2).
 EVENT_KINDS = ("stick", "slip+", "slip-")
 _MAX_COMPOSED = 2_000_000  # rows × states of the composed-interval tables
@@ -412,7 +440,7 @@ def _jump(pt, x, regime, torque, left, work, bound):
     at every step's end — checked with the interval's rows, which hold from any state
     because the plant is time-invariant — applied to ``x`` with their composed map: the
     longest such power (the rows are checked once, up to the longest power that fits).
-    Exact tables (:func:`_exact_tables`) also need the regime to hold *between* the rows:
+    Exact tables (``pt.exact``) also need the regime to hold *between* the rows:
     a margin of ``bound·h²/8`` (:func:`_curvature`), the start included."""
     level = pt.pow_slip.shape[0] - 1
     while level >= 1 and (1 << level) > left:
@@ -743,10 +771,12 @@ def _bend_rows(f, row, first):
 def _interval_maps(plant: "Plant", period: float):
     """``(steps, h, t_slip, s, t_stick)``: the interval's step maps — the order-4 Taylor
     step of :meth:`Plant.steps_per`, or (``plant.exact``) the exact step of
-    ``period / (EXACT_CHECKS · ⌈period / max_step⌉)``."""
+    ``period / m``, ``m = EXACT_CHECKS · ⌈period / max_step⌉`` or the Taylor steps'
+    number if fewer (never more check points than the Taylor steps have)."""
     f_stick, f_slip = plant._f
     if plant.exact:
-        steps = EXACT_CHECKS * max(1, math.ceil(period / plant.requested_step - 1e-9))
+        steps = min(EXACT_CHECKS * max(1, math.ceil(period / plant.requested_step - 1e-9)),
+                    plant.steps_per(period, limit=MAX_FINE_STEPS_PER_INTERVAL))
         h = period / steps
         t_slip, s = _exact_maps(f_slip, h, True)
         t_stick, _ = _exact_maps(f_stick, h, False)
@@ -841,6 +871,13 @@ class Plant:
         Largest integration step [s]; each sample interval is split into equal steps
         no longer than this, nor than ``0.05/ρ(F)`` (``ρ`` the plant's fastest rate), so
         stiff arms (long distributed beams) stay accurate.
+    exact
+        ``True``: exact step maps ``e^{F h}``, ``EXACT_CHECKS`` per ``max_step``, events
+        located on halved sub-steps (module docstring); ``False``: order-4 Taylor steps
+        of at most ``0.05/ρ``; ``None`` (default): exact for a stiff arm (``0.05/ρ <
+        max_step``), Taylor otherwise — and Taylor too if the plant matrix is not
+        diagonalisable to 1e-8 (the margin between check points needs its eigenvectors;
+        ``True`` then raises).
     """
 
     def __init__(self, arm: Arm, *, max_step: float = 2.5e-4, exact: bool | None = None) -> None:
@@ -900,14 +937,15 @@ class Plant:
         (:meth:`flexarm.model.Arm.plant_matrices`)."""
         return self._f[SLIP].copy(), self._g.copy()
 
-    def steps_per(self, duration: float) -> int:
-        """Integration steps in an interval of ``duration`` [s]."""
+    def steps_per(self, duration: float, limit: int = MAX_STEPS_PER_INTERVAL) -> int:
+        """Order-4 Taylor steps (of at most ``max_step`` and ``0.05/ρ``) in an interval
+        of ``duration`` [s]; more than ``limit`` is refused."""
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
-        if steps > MAX_STEPS_PER_INTERVAL:
+        if steps > limit:
             raise SimulationError(
                 f"arm {self.arm.name!r}: its fastest mode ({self.spectral_radius:.3g} rad/s) needs "
                 f"{steps} integration steps per {duration * 1e3:g} ms sample, more than "
-                f"{MAX_STEPS_PER_INTERVAL}; expected a physically plausible arm (check tiny "
+                f"{limit}; expected a physically plausible arm (check tiny "
                 "masses or very many lumps)")
         return steps
 
