@@ -324,7 +324,7 @@ def test_the_move_starts_from_rest():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("lumps", [10, 40])
+@pytest.mark.parametrize("lumps", [10, 40, 100])
 def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
     """Issue 12 targets at 18, 54, 162 g, sensors at 0.25 m and the tip, 0.5 % damping,
     5 s hold: stable (the tip within 1 mrad of the target over the last second), the
@@ -333,8 +333,9 @@ def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
     to the estimate's error; measured 0.98-1.10x): the target "within 2x of the
     controller designed for the true tip mass" is not met (measured 4.8-5.1x at 10
     lumps): the open-loop feedforward of this beam doubles its RMS error per 2 % of
-    tip-mass error, and the estimate is 4-9 % low (docs/distributed-beams.md). 100 lumps
-    is left out: its simulation takes minutes."""
+    tip-mass error, and the estimate is 4-9 % low (docs/distributed-beams.md). 100 lumps:
+    about 4 s per adaptive run with the exact steps of stiff arms (173 s of CPU per 5.9 s
+    before)."""
     from flexarm.analysis.metrics import phase_rms_tip_error
 
     arm = example_beam(lumps)

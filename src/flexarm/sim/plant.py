@@ -113,7 +113,9 @@ _BEND_RESIDUAL = 1e-8
 #: What the kernels know of a plant for sample intervals of ``period``. The step and
 #: interval maps (``t_*``, ``p_*``, ``pow_*``) are stored transposed and the check rows
 #: as columns (``cols_*``), for the column-wise products of :func:`_product` and
-#: :func:`_holding`.
+#: :func:`_holding`. Exact tables (``exact``): ``t_*``/``s_slip`` are exact step maps,
+#: ``sub_*`` the exact maps of ``h/2^k`` (``k = 1 … levels``) of :func:`_exact_step`,
+#: ``bend_*`` and ``bend_scale`` :func:`_curvature`'s rows (empty on the Taylor path).
 PlantTables = namedtuple("PlantTables", [
     "f_stick", "f_slip", "drive", "k", "j", "cf", "cs", "limit", "steps", "h", "max_step",
     "composed", "p_slip", "q_slip", "cols_v", "rv", "p_stick", "cols_tau", "margin_v",
