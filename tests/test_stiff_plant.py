@@ -9,6 +9,8 @@ arm (scipy's matrix exponential) 1e-9 rad.
 """
 
 import dataclasses
+import functools
+import importlib
 
 import numpy as np
 import pytest
@@ -122,6 +124,25 @@ def test_exact_steps_give_the_taylor_steps_run(beams, lumps, duration, monkeypat
                             q_slip=Plant(arm).tables(0.003).q_slip * (1 + 1e-6))
     with pytest.raises(AssertionError):
         assert_same_run(wrong, taylor, 1e-8, 20, rtol=0)
+
+
+def test_exact_steps_on_a_paper_arm_give_its_taylor_steps_run(monkeypatch):
+    """``exact=True`` on the two-mass arm (12 exact steps of 0.25 ms, no halving: ρ·h ≤
+    0.05 already), an adaptive run with friction events at 142 g: the Taylor run's events
+    (measured: to 1.1e-8 s), trajectory (1.2e-10 rad) and estimate (3e-12 kg)."""
+    simulate = importlib.import_module("flexarm.sim.simulate")  # the module
+    arm = flexarm.load_arm("two-mass")
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    runs = []
+    for exact in (False, True):
+        with monkeypatch.context() as patch:
+            patch.setattr(simulate, "Plant", functools.partial(Plant, exact=exact))
+            runs.append(flexarm.simulate(arm.with_tip_mass(0.142), ctrl, seed=3,
+                                         sensors=Sensors.ideal()))
+    taylor, exact = runs
+    assert Plant(arm, exact=True).tables(0.003).steps == 12
+    assert_same_run(exact, taylor, 1e-9, 50, event_tolerance=1e-7, rtol=0)
+    assert abs(exact.payload_estimate - taylor.payload_estimate) < 1e-10
 
 
 def _ringing_slip(arm, frequency):

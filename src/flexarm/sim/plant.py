@@ -63,7 +63,9 @@ crossing (a velocity dip, a torque burst) between them (about 1e-5 rad/s for
 ``ℓ = h``; the bound is 2–7 times the largest ``|f''|`` in practice). A step that fails
 its check (:func:`_exact_step`) is halved, with precomputed exact maps of ``h/2^k``,
 down to ``ρ·h/2^L ≤ 0.05`` where the order-4 polynomial is valid and
-:func:`_substep` locates the event with :func:`first_root` as before. The 100-lump
+:func:`_substep` locates the event with :func:`first_root` as before (there, as on
+the Taylor path, only a sub-step's end is checked: a dip within it, at most ``M ℓ²/8``
+deep — about 1e-10 rad/s at 100 lumps — is not looked for). The 100-lump
 example beam, 5.9 s simulated: 173 s of CPU before, 0.9 s after; 40 lumps 0.23–0.35 s
 before, 0.12 s after (benchmarks/distributed_beam.md). Jittered sample intervals
 (:func:`advance_by`) keep Taylor steps of at most ``0.05/ρ`` (slow on stiff arms).
