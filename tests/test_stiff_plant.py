@@ -51,14 +51,25 @@ def beams(tmp_path_factory):
 
 
 def test_only_stiff_arms_take_the_exact_path(beams):
-    """The paper's arms (12 Taylor steps of 0.25 ms per 3 ms sample) keep the Taylor
-    steps; an arm whose Taylor step would be bounded by 0.05/ρ gets 96 exact steps (8
-    per 0.25 ms) and halvings down to ρ·h ≤ 0.05 for its events."""
+    """The paper's arms (12 Taylor steps of 0.25 ms per 3 ms sample) and a mildly stiff
+    one (16 Taylor steps of 0.05/ρ) keep the Taylor steps; an arm whose Taylor steps
+    would outnumber the exact ones (0.05/ρ below max_step/8) gets 96 exact steps (8 per
+    0.25 ms) and halvings down to ρ·h ≤ 0.05 for its events. Asked for, exact steps are
+    never more than the Taylor ones."""
+    from flexarm.model.geometry import lumped_distributed_beam
+    from flexarm.model.presets import paper_motor
+
     for name in ("single-mass", "two-mass"):
         plant = Plant(flexarm.load_arm(name))
         assert not plant.stiff and not plant.exact
         tables = plant.tables(0.003)
         assert not tables.exact and tables.steps == 12 and tables.levels == 0
+    beam, _ = lumped_distributed_beam(1.0, 2.3625, 0.1, 0.054, 3)
+    chain = flexarm.Arm("3-lump chain", beam, paper_motor())
+    plant = Plant(chain)
+    assert not plant.stiff and not plant.exact and plant.tables(0.003).steps == 16
+    tables = Plant(chain, exact=True).tables(0.003)
+    assert tables.exact and tables.steps == 16 and tables.levels == 0
     for lumps, levels in ((10, 1), (40, 5), (100, 8)):
         plant = Plant(beams[lumps])
         assert plant.stiff and plant.exact

@@ -44,15 +44,16 @@ order of a dot product — the same bits as row by row. A 40-lump beam (2422 ste
 3 ms sample), 5.9 s simulated with 787 friction events: 0.8 s of CPU before, 0.3 s
 after (benchmarks/distributed_beam.md).
 
-Stiff arms (issue 12): where the Taylor step is bounded by ``0.05/ρ`` rather than by
-``max_step`` (``Plant.stiff``; the lumped distributed beams, not the paper's arms, whose
-path above is untouched to the bit), the steps are *exact* instead
+Stiff arms (issue 12): where the Taylor step ``0.05/ρ`` is shorter than
+``max_step/EXACT_CHECKS`` (``Plant.stiff``: more Taylor steps than the exact path's, the
+lumped distributed beams from about 10 lumps; not the paper's arms, whose path above is
+untouched to the bit, nor mildly stiff ones), the steps are *exact* instead
 (``Plant(exact=None)``, the default, picks them; :func:`_interval_maps` and
 :func:`_sub_steps`, the ``exact`` fields of :class:`PlantTables`): the step map of
 ``h = period/m`` is ``e^{F h}``, with the input column from the exponential of the
 augmented ``[[F, e₁], [0, 0]]`` (scipy), and
-``m = EXACT_CHECKS·⌈period/max_step⌉`` (96 per 3 ms sample), or the Taylor steps'
-number if fewer — whatever ρ, so the steps no longer grow like ``n²``. The interval
+``m = EXACT_CHECKS·⌈period/max_step⌉`` (96 per 3 ms sample; the Taylor steps' number
+if fewer, with ``exact=True`` on a mildly stiff arm) — whatever ρ, so the steps no longer grow like ``n²``. The interval
 maps, their check rows and the jumps are built from these maps as above (and are now
 exact). Between its check points the regime is guaranteed by a margin: with ``M`` a
 bound on ``|f''|`` of the checked quantity ``f`` (motor velocity while slipping, drive
@@ -879,7 +880,7 @@ class Plant:
         ``True``: exact step maps ``e^{F h}``, ``EXACT_CHECKS`` per ``max_step``, events
         located on halved sub-steps (module docstring); ``False``: order-4 Taylor steps
         of at most ``0.05/ρ``; ``None`` (default): exact for a stiff arm (``0.05/ρ <
-        max_step``), Taylor otherwise — and Taylor too if the plant matrix is not
+        max_step/EXACT_CHECKS``: more Taylor steps than exact ones), Taylor otherwise — and Taylor too if the plant matrix is not
         diagonalisable to 1e-8 (the margin between check points needs its eigenvectors;
         ``True`` then raises).
     """
@@ -917,8 +918,9 @@ class Plant:
         self.spectral_radius = radius
         if radius > 0:
             self.max_step = min(self.max_step, _TAYLOR_RHO_H / radius)
-        #: Whether the step is bounded by the fastest mode rather than by ``max_step``.
-        self.stiff = self.max_step < self.requested_step
+        #: Whether the Taylor steps would outnumber the exact ones (EXACT_CHECKS per
+        #: ``max_step``): the step bounded by the fastest mode, well below ``max_step``.
+        self.stiff = self.max_step * EXACT_CHECKS < self.requested_step
         self.exact = self.stiff if exact is None else exact
         self._bend = None
         if self.exact:
