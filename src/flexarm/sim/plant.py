@@ -51,11 +51,10 @@ untouched to the bit, nor mildly stiff ones), the steps are *exact* instead
 (``Plant(exact=None)``, the default, picks them; :func:`_interval_maps` and
 :func:`_sub_steps`, the ``exact`` fields of :class:`PlantTables`): the step map of
 ``h = period/m`` is ``e^{F h}``, with the input column from the exponential of the
-augmented ``[[F, e₁], [0, 0]]`` (scipy), and
-``m = EXACT_CHECKS·⌈period/max_step⌉`` (96 per 3 ms sample; the Taylor steps' number
-if fewer, with ``exact=True`` on a mildly stiff arm) — whatever ρ, so the steps no longer grow like ``n²``. The interval
-maps, their check rows and the jumps are built from these maps as above (and are now
-exact). Between its check points the regime is guaranteed by a margin: with ``M`` a
+augmented ``[[F, e₁], [0, 0]]`` (scipy), and ``m = EXACT_CHECKS·⌈period/max_step⌉``
+(96 per 3 ms sample; the Taylor steps' number if fewer, with ``exact=True`` on a mildly
+stiff arm) — whatever ρ, so the steps no longer grow like ``n²``. The interval maps,
+their check rows and the jumps are built from these maps as above (and are now exact). Between its check points the regime is guaranteed by a margin: with ``M`` a
 bound on ``|f''|`` of the checked quantity ``f`` (motor velocity while slipping, drive
 torque while stuck) from the current state on (:func:`_curvature`, from the plant's
 eigenvectors: no mode grows), ``f`` stays above the chord between two points ``ℓ``
