@@ -168,11 +168,13 @@ def _ringing_slip(arm, frequency):
     return x
 
 
-def _events(plant, x, current, **changes):
+def _events(plant, x, regime, current, **changes):
+    """The friction events of one 3 ms sample from ``x`` in ``regime`` (mode, direction),
+    the plant's tables changed by ``changes``."""
     tables = plant.tables(0.003)
     plant._tables[0.003] = tables._replace(**changes)
     events = []
-    plant.advance(PlantState(x.copy(), SLIP, 1), current, 0.003, events=events)
+    plant.advance(PlantState(x.copy(), *regime), current, 0.003, events=events)
     plant._tables[0.003] = tables
     return events
 
@@ -189,14 +191,38 @@ def test_velocity_dips_between_check_points_are_not_missed(beams, monkeypatch):
     assert exact.tables(0.003).steps == 12
     x = _ringing_slip(arm, 2.08e4)
     current = exact._cf / exact._k                  # the motor torque balances friction
-    reference = _events(taylor, x, current)
+    reference = _events(taylor, x, (SLIP, 1), current)
     assert [kind for _, kind in reference] == ["stick", "slip+"]
     assert 8e-5 < reference[0][0] < 1e-4
-    found = _events(exact, x, current)
+    found = _events(exact, x, (SLIP, 1), current)
     assert [kind for _, kind in found] == ["stick", "slip+"]
     assert_allclose([t for t, _ in found], [t for t, _ in reference], atol=1e-10, rtol=0)
-    missed = _events(exact, x, current, bend_scale=0.0)
+    missed = _events(exact, x, (SLIP, 1), current, bend_scale=0.0)
     assert missed[0][0] > reference[0][0] + 2e-4
+
+
+def test_torque_bursts_between_check_points_are_not_missed(beams, monkeypatch):
+    """The stuck motor's drive torque 0.7 mN·m below break-away, the clamped beam ringing
+    at 37.7 krad/s (a period of 0.17 ms) with ±1 mN·m of torque from zero: the torque
+    first exceeds break-away 104 µs in, and is back below it before the first check point
+    (0.25 ms). With the curvature margin the motor breaks loose then, as with the Taylor
+    steps (to 1e-10 s); without it no event is found in the whole 3 ms sample."""
+    arm = beams[40]
+    monkeypatch.setattr(plant_module, "EXACT_CHECKS", 1)
+    exact, taylor = Plant(arm), Plant(arm, exact=False)
+    clamped, drive = taylor._f[STICK][2:, 2:], taylor._drive
+    lam, vectors = np.linalg.eig(clamped)
+    j = int(np.argmin(np.abs(lam.imag - 1.5 * np.pi / 125e-6)))
+    x = np.zeros(arm.n * 2 + 2)
+    x[2:] = 1e-3 * (1j * vectors[:, j] / (drive[2:] @ vectors[:, j])).real   # τ = −sin
+    current = (exact._cs - 0.7e-3) / exact._k
+    reference = _events(taylor, x, (STICK, 0), current)
+    assert [kind for _, kind in reference[:2]] == ["slip+", "stick"]
+    assert 1e-4 < reference[0][0] < 1.1e-4
+    found = _events(exact, x, (STICK, 0), current)
+    assert [kind for _, kind in found] == [kind for _, kind in reference]
+    assert_allclose([t for t, _ in found], [t for t, _ in reference], atol=1e-10, rtol=0)
+    assert _events(exact, x, (STICK, 0), current, bend_scale=0.0) == []
 
 
 def _curvature(plant, x, regime, current):

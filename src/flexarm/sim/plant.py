@@ -51,24 +51,25 @@ untouched to the bit, nor mildly stiff ones), the steps are *exact* instead
 (``Plant(exact=None)``, the default, picks them; :func:`_interval_maps` and
 :func:`_sub_steps`, the ``exact`` fields of :class:`PlantTables`): the step map of
 ``h = period/m`` is ``e^{F h}``, with the input column from the exponential of the
-augmented ``[[F, e₁], [0, 0]]`` (scipy), and ``m = EXACT_CHECKS·⌈period/max_step⌉``
-(96 per 3 ms sample; the Taylor steps' number if fewer, with ``exact=True`` on a mildly
-stiff arm) — whatever ρ, so the steps no longer grow like ``n²``. The interval maps,
-their check rows and the jumps are built from these maps as above (and are now exact). Between its check points the regime is guaranteed by a margin: with ``M`` a
-bound on ``|f''|`` of the checked quantity ``f`` (motor velocity while slipping, drive
-torque while stuck) from the current state on (:func:`_curvature`, from the plant's
-eigenvectors: no mode grows), ``f`` stays above the chord between two points ``ℓ``
-apart minus ``M ℓ²/8``, so checking ``f > M ℓ²/8`` at both ends excludes a double zero
-crossing (a velocity dip, a torque burst) between them (about 1e-5 rad/s for
-``ℓ = h``; the bound is 2–7 times the largest ``|f''|`` in practice). A step that fails
-its check (:func:`_exact_step`) is halved, with precomputed exact maps of ``h/2^k``,
-down to ``ρ·h/2^L ≤ 0.05`` where the order-4 polynomial is valid and
-:func:`_substep` locates the event with :func:`first_root` as before (there, as on
-the Taylor path, only a sub-step's end is checked: a dip within it, at most ``M ℓ²/8``
-deep — about 1e-10 rad/s at 100 lumps — is not looked for). The 100-lump
-example beam, 5.9 s simulated: 173 s of CPU before, 0.9 s after; 40 lumps 0.23–0.35 s
-before, 0.12 s after (benchmarks/distributed_beam.md). Jittered sample intervals
-(:func:`advance_by`) keep Taylor steps of at most ``0.05/ρ`` (slow on stiff arms).
+augmented ``[[F, e₁], [0, 0]]`` (scipy), and ``m = EXACT_CHECKS·⌈period/max_step⌉`` (96 per 3 ms
+sample; the Taylor steps' number if fewer, with ``exact=True`` on a mildly stiff arm) —
+whatever ρ, so the steps no longer grow like ``n²``. The interval maps, their check rows
+and the jumps are built from these maps as above (and are now exact). Between its check
+points the regime is guaranteed by a margin: with ``M`` a bound on ``|f''|`` of the
+checked quantity ``f`` (motor velocity while slipping, drive torque while stuck) from
+the current state on (:func:`_curvature`, from the plant's eigenvectors: no mode grows),
+``f`` stays above the chord between two points ``ℓ`` apart minus ``M ℓ²/8``, so checking
+``f > M ℓ²/8`` at both ends excludes a double zero crossing (a velocity dip, a torque
+burst) between them (about 1e-5 rad/s for ``ℓ = h``; the bound is 2–7 times the largest
+``|f''|`` in practice). A step that fails its check (:func:`_exact_step`) is halved,
+with precomputed exact maps of ``h/2^k``, down to ``ρ·h/2^L ≤ 0.05`` where the order-4
+polynomial is valid and :func:`_substep` locates the event with :func:`first_root` as
+before (there, as on the Taylor path, only a sub-step's end is checked: a dip within it,
+at most ``M ℓ²/8`` deep — about 1e-10 rad/s at 100 lumps — is not looked for). The
+100-lump example beam, 5.9 s simulated: 173 s of CPU before, 0.9 s after; 40 lumps
+0.23–0.35 s before, 0.12 s after (benchmarks/distributed_beam.md). Jittered sample
+intervals (:func:`advance_by`) keep Taylor steps of at most ``0.05/ρ`` (slow on stiff
+arms).
 """
 
 from __future__ import annotations
@@ -879,9 +880,9 @@ class Plant:
         ``True``: exact step maps ``e^{F h}``, ``EXACT_CHECKS`` per ``max_step``, events
         located on halved sub-steps (module docstring); ``False``: order-4 Taylor steps
         of at most ``0.05/ρ``; ``None`` (default): exact for a stiff arm (``0.05/ρ <
-        max_step/EXACT_CHECKS``: more Taylor steps than exact ones), Taylor otherwise — and Taylor too if the plant matrix is not
-        diagonalisable to 1e-8 (the margin between check points needs its eigenvectors;
-        ``True`` then raises).
+        max_step/EXACT_CHECKS``: more Taylor steps than exact ones), Taylor otherwise —
+        and Taylor too if the plant matrix is not diagonalisable to 1e-8 (the margin
+        between check points needs its eigenvectors; ``True`` then raises).
     """
 
     def __init__(self, arm: Arm, *, max_step: float = 2.5e-4, exact: bool | None = None) -> None:
