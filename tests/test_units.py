@@ -119,3 +119,34 @@ def test_an_unusable_unit_cache_falls_back_to_parsing(tmp_path, monkeypatch):
         assert parse_quantity("54 g", "kg", field="x") == 0.054
     finally:
         units._registry.cache_clear()
+
+
+def test_a_unit_cache_of_another_environment_is_not_read(tmp_path, monkeypatch):
+    """pint's cached definitions record the absolute paths of the files they include: a
+    cache written from another copy of pint's files, since deleted (a removed virtual
+    environment), makes pint itself fail (FileNotFoundError), and flexarm would parse
+    the definitions on every start. flexarm's cache folder names the pint installation,
+    so each environment has its own."""
+    import shutil
+    from pathlib import Path
+
+    import pint
+    import platformdirs
+
+    from flexarm import units
+
+    source = Path(pint.__file__).parent
+    old = tmp_path / "old-venv" / "pint"
+    old.mkdir(parents=True)
+    for name in ("default_en.txt", "constants_en.txt"):
+        shutil.copy(source / name, old / name)
+    shared = tmp_path / "shared"
+    pint.UnitRegistry(str(old / "default_en.txt"), cache_folder=shared)
+    shutil.rmtree(old)
+    with pytest.raises(FileNotFoundError):
+        pint.UnitRegistry(cache_folder=shared)
+    monkeypatch.setattr(platformdirs, "user_cache_path", lambda *args, **kwargs: tmp_path / "user")
+    here = units.unit_cache_folder()
+    assert here.parent == tmp_path / "user" / "pint"
+    monkeypatch.setattr(pint, "__file__", str(old / "__init__.py"))
+    assert units.unit_cache_folder() != here

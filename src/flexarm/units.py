@@ -25,8 +25,10 @@ Ambiguous unit symbols (refused everywhere, arm files included)
 
 from __future__ import annotations
 
+import hashlib
 import math
 import numbers
+import os
 import re
 from functools import lru_cache
 
@@ -55,10 +57,19 @@ _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:na
 
 def unit_cache_folder():
     """Where pint keeps its parsed unit definitions for flexarm (``pathlib.Path``): the
-    user's cache folder (``platformdirs``), ``flexarm/pint`` below it."""
-    import platformdirs
+    user's cache folder (``platformdirs``), ``flexarm/pint/<installation>`` below it.
 
-    return platformdirs.user_cache_path("flexarm", appauthor=False) / "pint"
+    ``<installation>`` names the pint installation (a hash of its folder and version):
+    pint's cached definitions record the absolute paths of the files they include, so a
+    cache written by another environment — a virtual environment since deleted — sends
+    pint to files that are gone (``FileNotFoundError``; flexarm would then parse the
+    definitions on every start, tests/test_units.py)."""
+    import platformdirs
+    import pint
+
+    installation = os.path.dirname(os.path.abspath(pint.__file__))
+    key = hashlib.sha256(f"{installation}\0{pint.__version__}".encode()).hexdigest()[:16]
+    return platformdirs.user_cache_path("flexarm", appauthor=False) / "pint" / key
 
 
 @lru_cache(maxsize=1)
