@@ -275,6 +275,19 @@ def test_version(capsys):
     assert capsys.readouterr().out == f"flexarm {flexarm.__version__}\n" == "flexarm 0.1.0\n"
 
 
+def test_python_m_flexarm_is_the_command():
+    """``python -m flexarm`` runs the same command line (its exit code too)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "flexarm", "--version"], capture_output=True,
+                          text=True, check=False)
+    assert done.returncode == 0 and done.stdout == f"flexarm {flexarm.__version__}\n"
+    refused = subprocess.run([sys.executable, "-m", "flexarm", "simulate", "no-such-arm"],
+                             capture_output=True, text=True, check=False)
+    assert refused.returncode != 0 and "Traceback" not in refused.stderr
+
+
 def test_presets(capsys):
     assert main(["presets"]) == 0
     lines = capsys.readouterr().out.splitlines()
