@@ -4,6 +4,7 @@ tables changed, compared event by event."""
 import functools
 import importlib
 
+import numpy as np
 from numpy.testing import assert_allclose
 
 import flexarm
@@ -49,3 +50,19 @@ def assert_same_run(fast, slow, tolerance, events, event_tolerance=None, rtol=1e
     assert_allclose([t for t, _ in fast.events], [t for t, _ in slow.events],
                     atol=tolerance if event_tolerance is None else event_tolerance, rtol=rtol)
     assert_allclose(fast.mass_angles, slow.mass_angles, atol=tolerance, rtol=rtol)
+
+
+class Schedule:
+    """A controller that plays a fixed current sequence (open loop)."""
+
+    def __init__(self, currents, period=0.003):
+        self.currents = np.asarray(currents, float)
+        self.period = period
+
+    def reset(self):
+        self.k = 0
+
+    def step(self, t, motor_angle, mass_angles):
+        value = self.currents[min(self.k, self.currents.size - 1)]
+        self.k += 1
+        return value

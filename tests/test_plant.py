@@ -17,22 +17,7 @@ import flexarm
 from flexarm.errors import SimulationError
 from flexarm.sim.plant import SLIP, STICK, Plant
 from flexarm.sim.sensors import Sensors
-
-
-class Schedule:
-    """A controller that plays a fixed current sequence (open loop)."""
-
-    def __init__(self, currents, period=0.003):
-        self.currents = np.asarray(currents, float)
-        self.period = period
-
-    def reset(self):
-        self.k = 0
-
-    def step(self, t, motor_angle, mass_angles):
-        value = self.currents[min(self.k, self.currents.size - 1)]
-        self.k += 1
-        return value
+from plant_runs import Schedule
 
 
 def _frictionless(arm):

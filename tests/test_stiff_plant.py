@@ -22,23 +22,7 @@ import flexarm.sim.plant as plant_module
 from flexarm.errors import SimulationError
 from flexarm.sim import Sensors
 from flexarm.sim.plant import SLIP, STICK, Plant, PlantState
-from plant_runs import EXAMPLE, assert_same_run, example_beam_file, run_with_tables
-
-
-class Schedule:
-    """A controller that plays a fixed current sequence (open loop)."""
-
-    def __init__(self, currents, period=0.003):
-        self.currents = np.asarray(currents, float)
-        self.period = period
-
-    def reset(self):
-        self.k = 0
-
-    def step(self, t, motor_angle, mass_angles):
-        value = self.currents[min(self.k, self.currents.size - 1)]
-        self.k += 1
-        return value
+from plant_runs import EXAMPLE, Schedule, assert_same_run, example_beam_file, run_with_tables
 
 
 @pytest.fixture(scope="module")
