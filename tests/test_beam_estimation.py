@@ -209,3 +209,22 @@ def test_the_example_beam_keeps_its_observer():
     assert "observer-abandoned" not in [event.kind for event in result.controller_events]
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 3e-3
+
+
+def test_the_damping_table_is_the_exact_rows_to_a_fraction_of_a_percent():
+    """The table is a cubic spline in log m through 8 exact solves: at its 33 masses it is
+    within 0.3 % of the rows solved exactly (of the largest entry, the tip's at the
+    heaviest mass; measured 0.1 %); with the spline replaced by straight lines through
+    the 8 solves, 1 % off (more than 0.5 % asserted)."""
+    from flexarm.model.reduction import tip_damping_row
+
+    reduction = reduce_arm(beam_arm(100, TIP, 0.005), 2, positions=[0.25, 0.5])
+    mass_range = (reduction.arm.tip_mass / 20, reduction.arm.tip_mass * 20)
+    relation = tip_relation(reduction, mass_range)
+    exact = np.array([tip_damping_row(reduction, m) for m in relation.masses])
+    scale = np.abs(exact).max()
+    assert np.abs(relation.damping - exact).max() < 3e-3 * scale
+    coarse = tip_relation(reduction, mass_range, grid=8, solves=8)
+    lines = np.array([[np.interp(np.log(m), np.log(coarse.masses), coarse.damping[:, j])
+                       for j in range(2)] for m in relation.masses])
+    assert np.abs(lines - exact).max() > 5e-3 * scale

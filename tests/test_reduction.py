@@ -331,7 +331,8 @@ def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
     payload estimate within 10 % (or 3 g) — here within 2 % (measured −1.1 to −0.25 %:
     (19) corrected for the beam between the points, refined through phase 2) — and the
     move's RMS tip error within 2x that of a controller designed for the true tip mass
-    (measured 1.04-1.20x at 10 and 40 lumps; it was 4.7-5.1x with the reduced model's own
+    (measured 1.01-1.35x on this seed at 10, 40 and 100 lumps, 0.57-1.41x over seeds 0-3;
+    it was 4.7-5.1x with the reduced model's own
     relation, whose estimate was 2-7 % low: this beam's open-loop feedforward doubles its
     RMS error per 2 % of tip-mass error, docs/distributed-beams.md). 100 lumps: about 4 s
     per adaptive run with the exact steps of stiff arms (173 s of CPU per 5.9 s before)."""

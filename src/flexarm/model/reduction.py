@@ -32,6 +32,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.interpolate
 import scipy.linalg
 
 from ..errors import ModelError, ModelTypeError, describe
@@ -39,7 +40,7 @@ from .arm import Arm
 from .geometry import beam_from_stiffness, radius_from_identified
 
 __all__ = ["ReducedModel", "reduce_arm", "measurement_points", "design_mode_count", "ModalPlant",
-           "modal_plant", "TipRelation", "tip_relation"]
+           "modal_plant", "TipRelation", "tip_relation", "tip_damping_row"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -357,7 +358,7 @@ class TipRelation:
 
 
 def tip_relation(reduction: ReducedModel, mass_range: tuple[float, float], *,
-                 grid: int = 16) -> TipRelation:
+                 grid: int = 33, solves: int = 8) -> TipRelation:
     """The corrections of the tip relation (19) for an estimator measuring the full arm of
     ``reduction`` at its points (docs/distributed-beams.md, "The estimate").
 
@@ -391,6 +392,11 @@ def tip_relation(reduction: ReducedModel, mass_range: tuple[float, float], *,
         ``(low, high)`` reduced-model tip masses [kg] the damping table covers.
     grid
         Masses in the table (log-spaced).
+    solves
+        Masses (log-spaced over the same range) at which the full arm's eigenproblem is
+        solved; the table between them is a cubic spline in ``log m`` (within 0.1 % of
+        the largest exact entry on the example beam, ``tests/test_beam_estimation.py``;
+        8 solves instead of 33 save 25 ms at 100 lumps).
     """
     full = reduction.full
     x = _radii(full)
@@ -412,22 +418,53 @@ def tip_relation(reduction: ReducedModel, mass_range: tuple[float, float], *,
     inertia = np.zeros(k + 1)
     inertia[1:k] = -g[-1, :-1] * xp[:-1] / xp[-1]
     inertia[0] = (g[-1] @ xp - g_motor[-1]) / xp[-1]
-    # deflection angles of every mass from the points': δ = X⁻¹ T_full X_p δ_p
-    shape = np.zeros((full.n, k))
-    shape[points] = np.eye(k)
-    shape[others] = t * xp[None, :] / x[others, None]
+    shape = _deflection_shape(full.n, points, others, t, x)
     damping = np.zeros((masses_grid.size, k))
     if full.beam.damping > 0.0:
-        stiffness = -(x**2)[:, None] * full.beam.stiffness
-        stiffness = 0.5 * (stiffness + stiffness.T)
-        for row, mass in enumerate(masses_grid):
-            m_g = full.beam.masses * x**2
-            m_g[-1] = reduction.full_tip_mass(mass) * x[-1] ** 2
-            lam, phi = scipy.linalg.eigh(stiffness, np.diag(m_g))
-            omega = np.sqrt(np.maximum(lam, 0.0))
-            tip_row = m_g[-1] * (phi[-1] * 2.0 * full.beam.damping * omega) @ (phi.T * m_g[None, :])
-            damping[row] = tip_row @ shape / x[-1] ** 2
+        solved = np.geomspace(masses_grid[0], masses_grid[-1], int(solves))
+        rows = np.array([_tip_damping_row(full, reduction.full_tip_mass(mass), x, shape)
+                         for mass in solved])
+        damping = scipy.interpolate.CubicSpline(np.log(solved), rows, axis=0)(
+            np.log(masses_grid))
+    damping = np.ascontiguousarray(damping)
     for array in (inertia, masses_grid, damping):
         array.setflags(write=False)
     return TipRelation(inertia=inertia, self_inertia=float(g[-1, -1]),
                        tip_offset=reduction.tip_offset, masses=masses_grid, damping=damping)
+
+
+def tip_damping_row(reduction: ReducedModel, reduced_tip_mass: float) -> np.ndarray:
+    """``d(m)`` of :class:`TipRelation` computed exactly for one reduced-model tip mass
+    [kg] (what :func:`tip_relation` tabulates): the full arm's modal damping force on the
+    tip per unit deflection rate at the points [kg/s]."""
+    full = reduction.full
+    x = _radii(full)
+    points = reduction.indices
+    others = np.setdiff1d(np.arange(full.n), points)
+    kc = _stiffness(full, x)
+    t = -np.linalg.solve(kc[np.ix_(others, others)], kc[np.ix_(others, points)])
+    return _tip_damping_row(full, reduction.full_tip_mass(reduced_tip_mass), x,
+                            _deflection_shape(full.n, points, others, t, x))
+
+
+def _deflection_shape(n: int, points, others, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``δ = X⁻¹ T_full X_p δ_p``: every mass's deflection angle from the points'."""
+    xp = x[points]
+    shape = np.zeros((n, points.size))
+    shape[points] = np.eye(points.size)
+    shape[others] = t * xp[None, :] / x[others, None]
+    return shape
+
+
+def _tip_damping_row(full: Arm, full_tip_mass: float, x: np.ndarray,
+                     shape: np.ndarray) -> np.ndarray:
+    """The tip row of the modal damping ``C_g = M_g Φ (2ζΩ) Φᵀ M_g`` of ``full`` carrying
+    ``full_tip_mass``, on the points' deflection rates (``shape``), per ``x_N²``."""
+    stiffness = -(x**2)[:, None] * full.beam.stiffness
+    stiffness = 0.5 * (stiffness + stiffness.T)
+    m_g = full.beam.masses * x**2
+    m_g[-1] = full_tip_mass * x[-1] ** 2
+    lam, phi = scipy.linalg.eigh(stiffness, np.diag(m_g))
+    omega = np.sqrt(np.maximum(lam, 0.0))
+    tip_row = m_g[-1] * (phi[-1] * 2.0 * full.beam.damping * omega) @ (phi.T * m_g[None, :])
+    return tip_row @ shape / x[-1] ** 2
