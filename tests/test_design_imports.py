@@ -88,3 +88,68 @@ def test_own_commands_are_the_commands_cli_defines():
     assert _choices(_parser(None)) == _OWN_COMMANDS | {"sweep", "compare"}
     for word in ("sweep", "compare", "--help", "--version", "desing"):
         assert _choices(_parser(word)) == _OWN_COMMANDS | {"sweep", "compare"}
+
+
+#: Loaded by the command line below, then the compiled blocks numba has loaded printed.
+KERNELS = r"""
+import contextlib, io, json, sys
+import numba.core.dispatcher
+from flexarm.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    status = main(sys.argv[1:])
+loaded = sorted({f"{m.__name__}.{name}" for m in list(sys.modules.values())
+                 if getattr(m, "__name__", "").startswith("flexarm")
+                 for name, value in vars(m).items()
+                 if isinstance(value, numba.core.dispatcher.Dispatcher) and value.signatures})
+print(json.dumps({"status": status, "loaded": loaded}))
+"""
+
+
+@pytest.mark.parametrize("argv", [["design", "two-mass"],
+                                  ["design", "examples/distributed-beam.toml"],
+                                  ["simulate", "single-mass"]])
+def test_a_design_loads_no_compiled_block(argv):
+    """``flexarm design`` builds controllers — their resets run interpreted
+    (:func:`flexarm.jit.interpreted`) — and never steps one, so numba's machine code is
+    never loaded (0.2 s the first time in a process); ``flexarm simulate`` does load it
+    (the check can fail)."""
+    done = subprocess.run([sys.executable, "-c", KERNELS, *argv], capture_output=True,
+                          text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["status"] == 0
+    if argv[0] == "design":
+        assert out["loaded"] == []
+    else:
+        assert "flexarm.sim.simulate._loop" in out["loaded"]
+
+
+def test_interpreted_resets_give_the_compiled_resets_values():
+    """Each block reset interpreted leaves its state as the compiled reset does, to the
+    bit (NaNs where they are), from a state filled with other values; the blocks called
+    inside (the guard's offsets, ``part``) are interpreted too."""
+    import numpy as np
+
+    import flexarm
+    from flexarm.adapt.payload_estimator import estimator_reset
+    from flexarm.adapt.supervisor import supervisor_reset
+    from flexarm.control.guard import guard_reset
+    from flexarm.control.motor_loop import motor_loop_reset
+    from flexarm.jit import interpreted
+
+    ctrl = flexarm.build_controller(flexarm.load_arm("two-mass"), "adaptive")
+    rng = np.random.default_rng(0)
+    cases = [(estimator_reset, (ctrl.estimator.state,)),
+             (supervisor_reset, (ctrl.supervisor.state,)),
+             (guard_reset, (ctrl.guard.parameters, ctrl.guard.state)),
+             (motor_loop_reset, (ctrl.motor_loop.state,))]
+    for block, arguments in cases:
+        *fixed, state = arguments
+        header = int(state[0]) if block is estimator_reset else 0
+        dirty = state.copy()
+        dirty[header:] = rng.normal(size=dirty.size - header)
+        compiled, plain = dirty.copy(), dirty.copy()
+        block(*fixed, compiled)
+        interpreted(block)(*fixed, plain)
+        assert not np.array_equal(compiled, dirty, equal_nan=True)
+        assert np.array_equal(compiled.view(np.int64), plain.view(np.int64)), block

@@ -21,14 +21,16 @@ every kernel once.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
+import types
 
 import numba
 import numpy as np
 from numba.core import caching
 
-__all__ = ["jit", "inline", "pack", "part", "view", "Block"]
+__all__ = ["jit", "inline", "interpreted", "pack", "part", "view", "Block"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -77,6 +79,24 @@ jit = numba.njit(cache=True, error_model="numpy")
 #: The same, inlined into its callers (numba IR inlining): for the few-line helpers on
 #: every sample's path, whose call would cost more than their work.
 inline = numba.njit(cache=True, error_model="numpy", inline="always")
+
+
+@functools.cache
+def interpreted(block):
+    """``block`` as the plain Python function it is written as, the blocks it calls too
+    (one level: their Python functions replace the compiled ones in its namespace).
+
+    For the few blocks only a Python method calls, once, outside every loop — the
+    resets of :meth:`Block.reset`-style methods. Their first compiled call in a process
+    loads numba's machine code (0.2 s, which a design that never steps, such as
+    ``flexarm design``, would pay for nothing); interpreted, the same source gives the
+    same values (tests/test_design_imports.py). Not for a block called on every
+    sample: there the compiled code is the point."""
+    function = getattr(block, "py_func", block)
+    namespace = {name: getattr(value, "py_func", value)
+                 for name, value in function.__globals__.items()}
+    return types.FunctionType(function.__code__, namespace, function.__name__,
+                              function.__defaults__, function.__closure__)
 
 
 # ---------------------------------------------------------------------------------------

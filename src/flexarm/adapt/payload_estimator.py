@@ -75,7 +75,7 @@ import math
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, inline, jit, pack, part
+from ..jit import Block, inline, interpreted, jit, pack, part
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 from ..model.reduction import ReducedModel, TipRelation, tip_relation
@@ -273,7 +273,7 @@ class PayloadEstimator(Block):
 
     def reset(self) -> None:
         """Forget everything; ready for a new motion."""
-        estimator_reset(self.state)
+        interpreted(estimator_reset)(self.state)
 
     # -- what the state says --------------------------------------------------------------
     def _scalar(self, index: int) -> float:

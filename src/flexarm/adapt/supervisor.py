@@ -37,7 +37,7 @@ from enum import IntEnum
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, jit
+from ..jit import Block, interpreted, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
            "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
@@ -205,7 +205,7 @@ class FourPhaseSupervisor(Block):
         self.reset()
 
     def reset(self) -> None:
-        supervisor_reset(self.state)
+        interpreted(supervisor_reset)(self.state)
 
     @property
     def phase(self) -> Phase:

@@ -74,7 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
-from ..jit import Block, inline, jit
+from ..jit import Block, inline, interpreted, jit
 from .motor_loop import motor_loop_reset, motor_loop_step
 
 __all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST",
@@ -538,7 +538,7 @@ class MeasurementGuard(Block):
 
     def reset(self) -> None:
         """Forget the last good values, the counters, the mode and the events."""
-        guard_reset(self.parameters, self.state)
+        interpreted(guard_reset)(self.parameters, self.state)
         self._events = []
         self.log.array[0, :2] = 0.0
 

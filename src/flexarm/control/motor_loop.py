@@ -33,7 +33,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe
-from ..jit import Block, inline, jit
+from ..jit import Block, inline, interpreted, jit
 from ..model.arm import Arm
 
 __all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP", "motor_loop_step",
@@ -183,7 +183,7 @@ class MotorLoop(Block):
         return float(self.parameters[LIMIT])
 
     def reset(self) -> None:
-        motor_loop_reset(self.state)
+        interpreted(motor_loop_reset)(self.state)
 
     def step(self, motor_reference: float, motor_angle: float, mass_angles) -> float:
         """Current [A] for this sample (to be applied at the next one).
