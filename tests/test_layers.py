@@ -21,8 +21,9 @@ The layers, lowest first (:data:`LAYERS`)::
     3 sim          flexarm.sim.*
     4 analysis     flexarm.analysis.*, flexarm.experiments.*
     5 report       flexarm.report.*
-    6 cli          flexarm.cli, and the package itself (flexarm/__init__.py, the
-                   public facade, which re-exports from every layer)
+    6 cli          flexarm.cli, flexarm.__main__ (``python -m flexarm``), and the package
+                   itself (flexarm/__init__.py, the public facade, which re-exports
+                   from every layer)
 
 A module that is not in the table fails :func:`test_every_module_has_a_layer`: place a
 new module deliberately.
@@ -49,7 +50,7 @@ LAYERS = {
     "sim": 3,
     "analysis": 4, "experiments": 4,
     "report": 5,
-    "cli": 6, "": 6,
+    "cli": 6, "__main__": 6, "": 6,
 }
 LAYER_NAMES = ["base", "model", "control/adapt", "sim", "analysis/experiments", "report", "cli"]
 
