@@ -636,7 +636,7 @@ def _contract(d, state, weights):
     for a in range(extra + 1):
         for b in range(extra + 1):
             force_force += weights[a] * gram[a * size + b] * weights[b]
-    force_with = part(state, S_SCRATCH)[:u + 1]     # with the tip side, then the nuisances
+    force_with = part(state, S_SCRATCH)[:u]     # with the tip side, then the nuisances
     for c in range(u):
         total = 0.0
         for a in range(extra + 1):
