@@ -161,14 +161,15 @@ def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
 
 
 def test_an_observer_whose_model_is_not_the_arm_is_abandoned_in_phase_2():
-    """The slender example beam (20 lumps, a 3-mode design) at 300 g: the return fed by
-    the observer of the reduced model (planned return) does not bring the arm to rest —
-    its loop diverges slowly, unchecked by the design, which checks the loop on the
-    measured angles (17). After ``return_timeout`` (3 s) the controller goes back to the
-    measured angles and returns again (event ``observer-abandoned``): the move then
-    starts from rest and the hold ends within 1 mrad (measured 0.34 mrad). Kept on the
-    observer (a 10 s timeout), the return grows past 10 mrad and saturates the
-    amplifier (15 mrad at 3 A by 9 s)."""
+    """The slender example beam (20 lumps, a 3-mode design) at 300 g. The return and hold
+    fed by the observer of the reduced model diverge on the full arm: the loop's slowest
+    pole is +0.53 1/s at 52 rad/s (``GeneralSchemeLoop.observer_poles`` on the tuning
+    plant, at the retuning). The controller sees it at the release (event
+    ``observer-abandoned``), plays the planned return and then feeds back the measured
+    angles and (17): phase 2 ends at rest, not by its timeout, and the hold ends within
+    1 mrad (measured 0.46 mrad). Unchecked (``observer_check = None``) and with a 10 s
+    timeout, the return grows past 10 mrad and saturates the amplifier; with the default
+    3 s timeout the run-time fallback abandons the observer then."""
     from flexarm.adapt.supervisor import SupervisorSettings
 
     arm = flexarm.load_arm("examples/slender-beam.toml")
@@ -176,25 +177,69 @@ def test_an_observer_whose_model_is_not_the_arm_is_abandoned_in_phase_2():
     ctrl = flexarm.build_controller(arm, "adaptive")
     result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
     abandoned = [event for event in result.controller_events if event.kind == "observer-abandoned"]
-    released = next(event.time for event in result.controller_events
-                    if event.kind == "estimate-released")
-    assert len(abandoned) == 1 and abandoned[0].time == pytest.approx(released + 3.0, abs=0.01)
+    assert len(abandoned) == 1 and abandoned[0].time == pytest.approx(ctrl.estimator.released_at)
+    assert ctrl.observer_slowest > 0.0
+    reasons = [reason for *_, reason in ctrl.supervisor.transitions]
+    assert "back at rest at the initial position" in reasons
+    assert not any("timed out" in reason for reason in reasons)
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 1e-3
     kept = flexarm.build_controller(arm, "adaptive",
                                     supervisor=SupervisorSettings(return_timeout=10.0))
-    result = flexarm.simulate(plant, kept, seed=0, duration=released + 9.0)
+    kept.observer_check = None
+    result = flexarm.simulate(plant, kept, seed=0, duration=kept.start + 9.0)
     assert not any(event.kind == "observer-abandoned" for event in result.controller_events)
     returning = result.signals["phase"] == 2.0
     assert np.abs(result.tip_error[returning]).max() > 1e-2
     assert np.abs(result.current[returning]).max() == pytest.approx(3.0)
+    timed = flexarm.build_controller(arm, "adaptive")
+    timed.observer_check = None
+    result = flexarm.simulate(plant, timed, seed=0, duration=timed.horizon + 4.0)
+    abandoned = [event for event in result.controller_events if event.kind == "observer-abandoned"]
+    assert len(abandoned) == 1
+    assert abandoned[0].time == pytest.approx(timed.estimator.released_at + 3.0, abs=0.01)
+    late = result.t > result.t[-1] - 1.0
+    assert np.abs(result.tip_error[late]).max() < 1e-3
+
+
+def test_the_observer_loop_holds_the_observer_error_poles():
+    """Separation, checked on ``GeneralSchemeLoop.observer_poles``: with the observer's
+    model the plant itself (the two-mass arm at 54 g), every eigenvalue ``μ`` of the
+    observer's error dynamics ``(I − L C) Φ`` is a pole of the loop (as ``μ^R`` over the
+    outer period), to 1e-9; with the observer designed for 133 g on the 54 g plant they
+    are not."""
+    from flexarm.control import replanning
+    from flexarm.control.sampled_loop import GeneralSchemeLoop
+
+    arm = flexarm.load_arm("two-mass")
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    design, ratio = ctrl.motor_loop.design, ctrl.outer_ratio
+    loop = GeneralSchemeLoop(arm, design=design, outer_ratio=ratio, model=arm)
+
+    def error_poles_found(observed):
+        model = replanning.loop_model(observed, design, model=arm)
+        gain = replanning.observer_gain(model, ctrl.plan_settings)
+        poles = loop.observer_poles(ctrl.feedback.gains, (model.phi, model.gamma, gain))
+        c = np.zeros((arm.n + 1, model.plant_size))
+        c[0, 0] = 1.0
+        c[1:, 2:2 + arm.n] = np.eye(arm.n)
+        mu = np.linalg.eigvals((np.eye(model.plant_size) - gain @ c) @ model.phi)
+        monodromy = np.exp(poles * ratio * design.period)
+        return [np.min(np.abs(monodromy - m**ratio)) < 1e-9 for m in mu]
+
+    assert all(error_poles_found(arm))
+    assert not all(error_poles_found(arm.with_tip_mass(0.133)))
+    with pytest.raises(DesignError, match="observer"):
+        loop.observer_poles(ctrl.feedback.gains, (np.eye(3), np.zeros(3), np.zeros((3, 3))))
 
 
 def test_the_example_beam_keeps_its_observer():
     """The distributed example (2-mode design) returns on the observer and never abandons
     it (18 and 162 g, seed 0). With 3 mrad of sensor noise its return times out — the
     rest test (5 mrad) fails on the noise alone — and the observer is kept too, since
-    the fit's residuals show the noise (QUIET_REST); the hold ends within 3 mrad."""
+    the fit's residuals show the noise (QUIET_REST); the hold ends within 3 mrad. Its
+    observer-fed loop is checked at each retuning: slowest pole ≤ −1 1/s (measured
+    −1.27 to −1.31 at 18-162 g)."""
     arm = flexarm.load_arm(EXAMPLE)
     ctrl = flexarm.build_controller(arm, "adaptive")
     for payload in (0.018, 0.162):
@@ -202,6 +247,7 @@ def test_the_example_beam_keeps_its_observer():
                                   seed=0, duration=ctrl.horizon)
         kinds = [event.kind for event in result.controller_events]
         assert "observer-abandoned" not in kinds and "estimate-refined" in kinds
+        assert ctrl.observer_slowest <= -1.0
     result = flexarm.simulate(arm.with_tip_mass(arm.tip_mass - TIP + 0.162), ctrl, seed=0,
                               duration=ctrl.horizon + 4.0,
                               sensors=flexarm.Sensors(mass_noise=3e-3))

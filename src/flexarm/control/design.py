@@ -16,8 +16,8 @@ from ..model.reduction import ReducedModel, design_mode_count, modal_plant, redu
 from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
 from .feedback import TUNING_TEXT, closed_loop_poles, lqr_design
-from .sampled_loop import (GeneralSchemeLoop, general_scheme_poles, lqr_on_sampled_loop,
-                           minimum_phase_scheme_poles)
+from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_poles,
+                           lqr_on_sampled_loop, minimum_phase_scheme_poles)
 from .general import GENERAL_RETUNE_METHODS, GeneralController
 from .guard import SafetySettings
 from .measurement_filter import MeasurementFilter
@@ -37,10 +37,6 @@ __all__ = ["build_controller", "running_loop_poles", "check_plant", "tuning_loop
 PAPER_CONTROLLER_KINDS = ("nominal", "adaptive")
 CONTROLLER_KINDS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust")
 FEEDBACK_KINDS = ("auto", "lqr", "sampled")
-#: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
-#: (13)-(14) is kept as it is (``feedback="auto"``): a pole slower than ``-1/s`` decays
-#: by less than ``e`` per second, so a hold of a few seconds does not show it settle.
-STABILITY_MARGIN = 1.0
 #: The four phases on a reduced design model refine the estimate through phase 2 until its
 #: relative standard deviation is within this, or the identification time ends
 #: (:func:`_estimation`), which is then :data:`REDUCED_IDENTIFICATION_TIME` after the
@@ -472,6 +468,14 @@ def _checked(controller, reduction):
     loop that runs on the nominal (full) arm is stable, else a :class:`DesignError`
     saying what to change."""
     controller.reduction = reduction
+    if isinstance(controller, GeneralController) and controller.planning:
+        # what the observer-fed return and hold are checked on once retuned (service()):
+        # the plant, its measurement, and its tip mass less the design model's
+        if reduction is None:
+            controller.observer_check = (controller.arm, None, 0.0)
+        else:
+            plant, measurement, offset = check_plant(reduction, controller.period)
+            controller.observer_check = (plant, measurement, reduction.tip_offset - offset)
     poles = running_loop_poles(controller)
     if np.all(np.isfinite(poles)) and poles.real.max() < 0.0:
         return controller

@@ -72,7 +72,8 @@ from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
-from .sampled_loop import general_scheme_noise_gain, tune_on_sampled_loop
+from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_noise_gain,
+                           tune_on_sampled_loop)
 
 __all__ = ["GeneralController", "general_step"]
 
@@ -208,6 +209,13 @@ class GeneralController(Controller):
         self.adaptation = self.settings.adaptation if self.adaptive else None
         self.single_move = self.adaptation == "single-move"
         self.planning = self.single_move or (self.adaptive and self.settings.planned_return)
+        #: What the four phases' observer-fed return and hold are checked on once retuned
+        #: (:meth:`service`): ``(plant, measurement, tip-mass offset)`` — the tuning plant
+        #: of :func:`~flexarm.control.design.check_plant`, set by ``build_controller``;
+        #: ``None``: not checked.
+        self.observer_check = None
+        #: The slowest pole [1/s] of that loop at the last retuning, or ``None``.
+        self.observer_slowest: float | None = None
         self.plan_settings = replanning.PlanSettings() if plan is None else plan
         relative = QuasiParabolicProfile(distance=profile.distance, duration=profile.duration,
                                          transition=profile.transition, start=0.0,
@@ -364,8 +372,31 @@ class GeneralController(Controller):
         gains, self.retune_used = self._retuned(estimate, self.retune_method)
         self._pending[:] = gains
         if self.planning:
-            self._plan_at_switch(estimate)
+            observer = self._plan_at_switch(estimate)
+            if not self.single_move and self.observer_check is not None:
+                self._check_observer(estimate, gains, observer)
         self._own[PENDING_READY] = 1.0
+
+    def _check_observer(self, estimate: float, gains, observer) -> None:
+        """The loop the four phases' return and hold run once retuned, fed by the
+        observer (:meth:`~flexarm.control.sampled_loop.GeneralSchemeLoop.observer_poles`),
+        on :attr:`observer_check`'s plant carrying the estimate: if its slowest pole is
+        not at ``Re ≤ −STABILITY_MARGIN``, the feedback takes the measured angles and (17)
+        once the planned return is played (event ``observer-abandoned``). The design
+        checks only the latter loop; an observer of a reduced model can destabilise the
+        full arm (the slender example beam)."""
+        plant, measurement, offset = self.observer_check
+        actual = plant.with_tip_mass(estimate + offset)
+        loop = GeneralSchemeLoop(actual, design=self.motor_loop.design,
+                                 outer_ratio=self.outer_ratio, model=self.arm,
+                                 measurement=measurement)
+        poles = loop.observer_poles(gains, observer)
+        slowest = float(poles.real.max()) if poles.size else math.inf
+        self.observer_slowest = slowest
+        if not slowest <= -STABILITY_MARGIN:
+            self._own[OBSERVER_OFF] = 1.0
+            log_observer_abandoned(self.guard.log.array, float(self.estimator.released_at),
+                                   math.nan, slowest)
 
     @property
     def observer_state(self) -> np.ndarray | None:
@@ -382,7 +413,7 @@ class GeneralController(Controller):
         half = plan.size // 2
         return plan[:length].copy(), plan[half:half + length].copy()
 
-    def _plan_at_switch(self, estimate: float) -> None:
+    def _plan_at_switch(self, estimate: float):
         """Observer replayed with the estimated payload, then the plan of the rest of the
         move (single move) or of the return (four phases); see
         :mod:`~flexarm.control.replanning`."""
@@ -397,6 +428,7 @@ class GeneralController(Controller):
         observer[2:] = x
         view(s, S_OBSERVER_MODEL)[:] = np.concatenate([model.phi.ravel(), model.gamma,
                                                        gain.ravel()])
+        observer_model = (model.phi, model.gamma, gain)
         z0 = np.zeros(model.a.shape[0])
         z0[:x.size] = x
         motor = self.motor_loop.state
@@ -408,7 +440,7 @@ class GeneralController(Controller):
             k = int(own[SWITCH_INDEX])
             length = self._last_index - k
             if length < 1:
-                return
+                return observer_model
             tip = self.feedforward.tip_reference
             desired, tips, final = tip[k + 1:k + 1 + length], tip[k:k + length], self.target
         else:
@@ -436,6 +468,7 @@ class GeneralController(Controller):
         own[PLAN_LENGTH] = length
         own[PLAN_START] = own[COUNT]
         own[PLAN_ACTIVE] = 1.0
+        return observer_model
 
     def open_loop_command(self, tip_mass: float) -> np.ndarray:
         """Motor references of the open-loop move on the inner grid for a tip-mass model
@@ -553,7 +586,7 @@ def _outer(d, s, own, log, t, masses):
         own[OBSERVER_OFF] = 1.0
         own[PLAN_ACTIVE] = 0.0
         supervisor_restart_return(ss, t)
-        log_observer_abandoned(log, t, sd[RETURN_TIMEOUT])
+        log_observer_abandoned(log, t, sd[RETURN_TIMEOUT], np.nan)
     resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
     phase = supervisor_update(sd, ss, t, done, resting)
     if phase != before and phase == RETURN and own[ABANDONED] == 0.0 and own_d[ADAPTIVE] != 0.0:

@@ -76,6 +76,7 @@ import numpy as np
 from ..errors import DesignError, SimulationError, describe, positive_number
 from ..jit import Block, inline, interpreted, jit
 from .motor_loop import motor_loop_reset, motor_loop_step
+from .sampled_loop import STABILITY_MARGIN
 
 __all__ = ["SafetySettings", "MeasurementGuard", "FALLBACKS", "NORMAL", "NOMINAL", "REST",
            "guard_screen", "guard_output_failed", "guard_rest_current", "guard_reset",
@@ -387,12 +388,14 @@ def log_refined(log, t, estimate, uncertainty):
 
 
 @jit
-def log_observer_abandoned(log, t, timeout):
-    """Record that phase 2 did not bring the arm to rest within ``timeout`` [s] on the
-    observer's state, so the feedback goes back to the measured angles."""
+def log_observer_abandoned(log, t, timeout, slowest):
+    """Record that the feedback goes back from the observer's state to the measured
+    angles: phase 2 did not bring the arm to rest within ``timeout`` [s] (``slowest``
+    NaN), or the observer-fed loop's slowest pole on the arm is ``slowest`` [1/s]
+    (``timeout`` NaN)."""
     row = log_row(log)
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2] = t, OBSERVER_ABANDONED, timeout
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, OBSERVER_ABANDONED, timeout, slowest
 
 
 @inline
@@ -454,6 +457,11 @@ class EventLog:
             return "; ".join(parts)
         if kind == ESTIMATE_REFINED:
             return refined_text(row)
+        if kind == OBSERVER_ABANDONED and math.isnan(row[2]):
+            return (f"the loop fed by the observer's state is too slow or unstable on the arm "
+                    f"for the retuned gains (slowest pole {row[3]:+.3g} 1/s; required "
+                    f"≤ −{STABILITY_MARGIN:g}): the feedback (13) takes the measured angles "
+                    "and (17) after the planned return")
         if kind == OBSERVER_ABANDONED:
             return (f"phase 2 did not bring the arm to rest within {row[2]:g} s on the "
                     "observer's state (its model is not the arm's): the feedback (13) takes "

@@ -22,7 +22,15 @@ import warnings
 import numpy as np
 import scipy.linalg
 
+from ..errors import DesignError
 from ..model.arm import Arm
+
+#: Slowest real part [1/s] the loop that runs must reach, by default, before the LQR of
+#: (13)-(14) is kept as it is (``feedback="auto"``), and the observer-fed return and
+#: hold are used (:meth:`GeneralSchemeLoop.observer_poles`): a pole slower than ``-1/s``
+#: decays by less than ``e`` per second, so a hold of a few seconds does not show it
+#: settle.
+STABILITY_MARGIN = 1.0
 
 __all__ = ["GeneralSchemeLoop", "general_scheme_matrices", "general_scheme_poles",
            "minimum_phase_scheme_matrices", "minimum_phase_scheme_poles", "current_noise_gain",
@@ -137,6 +145,8 @@ class GeneralSchemeLoop:
         self._base = self.base_update if power is None else power @ self.base_update
         self._column = self.direction if power is None else power @ self.direction
         self._angles, self._k, self._io = angles, k, io
+        self._motor, self._pending = motor, ip
+        self._outer_ratio = outer_ratio
         self._outer_period = outer_ratio * T
         self._size = size
 
@@ -156,6 +166,53 @@ class GeneralSchemeLoop:
     def poles(self, gains) -> np.ndarray:
         """Equivalent continuous poles [1/s] of the loop with ``gains``."""
         monodromy = self._base + np.outer(self._column, self.reference_row(gains))
+        return _continuous(np.linalg.eigvals(monodromy), self._outer_period)
+
+    def observer_poles(self, gains, observer) -> np.ndarray:
+        """Equivalent continuous poles [1/s] of the loop whose feedback (13) acts on an
+        observer's state instead of the measured angles and (17): ``θmr = −Λ1 Θ̂ − Λ2 Θ̂'``
+        at outer samples, where ``x̂ = (θ̂m, ω̂m, Θ̂, Θ̂')`` of the controller's (design)
+        model is updated every inner sample as
+        :func:`~flexarm.control.replanning.observer_update` does it —
+        ``x̂ ← x̂⁻ + L (y − C x̂⁻)``, ``x̂⁻ = Φ x̂ + Γ i`` with the current applied over the
+        sample and ``y = (θm, Θ_p)`` the measured angles (the adaptive general scheme's
+        return and hold once retuned).
+
+        ``observer``: ``(Φ, Γ, L)`` of the model (its ``2k + 2`` states, ``k`` the
+        measured angles). The plant, the inner loop and the coupling compensation are this
+        loop's; the observer's state is appended to ``z``."""
+        phi_o, gamma_o, gain_o = (np.asarray(a, dtype=float) for a in observer)
+        k, size = self._k, self._size
+        n_o = phi_o.shape[0]
+        if phi_o.shape != (n_o, n_o) or gamma_o.shape != (n_o,) or gain_o.shape != (n_o, k + 1) \
+                or n_o != 2 * k + 2:
+            raise DesignError(f"observer: expected (Phi, Gamma, L) of a model with {k} "
+                              f"measured angles ({2 * k + 2} states), got shapes "
+                              f"{phi_o.shape}, {gamma_o.shape}, {gain_o.shape}")
+        outputs = np.vstack([self._motor, self._angles])          # y = (θm, Θ_p) from z
+        c_o = np.zeros((k + 1, n_o))
+        c_o[0, 0] = 1.0
+        c_o[1:, 2:2 + k] = np.eye(k)
+        correct = np.eye(n_o) - gain_o @ c_o
+        total = size + n_o
+
+        def with_observer(m: np.ndarray) -> np.ndarray:
+            out = np.zeros((total, total))
+            out[:size, :size] = m
+            out[size:, size:] = correct @ phi_o
+            out[size:, self._pending] += correct @ gamma_o   # the current applied over the sample
+            out[size:, :size] += gain_o @ (outputs @ m)     # the next sample's measured angles
+            return out
+
+        lam = np.asarray(gains, dtype=float).ravel()
+        row = np.zeros(total)
+        row[size + 2:size + 2 + k] = -lam[:k]
+        row[size + 2 + k:size + 2 + 2 * k] = -lam[k:]
+        direction = np.concatenate([self.direction, np.zeros(n_o)])
+        monodromy = with_observer(self.base_update) + np.outer(direction, row)
+        hold = with_observer(self.hold)
+        for _ in range(self._outer_ratio - 1):
+            monodromy = hold @ monodromy
         return _continuous(np.linalg.eigvals(monodromy), self._outer_period)
 
 
