@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -393,13 +394,16 @@ CHECK_MODES = 8
 CHECK_NYQUIST_MULTIPLE = 3.0
 
 
+@functools.lru_cache(maxsize=8)
 def check_plant(reduction: ReducedModel, period: float) -> tuple[object, np.ndarray, float]:
     """``(plant, C, offset)``: the plant a reduced design's feedback is tuned on, how the
     controller measures it (``Θ_p = C Θ`` of the full arm's angles), and ``full tip mass −
     plant tip mass`` [kg] (0) — the full arm if it has at most :data:`CHECK_MODES`
     masses, else the full arm's modal truncation to ``|s| <`` :data:`CHECK_NYQUIST_MULTIPLE`
     ``· π/period`` (:func:`~flexarm.model.reduction.modal_plant`: its own modes, shapes
-    and damping; the loop's slow poles to a few 1e-3 1/s, docs/distributed-beams.md)."""
+    and damping; the loop's slow poles to a few 1e-3 1/s, docs/distributed-beams.md).
+    Kept for the last few reductions (a build computes it for the tuning, the check of
+    the loop that runs and the observer's check; the model objects are immutable)."""
     full = reduction.full
     if full.n <= CHECK_MODES:
         return full, reduction.measurement, 0.0
