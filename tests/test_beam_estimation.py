@@ -274,3 +274,20 @@ def test_the_damping_table_is_the_exact_rows_to_a_fraction_of_a_percent():
     lines = np.array([[np.interp(np.log(m), np.log(coarse.masses), coarse.damping[:, j])
                        for j in range(2)] for m in relation.masses])
     assert np.abs(lines - exact).max() > 5e-3 * scale
+
+
+def test_the_design_report_shows_the_observer_loop():
+    """``flexarm design`` reports the observer-fed loop at 1/3, 1 and 3 times the tip
+    mass: used on the example beam (slowest −1.27 to −1.31 1/s), not on the slender beam
+    (+1.1, −0.23, +0.58 1/s), absent from the minimum-phase scheme (no observer)."""
+    from flexarm.analysis.design_report import design_report, format_report
+
+    for path, used in ((EXAMPLE, [True] * 3), ("examples/slender-beam.toml", [False] * 3)):
+        arm = flexarm.load_arm(path)
+        report = design_report(arm, flexarm.build_controller(arm, "adaptive"))
+        assert report["observer_loop"]["used"] == used
+        slowest = np.array(report["observer_loop"]["slowest_real_part_per_s"])
+        assert np.all(slowest <= -1.0) if all(used) else np.all(slowest > -1.0)
+        assert "return and hold on the observer's state" in format_report(report)
+    arm = flexarm.load_arm("single-mass")
+    assert "observer_loop" not in design_report(arm, flexarm.build_controller(arm, "adaptive"))

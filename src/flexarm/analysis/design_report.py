@@ -33,7 +33,7 @@ from ..control.feedback import TUNING_TEXT, closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
 from ..control.design import check_plant, tuning_loop
-from ..control.sampled_loop import GeneralSchemeLoop, minimum_phase_scheme_poles
+from ..control.sampled_loop import STABILITY_MARGIN, GeneralSchemeLoop, minimum_phase_scheme_poles
 
 __all__ = ["design_report", "format_report", "payload_range", "stable_range",
            "tip_frequency_response", "spillover_figure"]
@@ -315,6 +315,15 @@ def design_report(arm: Arm, controller) -> dict:
     ends = {name: None if ranges[name] is None else
             [bool(full_for(m).real.max() < 0) for m in ranges[name]]
             for name, full_for in (("retuned", full_retuned), ("unadapted", full_unadapted))}
+    if getattr(controller, "observer_check", None) is not None and not controller.single_move:
+        # the four phases' observer-fed return and hold, once retuned (checked at the switch)
+        masses = [m for m in (arm.tip_mass / 3, arm.tip_mass, 3 * arm.tip_mass) if m > offset]
+        slowest = [float(controller.observer_loop_poles(m - offset).real.max()) for m in masses]
+        report["observer_loop"] = {
+            "tip_masses_kg": masses,
+            "slowest_real_part_per_s": slowest,
+            "used": [bool(value <= -STABILITY_MARGIN) for value in slowest],
+        }
     report["stable_payload_range_kg"] = {
         "model": "sampled-data loop with the inner loop, exact compensation, no friction",
         "scan_plant_modes": scan.n,
@@ -381,6 +390,15 @@ def format_report(report: dict) -> str:
     lines.append(f"payload range over which that loop is stable (scanned "
                  f"{stable['scanned_kg'][0] * 1e3:.4g}-{stable['scanned_kg'][1] * 1e3:.4g} g): "
                  f"retuned {grams(stable['retuned'])}; not retuned {grams(stable['unadapted'])}")
+    observer = report.get("observer_loop")
+    if observer is not None:
+        cells = ", ".join(f"{value:.3g} 1/s at {mass * 1e3:.4g} g" + ("" if used else " (not used)")
+                          for mass, value, used in zip(observer["tip_masses_kg"],
+                                                       observer["slowest_real_part_per_s"],
+                                                       observer["used"]))
+        lines.append("adaptive return and hold on the observer's state, once retuned "
+                     f"(slowest pole; used at Re <= -{STABILITY_MARGIN:g}, else the measured "
+                     f"angles and (17) after the planned return): {cells}")
     return "\n".join(lines)
 
 

@@ -377,20 +377,36 @@ class GeneralController(Controller):
                 self._check_observer(estimate, gains, observer)
         self._own[PENDING_READY] = 1.0
 
-    def _check_observer(self, estimate: float, gains, observer) -> None:
-        """The loop the four phases' return and hold run once retuned, fed by the
-        observer (:meth:`~flexarm.control.sampled_loop.GeneralSchemeLoop.observer_poles`),
-        on :attr:`observer_check`'s plant carrying the estimate: if its slowest pole is
-        not at ``Re ≤ −STABILITY_MARGIN``, the feedback takes the measured angles and (17)
-        once the planned return is played (event ``observer-abandoned``). The design
-        checks only the latter loop; an observer of a reduced model can destabilise the
-        full arm (the slender example beam)."""
+    def observer_loop_poles(self, estimate: float, *, gains=None, observer=None) -> np.ndarray:
+        """Poles [1/s] of the loop the four phases' return and hold run once retuned for
+        ``estimate`` [kg, the design model's tip mass], fed by the observer
+        (:meth:`~flexarm.control.sampled_loop.GeneralSchemeLoop.observer_poles`), on
+        :attr:`observer_check`'s plant carrying the estimate. ``gains``, ``observer``
+        ``(Φ, Γ, L)``: those retuned and designed for it (default: computed here, as the
+        switch does)."""
+        if self.observer_check is None:
+            raise DesignError("observer_loop_poles: this controller has no observer-fed "
+                              "return (not adaptive, single move, or planned_return=False)")
+        if gains is None:
+            gains = self.retuned_gains_for(estimate)
+        if observer is None:
+            model = replanning.loop_model(self.arm.with_tip_mass(estimate),
+                                          self.motor_loop.design, model=self.arm)
+            observer = (model.phi, model.gamma,
+                        replanning.observer_gain(model, self.plan_settings))
         plant, measurement, offset = self.observer_check
-        actual = plant.with_tip_mass(estimate + offset)
-        loop = GeneralSchemeLoop(actual, design=self.motor_loop.design,
-                                 outer_ratio=self.outer_ratio, model=self.arm,
-                                 measurement=measurement)
-        poles = loop.observer_poles(gains, observer)
+        loop = GeneralSchemeLoop(plant.with_tip_mass(estimate + offset),
+                                 design=self.motor_loop.design, outer_ratio=self.outer_ratio,
+                                 model=self.arm, measurement=measurement)
+        return loop.observer_poles(gains, observer)
+
+    def _check_observer(self, estimate: float, gains, observer) -> None:
+        """At the retuning: if the observer-fed loop (:meth:`observer_loop_poles`) has its
+        slowest pole not at ``Re ≤ −STABILITY_MARGIN``, the feedback takes the measured
+        angles and (17) once the planned return is played (event ``observer-abandoned``).
+        The design checks only the latter loop; an observer of a reduced model can
+        destabilise the full arm (the slender example beam)."""
+        poles = self.observer_loop_poles(estimate, gains=gains, observer=observer)
         slowest = float(poles.real.max()) if poles.size else math.inf
         self.observer_slowest = slowest
         if not slowest <= -STABILITY_MARGIN:
