@@ -145,7 +145,12 @@ def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
     result = flexarm.simulate(plant, refined, seed=3, duration=refined.horizon)
     kinds = [event.kind for event in result.controller_events]
     assert kinds.count("estimate-released") == 1 and kinds.count("estimate-refined") == 1
-    at = next(event.time for event in result.controller_events if event.kind == "estimate-refined")
+    refined_event = next(event for event in result.controller_events
+                         if event.kind == "estimate-refined")
+    at = refined_event.time
+    # the events give the full arm's tip mass, the design model's beside it
+    assert refined_event.detail.startswith(f"{result.payload_estimate * 1e3:.4g} g ± ")
+    assert "the design model's tip mass" in refined_event.detail
     phase = result.signals["phase"]
     move = result.t[np.flatnonzero(phase == float(flexarm.adapt.supervisor.Phase.MOVE))[0]]
     assert at == pytest.approx(move, abs=PERIOD)

@@ -212,7 +212,15 @@ class Controller:
         its relative standard deviation ``uncertainty``) or rejected."""
         raise NotImplementedError
 
-    @staticmethod
-    def _estimate_text_of(estimate: float, uncertainty: float) -> str:
-        spread = "" if not math.isfinite(uncertainty) else f" ± {100 * uncertainty:.2g} %"
-        return f"{estimate * 1e3:.4g} g{spread}"
+    def _estimate_text_of(self, estimate: float, uncertainty: float) -> str:
+        """An estimate [kg] of the design model's tip mass as the events say it: the tip
+        mass of the arm it implies (for a reduced design model, ``reduction``, plus its
+        tip offset; the model's own value beside it)."""
+        reduction = getattr(self, "reduction", None)
+        offset = 0.0 if reduction is None else reduction.tip_offset
+        tip_mass = estimate + offset
+        relative = uncertainty * estimate / tip_mass if tip_mass != 0.0 else math.inf
+        spread = "" if not math.isfinite(relative) else f" ± {100 * relative:.2g} %"
+        if offset == 0.0:
+            return f"{estimate * 1e3:.4g} g{spread}"
+        return f"{tip_mass * 1e3:.4g} g{spread} (the design model's tip mass {estimate * 1e3:.4g} g)"
