@@ -112,9 +112,9 @@ def test_tip_relation_of_the_arm_itself_is_empty_and_bad_input_is_refused():
     assert not relation.inertia.any() and not relation.damping.any()
     assert relation.mass_offset == 0.0
     reduction = reduce_arm(arm, 2)
-    with pytest.raises(DesignError, match="double-integration"):
-        PayloadEstimator(reduction.arm, period=PERIOD, start=START, method="acceleration",
-                         reduction=reduction)
+    other = PayloadEstimator(reduction.arm, period=PERIOD, start=START, method="acceleration",
+                             reduction=reduction)
+    assert other.relation is None and other.tip_offset == reduction.tip_offset
     with pytest.raises(DesignError, match="ReducedModel"):
         PayloadEstimator(reduction.arm, period=PERIOD, start=START, reduction="beam")
 
@@ -296,3 +296,23 @@ def test_the_design_report_shows_the_observer_loop():
         assert "return and hold on the observer's state" in format_report(report)
     arm = flexarm.load_arm("single-mass")
     assert "observer_loop" not in design_report(arm, flexarm.build_controller(arm, "adaptive"))
+
+
+def test_the_offline_estimate_of_a_beam_run_is_the_runs(tmp_path):
+    """``flexarm estimate`` on a run log of the example beam gives the run's estimate, a
+    tip mass of the full arm (the estimator's value plus its ``tip_offset``), to 1e-9;
+    without the offset it would be 8.8 g off (10 lumps)."""
+    from flexarm.analysis.run_log import (estimate_from_log, offline_estimator, read_run_log,
+                                          write_run_log)
+
+    arm = flexarm.load_arm(EXAMPLE)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    result = flexarm.simulate(arm.with_tip_mass(arm.tip_mass - TIP + 0.162), ctrl, seed=0,
+                              duration=ctrl.horizon)
+    path = write_run_log(result, tmp_path / "beam.csv")
+    estimator, period = offline_estimator(arm)
+    log = read_run_log(path, ctrl.arm.n, period=period)
+    outcome = estimate_from_log(estimator, log)
+    assert outcome.estimate == pytest.approx(result.payload_estimate, rel=1e-9, abs=0)
+    assert abs(estimator.tip_offset) > 0.008
+    assert outcome.running[-1] == pytest.approx(estimator.running + estimator.tip_offset)

@@ -161,13 +161,19 @@ class PayloadEstimator(Block):
         0 (default): the released estimate is final.
     reduction
         When ``arm`` is a reduced design model (``reduction.arm``) measuring its full arm
-        at its points: the tip relation (19) is corrected for the beam between the points
-        and its damping (:func:`~flexarm.model.reduction.tip_relation`, tabulated over
-        ``mass_range``; double integration only), and the estimate stays the reduced
-        model's tip mass. Default ``None``: the relation of ``arm`` itself.
+        at its points: for double integration the tip relation (19) is corrected for the
+        beam between the points and its damping
+        (:func:`~flexarm.model.reduction.tip_relation`, tabulated over ``mass_range``;
+        the other methods take the reduced model's relation as it is). The estimate stays
+        the reduced model's tip mass; :attr:`tip_offset` converts it. Default ``None``:
+        the relation of ``arm`` itself.
 
     Attributes
     ----------
+    tip_offset
+        The full arm's tip mass less the estimate's (the reduced model's
+        :attr:`~flexarm.model.reduction.ReducedModel.tip_offset`) [kg]; 0 without a
+        reduction.
     parameters, state
         The packed arrays of :func:`estimator_update` (views into a controller's arrays
         once it holds the estimator: :meth:`bind`).
@@ -229,6 +235,7 @@ class PayloadEstimator(Block):
         self.refine_to = positive_number("estimator.refine_to", refine_to, error=DesignError,
                                          allow_zero=True, unit="(relative standard deviation; 0: off)")
         self.relation = _relation(reduction, method, arm, self.mass_range)
+        self.tip_offset = 0.0 if reduction is None else float(reduction.tip_offset)
         extra = 0 if self.relation is None else arm.n
         scalars = np.zeros(21)
         scalars[EXTRA] = extra
@@ -371,11 +378,8 @@ def _relation(reduction, method: str, arm: Arm, mass_range) -> TipRelation | Non
     if reduction.arm is not arm and reduction.modes != arm.n:
         raise DesignError(f"estimator.reduction: expected the reduced model the estimator's "
                           f"arm is ({arm.n} masses), got one of {reduction.modes}")
-    if reduction.modes == reduction.full.n:
-        return None
-    if method != "double-integration":
-        raise DesignError(f"estimator.reduction: the tip relation's corrections are for the "
-                          f"double-integration method (19), got method {method!r}")
+    if reduction.modes == reduction.full.n or method != "double-integration":
+        return None   # (the corrections are for the double integration (19))
     return tip_relation(reduction, mass_range)
 
 

@@ -576,8 +576,11 @@ def estimate_from_log(estimator, log: RunLog) -> OfflineEstimate:
 
     The controllers feed their estimator the same three signals at every sample; for a
     run without bad samples (none screened out by the controller's guard) this repeats
-    the run's estimate exactly.
+    the run's estimate exactly. The estimate and the trace are tip masses of the logged
+    arm: for an estimator on a reduced design model, its value plus its
+    ``tip_offset`` (as ``SimulationResult.payload_estimate``).
     """
+    offset = float(getattr(estimator, "tip_offset", 0.0))
     estimator.reset()
     start = getattr(estimator, "start", None)
     times, running = [], []
@@ -589,14 +592,15 @@ def estimate_from_log(estimator, log: RunLog) -> OfflineEstimate:
         value = estimator.running
         if (value is not None or times) if start is None else t >= start - 1e-12:
             times.append(t)
-            running.append(math.nan if value is None else value)
+            running.append(math.nan if value is None else value + offset)
         if estimator.done:
             break
     trace_t, trace = np.array(times, dtype=float), np.array(running, dtype=float)
     if not estimator.done and estimator.estimate is None:  # (released, not yet refined: released)
         return OfflineEstimate("incomplete", None, None, None, None, samples, trace_t, trace)
     if estimator.estimate is not None:
-        return OfflineEstimate("released", estimator.estimate, estimator.released_at, None, None,
+        return OfflineEstimate("released", estimator.estimate + offset, estimator.released_at,
+                               None, None,
                                samples, trace_t, trace, getattr(estimator, "refined_at", None))
     return OfflineEstimate("rejected", None, None, estimator.released_at, estimator.rejected,
                            samples, trace_t, trace)

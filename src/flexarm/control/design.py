@@ -560,8 +560,7 @@ def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, 
         payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
                                    release_after=release_after, release="consistent",
                                    max_time=max_identification_time, mass_range=safety.mass_range,
-                                   reduction=reduction if estimator == "double-integration"
-                                   else None, **estimation)
+                                   reduction=reduction, **estimation)
     return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
                              adaptive=controller == "adaptive", estimator=payload,
                              retune_method=retune, supervisor=supervisor, hold_time=settle_time,
