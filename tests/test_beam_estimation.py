@@ -299,7 +299,8 @@ def test_the_design_report_shows_the_observer_loop():
 
 
 def test_the_offline_estimate_of_a_beam_run_is_the_runs(tmp_path):
-    """``flexarm estimate`` on a run log of the example beam gives the run's estimate, a
+    """``flexarm estimate`` on a run log of the example beam (its two measured angles)
+    gives the run's estimate, a
     tip mass of the full arm (the estimator's value plus its ``tip_offset``), to 1e-9;
     without the offset it would be 8.8 g off (10 lumps)."""
     from flexarm.analysis.run_log import (estimate_from_log, offline_estimator, read_run_log,
@@ -316,3 +317,11 @@ def test_the_offline_estimate_of_a_beam_run_is_the_runs(tmp_path):
     assert outcome.estimate == pytest.approx(result.payload_estimate, rel=1e-9, abs=0)
     assert abs(estimator.tip_offset) > 0.008
     assert outcome.running[-1] == pytest.approx(estimator.running + estimator.tip_offset)
+    # the command line reads the log's measured angles (2, not the arm's 10 masses)
+    import json
+
+    from flexarm.cli import main
+
+    assert main(["estimate", EXAMPLE, str(path), "--json", str(tmp_path / "e.json")]) == 0
+    report = json.loads((tmp_path / "e.json").read_text())
+    assert report["estimate_kg"] == pytest.approx(result.payload_estimate, rel=1e-9, abs=0)

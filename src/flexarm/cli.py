@@ -549,7 +549,7 @@ def _cmd_estimate(args) -> int:
     estimator, period = offline_estimator(arm, estimator=args.estimator, **options)
     settings = estimator_settings(estimator)
     start = settings.get("start")
-    log = read_run_log(args.log, arm.n, period=period)
+    log = read_run_log(args.log, estimator.n, period=period)   # the angles it measures
     logged_arm = log.metadata.get("arm")
     if isinstance(logged_arm, str) and logged_arm != arm.name:
         warnings.warn(f"{args.log}: the log's metadata names the arm {logged_arm!r}; "
@@ -594,6 +594,9 @@ def _cmd_estimate(args) -> int:
     if plot is not None:
         true_mass = log.metadata.get("tip_mass_kg")
         mass_range = settings.get("mass_range")
+        if mass_range is not None:   # as the trace: tip masses of the logged arm
+            offset = estimator.tip_offset
+            mass_range = (max(mass_range[0] + offset, 0.0), mass_range[1] + offset)
         method = settings.get("method", "")
         fig = estimate_figure(outcome, start=start,
                               mass_range=None if mass_range is None else tuple(mass_range),
