@@ -408,9 +408,7 @@ def tip_relation(reduction: ReducedModel, mass_range: tuple[float, float], *,
     if k == full.n:   # the reduced model is the arm: nothing left out
         return TipRelation(inertia=np.zeros(k + 1), self_inertia=0.0, tip_offset=0.0,
                            masses=masses_grid, damping=np.zeros((masses_grid.size, k)))
-    kc = _stiffness(full, x)
-    others = np.setdiff1d(np.arange(full.n), points)
-    t = -np.linalg.solve(kc[np.ix_(others, others)], kc[np.ix_(others, points)])
+    others, t = _interpolation(full, x, points)
     m_q = full.beam.masses[others]
     g = t.T @ (m_q[:, None] * t)                 # Tᵀ M_q T, over w_p''
     g_motor = t.T @ (m_q * x[others])            # Tᵀ M_q x_q, over θm''
@@ -440,11 +438,17 @@ def tip_damping_row(reduction: ReducedModel, reduced_tip_mass: float) -> np.ndar
     full = reduction.full
     x = _radii(full)
     points = reduction.indices
-    others = np.setdiff1d(np.arange(full.n), points)
-    kc = _stiffness(full, x)
-    t = -np.linalg.solve(kc[np.ix_(others, others)], kc[np.ix_(others, points)])
+    others, t = _interpolation(full, x, points)
     return _tip_damping_row(full, reduction.full_tip_mass(reduced_tip_mass), x,
                             _deflection_shape(full.n, points, others, t, x))
+
+
+def _interpolation(full: Arm, x: np.ndarray, points) -> tuple[np.ndarray, np.ndarray]:
+    """``(others, T)``: the masses not at ``points`` and ``T = −Kc_qq⁻¹ Kc_qp``, their
+    static deflections from the points' (the static condensation's)."""
+    kc = _stiffness(full, x)
+    others = np.setdiff1d(np.arange(full.n), points)
+    return others, -np.linalg.solve(kc[np.ix_(others, others)], kc[np.ix_(others, points)])
 
 
 def _deflection_shape(n: int, points, others, t: np.ndarray, x: np.ndarray) -> np.ndarray:
