@@ -62,13 +62,12 @@ def geometries(draw, max_n: int = 6):
     """``(EI, x, m)``: n = 1…6 masses of 1 g – 1 kg (log-uniform) at strictly increasing radii
     on a 0.1–2 m beam (neighbouring gaps within a factor 5 of each other: physically plausible
     and numerically well posed), EI = 0.01–100 N·m² (log-uniform)."""
-    n = draw(st.integers(1, max_n), label="n")
-    length = draw(st.floats(0.1, 2.0), label="length")
-    weights = np.array(draw(st.lists(st.floats(0.2, 1.0), min_size=n, max_size=n), label="gaps"))
+    n = draw(st.integers(1, max_n))
+    length = draw(st.floats(0.1, 2.0))
+    weights = np.array(draw(st.lists(st.floats(0.2, 1.0), min_size=n, max_size=n)))
     x = length * np.cumsum(weights) / weights.sum()
-    masses = 10.0 ** np.array(draw(st.lists(st.floats(-3.0, 0.0), min_size=n, max_size=n),
-                                   label="log10 masses"))
-    ei = 10.0 ** draw(st.floats(-2.0, 2.0), label="log10 EI")
+    masses = 10.0 ** np.array(draw(st.lists(st.floats(-3.0, 0.0), min_size=n, max_size=n)))
+    ei = 10.0 ** draw(st.floats(-2.0, 2.0))
     return ei, x, masses
 
 
@@ -575,7 +574,7 @@ def moderate_arms(draw, max_n: int = 4):
     """A geometric arm whose fastest clamped mode is 5–300 rad/s (EI rescaled)."""
     _, x, m = draw(geometries(max_n=max_n))
     unit = _arm(beam_from_geometry(1.0, x, m)).natural_frequencies()[-1]
-    target = draw(st.floats(5.0, 300.0), label="fastest mode [rad/s]")
+    target = draw(st.floats(5.0, 300.0))
     ei = (target / unit) ** 2
     return ei, x, m, Arm("moderate", beam_from_geometry(ei, x, m), _stiff_hub_motor(x, m))
 
@@ -641,13 +640,12 @@ def test_free_undamped_beam_energy_does_not_grow(arm_data, deflections, rates):
 @st.composite
 def stable_filters(draw):
     """(b, a): up to 4 poles of modulus ≤ 0.95 (real, or conjugate pairs), a[0] ≠ 1."""
-    real = draw(st.lists(st.floats(-0.95, 0.95), max_size=2), label="real poles")
-    pairs = draw(st.lists(st.tuples(st.floats(0.0, 0.95), st.floats(0.0, math.pi)), max_size=1),
-                 label="pole pairs")
+    real = draw(st.lists(st.floats(-0.95, 0.95), max_size=2))
+    pairs = draw(st.lists(st.tuples(st.floats(0.0, 0.95), st.floats(0.0, math.pi)), max_size=1))
     poles = list(real) + [r * np.exp(s * 1j * phi) for r, phi in pairs for s in (1, -1)]
     lead = draw(st.floats(0.5, 2.0)) * draw(st.sampled_from([1.0, -1.0]))
     a = lead * np.real(np.poly(poles)) if poles else np.array([lead])
-    b = draw(st.lists(st.floats(-5.0, 5.0), min_size=1, max_size=a.size + 1), label="b")
+    b = draw(st.lists(st.floats(-5.0, 5.0), min_size=1, max_size=a.size + 1))
     return np.array(b), np.atleast_1d(a)
 
 
