@@ -6,7 +6,10 @@ it, is fed every run's measured angles, and its running estimate and stated rela
 standard deviation are read at fixed times after the motion starts. Over ``--seeds``
 seeds: the median of estimate / payload, its spread
 and the median stated relative standard deviation (the ratio's 10th and 90th
-percentiles: 1/ĉ is heavy-tailed while ĉ is uncertain). docs/single-move.md quotes it.
+percentiles: 1/ĉ is heavy-tailed while ĉ is uncertain), and beside it the Cramér–Rao
+bound of the relative standard deviation of any estimate from the same sensors
+(:func:`flexarm.experiments.single_move.estimate_bound`, mass angles alone / with the
+motor encoder). docs/single-move.md quotes it.
 
     PYTHONPATH=src .venv/bin/python benchmarks/early_estimate.py [--noise 1e-3] [--payloads 0.018 0.054 0.133] [--seeds 40]
 """
@@ -18,6 +21,7 @@ import numpy as np
 
 import flexarm
 from flexarm.adapt.payload_estimator import PayloadEstimator
+from flexarm.experiments.single_move import estimate_bound
 
 TIMES = (0.03, 0.045, 0.06, 0.075, 0.09, 0.12)
 START = 0.1
@@ -57,6 +61,10 @@ def main(argv=None) -> int:
                  f"{np.nanpercentile(ratios[t], 90):.2f}] ({np.nanmedian(stated[t]):.2f})"
                  for t in TIMES]
         print(f"| {payload * 1e3:g} g | " + " | ".join(cells) + " |", flush=True)
+        bound = estimate_bound(payload, TIMES, sensors=sensors)
+        print(f"| bound, {payload * 1e3:g} g | " + " | ".join(
+            f"±{a:.1%} / ±{b:.1%}" for a, b in zip(bound["mass_angles"], bound["with_motor"]))
+            + " |", flush=True)
     return 0
 
 

@@ -362,3 +362,115 @@ def test_rms_target_is_out_of_reach_at_18_g():
                               duration=2.0)
     bound = single_move.switch_bound(0.018, 0.035)
     assert bound["rms_error_rad"] > 2.5 * 3 * _rms_1s(oracle)
+
+
+# -- how much the sensors tell about the payload early in the move (Cramér–Rao) -------------
+def _ml_spread_on_the_loop_model(payload, when, noise, draws, seed=0):
+    """Standard deviation of ln(m̂/m) of the maximum-likelihood estimate (a fine grid in
+    ln m, refined by a parabola) fitted to the loop model's mass angles under the nominal
+    move plus white noise, over ``draws`` noise draws: what the Cramér–Rao bound must
+    match where the estimate is nearly linear in the noise."""
+    ctrl = flexarm.build_controller(ARM, "nominal")
+    command = ctrl.open_loop_command(ARM.tip_mass)[:int(round(when / PERIOD))]
+
+    def angles(mass):
+        model = replanning.loop_model(ARM.with_tip_mass(mass), ctrl.motor_loop.design,
+                                      model=ARM)
+        z, out = np.zeros(model.a.shape[0]), []
+        for r in command:
+            z = model.a @ z + model.b * r
+            out.append(z[2:2 + model.n])
+        return np.concatenate(out)
+
+    grid = np.linspace(-0.5, 0.5, 201)
+    library = np.array([angles(payload * np.exp(g)) for g in grid])
+    rng = np.random.default_rng(seed)
+    data = angles(payload) + noise * rng.standard_normal((draws, library.shape[1]))
+    costs = (np.sum(data**2, axis=1)[:, None] - 2 * data @ library.T
+             + np.sum(library**2, axis=1)[None, :])
+    j = np.clip(np.argmin(costs, axis=1), 1, grid.size - 2)
+    rows = np.arange(draws)
+    left, mid, right = costs[rows, j - 1], costs[rows, j], costs[rows, j + 1]
+    estimates = grid[j] + 0.5 * (left - right) / (left - 2 * mid + right) * (grid[1] - grid[0])
+    return float(np.std(estimates))
+
+
+@pytest.mark.parametrize("payload, when", [(0.133, 0.12), (0.018, 0.075)])
+def test_estimate_bound_is_the_spread_of_the_best_estimator(payload, when):
+    # the bound (Fisher information of the mass angles) against the Monte-Carlo spread of
+    # the maximum-likelihood fit on the same data: 8.3 % at 133 g 0.12 s into the move,
+    # 3.8 % at 18 g 0.075 s, with 1 mrad
+    sensors = flexarm.Sensors(mass_noise=1e-3)
+    bound = single_move.estimate_bound(payload, [when], sensors=sensors)["mass_angles"][0]
+    spread = _ml_spread_on_the_loop_model(payload, when, 1e-3, draws=3000)
+    assert_allclose(spread, bound, rtol=0.08)
+    # the check can fail: the bound for the wrong noise (0.7 mrad) is not the spread
+    wrong = single_move.estimate_bound(payload, [when], sensors=flexarm.Sensors(
+        mass_noise=0.7e-3))["mass_angles"][0]
+    assert abs(spread / wrong - 1) > 0.2
+
+
+def test_estimate_bound_grows_with_the_mass_and_falls_with_time():
+    sensors = flexarm.Sensors(mass_noise=1e-3)
+    times = (0.0, 0.06, 0.09, 0.12)
+    light, heavy = (single_move.estimate_bound(m, times, sensors=sensors) for m in (0.018, 0.133))
+    assert np.isinf(light["mass_angles"][0])          # nothing moved yet: no information
+    assert np.all(np.diff(heavy["mass_angles"][1:]) < 0)
+    assert np.all(heavy["mass_angles"][1:] > light["mass_angles"][1:])
+    # the motor encoder adds little: the inner loop and (4) decouple the motor from the beam
+    assert np.all(heavy["with_motor"][1:] <= heavy["mass_angles"][1:])
+    assert_allclose(heavy["with_motor"][1:], heavy["mass_angles"][1:], rtol=0.05)
+    noiseless = single_move.estimate_bound(0.133, times, sensors=flexarm.Sensors.ideal())
+    assert np.all(noiseless["with_motor"][1:] == 0)
+    with pytest.raises(DesignError, match="times"):
+        single_move.estimate_bound(0.133, [-0.1])
+    with pytest.raises(DesignError, match="payload_kg"):
+        single_move.estimate_bound(0.0, [0.1])
+
+
+def test_tip_relation_does_not_beat_the_bound():
+    # the estimator (19) the controllers run, fed the simulator's nominal move with 1 mrad
+    # (12 seeds), spreads at least as much as the bound allows 0.12 s into the move at 133 g
+    from flexarm.adapt.payload_estimator import PayloadEstimator
+    ctrl = _controller("nominal")
+    sensors = flexarm.Sensors(mass_noise=1e-3)
+    ratios = []
+    for seed in range(12):
+        result = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=seed, sensors=sensors,
+                                  duration=0.23)
+        estimator = PayloadEstimator(ARM, period=PERIOD, start=0.1, release_after=10.0,
+                                     max_time=20.0, max_uncertainty=0.0)
+        for t, motor, masses in zip(result.t, result.measured_motor_angle,
+                                    result.measured_mass_angles):
+            estimator.update(t, motor, masses)
+            if abs(t - 0.22) < 0.5 * PERIOD:
+                ratios.append(estimator.running / 0.133)
+    bound = single_move.estimate_bound(0.133, [0.12], sensors=sensors)["mass_angles"][0]
+    assert np.std(np.log(ratios), ddof=1) > 0.7 * bound
+
+
+@pytest.mark.slow
+def test_max_error_target_with_1_mrad_needs_more_than_the_sensors_tell():
+    # 133 g with 1 mrad: with the true mass a switch must come by 0.105 s (59 mrad); a plan
+    # fixed at the switch that must serve the mass within twice the bound's spread (what
+    # 95 % of estimates lie within) leaves more than 60 mrad at every switch 0.06-0.105 s
+    # (65.8 mrad at best, 0.09 s)
+    sensors = flexarm.Sensors(mass_noise=1e-3)
+    assert single_move.switch_bound(0.133, 0.105)["max_error_rad"] < 0.060
+    assert single_move.switch_bound(0.133, 0.108)["max_error_rad"] > 0.060
+    for when in (0.06, 0.075, 0.09, 0.105):
+        spread = single_move.estimate_bound(0.133, [when], sensors=sensors)["mass_angles"][0]
+        assert single_move.switch_bound(0.133, when, spread=2 * spread)["max_error_rad"] > 0.060
+    # the check can fail: with one standard deviation it is 46 mrad at 0.075 s
+    spread = single_move.estimate_bound(0.133, [0.075], sensors=sensors)["mass_angles"][0]
+    assert single_move.switch_bound(0.133, 0.075, spread=spread)["max_error_rad"] < 0.050
+
+
+def test_switch_bound_with_an_uncertain_mass_is_larger():
+    exact = single_move.switch_bound(0.133, 0.075)
+    rough = single_move.switch_bound(0.133, 0.075, spread=0.2)
+    for key in ("max_error_rad", "rms_error_rad"):
+        assert rough[key] > 1.2 * exact[key]
+    assert single_move.switch_bound(0.133, 0.075, spread=0.0) == exact
+    with pytest.raises(DesignError, match="spread"):
+        single_move.switch_bound(0.133, 0.075, spread=1.0)
