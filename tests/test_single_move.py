@@ -166,7 +166,7 @@ def test_single_move_has_no_return_and_a_bumpless_switch():
     released, refined = (e.time for e in result.controller_events)
     assert released - 0.1 < 0.06 < refined - 0.1       # motion starts at 0.1 s
     model = result.signals["tip_mass_model_kg"]
-    # the refined estimate, certain to 3 % (127.8 g here), replaces the rough one
+    # the refined estimate, certain to 3 % (130 g here), replaces the rough one (226 g ± 31 %)
     before, after = model[int(round(refined / PERIOD)) - 1], model[int(round(refined / PERIOD)) + 1]
     assert after == pytest.approx(0.133, rel=0.06) and before != after
     steps = np.abs(np.diff(result.current_command))
@@ -210,7 +210,7 @@ def test_single_move_targets_met_on_10_seeds(payload, noise):
 
 @pytest.mark.parametrize("payload", TARGET_PAYLOADS)
 def test_target_max_tip_error_60_mrad_on_seed_0(payload):
-    # default sensors (0.1 mrad): 48, 23, 1.6, 30, 42, 60 mrad at worst over 10 seeds
+    # default sensors (0.1 mrad): 43, 22, 1.6, 20, 29, 41 mrad at worst over 10 seeds
     result, _ = _run("single-move", payload)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
@@ -224,29 +224,33 @@ def test_target_max_tip_error_60_mrad_on_10_seeds(payload):
 
 
 def test_max_tip_error_without_the_early_release_misses_60_mrad():
-    # the check above can fail: the release at 5 % uncertainty and no refinement (the
-    # previous defaults) leave 74 mrad at 133 g on seed 0
+    # the check above can fail: the tip relation (19) released at 5 % uncertainty with no
+    # refinement (the first defaults) leaves 74 mrad at 133 g on seed 0
     ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
-                                    release_after=0.06, max_uncertainty=0.05, refine_to=0.0)
+                                    estimator="double-integration", release_after=0.06,
+                                    max_uncertainty=0.05, refine_to=0.0)
     result = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0, duration=2.0)
     assert motion_metrics(result).motion_max_tip_error_rad > 0.060
 
 
 # Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
-@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise the early estimates are "
-                                       "biased and the switch waits for 12 %, 0.113-0.125 "
-                                       "s into the move: max |θnr − θn| is 74-83 mrad at "
-                                       "133 g (56-114 at 18 g); a switch 0.113 s in with the "
-                                       "true mass and state already leaves 64 mrad "
+@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise 6 of the 60 runs at 18-162 g "
+                                       "exceed 60 mrad (4 of 10 at 162 g, up to 90 mrad on seed "
+                                       "4): even with the true mass the switch must come by "
+                                       "0.09 s (59.9 mrad), when no estimate from these sensors "
+                                       "is better than ±22 % (the Cramér–Rao bound), and a plan "
+                                       "that must serve ±2 of those standard deviations leaves "
+                                       "78 mrad or more at every switch 0.06-0.09 s "
                                        "(docs/single-move.md)")
-def test_target_max_tip_error_60_mrad_at_133_g_with_1_mrad():
-    result, _ = _run("single-move", 0.133, noise=1e-3)
+def test_target_max_tip_error_60_mrad_at_162_g_with_1_mrad():
+    result, _ = _run("single-move", 0.162, seed=4, noise=1e-3)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
-@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 13-20x the oracle's at 18 g "
-                                       "(2.0-20x at 18-162 g, 1.0x at 54 g; 3.9-27x with "
-                                       "1 mrad): a switch 0.035 s into "
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 10.7-17.9x the oracle's at "
+                                       "18 g (met at 54, 133 and 162 g: 1.0x, 1.7-2.4x, "
+                                       "1.3-2.0x; 5.4-8.8x at 30 g, 2.1-3.9x at 90 g; up to "
+                                       "22x with 1 mrad): a switch 0.035 s into "
                                        "the move with the true mass and state, within 3 A, "
                                        "already leaves 4.5 mrad RMS at 18 g, 2.7x the "
                                        "1.6 mrad of 3x the oracle's (docs/single-move.md)")
@@ -261,6 +265,34 @@ def test_target_rms_within_3x_the_oracle_at_18_g():
 
 def _rms_1s(result):
     return motion_metrics(result, window=1.0).motion_rms_tip_error_rad
+
+
+def _oracle_rms_1s(payload, seed=0, noise=None):
+    sensors = None if noise is None else flexarm.Sensors(mass_noise=noise)
+    oracle = flexarm.simulate(ARM.with_tip_mass(payload),
+                              single_move.comparison_controller("oracle", payload), seed=seed,
+                              sensors=sensors, duration=2.0)
+    return _rms_1s(oracle)
+
+
+def test_target_rms_within_3x_the_oracle_at_133_g():
+    # met with the output-error estimate (1.7x on seed 0; 1.7-2.4x on seeds 0-9) ...
+    result, _ = _run("single-move", 0.133)
+    assert _rms_1s(result) <= 3 * _oracle_rms_1s(0.133)
+    # ... and not with the tip relation (19) and its own rough release (3.9x)
+    ctrl = flexarm.build_controller(ARM, "adaptive", **adaptation_options(
+        "single-move", estimator="double-integration"))
+    relation = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0, duration=2.0)
+    assert _rms_1s(relation) > 3 * _oracle_rms_1s(0.133)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("payload", [0.133, 0.162])
+def test_target_rms_within_3x_the_oracle_on_10_seeds(payload):
+    # default sensors: 1.7-2.4x at 133 g, 1.3-2.0x at 162 g (docs/single-move.md)
+    for seed in range(10):
+        result, _ = _run("single-move", payload, seed=seed)
+        assert _rms_1s(result) <= 3 * _oracle_rms_1s(payload, seed=seed), seed
 
 
 @pytest.mark.parametrize("noise", [None, 1e-3])
@@ -284,7 +316,7 @@ def test_target_no_worse_than_nominal_at_54_g(noise):
 
 def test_replanning_at_54_g_would_miss_the_nominal_target():
     # the check above can fail: replanning for every estimate (keep_nominal_within=0) makes
-    # the 54 g move 1.3-7.2x the nominal RMS (docs/single-move.md), here 7.2x on seed 0
+    # the 54 g move 1.25-4.6x the nominal RMS (docs/single-move.md), here 2.75x on seed 0
     ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
                                     supervisor=SupervisorSettings(keep_nominal_within=0.0))
     result = flexarm.simulate(ARM.with_tip_mass(0.054), ctrl, seed=0, duration=2.0)
@@ -344,8 +376,8 @@ def test_switch_bound_is_zero_without_a_switch_delay_and_grows_with_it():
 
 
 def test_no_single_move_beats_the_bound_of_its_first_switch():
-    # 133 g, seed 0: first switch 0.050 s into the move; the run (41.5 mrad, 11.6 mrad RMS)
-    # is no better than the best any plan could do from there (19.4 mrad, 4.8 mrad RMS)
+    # 133 g, seed 0: first switch 0.035 s into the move; the run (20.8 mrad, 5.0 mrad RMS)
+    # is no better than the best any plan could do from there (11.6 mrad, 2.6 mrad RMS)
     result, _ = _run("single-move", 0.133)
     first = min(e.time for e in result.controller_events) - 0.1
     bound = single_move.switch_bound(0.133, first)
@@ -450,20 +482,23 @@ def test_tip_relation_does_not_beat_the_bound():
 
 
 @pytest.mark.slow
-def test_max_error_target_with_1_mrad_needs_more_than_the_sensors_tell():
-    # 133 g with 1 mrad: with the true mass a switch must come by 0.105 s (59 mrad); a plan
-    # fixed at the switch that must serve the mass within twice the bound's spread (what
-    # 95 % of estimates lie within) leaves more than 60 mrad at every switch 0.06-0.105 s
-    # (65.8 mrad at best, 0.09 s)
+@pytest.mark.parametrize("payload, latest, times", [
+    (0.133, 0.105, (0.06, 0.075, 0.09, 0.105)), (0.162, 0.090, (0.06, 0.075, 0.09))])
+def test_max_error_target_with_1_mrad_needs_more_than_the_sensors_tell(payload, latest, times):
+    # with 1 mrad: even with the true mass a switch must come by 0.105 s at 133 g (59.1
+    # mrad) and 0.09 s at 162 g (59.9); a plan fixed at the switch that must serve the
+    # mass within twice the bound's spread (what 95 % of estimates lie within) leaves more
+    # than 60 mrad at every switch until then (65.8 mrad at best at 133 g, 78.1 at 162 g)
     sensors = flexarm.Sensors(mass_noise=1e-3)
-    assert single_move.switch_bound(0.133, 0.105)["max_error_rad"] < 0.060
-    assert single_move.switch_bound(0.133, 0.108)["max_error_rad"] > 0.060
-    for when in (0.06, 0.075, 0.09, 0.105):
-        spread = single_move.estimate_bound(0.133, [when], sensors=sensors)["mass_angles"][0]
-        assert single_move.switch_bound(0.133, when, spread=2 * spread)["max_error_rad"] > 0.060
-    # the check can fail: with one standard deviation it is 46 mrad at 0.075 s
-    spread = single_move.estimate_bound(0.133, [0.075], sensors=sensors)["mass_angles"][0]
-    assert single_move.switch_bound(0.133, 0.075, spread=spread)["max_error_rad"] < 0.050
+    assert single_move.switch_bound(payload, latest)["max_error_rad"] < 0.060
+    assert single_move.switch_bound(payload, latest + 0.003)["max_error_rad"] > 0.060
+    for when in times:
+        spread = single_move.estimate_bound(payload, [when], sensors=sensors)["mass_angles"][0]
+        assert single_move.switch_bound(payload, when, spread=2 * spread)["max_error_rad"] > 0.060
+    # the check can fail: with one standard deviation it is 46 mrad at 133 g, 0.075 s
+    if payload == 0.133:
+        spread = single_move.estimate_bound(payload, [0.075], sensors=sensors)["mass_angles"][0]
+        assert single_move.switch_bound(payload, 0.075, spread=spread)["max_error_rad"] < 0.050
 
 
 def test_switch_bound_with_an_uncertain_mass_is_larger():

@@ -63,6 +63,18 @@ running estimate, two passes per sample), so the double integration still needs 
 derivative of a measured angle; the fitted value is the full arm's tip inertia, and the
 estimate the reduced model's tip mass it implies.
 
+Beyond the paper, ``"output-error"`` does not use the tip row alone: a bank of
+:data:`BANK_SIZE` beam models (14), log-spaced in the tip mass over ``mass_range``, is
+driven from rest by the measured motor angle (first-order hold between samples), and the
+estimate is the tip mass whose mass angles fit the measured ones best (least squares, a
+constant offset per mass sensor fitted away; refined by a parabola in ``ln m``), its
+relative standard deviation from the cost's curvature and the residuals' variance. For
+white sensor noise it is the maximum-likelihood estimate: near the Cramér–Rao bound of
+the sensors from the first samples of a move, where (19) is 3–4 times as uncertain
+(docs/estimation.md). It needs the arm at rest at its first sample and the design
+model's own beam (no ``reduction``); ``regression``, ``filter_cutoff``, ``window`` and
+``subtract_rest_force`` do not apply to it.
+
 The estimator is the compiled block :func:`estimator_update` over a design array and a
 state array (packed by :func:`flexarm.jit.pack`; layouts below); the controllers call it
 from their compiled steps, :meth:`PayloadEstimator.update` from Python.
@@ -83,7 +95,7 @@ from ..model.reduction import ReducedModel, TipRelation, tip_relation
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
            "estimator_reset", "estimator_done", "estimator_refined", "estimator_conclude"]
 
-ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate")
+ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate", "output-error")
 RELEASE_RULES = ("time", "consistent")
 #: Which side of the relation the noisy tip signal stands on (see the module docstring).
 REGRESSIONS = ("compliance", "mass")
@@ -91,10 +103,12 @@ REGRESSIONS = ("compliance", "mass")
 REJECTIONS = ("", "inconsistent", "no-motion", "range", "uncertain")
 
 # number of unknowns: the mass plus the nuisance initial conditions
-_UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1}
-DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION = 0, 1, 2
+_UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1, "output-error": 1}
+DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION, OUTPUT_ERROR = 0, 1, 2, 3
 _METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTERMEDIATE,
-                 "acceleration": ACCELERATION}
+                 "acceleration": ACCELERATION, "output-error": OUTPUT_ERROR}
+#: Tip masses of the output-error method's bank of models (log-spaced over ``mass_range``).
+BANK_SIZE = 160
 REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTAIN = 0, 1, 2, 3, 4
 
 # design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit,
@@ -115,6 +129,10 @@ S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SC
 # (S_WEIGHTS, EXTRA + 1) and the corrections' state (S_RELATION: the angles at the start
 # (n + 1), the last deflections (n), their running integrals (n))
 S_GRAM, S_Z, S_WEIGHTS, S_RELATION = range(9, 13)
+# output-error: design part 5 the bank (its size G, the step in ln m, ln of its first mass,
+# then per model Φ (2n × 2n), Γ0 and Γ1 (2n each)); state part 13 (started, samples, the
+# previous motor angle, then per model its state (2n), Σ e_i and Σ e_i² over the masses (n each))
+D_BANK, S_BANK = 5, 13
 
 
 class PayloadEstimator(Block):
@@ -129,7 +147,8 @@ class PayloadEstimator(Block):
     start
         Time the motion starts [s].
     method
-        One of ``ESTIMATOR_METHODS``.
+        One of ``ESTIMATOR_METHODS``: ``"double-integration"`` (19), ``"acceleration"``
+        (18), ``"intermediate"``, or ``"output-error"`` (module notes).
     release_after
         Seconds after ``start`` at which the estimate is released.
     filter_cutoff
@@ -190,6 +209,11 @@ class PayloadEstimator(Block):
                  refine_to: float = 0.0, reduction: ReducedModel | None = None) -> None:
         if method not in ESTIMATOR_METHODS:
             raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
+        if method == "output-error" and reduction is not None and reduction.modes != reduction.full.n:
+            raise DesignError("estimator: output-error fits the design model's own response, and "
+                              "a reduced design model leaves out the beam between its points; "
+                              "expected double-integration (corrected for it) on a reduced "
+                              f"model of {reduction.full.n} masses, got {describe(method)}")
         if not (isinstance(window, int) and window >= 5 and window % 2 == 1):
             raise DesignError(f"estimator.window: expected an odd number of samples >= 5, got {describe(window)}")
         for name, value in (("period", period), ("release_after", release_after),
@@ -267,15 +291,17 @@ class PayloadEstimator(Block):
         # (18) and the intermediate form filter every signal alike; (19) uses them raw
         signal_filter = MeasurementFilter(None if method == "double-integration" else filter_cutoff,
                                           period=period, n=arm.n)
+        bank = _bank(arm, self.mass_range, self.period) if method == "output-error" else np.zeros(1)
         self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
-                                  signal_filter.parameters, corrections)
+                                  signal_filter.parameters, corrections, bank)
         terms = extra + unknowns + 1
         self.state, _ = pack(np.zeros(23), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
                              np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
                              np.zeros(unknowns), np.zeros(consistency_samples),
-                             np.zeros(7 * unknowns + 2 * unknowns * unknowns),
+                             np.zeros(max(7 * unknowns + 2 * unknowns * unknowns, 2 * arm.n)),
                              np.zeros(terms * terms), np.zeros(terms), np.zeros(extra + 1),
-                             np.zeros(3 * arm.n + 1))
+                             np.zeros(3 * arm.n + 1),
+                             np.zeros(3 + BANK_SIZE * 4 * arm.n if method == "output-error" else 1))
         self.reset()
 
     def reset(self) -> None:
@@ -365,6 +391,28 @@ class PayloadEstimator(Block):
                     f"{100 * value:.3g} % exceeds the {100 * self.max_uncertainty:g} % allowed")
         raise DesignError(f"reason: expected inconsistent, no-motion, range or uncertain, "
                           f"got {describe(reason)}")
+
+
+def _bank(arm: Arm, mass_range: tuple[float, float], period: float) -> np.ndarray:
+    """The output-error method's bank: :data:`BANK_SIZE` tip masses log-spaced over
+    ``mass_range`` and, for each, the beam (14) ``x' = A x + B θm`` over one ``period``
+    with the motor angle interpolated linearly between samples (first-order hold):
+    ``x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1}``."""
+    import scipy.linalg
+
+    logs = np.linspace(math.log(mass_range[0]), math.log(mass_range[1]), BANK_SIZE)
+    size = 2 * arm.n
+    rows = [np.array([BANK_SIZE, logs[1] - logs[0], logs[0]])]
+    for log_mass in logs:
+        a, b = arm.state_matrices(math.exp(log_mass))
+        big = np.zeros((size + 2, size + 2))
+        big[:size, :size] = a * period
+        big[:size, size] = b * period
+        big[size, size + 1] = 1.0
+        e = scipy.linalg.expm(big)
+        phi, hold, ramp = e[:size, :size], e[:size, size], e[:size, size + 1]
+        rows += [phi.ravel(), hold - ramp, ramp]
+    return np.concatenate(rows)
 
 
 def _relation(reduction, method: str, arm: Arm, mass_range) -> TipRelation | None:
@@ -743,6 +791,87 @@ def _certain(p, s):
 
 
 @jit
+def _bank_cost(b, sums, n, count):
+    """``Σ_i (Σe_i² − (Σe_i)²/N)`` of the model whose sums start at ``b[sums]``."""
+    cost = 0.0
+    for i in range(n):
+        total = b[sums + i]
+        cost += b[sums + n + i] - total * total / count
+    return cost
+
+
+@jit
+def _output_error(d, state, t, motor_angle, masses):
+    """Advance every model of the bank by one sample, driven by the measured motor angle,
+    and add its residuals ``e_i = θi − x_i`` to its sums. From the motion's start, the
+    estimate: the bank's least cost ``J(m) = Σ_i (Σe_i² − (Σe_i)²/N)`` (a constant
+    offset of each mass sensor fitted away), refined by a parabola in ``ln m`` through
+    its neighbours, its standard deviation ``√(2σ²/J'')`` with ``σ²`` the residuals'
+    variance: ``(running, relative std, residual std, ok)``; nothing before the start."""
+    n = masses.size
+    size = 2 * n
+    bank = part(d, D_BANK)
+    b = part(state, S_BANK)
+    models = int(bank[0])
+    step, first = bank[1], bank[2]
+    width = size * size + 2 * size           # per model: Φ, Γ0, Γ1
+    stride = size + 2 * n                    # per model: x, Σe, Σe²
+    if b[0] == 0.0:                          # at rest: Θ = θm·1, no velocity
+        b[0] = 1.0
+        for g in range(models):
+            x = b[3 + g * stride:3 + g * stride + size]
+            for i in range(n):
+                x[i] = motor_angle
+                x[n + i] = 0.0
+    else:
+        previous = b[2]
+        scratch = part(state, S_SCRATCH)
+        for g in range(models):
+            model = bank[3 + g * width:3 + (g + 1) * width]
+            x = b[3 + g * stride:3 + g * stride + size]
+            for i in range(size):
+                total = model[size * size + i] * previous + model[size * size + size + i] * motor_angle
+                for j in range(size):
+                    total += model[i * size + j] * x[j]
+                scratch[i] = total
+            for i in range(size):
+                x[i] = scratch[i]
+    b[2] = motor_angle
+    b[1] += 1.0
+    count = b[1]
+    best, best_cost = 0, math.inf
+    for g in range(models):
+        base = 3 + g * stride
+        for i in range(n):
+            e = masses[i] - b[base + i]
+            b[base + size + i] += e
+            b[base + size + n + i] += e * e
+    if t < part(d, D_SCALARS)[START] - 1e-12:
+        return math.nan, math.inf, math.nan, False
+    for g in range(models):
+        cost = _bank_cost(b, 3 + g * stride + size, n, count)
+        if cost < best_cost:
+            best, best_cost = g, cost
+    dof = count * n - n - 1
+    if not math.isfinite(best_cost) or dof <= 0:
+        return math.nan, math.inf, math.nan, False
+    if best == 0 or best == models - 1:      # at an end of the range: outside it, uncertain
+        edge = first + best * step
+        value = math.exp(edge) * (1.0 - 1e-9 if best == 0 else 1.0 + 1e-9)
+        return value, math.inf, math.sqrt(max(best_cost, 0.0) / dof), True
+    c0 = _bank_cost(b, 3 + (best - 1) * stride + size, n, count)
+    c2 = _bank_cost(b, 3 + (best + 1) * stride + size, n, count)
+    curvature = c0 - 2.0 * best_cost + c2
+    if not curvature > 0.0:
+        return math.nan, math.inf, math.nan, False
+    shift = 0.5 * (c0 - c2) / curvature
+    least = best_cost - 0.125 * (c0 - c2) ** 2 / curvature
+    variance = max(least, 0.0) / dof
+    log_std = math.sqrt(2.0 * variance / (curvature / (step * step)))
+    return math.exp(first + (best + shift) * step), log_std, math.sqrt(variance), True
+
+
+@jit
 def estimator_update(d, state, t, motor_angle, masses):
     """Feed one sample of measured angles ``(θm, Θ)`` at ``t`` (section 5.1).
 
@@ -760,6 +889,13 @@ def estimator_update(d, state, t, motor_angle, masses):
             return
     p = part(d, D_SCALARS)
     s = part(state, S_SCALARS)
+    if int(p[METHOD]) == OUTPUT_ERROR:
+        running, uncertainty, residual_std, ok = _output_error(d, state, t, motor_angle, masses)
+        if t < p[START] - 1e-12:
+            return
+        s[STARTED] = 1.0
+        _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok)
+        return
     f = filter_measurements(part(d, D_FILTER), part(state, S_FILTERED), motor_angle, masses)
     row_a = part(d, D_ROW_A)
     force = p[ROW_B] * f[0]
@@ -802,17 +938,27 @@ def estimator_update(d, state, t, motor_angle, masses):
         if ok and running > 0.0:
             prior = running
     ok = ok and math.isfinite(running)
+    if not ok:
+        uncertainty = math.inf
+    elif offset == 0.0:
+        uncertainty = math.sqrt(variance) / abs(first)
+    elif p[COMPLIANCE] != 0.0:    # std(1/c) = std(c)/c², relative to the tip mass
+        uncertainty = math.sqrt(variance) / (first * first) / abs(running)
+    else:
+        uncertainty = math.sqrt(variance) / abs(running)
+    _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok)
+
+
+@jit
+def _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok):
+    """Record a sample's running estimate, its relative standard deviation and the
+    residuals' standard deviation, and apply the release (or refinement) rule."""
+    ok = ok and math.isfinite(running)
     s[RUNNING] = running
     s[HAS_RUNNING] = 1.0 if ok else 0.0
-    if not ok:
-        s[UNCERTAINTY] = math.inf
-    elif offset == 0.0:
-        s[UNCERTAINTY] = math.sqrt(variance) / abs(first)
-    elif p[COMPLIANCE] != 0.0:    # std(1/c) = std(c)/c², relative to the tip mass
-        s[UNCERTAINTY] = math.sqrt(variance) / (first * first) / abs(running)
-    else:
-        s[UNCERTAINTY] = math.sqrt(variance) / abs(running)
+    s[UNCERTAINTY] = uncertainty if ok else math.inf
     s[RESIDUAL_STD] = residual_std if ok else math.nan
+    start = p[START]
     history = part(state, S_HISTORY)
     samples = int(p[CONSISTENCY_SAMPLES])
     if s[HISTORY_N] < samples:  # oldest first; short, so shifted rather than a ring

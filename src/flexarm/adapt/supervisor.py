@@ -41,7 +41,8 @@ from ..jit import Block, interpreted, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
            "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
-           "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY"]
+           "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY",
+           "SINGLE_MOVE_ESTIMATOR", "SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION"]
 
 #: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
 ADAPTATIONS = ("four-phase", "single-move")
@@ -49,29 +50,39 @@ ADAPTATIONS = ("four-phase", "single-move")
 #: sooner the switch, the less the nominal feedforward has drifted from ``θnr`` (the
 #: estimate must still be consistent and certain to be released).
 SINGLE_MOVE_RELEASE_AFTER = 0.03
+#: The single move's estimator: the output-error fit of the beam's response to the motor
+#: angle (:class:`~flexarm.adapt.payload_estimator.PayloadEstimator`), near the Cramér–Rao
+#: bound of the sensors from the first samples of the move, where the tip relation (19) is
+#: 3–4 times as uncertain (docs/single-move.md).
+SINGLE_MOVE_ESTIMATOR = "output-error"
 #: The single move's first release is early and rough (relative standard deviation up to
-#: 25 %, the last 3 running estimates within ±15 %: ``(samples, tolerance)``); the
+#: 40 % — 25 % with the tip relation (19), ``SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION`` —
+#: the last 3 running estimates within ±15 %: ``(samples, tolerance)``); the
 #: identification goes on, and the move is retuned and replanned again once the estimate
 #: is certain to 3 % (docs/single-move.md).
-SINGLE_MOVE_MAX_UNCERTAINTY = 0.25
+SINGLE_MOVE_MAX_UNCERTAINTY = 0.4
+SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION = 0.25
 SINGLE_MOVE_CONSISTENCY = (3, 0.15)
 SINGLE_MOVE_REFINE_TO = 0.03
 
 
-def adaptation_options(adaptation: str) -> dict:
+def adaptation_options(adaptation: str, *, estimator: str = SINGLE_MOVE_ESTIMATOR) -> dict:
     """Keyword arguments of :func:`~flexarm.control.design.build_controller` for an
     adaptive general-scheme controller running ``adaptation`` (one of
-    :data:`ADAPTATIONS`): ``{}`` for the paper's four phases; the supervisor settings,
-    the early, rough release and its refinement for the single move (whose consistency
-    rule, :data:`SINGLE_MOVE_CONSISTENCY`, ``build_controller`` sets itself)."""
+    :data:`ADAPTATIONS`): ``{}`` for the paper's four phases; for the single move its
+    ``estimator`` (default :data:`SINGLE_MOVE_ESTIMATOR`), the supervisor settings, the
+    early, rough release for that estimator and its refinement (the consistency rule,
+    :data:`SINGLE_MOVE_CONSISTENCY`, ``build_controller`` sets itself)."""
     if adaptation not in ADAPTATIONS:
         raise DesignError(f"adaptation: expected one of {', '.join(ADAPTATIONS)}, "
                           f"got {describe(adaptation)}")
     if adaptation == "four-phase":
         return {}
-    return {"supervisor": SupervisorSettings(adaptation="single-move"),
-            "release_after": SINGLE_MOVE_RELEASE_AFTER,
-            "max_uncertainty": SINGLE_MOVE_MAX_UNCERTAINTY, "refine_to": SINGLE_MOVE_REFINE_TO}
+    rough = (SINGLE_MOVE_MAX_UNCERTAINTY if estimator == "output-error"
+             else SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION)
+    return {"supervisor": SupervisorSettings(adaptation="single-move"), "estimator": estimator,
+            "release_after": SINGLE_MOVE_RELEASE_AFTER, "max_uncertainty": rough,
+            "refine_to": SINGLE_MOVE_REFINE_TO}
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
 # design array

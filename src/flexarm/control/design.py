@@ -8,7 +8,8 @@ import functools
 import numpy as np
 
 from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
-from ..adapt.supervisor import SINGLE_MOVE_CONSISTENCY, SupervisorSettings, adaptation_options
+from ..adapt.supervisor import (SINGLE_MOVE_CONSISTENCY, SINGLE_MOVE_ESTIMATOR, SupervisorSettings,
+                                adaptation_options)
 from ..determinism import one_blas_thread
 from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
@@ -89,9 +90,13 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         Time after the motion included in the controller's ``horizon`` [s].
     estimator
         Payload estimator of 5.1: ``"double-integration"`` (19), ``"acceleration"`` (18)
-        or ``"intermediate"``. Default: (19) for both schemes — the paper used (18) for
-        the general scheme, but measured under sensor noise (19) is the most accurate
-        (docs/estimation.md).
+        or ``"intermediate"``, or beyond the paper ``"output-error"`` (the beam model's
+        response to the measured motor angle fitted to the mass angles). Default: (19)
+        for both schemes — the paper used (18) for the general scheme, but measured under
+        sensor noise (19) is the most accurate at the end of an identification
+        (docs/estimation.md); for ``adaptation="single-move"`` the output-error fit,
+        far tighter early in the move (docs/single-move.md), except on a reduced design
+        model.
     regression, max_uncertainty
         How the estimator fits its relation and when it may release
         (:class:`~flexarm.adapt.payload_estimator.PayloadEstimator`): ``"compliance"``
@@ -238,9 +243,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     sensor_positions = (options.get("sensor_positions") if sensor_positions is None
                         else sensor_positions)
     general = not arm.is_minimum_phase()  # from the full model's tip zeros
-    if estimator is None:
-        estimator = "double-integration"
-    if estimator not in ESTIMATOR_METHODS:
+    if estimator is not None and estimator not in ESTIMATOR_METHODS:
         raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(estimator)}")
     maneuver = maneuver if maneuver is not None else arm.maneuver
     if maneuver is None:
@@ -262,7 +265,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
             raise DesignError(f"adaptation: {adaptation!r} is for the adaptive controller of the "
                               f"general (non-minimum-phase) scheme; got a {controller} controller "
                               f"of the {'general' if general else 'minimum-phase'} scheme")
-        single = adaptation_options(adaptation)
+        if estimator is None:       # the single move's, except on a reduced design model
+            reduced = _reduction(arm, motor_loop, design_modes, sensor_positions) is not None
+            estimator = "double-integration" if reduced else SINGLE_MOVE_ESTIMATOR
+        single = adaptation_options(adaptation, estimator=estimator)
         supervisor = (single["supervisor"] if supervisor is None
                       else dataclasses.replace(supervisor, adaptation=adaptation))
         release_after = single["release_after"] if release_after is None else release_after
@@ -270,6 +276,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         refine_to = single["refine_to"] if refine_to is None else refine_to
     if max_uncertainty is None:
         max_uncertainty = 0.05
+    if estimator is None:
+        estimator = "double-integration"
     if controller in SHAPER_KINDS:
         return _shaped(arm, controller, maneuver, MotorLoop(arm, motor_loop, friction_sign=friction_sign),
                        general=general, start=start, initial_angle=initial_angle,

@@ -85,7 +85,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN) = range(13)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE) = range(14)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS) = range(6, 13)
 # own state scalars (the signals among them); parts after the common ones
@@ -105,9 +105,10 @@ CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
 #: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass
 #: waits for the refinement before anything is switched.
 SIGNIFICANCE = 2.0
-#: …and, when the fit's residuals exceed this [rad] (a noisy tip sensor, whose early
-#: estimates are biased: 23 g ± 24 % for 54 g at 1 mrad), until its relative standard
-#: deviation is within :data:`NOISY_UNCERTAINTY`.
+#: …and, with the tip relation (19) and the fit's residuals above this [rad] (a noisy
+#: tip sensor, whose early estimates (19) are biased: 23 g ± 24 % for 54 g at 1 mrad),
+#: until its relative standard deviation is within :data:`NOISY_UNCERTAINTY`. (Not with
+#: the output-error estimator, whose early estimates and spread are its fit's own.)
 EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
 #: Phase 2 abandons the observer at its timeout only if the sensor noise the estimator's
 #: fit shows (its residuals' standard deviation) is within this fraction of the rest
@@ -259,8 +260,10 @@ class GeneralController(Controller):
         #: stands when phase 3 starts (the gains stay those of the release).
         self.refines_in_return = (self.adaptive and not self.single_move
                                   and self.estimator.refine_to > 0.0)
-        own = np.zeros(13)
+        own = np.zeros(14)
         own[REFINE_RETURN] = self.refines_in_return
+        own[NOISY_GATE] = (NOISY_UNCERTAINTY if self.adaptive
+                           and self.estimator.method != "output-error" else math.inf)
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index
@@ -732,7 +735,7 @@ def _undecided(own_d, estimate, uncertainty, residual):
     the running estimate is clearly off the nominal, or refined.)"""
     if own_d[SINGLE] == 0.0 or own_d[KEEP_NOMINAL] < 0.0:
         return False
-    if residual > EARLY_NOISE and uncertainty > NOISY_UNCERTAINTY:
+    if residual > EARLY_NOISE and uncertainty > own_d[NOISY_GATE]:
         return True
     spread = SIGNIFICANCE * uncertainty * abs(estimate)
     return (abs(estimate - own_d[NOMINAL_MASS]) - spread
