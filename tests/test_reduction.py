@@ -46,7 +46,10 @@ def test_reduced_model_keeps_modes_static_gain_and_tip(lumps, modes):
     # points inverts the cantilever compliance there (Kc = -X EI*A X^-1)
     x = reduced.positions
     kc = -(x[:, None] * model.beam.stiffness) / x[None, :]
-    assert_allclose(kc @ compliance(x), np.eye(modes), atol=1e-9)
+    # to the rounding of condensing the full stiffness: 10 eps cond(EI*A), 2.7e-8 at 40
+    # lumps (measured 1.3e-9; 3e-12 at 10 lumps)
+    rounding = 10 * np.finfo(float).eps * np.linalg.cond(full.beam.stiffness)
+    assert_allclose(kc @ compliance(x), np.eye(modes), atol=rounding)
     # static gain theta_i/theta_m = 1 (a rigid rotation), coupling identities exact
     assert_allclose(-np.linalg.solve(model.beam.stiffness, model.beam.input), np.ones(modes),
                     rtol=1e-10)
