@@ -13,6 +13,7 @@ from numpy.testing import assert_allclose
 
 import flexarm
 from flexarm.adapt import PayloadEstimator
+from flexarm.cli import main as cli_main
 from flexarm.errors import DesignError
 from flexarm.experiments.single_move import estimate_bound
 from flexarm.model.arm import Arm, Maneuver
@@ -128,3 +129,21 @@ def test_a_reduced_design_model_refuses_output_error():
     with pytest.raises(DesignError, match="output-error"):
         PayloadEstimator(reduced.arm, period=0.003, start=0.1, method="output-error",
                          reduction=reduced)
+
+
+def test_the_command_line_offers_every_estimator():
+    # the CLI keeps its own list (it parses before importing the compiled blocks)
+    from flexarm import cli
+    from flexarm.adapt.payload_estimator import ESTIMATOR_METHODS
+    assert cli._ESTIMATORS == ESTIMATOR_METHODS
+
+
+def test_offline_estimate_of_a_single_move_log(tmp_path, capsys):
+    # flexarm estimate with the output-error fit on a run log of the single move at 133 g
+    log = tmp_path / "run.csv"
+    assert cli_main(["simulate", "two-mass", "--payload", "133g", "--controller", "adaptive",
+                     "--adaptation", "single-move", "--duration", "1s", "--log", str(log)]) == 0
+    capsys.readouterr()
+    assert cli_main(["estimate", "two-mass", str(log), "--estimator", "output-error"]) == 0
+    (line,) = [row for row in capsys.readouterr().out.splitlines() if row.startswith("estimate ")]
+    assert abs(float(line.split()[1]) / 133 - 1) < 0.03      # 133.3 g
