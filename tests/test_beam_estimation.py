@@ -155,8 +155,8 @@ def test_four_phases_on_a_reduced_model_refine_the_estimate_through_phase_2():
     move = result.t[np.flatnonzero(phase == float(flexarm.adapt.supervisor.Phase.MOVE))[0]]
     assert at == pytest.approx(move, abs=PERIOD)
     assert abs(result.payload_estimate / plant.tip_mass - 1.0) < 0.015
-    model = result.signals["tip_mass_model_kg"][result.t > at]
-    assert np.all(model == refined.reduction.reduced_tip_mass(result.payload_estimate))
+    model = result.signals["tip_mass_model_kg"][result.t > at]   # the full arm's tip mass
+    assert np.all(model == result.payload_estimate)
     released = flexarm.build_controller(arm, "adaptive", refine_to=0.0)
     assert not released.refines_in_return
     result = flexarm.simulate(plant, released, seed=3, duration=released.horizon)

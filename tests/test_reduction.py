@@ -273,6 +273,16 @@ def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
         ctrl.reduction.full_tip_mass(ctrl.payload_estimate))
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 1e-3
+    # the recorded tip-mass signals speak of the full arm too: the nominal before the
+    # release, the estimate after it (the step's reduced-model values plus the offset)
+    model = result.signals["tip_mass_model_kg"]
+    assert model[0] == arm.tip_mass
+    assert model[-1] == pytest.approx(result.payload_estimate, rel=1e-12)
+    assert result.signals["payload_estimate_kg"][-1] == pytest.approx(
+        result.payload_estimate, rel=0.02)
+    offset = ctrl.reduction.tip_offset
+    assert offset != 0.0 and ctrl.signal_offsets()["tip_mass_model_kg"] == offset
+    assert ctrl.signals()["tip_mass_model_kg"] == pytest.approx(model[-1], rel=1e-12)
 
 
 def test_a_full_arm_state_weight_is_restricted_to_the_reduced_models_points():

@@ -170,9 +170,24 @@ class Controller:
         raise NotImplementedError
 
     def signals(self) -> dict[str, float]:
-        """Internal signals of the last ``step`` (for logging)."""
+        """Internal signals of the last ``step`` (for logging), in the terms of the arm
+        the controller drives (:meth:`signal_offsets`)."""
         own = self._own
-        return {name: float(own[i]) for name, i in zip(self.SIGNALS, self._signal_indices)}
+        offsets = self.signal_offsets()
+        return {name: float(own[i]) + offsets[name] if name in offsets else float(own[i])
+                for name, i in zip(self.SIGNALS, self._signal_indices)}
+
+    def signal_offsets(self) -> dict[str, float]:
+        """What to add to a signal of the compiled step to say it in the terms of the arm
+        the controller drives: for a design on a reduced model (``reduction``), its tip
+        offset (:attr:`~flexarm.model.reduction.ReducedModel.tip_offset`) to the tip-mass
+        signals (``*_kg``: the reduced model's tip mass → the full arm's); none
+        otherwise."""
+        reduction = getattr(self, "reduction", None)
+        if reduction is None or reduction.tip_offset == 0.0:
+            return {}
+        return {name: float(reduction.tip_offset) for name in self.SIGNALS
+                if name.endswith("_kg")}
 
     @property
     def payload_estimate(self) -> float | None:

@@ -391,7 +391,9 @@ def _run_compiled(run: _Run, controller: Controller) -> dict:
             run.grow_events()
         else:
             _storm(run)
-    return {name: run.out.signals[:, i].copy() for i, name in enumerate(controller.SIGNALS)}
+    offsets = controller.signal_offsets() if hasattr(controller, "signal_offsets") else {}
+    return {name: run.out.signals[:, i] + offsets[name] if name in offsets
+            else run.out.signals[:, i].copy() for i, name in enumerate(controller.SIGNALS)}
 
 
 def _storm(run: _Run):
