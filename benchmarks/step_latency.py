@@ -1,7 +1,9 @@
 """Latency of ``ctrl.step()`` called from Python — what a user driving a real arm at
 1–10 kHz needs to know. ``step()`` is a thin wrapper over the controller's compiled
 kernel (the one ``flexarm.simulate`` calls). For each of the four controllers
-(single-mass / two-mass × nominal / adaptive):
+(single-mass / two-mass × nominal / adaptive), and the two-mass single move
+(``adaptation="single-move"``: its output-error estimator runs a bank of 160 beam models
+every sample, and the replanning pauses for Python):
 
 - **synthetic**: ``--calls`` steps with small random measurements around rest (the
   controller mostly holds; the adaptive estimator sees no motion);
@@ -32,6 +34,8 @@ import flexarm
 
 ARMS = ("single-mass", "two-mass")
 KINDS = ("nominal", "adaptive")
+#: and on the two-mass arm the single move (its output-error estimator, the replanning)
+SINGLE_MOVE = "single-move"
 PAYLOAD = {"single-mass": 0.100, "two-mass": 0.133}  # kg, actual tip mass of the run
 
 
@@ -139,8 +143,9 @@ def main() -> None:
     notes = []
     for arm_name in ARMS:
         arm = flexarm.load_arm(arm_name)
-        for kind in KINDS:
-            ctrl = flexarm.build_controller(arm, kind)
+        for kind in KINDS + ((SINGLE_MOVE,) if arm_name == "two-mass" else ()):
+            ctrl = (flexarm.build_controller(arm, "adaptive", adaptation=SINGLE_MOVE)
+                    if kind == SINGLE_MOVE else flexarm.build_controller(arm, kind))
             ctrl.step(0.0, 0.0, np.zeros(arm.n))  # kernel loaded
             s, mean = synthetic(ctrl, arm.n, args.calls)
             print(f"{arm_name:12s} {kind:10s} {'synthetic':9s} {s['median']:10.2f} {s['p99']:8.2f} "
