@@ -131,6 +131,26 @@ def fresh(arm_name: str, kind: str) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
+def estimator_cost(calls: int = 20000) -> dict:
+    """Mean time per sample [s] of the payload estimator's kernel fed from Python while it
+    estimates (two-mass arm, a slow motor oscillation, 1 mrad of noise), per method."""
+    from flexarm.adapt.payload_estimator import (ESTIMATOR_METHODS, PayloadEstimator,
+                                                 estimator_update)
+    arm = flexarm.load_arm("two-mass")
+    noise = np.random.default_rng(0).normal(0.0, 1e-3, (calls, arm.n))
+    out = {}
+    for method in ESTIMATOR_METHODS:
+        estimator = PayloadEstimator(arm, period=0.003, start=0.1, method=method,
+                                     release_after=1e3, max_time=1e4, max_uncertainty=0.0)
+        estimator.update(0.0, 0.0, noise[0])   # compiled
+        start = time.perf_counter()
+        for k in range(1, calls):
+            estimator_update(estimator.parameters, estimator.state, 0.003 * k,
+                             1e-3 * np.sin(k / 50), noise[k])
+        out[method] = (time.perf_counter() - start) / (calls - 1)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=20000, help="synthetic calls (default 20000)")
@@ -163,6 +183,9 @@ def main() -> None:
                          f"{info['slowest_us']:.1f} us")
     for note in notes:
         print("  " + note)
+    print("payload estimator kernel fed from Python while it estimates (two-mass arm), mean "
+          "per sample: " + ", ".join(f"{method} {cost * 1e6:.2f} us"
+                                     for method, cost in estimator_cost().items()))
     if not args.no_fresh:
         print("first step() in a fresh process (numba cache in place: a cache load):")
         for arm_name in ARMS:
