@@ -71,6 +71,54 @@ def test_a_wrong_beam_model_shows(payload):
     assert abs(estimator.estimate / payload - 1) > 0.02
 
 
+@pytest.mark.parametrize("damping", [0.005, 0.02])
+def test_a_damped_beam_gives_the_mass_and_an_undamped_bank_would_not(damping):
+    # the bank is the plant's beam, modal damping included: within 0.1 % (measured
+    # 0.002-0.013 %); a bank without the damping is 1.2 % (0.5 %) and 4.7 % (2 %) low at 133 g
+    arm = dataclasses.replace(TWO, beam=dataclasses.replace(TWO.beam, damping=damping))
+    for payload in (0.054, 0.133):
+        estimator, _ = _estimate(arm, payload, flexarm.Sensors.ideal())
+        assert_allclose(estimator.estimate, payload, rtol=1e-3)
+    undamped, _ = _estimate(arm, 0.133, flexarm.Sensors.ideal(), model=TWO)
+    assert undamped.estimate / 0.133 - 1 < -0.01
+
+
+def test_a_dropped_sample_keeps_the_bank_in_time():
+    # a non-finite motor (or mass) angle carries no residual, but the models are stepped
+    # through it: one bad sample 0.05 s into the move leaves the estimate within 0.1 %
+    # (skipping the step left it 2.9 % low)
+    ctrl = _nominal("two-mass")
+    result = flexarm.simulate(TWO.with_tip_mass(0.133), ctrl, seed=0,
+                              sensors=flexarm.Sensors.ideal(), duration=0.4)
+    for bad in ("motor", "mass"):
+        estimator = PayloadEstimator(TWO, period=ctrl.period, start=START,
+                                     method="output-error", release_after=0.29,
+                                     max_uncertainty=0.0)
+        for k, (t, motor, masses) in enumerate(zip(result.t, result.measured_motor_angle,
+                                                   result.measured_mass_angles)):
+            if k == 50:
+                motor, masses = ((np.nan, masses) if bad == "motor"
+                                 else (motor, np.array([masses[0], np.nan])))
+            estimator.update(t, motor, masses)
+        assert_allclose(estimator.estimate, 0.133, rtol=1e-3)
+
+
+def test_a_mass_near_an_end_of_the_range_is_refined_not_rejected():
+    # the bank reaches two steps beyond each end of mass_range: 133 g with the range
+    # starting at 132.5 g is estimated, not rejected as outside it
+    estimator, _ = _estimate(TWO, 0.133, flexarm.Sensors.ideal(), mass_range=(0.1325, 1.0))
+    assert_allclose(estimator.estimate, 0.133, rtol=1e-3)
+    estimator, _ = _estimate(TWO, 0.133, flexarm.Sensors.ideal(), mass_range=(0.02, 0.1335))
+    assert_allclose(estimator.estimate, 0.133, rtol=1e-3)
+
+
+@pytest.mark.parametrize("mass_range", [(1e-5, 100.0), (0.03, 0.3)])
+def test_the_bank_is_as_fine_whatever_the_range(mass_range):
+    # models every 4 % in ln m, however wide the range: within 0.1 % with exact sensors
+    estimator, _ = _estimate(TWO, 0.133, flexarm.Sensors.ideal(), mass_range=mass_range)
+    assert_allclose(estimator.estimate, 0.133, rtol=1e-3)
+
+
 def test_calibration_offsets_are_fitted_away():
     # 2 and −1 mrad offsets on the mass sensors (0.1 mrad noise): within 0.5 % (measured
     # 0.18 and 0.34 %, as without the offsets)

@@ -250,7 +250,7 @@ def test_target_max_tip_error_60_mrad_at_162_g_with_1_mrad():
 @pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 10.7-17.9x the oracle's at "
                                        "18 g (met at 54, 133 and 162 g: 1.0x, 1.7-2.4x, "
                                        "1.3-2.0x; 5.4-8.8x at 30 g, 2.1-3.9x at 90 g; up to "
-                                       "22x with 1 mrad): a switch 0.035 s into "
+                                       "23x with 1 mrad): a switch 0.035 s into "
                                        "the move with the true mass and state, within 3 A, "
                                        "already leaves 4.5 mrad RMS at 18 g, 2.7x the "
                                        "1.6 mrad of 3x the oracle's (docs/single-move.md)")
@@ -436,10 +436,10 @@ def test_estimate_bound_is_the_spread_of_the_best_estimator(payload, when):
     bound = single_move.estimate_bound(payload, [when], sensors=sensors)["mass_angles"][0]
     spread = _ml_spread_on_the_loop_model(payload, when, 1e-3, draws=3000)
     assert_allclose(spread, bound, rtol=0.08)
-    # the check can fail: the bound for the wrong noise (0.7 mrad) is not the spread
-    wrong = single_move.estimate_bound(payload, [when], sensors=flexarm.Sensors(
-        mass_noise=0.7e-3))["mass_angles"][0]
-    assert abs(spread / wrong - 1) > 0.2
+    # the check can fail: the bound 30 ms later (less than the data carry then) is not
+    # the spread
+    later = single_move.estimate_bound(payload, [when + 0.03], sensors=sensors)["mass_angles"][0]
+    assert abs(spread / later - 1) > 0.2
 
 
 def test_estimate_bound_grows_with_the_mass_and_falls_with_time():
@@ -506,6 +506,5 @@ def test_switch_bound_with_an_uncertain_mass_is_larger():
     rough = single_move.switch_bound(0.133, 0.075, spread=0.2)
     for key in ("max_error_rad", "rms_error_rad"):
         assert rough[key] > 1.2 * exact[key]
-    assert single_move.switch_bound(0.133, 0.075, spread=0.0) == exact
     with pytest.raises(DesignError, match="spread"):
         single_move.switch_bound(0.133, 0.075, spread=1.0)

@@ -64,8 +64,9 @@ derivative of a measured angle; the fitted value is the full arm's tip inertia, 
 estimate the reduced model's tip mass it implies.
 
 Beyond the paper, ``"output-error"`` does not use the tip row alone: a bank of
-:data:`BANK_SIZE` beam models (14), log-spaced in the tip mass over ``mass_range``, is
-driven from rest by the measured motor angle (first-order hold between samples), and the
+beam models (the beam (1) with its modal damping, as the plant has it), log-spaced in the
+tip mass every :data:`BANK_STEP` over ``mass_range`` and a little beyond, is driven from
+rest by the measured motor angle (first-order hold between samples), and the
 estimate is the tip mass whose mass angles fit the measured ones best (least squares, a
 constant offset per mass sensor fitted away; refined by a parabola in ``ln m``), its
 relative standard deviation from the cost's curvature and the residuals' variance. For
@@ -107,8 +108,10 @@ _UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1, "out
 DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION, OUTPUT_ERROR = 0, 1, 2, 3
 _METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTERMEDIATE,
                  "acceleration": ACCELERATION, "output-error": OUTPUT_ERROR}
-#: Tip masses of the output-error method's bank of models (log-spaced over ``mass_range``).
-BANK_SIZE = 160
+#: Step of the output-error method's bank of models in ``ln m`` (4 %: the parabola through
+#: three of them is within 0.1 % of the least cost's tip mass), and the models it has
+#: beyond each end of ``mass_range`` (so that a mass near an end is refined, not rejected).
+BANK_STEP, BANK_BEYOND = 0.04, 2
 REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTAIN = 0, 1, 2, 3, 4
 
 # design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit,
@@ -292,6 +295,7 @@ class PayloadEstimator(Block):
         signal_filter = MeasurementFilter(None if method == "double-integration" else filter_cutoff,
                                           period=period, n=arm.n)
         bank = _bank(arm, self.mass_range, self.period) if method == "output-error" else np.zeros(1)
+        models = int(bank[0]) if method == "output-error" else 0
         self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
                                   signal_filter.parameters, corrections, bank)
         terms = extra + unknowns + 1
@@ -301,7 +305,7 @@ class PayloadEstimator(Block):
                              np.zeros(max(7 * unknowns + 2 * unknowns * unknowns, 2 * arm.n)),
                              np.zeros(terms * terms), np.zeros(terms), np.zeros(extra + 1),
                              np.zeros(3 * arm.n + 1),
-                             np.zeros(3 + BANK_SIZE * 4 * arm.n if method == "output-error" else 1))
+                             np.zeros(3 + models * 4 * arm.n if method == "output-error" else 1))
         self.reset()
 
     def reset(self) -> None:
@@ -367,7 +371,8 @@ class PayloadEstimator(Block):
 
     def update(self, t: float, motor_angle: float, mass_angles) -> None:
         """Feed one sample of measured angles (call every ``period``); a sample with a
-        non-finite value carries no information about the mass and is skipped."""
+        non-finite value carries no information about the mass and is skipped (the
+        output-error bank still steps its models through it)."""
         masses = np.asarray(mass_angles, dtype=float)
         if masses.shape != (self.n,):
             raise DesignError(f"mass_angles: expected {self.n} angles, got shape {masses.shape}")
@@ -394,20 +399,28 @@ class PayloadEstimator(Block):
 
 
 def _bank(arm: Arm, mass_range: tuple[float, float], period: float) -> np.ndarray:
-    """The output-error method's bank: :data:`BANK_SIZE` tip masses log-spaced over
-    ``mass_range`` and, for each, the beam (14) ``x' = A x + B θm`` over one ``period``
-    with the motor angle interpolated linearly between samples (first-order hold):
-    ``x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1}``."""
+    """The output-error method's bank: tip masses every :data:`BANK_STEP` in ``ln m``
+    over ``mass_range`` and :data:`BANK_BEYOND` steps beyond each end and, for each, the
+    beam of :meth:`~flexarm.model.arm.Arm.plant_matrices` (modal damping included) driven
+    by the motor angle, over one ``period`` with the motor angle interpolated linearly
+    between samples (first-order hold; its rate, which the damping acts on, constant
+    between them): ``x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1}``, ``x = (Θ, Θ')``."""
     import scipy.linalg
 
-    logs = np.linspace(math.log(mass_range[0]), math.log(mass_range[1]), BANK_SIZE)
+    low, high = math.log(mass_range[0]), math.log(mass_range[1])
+    inner = max(int(math.ceil((high - low) / BANK_STEP)), 2)
+    step = (high - low) / inner
+    logs = low + step * np.arange(-BANK_BEYOND, inner + BANK_BEYOND + 1)
     size = 2 * arm.n
-    rows = [np.array([BANK_SIZE, logs[1] - logs[0], logs[0]])]
+    rows = [np.array([logs.size, step, logs[0]])]
     for log_mass in logs:
-        a, b = arm.state_matrices(math.exp(log_mass))
+        f, _ = arm.with_tip_mass(math.exp(log_mass)).plant_matrices()
+        beam, angle, rate = f[2:, 2:], f[2:, 0], f[2:, 1]   # x' = F x + b θm + d θm'
+        # in the time s = τ/T, with θm = v + w·s: x' = T F x + T b v + d w, v' = w, w' = 0
         big = np.zeros((size + 2, size + 2))
-        big[:size, :size] = a * period
-        big[:size, size] = b * period
+        big[:size, :size] = beam * period
+        big[:size, size] = angle * period
+        big[:size, size + 1] = rate
         big[size, size + 1] = 1.0
         e = scipy.linalg.expm(big)
         phi, hold, ramp = e[:size, :size], e[:size, size], e[:size, size + 1]
@@ -801,6 +814,30 @@ def _bank_cost(b, sums, n, count):
 
 
 @jit
+def _bank_step(d, state, motor_angle, n):
+    """Advance every model of the bank by one period to the motor angle ``motor_angle``
+    (from the previous one, first-order hold)."""
+    size = 2 * n
+    bank = part(d, D_BANK)
+    b = part(state, S_BANK)
+    width = size * size + 2 * size           # per model: Φ, Γ0, Γ1
+    stride = size + 2 * n
+    previous = b[2]
+    scratch = part(state, S_SCRATCH)
+    for g in range(int(bank[0])):
+        model = bank[3 + g * width:3 + (g + 1) * width]
+        x = b[3 + g * stride:3 + g * stride + size]
+        for i in range(size):
+            total = model[size * size + i] * previous + model[size * size + size + i] * motor_angle
+            for j in range(size):
+                total += model[i * size + j] * x[j]
+            scratch[i] = total
+        for i in range(size):
+            x[i] = scratch[i]
+    b[2] = motor_angle
+
+
+@jit
 def _output_error(d, state, t, motor_angle, masses):
     """Advance every model of the bank by one sample, driven by the measured motor angle,
     and add its residuals ``e_i = θi − x_i`` to its sums. From the motion's start, the
@@ -814,7 +851,6 @@ def _output_error(d, state, t, motor_angle, masses):
     b = part(state, S_BANK)
     models = int(bank[0])
     step, first = bank[1], bank[2]
-    width = size * size + 2 * size           # per model: Φ, Γ0, Γ1
     stride = size + 2 * n                    # per model: x, Σe, Σe²
     if b[0] == 0.0:                          # at rest: Θ = θm·1, no velocity
         b[0] = 1.0
@@ -823,20 +859,9 @@ def _output_error(d, state, t, motor_angle, masses):
             for i in range(n):
                 x[i] = motor_angle
                 x[n + i] = 0.0
+        b[2] = motor_angle
     else:
-        previous = b[2]
-        scratch = part(state, S_SCRATCH)
-        for g in range(models):
-            model = bank[3 + g * width:3 + (g + 1) * width]
-            x = b[3 + g * stride:3 + g * stride + size]
-            for i in range(size):
-                total = model[size * size + i] * previous + model[size * size + size + i] * motor_angle
-                for j in range(size):
-                    total += model[i * size + j] * x[j]
-                scratch[i] = total
-            for i in range(size):
-                x[i] = scratch[i]
-    b[2] = motor_angle
+        _bank_step(d, state, motor_angle, n)
     b[1] += 1.0
     count = b[1]
     best, best_cost = 0, math.inf
@@ -878,16 +903,21 @@ def estimator_update(d, state, t, motor_angle, masses):
     Forms ``f = C_n·(EI·A Θ + EI·B θm)`` (filtered first for (18) and the intermediate
     form), accumulates the method's relation by least squares from the motion's start,
     and releases (or rejects) the estimate by the release rule. Does nothing once done
-    or on a sample with a non-finite value."""
+    or on a sample with a non-finite value (except that the output-error bank's models
+    are stepped through it, to keep time with the data)."""
     if estimator_done(state):
         return
     n = masses.size
-    if not math.isfinite(motor_angle):
-        return
+    valid = math.isfinite(motor_angle)
     for i in range(n):
-        if not math.isfinite(masses[i]):
-            return
+        valid = valid and math.isfinite(masses[i])
     p = part(d, D_SCALARS)
+    if not valid:
+        if int(p[METHOD]) == OUTPUT_ERROR and part(state, S_BANK)[0] != 0.0:
+            # the models keep time: stepped to the motor angle (held if that is bad too)
+            _bank_step(d, state, motor_angle if math.isfinite(motor_angle)
+                       else part(state, S_BANK)[2], n)
+        return
     s = part(state, S_SCALARS)
     if int(p[METHOD]) == OUTPUT_ERROR:
         running, uncertainty, residual_std, ok = _output_error(d, state, t, motor_angle, masses)

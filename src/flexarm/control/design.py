@@ -260,14 +260,15 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     if retune not in GENERAL_RETUNE_METHODS:
         raise DesignError(f"retune: expected one of {', '.join(GENERAL_RETUNE_METHODS)}, "
                           f"got {describe(retune)}")
+    reduction = (_reduction(arm, motor_loop, design_modes, sensor_positions)
+                 if general and controller not in SHAPER_KINDS else None)
     if adaptation != "four-phase":
         if controller != "adaptive" or not general:
             raise DesignError(f"adaptation: {adaptation!r} is for the adaptive controller of the "
                               f"general (non-minimum-phase) scheme; got a {controller} controller "
                               f"of the {'general' if general else 'minimum-phase'} scheme")
         if estimator is None:       # the single move's, except on a reduced design model
-            reduced = _reduction(arm, motor_loop, design_modes, sensor_positions) is not None
-            estimator = "double-integration" if reduced else SINGLE_MOVE_ESTIMATOR
+            estimator = "double-integration" if reduction is not None else SINGLE_MOVE_ESTIMATOR
         single = adaptation_options(adaptation, estimator=estimator)
         supervisor = (single["supervisor"] if supervisor is None
                       else dataclasses.replace(supervisor, adaptation=adaptation))
@@ -282,7 +283,6 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         return _shaped(arm, controller, maneuver, MotorLoop(arm, motor_loop, friction_sign=friction_sign),
                        general=general, start=start, initial_angle=initial_angle,
                        settle_time=settle_time, transition=transition, safety=safety)
-    reduction = _reduction(arm, motor_loop, design_modes, sensor_positions) if general else None
     if max_identification_time is None:
         max_identification_time = 0.3 if reduction is None else REDUCED_IDENTIFICATION_TIME
     full = arm

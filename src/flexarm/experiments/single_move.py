@@ -223,8 +223,9 @@ def estimate_bound(payload_kg: float, times, *, sensors: Sensors | None = None,
     model of :mod:`flexarm.control.replanning` for the true mass (inner loop and coupling
     compensation (4) included; friction compensated). Its outputs are measured with
     white noise: the mass angles with ``sensors.mass_noise``, the motor angle with
-    ``sensors.motor_noise`` and its quantisation, taken as white with variance
-    ``resolution²/12``. The reference is known, and the current is computed by the
+    ``sensors.motor_noise``, each with its quantisation taken as white noise of variance
+    ``resolution²/12``; the sensors' offsets known (an estimator that fits them away, as
+    the output-error one does, has a somewhat higher bound, most so early in the move). The reference is known, and the current is computed by the
     controller from these measurements, so it adds nothing. The Fisher information of
     ``ln m`` is ``Σ_k |∂y_k/∂ln m|² / σ²`` (sensitivity by central differences of
     ``step`` in ``ln m``); its inverse square root bounds the standard deviation of
@@ -280,7 +281,8 @@ def estimate_bound(payload_kg: float, times, *, sensors: Sensors | None = None,
         with np.errstate(divide="ignore"):
             return cumulative / sigma**2 if sigma > 0 else np.where(cumulative > 0, np.inf, 0.0)
 
-    masses = information(np.sum(sensitivity[:, 1:]**2, axis=1), sensors.mass_noise)
+    mass_sigma = math.sqrt(sensors.mass_noise**2 + sensors.mass_resolution**2 / 12.0)
+    masses = information(np.sum(sensitivity[:, 1:]**2, axis=1), mass_sigma)
     motor = information(sensitivity[:, 0]**2, motor_sigma)
     with np.errstate(divide="ignore"):
         return {"times_s": times, "mass_angles": 1.0 / np.sqrt(masses),
