@@ -365,6 +365,16 @@ def test_comparison_rows_and_figure(tmp_path):
     assert path.stat().st_size > 10_000
 
 
+@pytest.mark.slow
+def test_the_docs_table_is_what_reproduce_gives():
+    # docs/single-move.md's results table is flexarm reproduce single-move's, cell for cell
+    from pathlib import Path
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "single-move.md").read_text()
+    rows = [single_move.comparison_row(kind, payload, result)
+            for kind, payload, result in single_move.run_comparison()]
+    assert single_move.markdown_table(rows) in docs
+
+
 # -- the lower bound of a switch (why the two targets are not met) --------------------------
 def test_switch_bound_is_zero_without_a_switch_delay_and_grows_with_it():
     bounds = [single_move.switch_bound(0.090, t) for t in (0.0, 0.05, 0.1)]
