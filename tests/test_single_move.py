@@ -518,3 +518,24 @@ def test_switch_bound_with_an_uncertain_mass_is_larger():
         assert rough[key] > 1.2 * exact[key]
     with pytest.raises(DesignError, match="spread"):
         single_move.switch_bound(0.133, 0.075, spread=1.0)
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_the_tip_relations_noise_gate_keeps_54_g_nominal(gate, monkeypatch):
+    # the single move on the tip relation (19) with 1 mrad: its early estimates are
+    # biased, and the noise gate (NOISY_UNCERTAINTY, read when the controller is built)
+    # holds the switch until they are certain to 12 %: at 54 g the nominal run, sample for
+    # sample; without the gate it replans at a biased estimate, 15.5x the nominal RMS
+    from flexarm.control import general
+    if not gate:
+        monkeypatch.setattr(general, "NOISY_UNCERTAINTY", float("inf"))
+    ctrl = flexarm.build_controller(ARM, "adaptive", **adaptation_options(
+        "single-move", estimator="double-integration"))
+    sensors = flexarm.Sensors(mass_noise=1e-3)
+    result = flexarm.simulate(ARM.with_tip_mass(0.054), ctrl, seed=0, sensors=sensors,
+                              duration=2.0)
+    nominal, _ = _run("nominal", 0.054, noise=1e-3)
+    if gate:
+        assert_allclose(result.tip_angle, nominal.tip_angle, rtol=0, atol=0)
+    else:
+        assert _rms_1s(result) > 1.2 * _rms_1s(nominal)
