@@ -195,3 +195,13 @@ def test_offline_estimate_of_a_single_move_log(tmp_path, capsys):
     assert cli_main(["estimate", "two-mass", str(log), "--estimator", "output-error"]) == 0
     (line,) = [row for row in capsys.readouterr().out.splitlines() if row.startswith("estimate ")]
     assert abs(float(line.split()[1]) / 133 - 1) < 0.03      # 133.3 g
+
+
+def test_no_motion_is_rejected_as_no_motion():
+    # at rest every model fits alike: no estimate, and the rejection says why
+    estimator = PayloadEstimator(TWO, period=0.003, start=START, method="output-error",
+                                 release_after=0.15)
+    rng = np.random.default_rng(0)
+    for t in np.arange(0.0, 0.6, 0.003):
+        estimator.update(t, 0.0, 1e-3 * rng.standard_normal(2))
+    assert estimator.estimate is None and "no motion" in estimator.rejected

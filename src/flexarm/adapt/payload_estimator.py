@@ -873,12 +873,16 @@ def _output_error(d, state, t, motor_angle, masses):
             b[base + size + n + i] += e * e
     if t < part(d, D_SCALARS)[START] - 1e-12:
         return math.nan, math.inf, math.nan, False
+    worst = -math.inf
     for g in range(models):
         cost = _bank_cost(b, 3 + g * stride + size, n, count)
+        worst = max(worst, cost)
         if cost < best_cost:
             best, best_cost = g, cost
     dof = count * n - n - 1
     if not math.isfinite(best_cost) or dof <= 0:
+        return math.nan, math.inf, math.nan, False
+    if worst - best_cost <= 1e-9 * worst:    # every model fits alike: no motion seen yet
         return math.nan, math.inf, math.nan, False
     if best == 0 or best == models - 1:      # at an end of the range: outside it, uncertain
         edge = first + best * step
