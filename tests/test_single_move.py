@@ -166,7 +166,7 @@ def test_single_move_has_no_return_and_a_bumpless_switch():
     released, refined = (e.time for e in result.controller_events)
     assert released - 0.1 < 0.06 < refined - 0.1       # motion starts at 0.1 s
     model = result.signals["tip_mass_model_kg"]
-    # the refined estimate, certain to 3 % (130 g here), replaces the rough one (226 g ± 31 %)
+    # the refined estimate, certain to 3 % (130 g here), replaces the rough one (226 g ± 32 %)
     before, after = model[int(round(refined / PERIOD)) - 1], model[int(round(refined / PERIOD)) + 1]
     assert after == pytest.approx(0.133, rel=0.06) and before != after
     steps = np.abs(np.diff(result.current_command))
@@ -210,7 +210,7 @@ def test_single_move_targets_met_on_10_seeds(payload, noise):
 
 @pytest.mark.parametrize("payload", TARGET_PAYLOADS)
 def test_target_max_tip_error_60_mrad_on_seed_0(payload):
-    # default sensors (0.1 mrad): 43, 22, 1.6, 20, 29, 41 mrad at worst over 10 seeds
+    # default sensors (0.1 mrad): 32, 17, 1.6, 15, 23, 31 mrad at worst over 10 seeds
     result, _ = _run("single-move", payload)
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
@@ -225,7 +225,7 @@ def test_target_max_tip_error_60_mrad_on_10_seeds(payload):
 
 def test_max_tip_error_without_the_early_release_misses_60_mrad():
     # the check above can fail: the tip relation (19) released at 5 % uncertainty with no
-    # refinement (the first defaults) leaves 74 mrad at 133 g on seed 0
+    # refinement (the first defaults) leaves 64 mrad at 133 g on seed 0
     ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
                                     estimator="double-integration", release_after=0.06,
                                     max_uncertainty=0.05, refine_to=0.0)
@@ -234,8 +234,8 @@ def test_max_tip_error_without_the_early_release_misses_60_mrad():
 
 
 # Targets of the issue not met (docs/single-move.md): strict, so that meeting them shows.
-@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise 6 of the 60 runs at 18-162 g "
-                                       "exceed 60 mrad (4 of 10 at 162 g, up to 90 mrad on seed "
+@pytest.mark.xfail(strict=True, reason="with 1 mrad mass-angle noise 5 of the 60 runs at 18-162 g "
+                                       "exceed 60 mrad (3 of 10 at 162 g, up to 87 mrad on seed "
                                        "4): even with the true mass the switch must come by "
                                        "0.09 s (59.9 mrad), when no estimate from these sensors "
                                        "is better than ±22 % (the Cramér–Rao bound), and a plan "
@@ -247,10 +247,10 @@ def test_target_max_tip_error_60_mrad_at_162_g_with_1_mrad():
     assert motion_metrics(result).motion_max_tip_error_rad <= 0.060
 
 
-@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 10.7-17.9x the oracle's at "
-                                       "18 g (met at 54, 133 and 162 g: 1.0x, 1.7-2.4x, "
-                                       "1.3-2.0x; 5.4-8.8x at 30 g, 2.1-3.9x at 90 g; up to "
-                                       "23x with 1 mrad): a switch 0.035 s into "
+@pytest.mark.xfail(strict=True, reason="RMS over the first 1 s is 7.6-12.8x the oracle's at "
+                                       "18 g (met at 54, 90, 133 and 162 g: 1.0x, 1.4-2.6x, "
+                                       "1.2-1.8x, 0.9-1.5x; 3.5-5.9x at 30 g; up to 17x with "
+                                       "1 mrad): a switch 0.035 s into "
                                        "the move with the true mass and state, within 3 A, "
                                        "already leaves 4.5 mrad RMS at 18 g, 2.7x the "
                                        "1.6 mrad of 3x the oracle's (docs/single-move.md)")
@@ -276,10 +276,10 @@ def _oracle_rms_1s(payload, seed=0, noise=None):
 
 
 def test_target_rms_within_3x_the_oracle_at_133_g():
-    # met with the output-error estimate (1.7x on seed 0; 1.7-2.4x on seeds 0-9) ...
+    # met with the output-error estimate (1.3x on seed 0; 1.2-1.8x on seeds 0-9) ...
     result, _ = _run("single-move", 0.133)
     assert _rms_1s(result) <= 3 * _oracle_rms_1s(0.133)
-    # ... and not with the tip relation (19) and its own rough release (3.9x)
+    # ... and not with the tip relation (19) and its own rough release (3.6x)
     ctrl = flexarm.build_controller(ARM, "adaptive", **adaptation_options(
         "single-move", estimator="double-integration"))
     relation = flexarm.simulate(ARM.with_tip_mass(0.133), ctrl, seed=0, duration=2.0)
@@ -287,9 +287,10 @@ def test_target_rms_within_3x_the_oracle_at_133_g():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("payload", [0.133, 0.162])
+@pytest.mark.parametrize("payload", [0.090, 0.133, 0.162])
 def test_target_rms_within_3x_the_oracle_on_10_seeds(payload):
-    # default sensors: 1.7-2.4x at 133 g, 1.3-2.0x at 162 g (docs/single-move.md)
+    # default sensors: 1.4-2.6x at 90 g, 1.2-1.8x at 133 g, 0.9-1.5x at 162 g
+    # (docs/single-move.md)
     for seed in range(10):
         result, _ = _run("single-move", payload, seed=seed)
         assert _rms_1s(result) <= 3 * _oracle_rms_1s(payload, seed=seed), seed
@@ -316,7 +317,7 @@ def test_target_no_worse_than_nominal_at_54_g(noise):
 
 def test_replanning_at_54_g_would_miss_the_nominal_target():
     # the check above can fail: replanning for every estimate (keep_nominal_within=0) makes
-    # the 54 g move 1.25-4.6x the nominal RMS (docs/single-move.md), here 2.75x on seed 0
+    # the 54 g move 0.6-5.2x the nominal RMS (docs/single-move.md), here 2.2x on seed 0
     ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move",
                                     supervisor=SupervisorSettings(keep_nominal_within=0.0))
     result = flexarm.simulate(ARM.with_tip_mass(0.054), ctrl, seed=0, duration=2.0)
@@ -386,7 +387,7 @@ def test_switch_bound_is_zero_without_a_switch_delay_and_grows_with_it():
 
 
 def test_no_single_move_beats_the_bound_of_its_first_switch():
-    # 133 g, seed 0: first switch 0.035 s into the move; the run (20.8 mrad, 5.0 mrad RMS)
+    # 133 g, seed 0: first switch 0.035 s into the move; the run (16.8 mrad, 3.8 mrad RMS)
     # is no better than the best any plan could do from there (11.6 mrad, 2.6 mrad RMS)
     result, _ = _run("single-move", 0.133)
     first = min(e.time for e in result.controller_events) - 0.1
@@ -539,3 +540,17 @@ def test_the_tip_relations_noise_gate_keeps_54_g_nominal(gate, monkeypatch):
         assert_allclose(result.tip_angle, nominal.tip_angle, rtol=0, atol=0)
     else:
         assert _rms_1s(result) > 1.2 * _rms_1s(nominal)
+
+
+def test_the_plan_hedged_over_the_estimates_uncertainty_meets_the_rms_target_at_90_g():
+    # 90 g, seed 4: the plan that also serves m̂(1 ∓ u) (PlanSettings.hedge_weight = 5)
+    # is 2.5x the oracle's RMS; planned for the estimate alone (hedge_weight = 0) 3.9x
+    import dataclasses
+    oracle = _oracle_rms_1s(0.090, seed=4)
+    ratios = {}
+    for hedge in (replanning.PlanSettings().hedge_weight, 0.0):
+        ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move")
+        ctrl.plan_settings = dataclasses.replace(ctrl.plan_settings, hedge_weight=hedge)
+        result = flexarm.simulate(ARM.with_tip_mass(0.090), ctrl, seed=4, duration=2.0)
+        ratios[hedge] = _rms_1s(result) / oracle
+    assert ratios[5.0] <= 3.0 < ratios[0.0]

@@ -472,9 +472,21 @@ class GeneralController(Controller):
             path = replanning.return_trajectory(tip[k], speed, self.initial,
                                                 self.plan_settings.return_time, times)
             desired, tips, final = path[1:], path[:-1], self.initial
+        hedges = []
+        if self.single_move and self.plan_settings.hedge_weight > 0:
+            spread = min(float(own[SWITCH_UNCERTAINTY]), 0.6)
+            for mass in (estimate * (1 - spread), estimate * (1 + spread)):
+                other = replanning.loop_model(self.arm.with_tip_mass(mass),
+                                              self.motor_loop.design, model=self.arm)
+                other_x = replanning.observer_replay(
+                    other, replanning.observer_gain(other, self.plan_settings),
+                    view(s, S_HISTORY_START), history)
+                other_z0 = z0.copy()
+                other_z0[:other_x.size] = other_x
+                hedges.append((other, other_z0))
         references, _ = replanning.plan_move(model, z0, float(own[MOTOR_REFERENCE]), desired,
                                              final, self.motor_loop.current_limit,
-                                             self.plan_settings)
+                                             self.plan_settings, hedges)
         plan = view(s, S_PLAN)
         half = plan.size // 2
         plan[:length] = references

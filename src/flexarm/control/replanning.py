@@ -84,6 +84,12 @@ class PlanSettings:
     tracking_weight
         Weight ``ρ`` of the reference correction in the LQ tracking feedback about the
         plan (:func:`tracking_gain`); ``None``: play the plan in open loop.
+    hedge_weight
+        Single move: weight of the tip tracking of the arms carrying the estimate less and
+        more its relative standard deviation ``u`` at the switch, ``m̂(1 ∓ u)`` (each from
+        the observer replayed with its own model), beside the estimate's own (weight 1):
+        the plan serves the mass the estimate leaves possible, not its value alone
+        (docs/single-move.md; 0: the estimate alone).
     motor_noise, mass_noise
         Measurement standard deviations the observer is designed for [rad].
     input_noise
@@ -100,6 +106,7 @@ class PlanSettings:
     bumpless_weight: float = 0.3
     bumpless_time: float = 0.015
     tracking_weight: float | None = 0.1
+    hedge_weight: float = 5.0
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
     input_noise: float = 0.02
@@ -310,7 +317,8 @@ def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
 
 
 def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desired: np.ndarray,
-              final: float, limit: float, settings: PlanSettings) -> tuple[np.ndarray, np.ndarray]:
+              final: float, limit: float, settings: PlanSettings,
+              hedges=()) -> tuple[np.ndarray, np.ndarray]:
     """Motor references from the state ``z0`` along the tip trajectory ``desired`` to rest
     at ``final`` (module notes).
 
@@ -331,6 +339,10 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
         Amplifier current limit [A].
     settings
         Weights.
+    hedges
+        ``(model, z0)`` of other arms whose tip tracking the plan also weighs
+        (``settings.hedge_weight``): the arms carrying the ends of the estimate's
+        uncertainty, each in the state its observer gives.
 
     Returns
     -------
@@ -353,6 +365,13 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
         wanted = desired[j - 1] if j <= period_count else final
         rows.append(response[j, :, tip])
         targets.append(wanted - free[j, tip])
+    hedge = math.sqrt(settings.hedge_weight)
+    for other, other_z0 in hedges if hedge > 0 else ():
+        other_free, other_response = responses(other, other_z0, period_count, total, final)
+        for j in range(1, total + 1):
+            wanted = desired[j - 1] if j <= period_count else final
+            rows.append(hedge * other_response[j, :, tip])
+            targets.append(hedge * (wanted - other_free[j, tip]))
     # rest after the horizon: positions on the target, velocities zero
     rest = np.full(nx, final)
     rest[1] = 0.0
