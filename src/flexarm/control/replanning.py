@@ -39,8 +39,11 @@ over the horizon and a settling window after it (``θd`` the desired tip traject
 on) weighted heavily so that the motor command is continuous at the switch: bumpless.
 The amplifier limit enters as a constraint made soft: samples whose predicted current
 exceeds ``current_margin × limit`` get a heavy penalty on the excess and the problem is
-solved again (a few passes of an active set). All of it is linear least squares: at the
-switch the controller's compiled step pauses (``STATUS_PYTHON``) for it, as for retuning.
+solved again (a few passes of an active set). In the single move the tip tracking is
+also asked, with weight ``hedge_weight`` each, of the arms carrying the estimate less and
+more its relative standard deviation (``hedges``): a rough estimate gets a plan for the
+masses it leaves possible. All of it is linear least squares: at the switch the
+controller's compiled step pauses (``STATUS_PYTHON``) for it, as for retuning.
 """
 
 from __future__ import annotations
