@@ -179,13 +179,6 @@ def test_a_reduced_design_model_refuses_output_error():
                          reduction=reduced)
 
 
-def test_the_command_line_offers_every_estimator():
-    # the CLI keeps its own list (it parses before importing the compiled blocks)
-    from flexarm import cli
-    from flexarm.adapt.payload_estimator import ESTIMATOR_METHODS
-    assert cli._ESTIMATORS == ESTIMATOR_METHODS
-
-
 def test_offline_estimate_of_a_single_move_log(tmp_path, capsys):
     # flexarm estimate with the output-error fit on a run log of the single move at 133 g
     log = tmp_path / "run.csv"

@@ -547,10 +547,11 @@ def test_the_plan_hedged_over_the_estimates_uncertainty_meets_the_rms_target_at_
     # is 2.5x the oracle's RMS; planned for the estimate alone (hedge_weight = 0) 3.9x
     import dataclasses
     oracle = _oracle_rms_1s(0.090, seed=4)
+    default = replanning.PlanSettings().hedge_weight
     ratios = {}
-    for hedge in (replanning.PlanSettings().hedge_weight, 0.0):
+    for hedge in (default, 0.0):
         ctrl = flexarm.build_controller(ARM, "adaptive", adaptation="single-move")
         ctrl.plan_settings = dataclasses.replace(ctrl.plan_settings, hedge_weight=hedge)
         result = flexarm.simulate(ARM.with_tip_mass(0.090), ctrl, seed=4, duration=2.0)
         ratios[hedge] = _rms_1s(result) / oracle
-    assert ratios[5.0] <= 3.0 < ratios[0.0]
+    assert ratios[default] <= 3.0 < ratios[0.0]

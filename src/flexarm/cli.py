@@ -68,6 +68,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from .adapt.methods import ESTIMATOR_METHODS
 from .version import __version__
 from .errors import FlexarmError, FlexarmValueError
 from .outputs import check_destination, temporary_beside, write_atomic, write_error
@@ -78,7 +79,6 @@ __all__ = ["main"]
 REPRODUCIBLE = ("single-mass", "two-mass", "all", "single-move")
 _PLOT_FORMATS = (".png", ".pdf", ".svg")
 _LOG_FORMATS = (".csv", ".parquet")
-_ESTIMATORS = ("double-integration", "acceleration", "intermediate", "output-error")  # ESTIMATOR_METHODS, without importing numba
 MAX_DURATION = 600.0  # s of simulated time per run
 NOISE_WARNING = 0.05  # rad: a sensor noise above this runs with a warning
 MAX_NOISE = 1.0  # rad: a sensor noise above this is refused
@@ -793,7 +793,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     est = sub.add_parser("estimate", help="estimate the payload offline from a run log")
     est.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     est.add_argument("log", help="run log (.csv or .parquet), e.g. from simulate --log")
-    est.add_argument("--estimator", choices=_ESTIMATORS,
+    est.add_argument("--estimator", choices=ESTIMATOR_METHODS,
                      help="estimator of 5.1 (default: the adaptive controller's for the arm)")
     est.add_argument("--start", help="time the motion starts, with its unit (e.g. 0.1s); default: the "
                      "controller's (0.1 s)")

@@ -1,5 +1,14 @@
-"""Adaptation: payload estimation (section 5.1) and controller retuning (5.2)."""
+"""Adaptation: payload estimation (section 5.1) and controller retuning (5.2).
 
-from .payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
+Names are imported on first use (:mod:`flexarm.lazy`): the estimators' names
+(:mod:`~flexarm.adapt.methods`) load without the compiled blocks.
+"""
 
-__all__ = ["ESTIMATOR_METHODS", "PayloadEstimator"]
+from ..lazy import lazy_exports
+
+_EXPORTS = {"ESTIMATOR_METHODS": "methods", "PayloadEstimator": "payload_estimator"}
+
+__all__ = list(_EXPORTS)
+
+
+__getattr__ = lazy_exports(__name__, globals(), _EXPORTS)

@@ -92,11 +92,11 @@ from ..jit import Block, inline, interpreted, jit, pack, part
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 from ..model.reduction import ReducedModel, TipRelation, tip_relation
+from .methods import ESTIMATOR_METHODS
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
            "estimator_reset", "estimator_done", "estimator_refined", "estimator_conclude"]
 
-ESTIMATOR_METHODS = ("double-integration", "acceleration", "intermediate", "output-error")
 RELEASE_RULES = ("time", "consistent")
 #: Which side of the relation the noisy tip signal stands on (see the module docstring).
 REGRESSIONS = ("compliance", "mass")
@@ -884,10 +884,8 @@ def _output_error(d, state, t, motor_angle, masses):
         return math.nan, math.inf, math.nan, False
     if worst - best_cost <= 1e-9 * worst:    # every model fits alike: no motion seen yet
         return math.nan, math.inf, math.nan, False
-    if best == 0 or best == models - 1:      # at an end of the range: outside it, uncertain
-        edge = first + best * step
-        value = math.exp(edge) * (1.0 - 1e-9 if best == 0 else 1.0 + 1e-9)
-        return value, math.inf, math.sqrt(max(best_cost, 0.0) / dof), True
+    if best == 0 or best == models - 1:      # an end of the bank, beyond the range: uncertain
+        return math.exp(first + best * step), math.inf, math.sqrt(max(best_cost, 0.0) / dof), True
     c0 = _bank_cost(b, 3 + (best - 1) * stride + size, n, count)
     c2 = _bank_cost(b, 3 + (best + 1) * stride + size, n, count)
     curvature = c0 - 2.0 * best_cost + c2

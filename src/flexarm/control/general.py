@@ -110,6 +110,9 @@ SIGNIFICANCE = 2.0
 #: until its relative standard deviation is within :data:`NOISY_UNCERTAINTY`. (Not with
 #: the output-error estimator, whose early estimates and spread are its fit's own.)
 EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
+#: The hedged plan (``PlanSettings.hedge_weight``) serves ``m̂(1 ∓ u)`` with ``u`` at most
+#: this: the lighter arm keeps a tip mass of at least 0.4 m̂.
+HEDGE_SPREAD_LIMIT = 0.6
 #: Phase 2 abandons the observer at its timeout only if the sensor noise the estimator's
 #: fit shows (its residuals' standard deviation) is within this fraction of the rest
 #: tolerance: noisier, the rest test itself fails (5 mrad is 1.7 σ of 3 mrad of noise).
@@ -437,12 +440,19 @@ class GeneralController(Controller):
         move (single move) or of the return (four phases); see
         :mod:`~flexarm.control.replanning`."""
         own, n, s = self._own, self.arm.n, self.state_array
-        model = replanning.loop_model(self.arm.with_tip_mass(estimate), self.motor_loop.design,
-                                      model=self.arm)
-        gain = replanning.observer_gain(model, self.plan_settings)
         count = int(own[HISTORY_COUNT])
         history = view(s, S_HISTORY)[:count * (n + 2)].reshape(count, n + 2)
-        x = replanning.observer_replay(model, gain, view(s, S_HISTORY_START), history)
+
+        def replayed(mass: float):
+            """The loop model carrying ``mass``, its observer gain, and the observer's
+            state replayed with it over the identification so far."""
+            model = replanning.loop_model(self.arm.with_tip_mass(mass), self.motor_loop.design,
+                                          model=self.arm)
+            gain = replanning.observer_gain(model, self.plan_settings)
+            return model, gain, replanning.observer_replay(model, gain, view(s, S_HISTORY_START),
+                                                           history)
+
+        model, gain, x = replayed(estimate)
         observer = view(s, S_OBSERVER)
         observer[2:] = x
         view(s, S_OBSERVER_MODEL)[:] = np.concatenate([model.phi.ravel(), model.gamma,
@@ -474,13 +484,9 @@ class GeneralController(Controller):
             desired, tips, final = path[1:], path[:-1], self.initial
         hedges = []
         if self.single_move and self.plan_settings.hedge_weight > 0:
-            spread = min(float(own[SWITCH_UNCERTAINTY]), 0.6)
+            spread = min(float(own[SWITCH_UNCERTAINTY]), HEDGE_SPREAD_LIMIT)
             for mass in (estimate * (1 - spread), estimate * (1 + spread)):
-                other = replanning.loop_model(self.arm.with_tip_mass(mass),
-                                              self.motor_loop.design, model=self.arm)
-                other_x = replanning.observer_replay(
-                    other, replanning.observer_gain(other, self.plan_settings),
-                    view(s, S_HISTORY_START), history)
+                other, _, other_x = replayed(mass)
                 other_z0 = z0.copy()
                 other_z0[:other_x.size] = other_x
                 hedges.append((other, other_z0))

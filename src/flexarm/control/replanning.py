@@ -363,18 +363,18 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     c_row = model.current[:-1]
     c_ref = model.current[-1]
     rows, targets = [], []
-    # tip tracking over the horizon and the settling window
-    for j in range(1, total + 1):
-        wanted = desired[j - 1] if j <= period_count else final
-        rows.append(response[j, :, tip])
-        targets.append(wanted - free[j, tip])
+    wanted = np.concatenate([desired, np.full(total - period_count, final)])   # j = 1 … total
+
+    def tip_tracking(free, response, weight):
+        """Tip tracking over the horizon and the settling window."""
+        for j in range(1, total + 1):
+            rows.append(weight * response[j, :, tip])
+            targets.append(weight * (wanted[j - 1] - free[j, tip]))
+
+    tip_tracking(free, response, 1.0)
     hedge = math.sqrt(settings.hedge_weight)
     for other, other_z0 in hedges if hedge > 0 else ():
-        other_free, other_response = responses(other, other_z0, period_count, total, final)
-        for j in range(1, total + 1):
-            wanted = desired[j - 1] if j <= period_count else final
-            rows.append(hedge * other_response[j, :, tip])
-            targets.append(hedge * (wanted - other_free[j, tip]))
+        tip_tracking(*responses(other, other_z0, period_count, total, final), hedge)
     # rest after the horizon: positions on the target, velocities zero
     rest = np.full(nx, final)
     rest[1] = 0.0

@@ -18,6 +18,7 @@ experiment's length in ``reproduce two-mass``) and is judged from the motion sta
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -121,6 +122,25 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@functools.lru_cache(maxsize=1)
+def _nominal():
+    """The arm and its nominal controller, whose design the bounds read (never stepped)."""
+    nominal = load_arm(ARM)
+    return nominal, build_controller(nominal, "nominal")
+
+
+def _nominal_move(model, samples: int) -> np.ndarray:
+    """States ``z_1 … z_samples`` (rows) of the loop ``model`` from rest under the nominal
+    controller's open-loop references: the move before a switch."""
+    nominal, ctrl = _nominal()
+    z = np.zeros(model.a.shape[0])
+    states = np.empty((samples, z.size))
+    for j, r in enumerate(ctrl.open_loop_command(nominal.tip_mass)[:samples]):
+        z = model.a @ z + model.b * r
+        states[j] = z
+    return states
+
+
 def switch_bound(payload_kg: float, switch_time: float, *, horizon: float = 0.7,
                  window: float = RMS_WINDOW, spread: float = 0.0) -> dict:
     """Lower bounds of the tip error of any move that runs the nominal feedforward until
@@ -153,8 +173,7 @@ def switch_bound(payload_kg: float, switch_time: float, *, horizon: float = 0.7,
     if not (isinstance(spread, (int, float)) and math.isfinite(spread) and 0 <= spread < 1):
         raise DesignError(f"spread: expected a relative uncertainty 0 <= spread < 1, got "
                           f"{describe(spread)}")
-    nominal = load_arm(ARM)
-    ctrl = build_controller(nominal, "nominal")
+    nominal, ctrl = _nominal()
     period = ctrl.period
     k, free_end, total = (int(round(v / period)) for v in (switch_time, horizon, window))
     if not k < free_end <= total:
@@ -169,18 +188,16 @@ def switch_bound(payload_kg: float, switch_time: float, *, horizon: float = 0.7,
     for mass in masses:
         model = loop_model(nominal.with_tip_mass(mass), ctrl.motor_loop.design, model=nominal)
         tip = model.n + 1
-        z = np.zeros(model.a.shape[0])
-        errors = [0.0]                               # θnr − θn at samples 0 … k
-        for r in ctrl.open_loop_command(nominal.tip_mass)[:k]:
-            z = model.a @ z + model.b * r
-            errors.append(desired[len(errors)] - z[tip])
+        states = _nominal_move(model, k)
+        z = states[-1] if k else np.zeros(model.a.shape[0])
+        errors = np.concatenate([[0.0], desired[1:k + 1] - states[:, tip]])   # samples 0 … k
         free, response = responses(model, z, count, steps, final)
         tips.append(response[1:, :, tip])
         targets.append(desired[k + 1:total + 1] - free[1:, tip])
         c_row, c_ref = model.current[:-1], model.current[-1]
         currents.append(response[:count, :, :] @ c_row + c_ref * np.eye(count))  # samples k … free_end−1
         currents_free.append(free[:count] @ c_row)
-        before.append(np.asarray(errors))
+        before.append(errors)
     worst_before = max(float(np.max(np.abs(b))) for b in before)
     # min t: |target − tips·r| <= t, |currents·r + current_free| <= limit, for every arm
     ones, zeros = np.ones((steps, 1)), np.zeros((count, 1))
@@ -252,8 +269,7 @@ def estimate_bound(payload_kg: float, times, *, sensors: Sensors | None = None,
     payload_kg = float(payload_kg)
     if not (math.isfinite(payload_kg) and payload_kg > 0):
         raise DesignError(f"payload_kg: expected a tip mass > 0 kg, got {describe(payload_kg)}")
-    nominal = load_arm(ARM)
-    ctrl = build_controller(nominal, "nominal")
+    nominal, ctrl = _nominal()
     period = ctrl.period
     samples = np.rint(times / period).astype(int)
     command = ctrl.open_loop_command(nominal.tip_mass)
@@ -265,12 +281,7 @@ def estimate_bound(payload_kg: float, times, *, sensors: Sensors | None = None,
     def outputs(mass: float) -> np.ndarray:
         """(θm, Θ) at the samples 1 … max(samples) of the move (rows)."""
         model = loop_model(nominal.with_tip_mass(mass), ctrl.motor_loop.design, model=nominal)
-        z = np.zeros(model.a.shape[0])
-        rows = np.empty((samples.max(), n + 1))
-        for j, r in enumerate(command[:samples.max()]):
-            z = model.a @ z + model.b * r
-            rows[j] = z[:2 + n][np.r_[0, 2:2 + n]]
-        return rows
+        return _nominal_move(model, int(samples.max()))[:, np.r_[0, 2:2 + n]]
 
     sensitivity = (outputs(payload_kg * math.exp(step))
                    - outputs(payload_kg * math.exp(-step))) / (2.0 * step)
