@@ -405,26 +405,14 @@ def _bank(arm: Arm, mass_range: tuple[float, float], period: float) -> np.ndarra
     by the motor angle, over one ``period`` with the motor angle interpolated linearly
     between samples (first-order hold; its rate, which the damping acts on, constant
     between them): ``x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1}``, ``x = (Θ, Θ')``."""
-    import scipy.linalg
-
     low, high = math.log(mass_range[0]), math.log(mass_range[1])
     inner = max(int(math.ceil((high - low) / BANK_STEP)), 2)
     step = (high - low) / inner
     logs = low + step * np.arange(-BANK_BEYOND, inner + BANK_BEYOND + 1)
-    size = 2 * arm.n
     rows = [np.array([logs.size, step, logs[0]])]
     for log_mass in logs:
-        f, _ = arm.with_tip_mass(math.exp(log_mass)).plant_matrices()
-        beam, angle, rate = f[2:, 2:], f[2:, 0], f[2:, 1]   # x' = F x + b θm + d θm'
-        # in the time s = τ/T, with θm = v + w·s: x' = T F x + T b v + d w, v' = w, w' = 0
-        big = np.zeros((size + 2, size + 2))
-        big[:size, :size] = beam * period
-        big[:size, size] = angle * period
-        big[:size, size + 1] = rate
-        big[size, size + 1] = 1.0
-        e = scipy.linalg.expm(big)
-        phi, hold, ramp = e[:size, :size], e[:size, size], e[:size, size + 1]
-        rows += [phi.ravel(), hold - ramp, ramp]
+        phi, hold, ramp = arm.with_tip_mass(math.exp(log_mass)).beam_transition(period)
+        rows += [phi.ravel(), hold, ramp]
     return np.concatenate(rows)
 
 

@@ -40,12 +40,14 @@ from ..errors import DesignError, describe, positive_number
 from ..jit import Block, interpreted, jit
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
-           "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
+           "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "REST_TESTS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
            "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY",
            "SINGLE_MOVE_ESTIMATOR", "SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION"]
 
 #: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
 ADAPTATIONS = ("four-phase", "single-move")
+#: How phase 2 decides the arm is at rest (:class:`SupervisorSettings`).
+REST_TESTS = ("fit", "window")
 #: Earliest release of the estimate in the single move [s after the motion starts]: the
 #: sooner the switch, the less the nominal feedforward has drifted from ``θnr`` (the
 #: estimate must still be consistent and certain to be released).
@@ -112,9 +114,23 @@ class SupervisorSettings:
 
     Parameters
     ----------
+    rest_test
+        How phase 2 decides the arm is back at rest: ``"fit"`` (default) fits the loop's
+        modes over a short window of the measured angles and judges the fit against the
+        noise it shows (:mod:`flexarm.adapt.rest_test`; ``rest_tolerance``,
+        ``ring_tolerance``, ``rest_confidence``); ``"window"`` asks every mass to stay
+        within ``rest_position_tolerance`` for ``rest_time`` and ``rest_periods`` (the
+        paper's test with ``rest_periods=0``; a noisy sensor fails it on its noise, a
+        ringing beam can pass it between two peaks).
+    rest_tolerance, ring_tolerance
+        ``"fit"``: at rest, every mass within ``rest_tolerance`` of the initial position
+        (offset plus ring) and the tip's ring within ``ring_tolerance``, both fractions of
+        the move's distance (0.02 and 0.005: 4 and 1 mrad for a 200 mrad move).
+    rest_confidence
+        ``"fit"``: standard errors of the fit kept within the tolerances.
     rest_position_tolerance
-        Phase 2 ends when every mass has stayed within this angle [rad] of the initial
-        position…
+        ``"window"``: phase 2 ends when every mass has stayed within this angle [rad] of
+        the initial position…
     rest_time
         …for this long [s] (which bounds the mean velocity by
         ``2·rest_position_tolerance/rest_time``; velocities from (17) are too noisy to
@@ -123,9 +139,8 @@ class SupervisorSettings:
         …and for at least this many periods ``2π/ω`` of the design's slowest closed-loop
         oscillation (the controller's design poles; ``FourPhaseSupervisor(oscillation=)``),
         so that the arm still ringing in that mode with an amplitude above the tolerance
-        cannot pass the test between two of its peaks and phase 3 starts from rest
-        (measured on the distributed beam of examples/distributed-beam.toml:
-        docs/distributed-beams.md). 0: ``rest_time`` alone (the paper's test).
+        cannot pass the test between two of its peaks. 0: ``rest_time`` alone (the
+        paper's test).
     return_timeout
         Phase 2 ends after this long [s] in any case (reported as a timeout).
     move_tail
@@ -146,10 +161,14 @@ class SupervisorSettings:
         0 retunes and replans for every estimate. The four phases always retune.
     """
 
+    rest_test: str = "fit"
+    rest_tolerance: float = 0.02
+    ring_tolerance: float = 0.005
+    rest_confidence: float = 2.0
     rest_position_tolerance: float = 5e-3
     rest_time: float = 0.1
     rest_periods: float = 1.0
-    return_timeout: float = 3.0
+    return_timeout: float = 2.5
     move_tail: float = 0.1
     adaptation: str = "four-phase"
     planned_return: bool = True
@@ -159,11 +178,15 @@ class SupervisorSettings:
         if self.adaptation not in ADAPTATIONS:
             raise DesignError(f"adaptation: expected one of {', '.join(ADAPTATIONS)}, "
                               f"got {describe(self.adaptation)}")
+        if self.rest_test not in REST_TESTS:
+            raise DesignError(f"supervisor.rest_test: expected one of {', '.join(REST_TESTS)}, "
+                              f"got {describe(self.rest_test)}")
         if not isinstance(self.planned_return, bool):
             raise DesignError(f"supervisor.planned_return: expected True or False, "
                               f"got {describe(self.planned_return)}")
         for name in ("rest_position_tolerance", "rest_time", "rest_periods", "return_timeout",
-                     "move_tail", "keep_nominal_within"):
+                     "move_tail", "keep_nominal_within", "rest_tolerance", "ring_tolerance",
+                     "rest_confidence"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)):  # no strings, None or arrays
                 raise DesignError(f"supervisor.{name}: expected a finite number >= 0, got {describe(value)}")
@@ -199,7 +222,9 @@ class FourPhaseSupervisor(Block):
         self.motion_time = float(motion_time)
         self.adaptive = bool(adaptive)
         window = settings.rest_time
-        if oscillation is not None:
+        if settings.rest_test == "fit":
+            window = 0.0                     # the fit's verdict covers its own window
+        elif oscillation is not None:
             frequency = positive_number("oscillation", oscillation, error=DesignError,
                                         unit="rad/s")
             window = max(window, settings.rest_periods * 2.0 * math.pi / frequency)

@@ -39,6 +39,7 @@ python-control: when the estimate is released the kernel stops and asks for the 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -72,6 +73,8 @@ from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
+from ..adapt.rest_test import (AT_REST, RestTest, clamped_modes, loop_modes, rest_check,
+                               rest_record, rest_restart)
 from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_noise_gain,
                            tune_on_sampled_loop)
 
@@ -85,21 +88,21 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE) = range(14)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT) = range(15)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
- D_NOMINAL_GAINS) = range(6, 13)
+ D_NOMINAL_GAINS, D_REST) = range(6, 14)
 # own state scalars (the signals among them); parts after the common ones
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
  SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY,
- OBSERVER_OFF) = range(25)
+ OBSERVER_OFF, PLAN_SETTLED) = range(26)
 S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 # the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
 # model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
 S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
-# the plan's predicted states and the gain of the LQ feedback about them
-S_PLAN_STATES, S_TRACKING_GAIN = range(15, 17)
+# the plan's predicted states and the gain of the LQ feedback about them; the rest test
+S_PLAN_STATES, S_TRACKING_GAIN, S_REST = range(15, 18)
 CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
 #: Single move with a refinement to come: an estimate released this many of its standard
 #: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass
@@ -241,8 +244,10 @@ class GeneralController(Controller):
         self._command_free, self._command_coefficient = free, coefficient
         expected = self.start + motion + hold_time
         if self.adaptive and not self.single_move:
+            # phase 2 may time out once on the observer and start again (service())
+            returns = 2 if self.planning else 1
             expected += (self.estimator.max_time if self.estimator.release == "consistent"
-                         else self.estimator.release_after) + self.settings.return_timeout
+                         else self.estimator.release_after) + returns * self.settings.return_timeout
         self.horizon = expected
         #: Lower bound of a run whose final 0.3 s window follows the motion [s] (the
         #: return phase of the adaptive experiment may take longer).
@@ -263,7 +268,18 @@ class GeneralController(Controller):
         #: stands when phase 3 starts (the gains stay those of the release).
         self.refines_in_return = (self.adaptive and not self.single_move
                                   and self.estimator.refine_to > 0.0)
-        own = np.zeros(14)
+        #: Phase 2's rest test (:mod:`flexarm.adapt.rest_test`; four phases with
+        #: ``rest_test="fit"``), configured at the switch; ``None`` otherwise.
+        self.rest_test = None
+        if self.adaptive and not self.single_move and self.settings.rest_test == "fit":
+            distance = abs(self.profile.distance)
+            self.rest_test = RestTest(n=arm.n, period=self.period,
+                                      position_tolerance=self.settings.rest_tolerance * distance,
+                                      ring_tolerance=self.settings.ring_tolerance * distance,
+                                      confidence=self.settings.rest_confidence,
+                                      max_modes=2 * arm.n, groups=1)
+        own = np.zeros(15)
+        own[REST_FIT] = self.rest_test is not None
         own[REFINE_RETURN] = self.refines_in_return
         own[NOISY_GATE] = (NOISY_UNCERTAINTY if self.adaptive
                            and self.estimator.method != "output-error" else math.inf)
@@ -277,16 +293,18 @@ class GeneralController(Controller):
         observer_model, self._history_rows, plan_size = self._replanning_parts()
         own[HISTORY_ROWS] = self._history_rows
         self._assemble(
-            own, np.zeros(25),
+            own, np.zeros(26),
             design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
                           ff.payload_coefficient, self._command_free, self._command_coefficient,
-                          feedback.gains),
+                          feedback.gains,
+                          np.zeros(0) if self.rest_test is None else self.rest_test.parameters),
             state_parts=(self.supervisor.state, np.zeros(2 * n), np.zeros(2 * n), np.zeros(n),
                          np.zeros(n), np.zeros(2 + 2 * n + 2), observer_model,
                          np.zeros(self._history_rows * (n + 2)), np.zeros(2 * n + 2),
                          np.zeros(2 * plan_size),
                          np.zeros(plan_size * (2 * n + 5) if self.planning else 0),
-                         np.zeros(2 * n + 5 if self.planning else 0)),
+                         np.zeros(2 * n + 5 if self.planning else 0),
+                         np.zeros(0) if self.rest_test is None else self.rest_test.state),
             signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, FEEDFORWARD, PHASE_SIGNAL,
                             TIP_MASS_MODEL, RUNNING_ESTIMATE))
         self.reset()
@@ -297,8 +315,7 @@ class GeneralController(Controller):
         if not self.planning:
             return np.zeros(0), 0, 0
         model = replanning.loop_model(self.arm, self.motor_loop.design)
-        gain = replanning.observer_gain(model, self.plan_settings)
-        self._observer_nominal = np.concatenate([model.phi.ravel(), model.gamma, gain.ravel()])
+        self._observer_nominal = replanning.observer_map(model, self.plan_settings).ravel()
         identification = (self.estimator.max_time if self.estimator.release == "consistent"
                           else self.estimator.release_after)
         rows = int(math.ceil(identification / self.period)) + 8
@@ -309,6 +326,8 @@ class GeneralController(Controller):
         super()._bind_views()
         d, s = self.design_array, self.state_array
         self.supervisor.bind(view(d, D_SUPERVISOR), view(s, S_SUPERVISOR))
+        if self.rest_test is not None:
+            self.rest_test.bind(view(d, D_REST), view(s, S_REST))
         self._gains, self._pending = view(s, S_GAINS), view(s, S_PENDING)
 
     # -- interface ----------------------------------------------------------------------
@@ -322,6 +341,8 @@ class GeneralController(Controller):
         if self.estimator is not None:
             self.estimator.reset()
         self.supervisor.reset()
+        if self.rest_test is not None:
+            self.rest_test.reset()
         self.guard.reset()
         own = self._own
         own[:] = 0.0
@@ -377,11 +398,29 @@ class GeneralController(Controller):
                     else self.estimator.estimate)
         gains, self.retune_used = self._retuned(estimate, self.retune_method)
         self._pending[:] = gains
+        if self.rest_test is not None:
+            self._configure_rest(estimate, gains)
         if self.planning:
             observer = self._plan_at_switch(estimate)
             if not self.single_move and self.observer_check is not None:
                 self._check_observer(estimate, gains, observer)
         self._own[PENDING_READY] = 1.0
+
+    def _configure_rest(self, estimate: float, gains) -> None:
+        """Phase 2's rest test for the arm carrying ``estimate`` [kg]: the oscillations of
+        the loop that runs with the retuned ``gains`` and the clamped modes (a beam ringing
+        about a motor stuck by friction), the noise the estimator's fit showed."""
+        arm = self.arm.with_tip_mass(estimate)
+        loop = GeneralSchemeLoop(arm, design=self.motor_loop.design, outer_ratio=self.outer_ratio)
+        poles, vectors, outputs = loop.modes(gains)
+        loop_p, loop_phi = loop_modes(poles, vectors, outputs, count=arm.n, period=self.period)
+        clamped_p, clamped_phi = clamped_modes(arm)
+        # the oscillations undamped: a ring the loop should damp but does not (a limit
+        # cycle) is not rest
+        self.rest_test.configure(((1j * np.concatenate([loop_p, clamped_p]).imag,
+                                   np.hstack([loop_phi, clamped_phi])),),
+                                 noise=self._observer_noise(),
+                                 motor_noise=self.plan_settings.motor_noise)
 
     def observer_loop_poles(self, estimate: float, *, gains=None, observer=None) -> np.ndarray:
         """Poles [1/s] of the loop the four phases' return and hold run once retuned for
@@ -398,8 +437,8 @@ class GeneralController(Controller):
         if observer is None:
             model = replanning.loop_model(self.arm.with_tip_mass(estimate),
                                           self.motor_loop.design, model=self.arm)
-            observer = (model.phi, model.gamma,
-                        replanning.observer_gain(model, self.plan_settings))
+            observer = replanning.observer_map(model, self.plan_settings,
+                                               mass_noise=self._observer_noise())
         plant, measurement, offset = self.observer_check
         loop = GeneralSchemeLoop(plant.with_tip_mass(estimate + offset),
                                  design=self.motor_loop.design, outer_ratio=self.outer_ratio,
@@ -435,6 +474,15 @@ class GeneralController(Controller):
         half = plan.size // 2
         return plan[:length].copy(), plan[half:half + length].copy()
 
+    def _observer_noise(self) -> float:
+        """The mass sensors' noise the observer is designed for at a switch [rad]: the
+        standard deviation of the estimator's fit residuals (the tip sensor's noise,
+        docs/estimation.md), or ``plan_settings.mass_noise`` when it has none."""
+        residual = self.estimator.residual_std if self.estimator is not None else None
+        if residual is None or not (math.isfinite(residual) and residual > 0.0):
+            return self.plan_settings.mass_noise
+        return float(residual)
+
     def _plan_at_switch(self, estimate: float):
         """Observer replayed with the estimated payload, then the plan of the rest of the
         move (single move) or of the return (four phases); see
@@ -443,21 +491,22 @@ class GeneralController(Controller):
         count = int(own[HISTORY_COUNT])
         history = view(s, S_HISTORY)[:count * (n + 2)].reshape(count, n + 2)
 
+        noise = self._observer_noise()
+
         def replayed(mass: float):
-            """The loop model carrying ``mass``, its observer gain, and the observer's
-            state replayed with it over the identification so far."""
+            """The loop model carrying ``mass``, its observer (designed for the noise the
+            estimator's fit showed), and the observer's state replayed with it over the
+            identification so far."""
             model = replanning.loop_model(self.arm.with_tip_mass(mass), self.motor_loop.design,
                                           model=self.arm)
-            gain = replanning.observer_gain(model, self.plan_settings)
-            return model, gain, replanning.observer_replay(model, gain, view(s, S_HISTORY_START),
-                                                           history)
+            observer = replanning.observer_map(model, self.plan_settings, mass_noise=noise)
+            return model, observer, replanning.observer_replay(
+                observer, view(s, S_HISTORY_START), history)
 
-        model, gain, x = replayed(estimate)
+        model, observer_model, x = replayed(estimate)
         observer = view(s, S_OBSERVER)
         observer[2:] = x
-        view(s, S_OBSERVER_MODEL)[:] = np.concatenate([model.phi.ravel(), model.gamma,
-                                                       gain.ravel()])
-        observer_model = (model.phi, model.gamma, gain)
+        view(s, S_OBSERVER_MODEL)[:] = observer_model.ravel()
         z0 = np.zeros(model.a.shape[0])
         z0[:x.size] = x
         motor = self.motor_loop.state
@@ -490,9 +539,11 @@ class GeneralController(Controller):
                 other_z0 = z0.copy()
                 other_z0[:other_x.size] = other_x
                 hedges.append((other, other_z0))
+        settings = (self.plan_settings if self.single_move else dataclasses.replace(
+            self.plan_settings, rest_weight=self.plan_settings.return_rest_weight))
         references, _ = replanning.plan_move(model, z0, float(own[MOTOR_REFERENCE]), desired,
                                              final, self.motor_loop.current_limit,
-                                             self.plan_settings, hedges)
+                                             settings, hedges)
         plan = view(s, S_PLAN)
         half = plan.size // 2
         plan[:length] = references
@@ -505,6 +556,7 @@ class GeneralController(Controller):
         own[PLAN_LENGTH] = length
         own[PLAN_START] = own[COUNT]
         own[PLAN_ACTIVE] = 1.0
+        own[PLAN_SETTLED] = 0.0
         return observer_model
 
     def open_loop_command(self, tip_mass: float) -> np.ndarray:
@@ -623,8 +675,14 @@ def _outer(d, s, own, log, t, masses):
         own[OBSERVER_OFF] = 1.0
         own[PLAN_ACTIVE] = 0.0
         supervisor_restart_return(ss, t)
+        if own_d[REST_FIT] != 0.0:
+            rest_restart(part(s, S_REST))
         log_observer_abandoned(log, t, sd[RETURN_TIMEOUT], np.nan)
-    resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
+    if own_d[REST_FIT] != 0.0:
+        resting = (before == RETURN and (own[PLAN_ACTIVE] == 0.0 or own[PLAN_SETTLED] != 0.0)
+                   and rest_check(part(d, D_REST), part(s, S_REST), own_d[INITIAL]) == AT_REST)
+    else:
+        resting = deviation <= sd[REST_TOLERANCE] and own[PLAN_ACTIVE] == 0.0
     phase = supervisor_update(sd, ss, t, done, resting)
     if phase != before and phase == RETURN and own[ABANDONED] == 0.0 and own_d[ADAPTIVE] != 0.0:
         e = part(es, S_SCALARS)
@@ -667,13 +725,11 @@ def _observe(d, s, own, motor_angle, masses):
     """The observer's sample (:func:`~flexarm.control.replanning.observer_update`) and,
     while the payload is being identified, the history it is replayed over at the switch."""
     own_d = part(d, D_OWN)
-    observer, model = part(s, S_OBSERVER), part(s, S_OBSERVER_MODEL)
+    observer = part(s, S_OBSERVER)
     x = observer[2:]
     nx = x.size
     n = masses.size
-    phi = model[:nx * nx].reshape((nx, nx))
-    gamma = model[nx * nx:nx * nx + nx]
-    gain = model[nx * nx + nx:].reshape((nx, n + 1))
+    model = part(s, S_OBSERVER_MODEL).reshape((nx, nx + n + 2))
     applied = observer[CURRENT_BEFORE]     # computed two samples ago, applied since the last
     phase = part(s, S_SUPERVISOR)[PHASE]
     count = int(own[HISTORY_COUNT])
@@ -688,32 +744,51 @@ def _observe(d, s, own, motor_angle, masses):
         row[0], row[1] = applied, motor_angle
         row[2:] = masses
         own[HISTORY_COUNT] = count + 1
-    replanning.observer_update(phi, gamma, gain, x, applied, motor_angle, masses)
+    replanning.observer_update(model, x, applied, motor_angle, masses)
 
 
 @jit
 def _play_plan(d, s, own, phase):
     """The planned references of this sample; ``False`` once the plan is over."""
+    own_d = part(d, D_OWN)
     j = int(own[COUNT] - own[PLAN_START])
-    if j >= int(own[PLAN_LENGTH]) or (part(d, D_OWN)[SINGLE] == 0.0 and phase >= MOVE):
+    four_phase = own_d[SINGLE] == 0.0
+    if (j >= int(own[PLAN_LENGTH]) and not four_phase) or (four_phase and phase >= MOVE):
         own[PLAN_ACTIVE] = 0.0
         return False
-    plan = part(s, S_PLAN)
     # r = r_plan − K (ẑ − z_plan): ẑ = (x̂, pending current, θm[k−1], w[k−1])
     gain = part(s, S_TRACKING_GAIN)
     size = gain.size
-    predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]
-    observer, motor = part(s, S_OBSERVER), part(s, S_MOTOR)
     nx = size - 3
+    observer, motor = part(s, S_OBSERVER), part(s, S_MOTOR)
     correction = 0.0
-    for i in range(nx):
-        correction += gain[i] * (observer[2 + i] - predicted[i])
-    correction += gain[nx] * (observer[CURRENT_LAST] - predicted[nx])
-    correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - predicted[nx + 1])
-    correction += gain[nx + 2] * (motor[PREVIOUS_W] - predicted[nx + 2])
-    own[FEEDFORWARD] = plan[j]
-    own[MOTOR_REFERENCE] = plan[j] - correction
-    own[TIP_REFERENCE] = plan[plan.size // 2 + j]
+    if j < int(own[PLAN_LENGTH]):
+        plan = part(s, S_PLAN)
+        predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]
+        for i in range(nx):
+            correction += gain[i] * (observer[2 + i] - predicted[i])
+        correction += gain[nx] * (observer[CURRENT_LAST] - predicted[nx])
+        correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - predicted[nx + 1])
+        correction += gain[nx + 2] * (motor[PREVIOUS_W] - predicted[nx + 2])
+        reference = plan[j]
+        tip = plan[plan.size // 2 + j]
+    else:
+        # the return is played: the same regulator holds the rest state (motor and
+        # masses on it, no velocity, no current, w = 0) until phase 3
+        own[PLAN_SETTLED] = 1.0
+        rest = own_d[INITIAL]
+        n = (nx - 2) // 2
+        correction = gain[0] * (observer[2] - rest) + gain[1] * observer[3]
+        for i in range(n):
+            correction += gain[2 + i] * (observer[4 + i] - rest) + gain[2 + n + i] * observer[4 + n + i]
+        correction += gain[nx] * observer[CURRENT_LAST]
+        correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - rest)
+        correction += gain[nx + 2] * motor[PREVIOUS_W]
+        reference = rest
+        tip = rest
+    own[FEEDFORWARD] = reference
+    own[MOTOR_REFERENCE] = reference - correction
+    own[TIP_REFERENCE] = tip
     return True
 
 
@@ -869,6 +944,8 @@ def general_step(d, s, log, t, motor_angle, masses):
                 # rejected: the move goes on with the nominal tuning, and says so
                 own[ESTIMATING] = 0.0
                 log_estimate(log, t, False, e[ESTIMATE], e[REJECTED], e[REJECTED_VALUE])
+    if own_d[REST_FIT] != 0.0 and ss[PHASE] == RETURN:   # the rest test's raw angles
+        rest_record(part(d, D_REST), part(s, S_REST), motor_angle, masses)
     # the outer loop and the compensation use the filtered angles
     masses = filter_measurements(part(d, D_FILTER), part(s, S_FILTER), motor_angle, masses)[1:]
     if int(own[COUNT]) % int(own_d[OUTER_RATIO]) == 0:

@@ -59,7 +59,7 @@ from ..jit import jit
 from ..model.arm import Arm
 from .sampled_loop import general_scheme_matrices
 
-__all__ = ["LoopModel", "loop_model", "observer_gain", "observer_update", "observer_replay",
+__all__ = ["LoopModel", "loop_model", "observer_map", "observer_update", "observer_replay",
            "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
 
 
@@ -81,6 +81,11 @@ class PlanSettings:
         Weight of a predicted current's excess over the margin [rad/A].
     return_time
         Duration of the planned return of the four-phase experiment's phase 2 [s].
+    return_rest_weight
+        ``rest_weight`` of that return: heavier than the single move's, so that the arm
+        reaches rest where the return ends (the rest test then ends phase 2 within a
+        fraction of a second; with the single move's weight the two-mass arm ends the
+        return 1–2 mrad off, and the slowest loop pole, −2.5 1/s at 133 g, takes the rest).
     current_smoothing, bumpless_weight, bumpless_time
         Weights of the predicted current's increments [rad/A], and the extra weight of the
         first ones (the switch: a bumpless transfer), decaying as ``e^{−t/bumpless_time}``.
@@ -94,9 +99,14 @@ class PlanSettings:
         the plan serves the mass the estimate leaves possible, not its value alone
         (docs/single-move.md; 0: the estimate alone).
     motor_noise, mass_noise
-        Measurement standard deviations the observer is designed for [rad].
+        Measurement standard deviations the observer is designed for [rad] (the mass
+        sensors' until a switch, which designs it for the noise the estimator's fit
+        showed).
     input_noise
-        Standard deviation of the unmodelled current (friction, coupling) [A].
+        Standard deviation of the unmodelled current on the motor (friction, coupling) [A].
+    beam_acceleration_noise
+        Standard deviation of the unmodelled acceleration of each mass in the observer's
+        beam model [rad/s²] (its tip mass is an estimate; :func:`observer_map`).
     """
 
     smoothing: float = 0.3
@@ -104,7 +114,8 @@ class PlanSettings:
     settle_time: float = 0.3
     current_margin: float = 0.85
     current_weight: float = 1.0
-    return_time: float = 0.6
+    return_time: float = 0.5
+    return_rest_weight: float = 10.0
     current_smoothing: float = 1e-4
     bumpless_weight: float = 0.3
     bumpless_time: float = 0.015
@@ -113,11 +124,14 @@ class PlanSettings:
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
     input_noise: float = 0.02
+    beam_acceleration_noise: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("smoothing", "rest_weight", "settle_time", "current_margin",
+        for name in ("smoothing", "rest_weight", "return_rest_weight", "settle_time",
+                     "current_margin",
                      "current_weight", "return_time", "motor_noise", "mass_noise",
-                     "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time"):
+                     "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time",
+                     "beam_acceleration_noise"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"plan.{name}: expected a finite number > 0, got {describe(value)}")
@@ -148,6 +162,10 @@ class LoopModel:
         Number of masses.
     period
         The inner period ``T`` [s].
+    beam_phi, beam_hold, beam_ramp
+        The beam alone driven by the motor angle (first-order hold,
+        :meth:`~flexarm.model.arm.Arm.beam_transition`): ``(Θ, Θ')_{k+1} = Φb (Θ, Θ')_k +
+        Γ0 θm_k + Γ1 θm_{k+1}``; the observer's beam part.
     """
 
     a: np.ndarray
@@ -157,6 +175,9 @@ class LoopModel:
     current: np.ndarray
     n: int
     period: float
+    beam_phi: np.ndarray
+    beam_hold: np.ndarray
+    beam_ramp: np.ndarray
 
     @property
     def plant_size(self) -> int:
@@ -198,7 +219,9 @@ def loop_model(arm: Arm, design, *, model: Arm | None = None) -> LoopModel:
     phi = hold[:nx, :nx].copy()
     gamma = hold[:nx, nx].copy()
     current = np.append(hold[nx] @ p, hold[nx, held])
-    return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period)
+    beam_phi, beam_hold, beam_ramp = arm.beam_transition(design.period)
+    return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period,
+                     beam_phi=beam_phi, beam_hold=beam_hold, beam_ramp=beam_ramp)
 
 
 def tracking_gain(model: LoopModel, weight: float) -> np.ndarray:
@@ -228,56 +251,99 @@ def predicted_states(model: LoopModel, z0: np.ndarray, references: np.ndarray) -
     return out
 
 
-def observer_gain(model: LoopModel, settings: PlanSettings) -> np.ndarray:
-    """Steady-state Kalman gain ``L`` (shape ``(2n+2, n+1)``) of the plant of ``model``
-    measured at ``(θm, Θ)``, for the noises of ``settings``: ``x̂ ← x̂⁻ + L (y − C x̂⁻)``."""
-    n = model.n
-    nx = model.plant_size
-    c = np.zeros((n + 1, nx))
-    c[0, 0] = 1.0
-    c[1:, 2:2 + n] = np.eye(n)
-    # unmodelled current on the motor, and an acceleration error on each mass (the
-    # payload model's) of the same order
-    g = np.zeros((nx, 1 + n))
-    g[:, 0] = model.gamma
-    g[2 + n:, 1:] = np.eye(n) * model.gamma[1]
-    q = np.diag([settings.input_noise**2] * (1 + n))
-    r = np.diag([settings.motor_noise**2] + [settings.mass_noise**2] * n)
-    p = scipy.linalg.solve_discrete_are(model.phi.T, c.T, g @ q @ g.T, r)
-    return p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+#: Slowest decay of the observer's beam error [1/s] (:func:`observer_map`): twice the
+#: margin the loop that runs must keep (:data:`~flexarm.control.sampled_loop.STABILITY_MARGIN`),
+#: so that trusting the beam's model, lightly damped as it is, never leaves the loop slow.
+OBSERVER_DECAY = 2.0
+
+
+def _kalman_gain(phi: np.ndarray, c: np.ndarray, process: np.ndarray,
+                 measurement: np.ndarray, shift: float = 1.0) -> np.ndarray:
+    """Steady-state Kalman gain ``L`` of ``x_{k+1} = Φ x_k + w``, ``y = C x + v``
+    (covariances ``process``, ``measurement``): ``x̂ ← x̂⁻ + L (y − C x̂⁻)``; designed
+    on ``shift·Φ`` (``shift ≥ 1``), its error dynamics ``(I − L C) Φ`` have every
+    eigenvalue within ``1/shift`` (a prescribed degree of stability, Anderson & Moore)."""
+    p = scipy.linalg.solve_discrete_are(shift * phi.T, c.T, process, measurement)
+    return p @ c.T @ np.linalg.inv(c @ p @ c.T + measurement)
+
+
+def observer_map(model: LoopModel, settings: PlanSettings, *,
+                 mass_noise: float | None = None) -> np.ndarray:
+    """The observer's sample as one linear map ``x̂_{k+1} = M (x̂_k, u_k, θm_{k+1}, Θ_{k+1})``
+    (shape ``(2n+2, 2n+2+1+n+1)``), ``u_k`` the current applied over the sample (its
+    Coulomb compensation taken off), ``θm, Θ`` the angles measured at its end.
+
+    Two steady-state Kalman filters (module notes): the **motor** ``(θm, ωm)`` driven by
+    the current, with the beam's coupling torque (3) from the estimated beam state, and an
+    unmodelled current of ``settings.input_noise`` (friction, the compensation's error),
+    measured by the encoder (``settings.motor_noise``); the **beam** ``(Θ, Θ')`` of (1)
+    driven by the motor angle the motor filter has just estimated (first-order hold
+    between samples, :attr:`LoopModel.beam_phi`), with an unmodelled acceleration of
+    ``settings.beam_acceleration_noise`` on each mass (the model's error: its tip mass is
+    an estimate), measured with ``mass_noise`` (default ``settings.mass_noise``; at a
+    switch, the noise the estimator's fit showed). Friction, the inner loop and the
+    amplifier never enter the beam's model: the precise encoder stands for them, so the
+    beam filter can trust its model and average the mass sensors' noise away."""
+    n, nx = model.n, model.plant_size
+    noise = settings.mass_noise if mass_noise is None else float(mass_noise)
+    if not (math.isfinite(noise) and noise > 0):
+        raise DesignError(f"observer: mass_noise: expected a finite angle > 0 rad, got "
+                          f"{describe(noise)}")
+    # motor filter: the beam's coupling is a known input here
+    motor_phi, motor_gamma = model.phi[:2, :2], model.gamma[:2]
+    motor_gain = _kalman_gain(motor_phi, np.array([[1.0, 0.0]]),
+                              np.outer(motor_gamma, motor_gamma) * settings.input_noise**2
+                              + np.diag([0.0, 1e-12]) * motor_gamma[1]**2,
+                              np.array([[settings.motor_noise**2]]))[:, 0]
+    # beam filter, driven by the motor angle
+    c = np.hstack([np.eye(n), np.zeros((n, n))])
+    g = np.vstack([np.zeros((n, n)), np.eye(n) * model.period])
+    beam_gain = _kalman_gain(model.beam_phi, c,
+                             g @ g.T * settings.beam_acceleration_noise**2,
+                             np.eye(n) * noise**2,
+                             shift=math.exp(OBSERVER_DECAY * model.period))
+    # as one map on (x̂, u, θm, Θ): first the motor, then the beam on its new angle
+    width = nx + 1 + n + 1
+    u, y = nx, nx + 1
+    prior = np.zeros((2, width))
+    prior[:, :nx] = model.phi[:2]
+    prior[:, u] = motor_gamma
+    motor = prior - np.outer(motor_gain, prior[0])
+    motor[:, y] += motor_gain
+    beam = np.zeros((2 * n, width))
+    beam[:, 2:nx] = model.beam_phi
+    beam[:, 0] += model.beam_hold
+    beam += np.outer(model.beam_ramp, motor[0])
+    correction = np.eye(2 * n) - beam_gain @ c
+    beam = correction @ beam
+    beam[:, y + 1:] += beam_gain
+    return np.vstack([motor, beam])
 
 
 @jit
-def observer_update(phi, gamma, gain, x, applied, motor_angle, masses):
-    """One step of the observer: predict ``x̂⁻ = Φ x̂ + Γ u`` with the current ``applied``
-    over the last sample, correct with the measured ``(θm, Θ)``; ``x`` is updated in place."""
+def observer_update(m, x, applied, motor_angle, masses):
+    """One sample of the observer (:func:`observer_map` ``m``): ``x̂ ← M (x̂, u, θm, Θ)``
+    with the current ``applied`` over the last sample and the angles measured at its end;
+    ``x`` is updated in place."""
     nx = x.size
     n = masses.size
-    predicted = np.empty(nx)
+    new = np.empty(nx)
     for i in range(nx):
-        total = gamma[i] * applied
+        total = m[i, nx] * applied + m[i, nx + 1] * motor_angle
         for j in range(nx):
-            total += phi[i, j] * x[j]
-        predicted[i] = total
-    innovation = np.empty(n + 1)
-    innovation[0] = motor_angle - predicted[0]
-    for i in range(n):
-        innovation[1 + i] = masses[i] - predicted[2 + i]
-    for i in range(nx):
-        total = predicted[i]
-        for j in range(n + 1):
-            total += gain[i, j] * innovation[j]
-        x[i] = total
+            total += m[i, j] * x[j]
+        for j in range(n):
+            total += m[i, nx + 2 + j] * masses[j]
+        new[i] = total
+    x[:] = new
 
 
-def observer_replay(model: LoopModel, gain: np.ndarray, start_state: np.ndarray,
-                    history: np.ndarray) -> np.ndarray:
-    """The observer run from ``start_state`` over recorded rows
+def observer_replay(m: np.ndarray, start_state: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """The observer (map ``m``) run from ``start_state`` over recorded rows
     ``(applied current, θm, Θ…)``: the state estimate after the last row."""
     x = np.array(start_state, dtype=float)
     for row in history:
-        observer_update(model.phi, model.gamma, gain, x, float(row[0]), float(row[1]),
-                        np.ascontiguousarray(row[2:]))
+        observer_update(m, x, float(row[0]), float(row[1]), np.ascontiguousarray(row[2:]))
     return x
 
 

@@ -168,40 +168,45 @@ class GeneralSchemeLoop:
         monodromy = self._base + np.outer(self._column, self.reference_row(gains))
         return _continuous(np.linalg.eigvals(monodromy), self._outer_period)
 
+    def modes(self, gains) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(poles, vectors, outputs)`` of the loop with ``gains``: its equivalent
+        continuous poles [1/s], the monodromy's eigenvectors (columns, over ``z`` at an
+        outer sample) and the rows giving the measured angles ``(θm, Θ_p)`` from ``z``."""
+        monodromy = self._base + np.outer(self._column, self.reference_row(gains))
+        mu, vectors = np.linalg.eig(monodromy)
+        keep = np.abs(mu) > 1e-300
+        return (np.log(mu[keep].astype(complex)) / self._outer_period, vectors[:, keep],
+                np.vstack([self._motor, self._angles]))
+
     def observer_poles(self, gains, observer) -> np.ndarray:
         """Equivalent continuous poles [1/s] of the loop whose feedback (13) acts on an
         observer's state instead of the measured angles and (17): ``θmr = −Λ1 Θ̂ − Λ2 Θ̂'``
         at outer samples, where ``x̂ = (θ̂m, ω̂m, Θ̂, Θ̂')`` of the controller's (design)
         model is updated every inner sample as
         :func:`~flexarm.control.replanning.observer_update` does it —
-        ``x̂ ← x̂⁻ + L (y − C x̂⁻)``, ``x̂⁻ = Φ x̂ + Γ i`` with the current applied over the
-        sample and ``y = (θm, Θ_p)`` the measured angles (the adaptive general scheme's
-        return and hold once retuned).
+        ``x̂_{k+1} = M (x̂_k, i_k, θm_{k+1}, Θ_p,k+1)`` with the current applied over the
+        sample and the angles measured at its end (the adaptive general scheme's return
+        and hold once retuned).
 
-        ``observer``: ``(Φ, Γ, L)`` of the model (its ``2k + 2`` states, ``k`` the
-        measured angles). The plant, the inner loop and the coupling compensation are this
-        loop's; the observer's state is appended to ``z``."""
-        phi_o, gamma_o, gain_o = (np.asarray(a, dtype=float) for a in observer)
+        ``observer``: the map ``M`` of :func:`~flexarm.control.replanning.observer_map`
+        for a model with ``k`` measured angles (``2k + 2`` states). The plant, the inner
+        loop and the coupling compensation are this loop's; the observer's state is
+        appended to ``z``."""
+        m_o = np.asarray(observer, dtype=float)
         k, size = self._k, self._size
-        n_o = phi_o.shape[0]
-        if phi_o.shape != (n_o, n_o) or gamma_o.shape != (n_o,) or gain_o.shape != (n_o, k + 1) \
-                or n_o != 2 * k + 2:
-            raise DesignError(f"observer: expected (Phi, Gamma, L) of a model with {k} "
-                              f"measured angles ({2 * k + 2} states), got shapes "
-                              f"{phi_o.shape}, {gamma_o.shape}, {gain_o.shape}")
+        n_o = 2 * k + 2
+        if m_o.shape != (n_o, n_o + k + 2):
+            raise DesignError(f"observer: expected the map of a model with {k} measured angles, "
+                              f"shape ({n_o}, {n_o + k + 2}), got shape {m_o.shape}")
         outputs = np.vstack([self._motor, self._angles])          # y = (θm, Θ_p) from z
-        c_o = np.zeros((k + 1, n_o))
-        c_o[0, 0] = 1.0
-        c_o[1:, 2:2 + k] = np.eye(k)
-        correct = np.eye(n_o) - gain_o @ c_o
         total = size + n_o
 
         def with_observer(m: np.ndarray) -> np.ndarray:
             out = np.zeros((total, total))
             out[:size, :size] = m
-            out[size:, size:] = correct @ phi_o
-            out[size:, self._pending] += correct @ gamma_o   # the current applied over the sample
-            out[size:, :size] += gain_o @ (outputs @ m)     # the next sample's measured angles
+            out[size:, size:] = m_o[:, :n_o]
+            out[size:, self._pending] += m_o[:, n_o]          # the current applied over the sample
+            out[size:, :size] += m_o[:, n_o + 1:] @ (outputs @ m)   # the angles measured at its end
             return out
 
         lam = np.asarray(gains, dtype=float).ravel()

@@ -506,6 +506,29 @@ class Arm:
         g[1] = motor.torque_constant / motor.inertia
         return f, g
 
+    def beam_transition(self, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ, Γ0, Γ1)`` of the beam (1) driven by the motor angle over one ``period``
+        [s], the angle interpolated linearly between samples (first-order hold; its rate,
+        which the modal damping acts on, constant between them)::
+
+            x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1},     x = (Θ, Θ')
+
+        The beam's rows of :meth:`plant_matrices` (``x' = F x + b θm + d θm'``), from the
+        exponential of the system augmented with ``θm`` and its rate. Shapes ``(2n, 2n)``,
+        ``(2n,)``, ``(2n,)``."""
+        size = 2 * self.n
+        f, _ = self.plant_matrices()
+        beam, angle, rate = f[2:, 2:], f[2:, 0], f[2:, 1]
+        # in the time s = τ/T, with θm = v + w·s: x' = T F x + T b v + d w, v' = w, w' = 0
+        big = np.zeros((size + 2, size + 2))
+        big[:size, :size] = beam * period
+        big[:size, size] = angle * period
+        big[:size, size + 1] = rate
+        big[size, size + 1] = 1.0
+        e = scipy.linalg.expm(big)
+        phi, hold, ramp = e[:size, :size], e[:size, size], e[:size, size + 1]
+        return phi, hold - ramp, ramp
+
     def natural_frequencies(self) -> np.ndarray:
         """Clamped natural frequencies [rad/s], ascending (motor held fixed)."""
         a, _ = self.beam_matrices()
