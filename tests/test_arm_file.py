@@ -201,3 +201,37 @@ estimator = "intermediate"
         read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', 'feedback = "magic"')))
     with pytest.raises(ModelError, match=r"\[controller\] state_weight: expected 2 numbers"):
         read_arm_file(_write(tmp_path, text.replace('estimator = "intermediate"', "state_weight = [1]")))
+
+
+@pytest.mark.parametrize("method", ["double-integration", "acceleration", "intermediate",
+                                    "output-error"])
+def test_controller_section_takes_every_estimator_the_design_takes(tmp_path, method):
+    # the arm file's list is the design's (flexarm.names): it once refused output-error,
+    # which build_controller and `flexarm estimate --estimator` accept
+    text = MOTOR + """
+[beam]
+flexural_rigidity = "0.05 N*m^2"
+positions = ["0.25 m", "0.5 m"]
+masses = ["20 g", "40 g"]
+
+[maneuver]
+distance = "0.2 rad"
+duration = "0.4 s"
+
+[controller]
+estimator = "%s"
+""" % method
+    arm = read_arm_file(_write(tmp_path, text))
+    assert arm.controller_options == {"estimator": method}
+    assert not arm.is_minimum_phase()
+    assert flexarm.build_controller(arm, "adaptive").estimator.method == method
+
+
+def test_controller_section_choices_are_the_registry_s():
+    from flexarm import names
+    from flexarm.model import arm_file
+
+    assert arm_file._CONTROLLER_CHOICES == {"feedback": names.FEEDBACK_KINDS,
+                                            "retune": names.RETUNE_METHODS,
+                                            "estimator": names.ESTIMATOR_METHODS}
+    assert "output-error" in names.ESTIMATOR_METHODS

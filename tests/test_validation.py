@@ -615,7 +615,7 @@ def test_bad_distributed_files(tmp_path, edit, error, message):
     ('state_weight = "1 2 0 0"', ModelTypeError, "[controller] state_weight: expected 4 numbers >= 0"),
     ('feedback = "magic"', ModelError, "[controller] feedback: expected one of auto, lqr, sampled, got 'magic'"),
     ('estimator = 3', ModelError, "[controller] estimator: expected one of double-integration, acceleration, "
-                                  "intermediate, got 3"),
+                                  "intermediate, output-error, got 3"),
 ])
 def test_bad_controller_sections(tmp_path, section, error, message):
     with pytest.raises(error, match=_exact(message)):

@@ -68,7 +68,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from .adapt.methods import ESTIMATOR_METHODS
+from .conventions import FINAL_WINDOW
+from .names import ADAPTATIONS, ESTIMATOR_METHODS, PAPER_CONTROLLER_KINDS, estimator_label
 from .version import __version__
 from .errors import FlexarmError, FlexarmValueError
 from .outputs import check_destination, temporary_beside, write_atomic, write_error
@@ -403,7 +404,7 @@ def _cmd_simulate(args) -> int:
             raise FlexarmValueError(f"--duration: expected at most {MAX_DURATION:g} s, got {args.duration!r}")
         if duration < shortest:
             raise FlexarmValueError(f"--duration: expected at least {shortest:.2f} s for this "
-                               f"arm and controller (the motion and 0.3 s after it), got {args.duration!r}")
+                               f"arm and controller (the motion and {FINAL_WINDOW:g} s after it), got {args.duration!r}")
     result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
                       sensors=sensors, duration=duration)
     record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
@@ -481,14 +482,11 @@ def _save_figure(fig, path: Path) -> None:
         plt.close(fig)
 
 
-_EQUATIONS = {"double-integration": "(19)", "acceleration": "(18)", "intermediate": ""}
-
-
 def _release_rule(settings: dict) -> str:
     """The release rule of an estimator (its :func:`~flexarm.analysis.run_log.estimator_settings`)
     in words."""
     method = settings.get("method", "?")
-    words = f"{method} {_EQUATIONS.get(method, '')}".strip()
+    words = estimator_label(method)
     if "start" in settings:
         words += f", motion starting at {settings['start']:g} s"
     after = settings.get("release_after")
@@ -601,7 +599,7 @@ def _cmd_estimate(args) -> int:
         fig = estimate_figure(outcome, start=start,
                               mass_range=None if mass_range is None else tuple(mass_range),
                               true_mass=true_mass if isinstance(true_mass, float) else None,
-                              title=f"{arm.name} arm: {method} {_EQUATIONS.get(method, '')} "
+                              title=f"{arm.name} arm: {estimator_label(method)} "
                                     f"estimate from {Path(args.log).name}")
         staged.append((_stage(plot, "--plot", lambda tmp: fig.savefig(tmp, dpi=110)), plot, "--plot"))
     _commit(json_path, json.dumps(_json_ready(report), indent=2) + "\n", staged)
@@ -771,10 +769,10 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     sim.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     sim.add_argument("--payload", help="tip mass, payload included, with its unit (e.g. 142g, "
                      "0.2lb; a bare number is refused); default: the arm's nominal tip mass")
-    sim.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive",
+    sim.add_argument("--controller", choices=PAPER_CONTROLLER_KINDS, default="adaptive",
                      help="controller (default: adaptive)")
     sim.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
-    sim.add_argument("--adaptation", choices=("four-phase", "single-move"), default="four-phase",
+    sim.add_argument("--adaptation", choices=ADAPTATIONS, default="four-phase",
                      help="general scheme, adaptive: the paper's four phases (identify, "
                           "return, move, hold; default) or one move retuned and replanned "
                           "when the estimate is released (beyond the paper)")
@@ -816,7 +814,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     des.set_defaults(func=_cmd_design)
     flt = sub.add_parser("faults", help="run the standard fault set on an arm and tabulate it")
     flt.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
-    flt.add_argument("--controller", choices=("nominal", "adaptive"), default="adaptive",
+    flt.add_argument("--controller", choices=PAPER_CONTROLLER_KINDS, default="adaptive",
                      help="controller (default: adaptive)")
     flt.add_argument("--seed", type=_seed, default=0, help="sensor-noise seed (default 0)")
     flt.add_argument("--out", help="write the whole table to this .csv file")

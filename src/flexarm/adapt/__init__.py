@@ -1,12 +1,12 @@
 """Adaptation: payload estimation (section 5.1) and controller retuning (5.2).
 
 Names are imported on first use (:mod:`flexarm.lazy`): the estimators' names
-(:mod:`~flexarm.adapt.methods`) load without the compiled blocks.
+(:mod:`flexarm.names`, their home) load without the compiled blocks.
 """
 
 from ..lazy import lazy_exports
 
-_EXPORTS = {"ESTIMATOR_METHODS": "methods", "PayloadEstimator": "payload_estimator"}
+_EXPORTS = {"ESTIMATOR_METHODS": ".names", "PayloadEstimator": "payload_estimator"}
 
 __all__ = list(_EXPORTS)
 

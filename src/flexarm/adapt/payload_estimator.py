@@ -87,27 +87,26 @@ import math
 
 import numpy as np
 
+from ..conventions import TIME_SLACK
 from ..errors import DesignError, describe, positive_number
 from ..jit import Block, inline, interpreted, jit, pack, part
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 from ..model.reduction import ReducedModel, TipRelation, tip_relation
-from .methods import ESTIMATOR_METHODS
+from ..names import ESTIMATOR_METHODS, ESTIMATORS, REGRESSIONS, estimator_method
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
            "estimator_reset", "estimator_done", "estimator_refined", "estimator_conclude"]
 
 RELEASE_RULES = ("time", "consistent")
-#: Which side of the relation the noisy tip signal stands on (see the module docstring).
-REGRESSIONS = ("compliance", "mass")
 #: Reasons of a rejection, by code (1 … 4).
 REJECTIONS = ("", "inconsistent", "no-motion", "range", "uncertain")
 
-# number of unknowns: the mass plus the nuisance initial conditions
-_UNKNOWNS = {"double-integration": 3, "intermediate": 2, "acceleration": 1, "output-error": 1}
-DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION, OUTPUT_ERROR = 0, 1, 2, 3
-_METHOD_CODES = {"double-integration": DOUBLE_INTEGRATION, "intermediate": INTERMEDIATE,
-                 "acceleration": ACCELERATION, "output-error": OUTPUT_ERROR}
+# the methods' codes in the design array (flexarm.names.ESTIMATORS: their unknowns, their
+# properties), the branches of estimator_update
+DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION, OUTPUT_ERROR = (
+    ESTIMATORS[name].code for name in ("double-integration", "intermediate", "acceleration",
+                                       "output-error"))
 #: Step of the output-error method's bank of models in ``ln m`` (4 %: the parabola through
 #: three of them is within 0.1 % of the least cost's tip mass), and the models it has
 #: beyond each end of ``mass_range`` (so that a mass near an end is refined, not rejected).
@@ -210,8 +209,7 @@ class PayloadEstimator(Block):
                  consistency_tolerance: float = 0.03, max_time: float = 0.4,
                  regression: str = "compliance", max_uncertainty: float = 0.05,
                  refine_to: float = 0.0, reduction: ReducedModel | None = None) -> None:
-        if method not in ESTIMATOR_METHODS:
-            raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(method)}")
+        properties = estimator_method(method)
         if method == "output-error" and reduction is not None and reduction.modes != reduction.full.n:
             raise DesignError("estimator: output-error fits the design model's own response, and "
                               "a reduced design model leaves out the beam between its points; "
@@ -245,6 +243,8 @@ class PayloadEstimator(Block):
         if not (0 < low < high and math.isfinite(high)):
             raise DesignError(f"estimator.mass_range: expected 0 < low < high in kg, got {describe(mass_range)}")
         self.method = method
+        #: The method's :class:`~flexarm.names.EstimatorMethod` (what the design reads).
+        self.properties = properties
         self.period = float(period)
         self.start = float(start)
         self.release_after = float(release_after)
@@ -258,7 +258,7 @@ class PayloadEstimator(Block):
         self.regression = regression
         self.max_uncertainty = float(max_uncertainty)
         self.n = arm.n
-        unknowns = _UNKNOWNS[method]
+        unknowns = properties.unknowns
         self.refine_to = positive_number("estimator.refine_to", refine_to, error=DesignError,
                                          allow_zero=True, unit="(relative standard deviation; 0: off)")
         self.relation = _relation(reduction, method, arm, self.mass_range)
@@ -277,7 +277,7 @@ class PayloadEstimator(Block):
         scalars[REFINE_TO] = self.refine_to
         scalars[COMPLIANCE] = regression == "compliance"
         scalars[MAX_UNCERTAINTY] = self.max_uncertainty
-        scalars[METHOD] = _METHOD_CODES[method]
+        scalars[METHOD] = properties.code
         scalars[PERIOD], scalars[START] = self.period, self.start
         scalars[RELEASE_AFTER] = self.release_after
         scalars[LOW], scalars[HIGH] = low, high
@@ -770,7 +770,7 @@ def _refine(p, s, t, elapsed):
     (if it is then within the range; :func:`estimator_conclude` ends it earlier)."""
     value = s[RUNNING]
     certain = s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[REFINE_TO]
-    if not certain and elapsed < p[MAX_TIME] - 1e-12:
+    if not certain and elapsed < p[MAX_TIME] - TIME_SLACK:
         return
     if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
         s[ESTIMATE] = value
@@ -871,7 +871,7 @@ def _output_error(d, state, t, motor_angle, masses):
             e = masses[i] - b[base + i]
             b[base + size + i] += e
             b[base + size + n + i] += e * e
-    if t < part(d, D_SCALARS)[START] - 1e-12:
+    if t < part(d, D_SCALARS)[START] - TIME_SLACK:
         return math.nan, math.inf, math.nan, False
     worst = -math.inf
     for g in range(models):
@@ -923,7 +923,7 @@ def estimator_update(d, state, t, motor_angle, masses):
     s = part(state, S_SCALARS)
     if int(p[METHOD]) == OUTPUT_ERROR:
         running, uncertainty, residual_std, ok = _output_error(d, state, t, motor_angle, masses)
-        if t < p[START] - 1e-12:
+        if t < p[START] - TIME_SLACK:
             return
         s[STARTED] = 1.0
         _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok)
@@ -935,7 +935,7 @@ def estimator_update(d, state, t, motor_angle, masses):
         force += row_a[i] * f[1 + i]
     tip = f[n]
     start = p[START]
-    if t < start - 1e-12:
+    if t < start - TIME_SLACK:
         _push(part(state, S_REST), s, REST_N, REST_HEAD, force)
         return
     if s[STARTED] == 0.0:
@@ -1004,12 +1004,12 @@ def _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok):
     if s[HAS_ESTIMATE] != 0.0:
         _refine(p, s, t, elapsed)
         return
-    if elapsed < p[RELEASE_AFTER] - 1e-12:
+    if elapsed < p[RELEASE_AFTER] - TIME_SLACK:
         return
     agreed = p[TIME_RELEASE] != 0.0 or _consistent(p, s, history)
     if agreed and (_certain(p, s) or (p[TIME_RELEASE] != 0.0 and s[HAS_RUNNING] == 0.0)):
         _release(p, s, t)  # (the time rule rejects "no motion" at once: waiting won't help)
-    elif elapsed >= p[MAX_TIME] - 1e-12:
+    elif elapsed >= p[MAX_TIME] - TIME_SLACK:
         if s[HAS_RUNNING] == 0.0:
             s[REJECTED] = REJECT_NO_MOTION
         elif not agreed:

@@ -38,14 +38,13 @@ import numpy as np
 
 from ..errors import DesignError, describe, positive_number
 from ..jit import Block, interpreted, jit
+from ..names import ADAPTATIONS, estimator_method
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
            "supervisor_reset", "supervisor_return_overdue", "supervisor_restart_return", "ADAPTATIONS", "adaptation_options", "SINGLE_MOVE_RELEASE_AFTER",
            "SINGLE_MOVE_MAX_UNCERTAINTY", "SINGLE_MOVE_REFINE_TO", "SINGLE_MOVE_CONSISTENCY",
            "SINGLE_MOVE_ESTIMATOR", "SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION"]
 
-#: The adaptive experiments: the paper's four phases, or one move replanned mid-motion.
-ADAPTATIONS = ("four-phase", "single-move")
 #: Earliest release of the estimate in the single move [s after the motion starts]: the
 #: sooner the switch, the less the nominal feedforward has drifted from ``θnr`` (the
 #: estimate must still be consistent and certain to be released).
@@ -78,8 +77,8 @@ def adaptation_options(adaptation: str, *, estimator: str = SINGLE_MOVE_ESTIMATO
                           f"got {describe(adaptation)}")
     if adaptation == "four-phase":
         return {}
-    rough = (SINGLE_MOVE_MAX_UNCERTAINTY if estimator == "output-error"
-             else SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION)
+    rough = (SINGLE_MOVE_MAX_UNCERTAINTY_TIP_RELATION if estimator_method(estimator).tip_relation
+             else SINGLE_MOVE_MAX_UNCERTAINTY)
     return {"supervisor": SupervisorSettings(adaptation="single-move"), "estimator": estimator,
             "release_after": SINGLE_MOVE_RELEASE_AFTER, "max_uncertainty": rough,
             "refine_to": SINGLE_MOVE_REFINE_TO}

@@ -34,13 +34,15 @@ from dataclasses import asdict, dataclass
 from typing import Iterable, Sequence
 
 from ..errors import FlexarmError, FlexarmValueError, describe, positive_number
+from ..names import SCENARIO_CONTROLLERS
 
 __all__ = ["Scenario", "ScenarioError", "run_scenario", "run_batch", "records_frame",
            "RECORD_COLUMNS", "METRIC_COLUMNS"]
 
 #: The paper's controllers, then the baselines of docs/comparison.md; ``"oracle"`` is the
-#: nominal controller designed for the scenario's true tip mass.
-CONTROLLERS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust", "oracle")
+#: nominal controller designed for the scenario's true tip mass
+#: (:data:`flexarm.names.SCENARIO_CONTROLLERS`).
+CONTROLLERS = SCENARIO_CONTROLLERS
 
 METRIC_COLUMNS = ("payload_estimate_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "duration_s")

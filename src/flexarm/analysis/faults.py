@@ -193,7 +193,8 @@ def run_fault_set(arm: Arm, controller: str = "adaptive", *, seed: int = 0, safe
     """
     import pandas as pd
 
-    from ..control.design import PAPER_CONTROLLER_KINDS as CONTROLLER_KINDS, build_controller
+    from ..control.design import build_controller
+    from ..names import PAPER_CONTROLLER_KINDS as CONTROLLER_KINDS
     from ..sim.simulate import simulate
 
     if not isinstance(arm, Arm):

@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..conventions import FINAL_WINDOW, TIME_SLACK
 from ..errors import SimulationError, describe
 from ..sim.simulate import SimulationResult
 
@@ -113,7 +114,7 @@ def phase_rms_tip_error(result: SimulationResult, phase: int = MOVE_PHASE) -> fl
 
 
 def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = None,
-                final_window: float = 0.3, decay_bound: float | None = None) -> TipMetrics:
+                final_window: float = FINAL_WINDOW, decay_bound: float | None = None) -> TipMetrics:
     """Tracking metrics of ``result`` (see the module docstring for the windows and the
     stability verdict).
 
@@ -130,7 +131,7 @@ def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = No
     """
     if not (math.isfinite(final_window) and final_window > 0):
         raise SimulationError(f"final_window: expected a positive time in s, got {describe(final_window)}")
-    inside = result.t >= evaluation_start(result) - 1e-12
+    inside = result.t >= evaluation_start(result) - TIME_SLACK
     error = result.tip_error[inside]
     reference = result.tip_reference[inside]
     span = float(np.max(reference) - np.min(reference))
@@ -202,9 +203,9 @@ def motion_metrics(result: SimulationResult, *, band: float = 0.02,
         raise SimulationError(f"window: expected a time > 0 s or None, got {describe(window)}")
     start = motion_start(result)
     t = result.t
-    inside = t >= start - 1e-12
+    inside = t >= start - TIME_SLACK
     if window is not None:
-        inside &= t <= start + window + 1e-12
+        inside &= t <= start + window + TIME_SLACK
     error = result.tip_error[inside]
     reference = result.tip_reference
     final = float(reference[-1])
@@ -230,7 +231,7 @@ def residual_vibration(result: SimulationResult, hold: float) -> float:
     vibration left after the move, about the final reference)."""
     if not (math.isfinite(hold) and hold > 0):
         raise SimulationError(f"hold: expected a time > 0 s, got {describe(hold)}")
-    inside = result.t >= result.t[-1] - hold - 1e-12
+    inside = result.t >= result.t[-1] - hold - TIME_SLACK
     return _finite_or_inf(np.max(np.abs(result.tip_reference[-1] - result.tip_angle[inside])))
 
 

@@ -48,6 +48,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..conventions import TIME_SLACK
 from ..errors import FlexarmValueError, describe
 from ..outputs import temporary_beside
 
@@ -590,7 +591,7 @@ def estimate_from_log(estimator, log: RunLog) -> OfflineEstimate:
         estimator.update(t, float(log.motor_angle[k]), log.mass_angles[k])
         samples += 1
         value = estimator.running
-        if (value is not None or times) if start is None else t >= start - 1e-12:
+        if (value is not None or times) if start is None else t >= start - TIME_SLACK:
             times.append(t)
             running.append(math.nan if value is None else value + offset)
         if estimator.done:

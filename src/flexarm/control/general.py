@@ -266,7 +266,7 @@ class GeneralController(Controller):
         own = np.zeros(14)
         own[REFINE_RETURN] = self.refines_in_return
         own[NOISY_GATE] = (NOISY_UNCERTAINTY if self.adaptive
-                           and self.estimator.method != "output-error" else math.inf)
+                           and self.estimator.properties.tip_relation else math.inf)
         own[ADAPTIVE], own[NOMINAL_MASS], own[PERIOD] = self.adaptive, arm.tip_mass, self.period
         own[OUTER_RATIO], own[OUTER_PERIOD] = outer_ratio, self.outer_period
         own[INITIAL], own[TARGET], own[LAST_INDEX] = self.initial, self.target, self._last_index

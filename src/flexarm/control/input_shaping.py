@@ -35,11 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
+from ..names import SHAPER_KINDS
 
 __all__ = ["InputShaper", "zv_shaper", "zvd_shaper", "ei_shaper", "ei_band", "shaper",
            "SHAPER_KINDS", "residual_vibration"]
 
-SHAPER_KINDS = ("zv", "zvd", "ei")
 #: Default tolerable vibration of the EI shaper (5 %).
 EI_TOLERANCE = 0.05
 

@@ -41,6 +41,7 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
                                        REJECTED_VALUE, RESIDUAL_STD, UNCERTAINTY, RUNNING,
                                        S_SCALARS, PayloadEstimator, estimator_done,
                                        estimator_refined, estimator_update)
+from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe, positive_number
 from ..jit import inline, jit, part, view
 from ..model.arm import Arm
@@ -212,8 +213,8 @@ class MinimumPhaseController(Controller):
         self.adaptive = adaptive
         self.estimator = estimator if adaptive else None
         self.horizon = profile.end + settle_time
-        #: Shortest run whose final 0.3 s stability window follows the motion [s].
-        self.minimum_duration = profile.end + 0.3
+        #: Shortest run whose final stability window (FINAL_WINDOW) follows the motion [s].
+        self.minimum_duration = profile.end + FINAL_WINDOW
         beam = arm.beam
         self._nominal_mass = arm.tip_mass
         row_a = np.array(beam.stiffness[-1])
@@ -245,8 +246,8 @@ class MinimumPhaseController(Controller):
         self.noise_budget = None if budget is None else positive_number(
             "noise_budget", budget, error=DesignError, unit="A")
         estimator = self.estimator
-        if (budget is None or estimator is None or estimator.method != "double-integration"
-                or estimator.regression != "compliance"):
+        if (budget is None or estimator is None
+                or not estimator.properties.white_tip_residuals(estimator.regression)):
             return np.zeros(0), np.zeros(0)
         low, high = estimator.mass_range
         masses = np.geomspace(low, high, 49)

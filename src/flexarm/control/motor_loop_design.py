@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import differential_evolution, minimize
 
+from ..conventions import COUNT_SLACK
 from ..errors import DesignError, describe
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
 
@@ -136,7 +137,7 @@ def _zoh(motor, period: float) -> tuple[float, float, float, float, float]:
 
 
 def _samples(duration: float, period: float) -> int:
-    return int(math.floor(duration / period + 1e-9)) + 1
+    return int(math.floor(duration / period + COUNT_SLACK)) + 1
 
 
 def _simulate(zoh, a0: float, a1: float, b0: float, b1: float, amplitude: float,

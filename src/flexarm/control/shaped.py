@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe
 from ..jit import jit, part
 from ..model.arm import Arm
@@ -90,8 +91,8 @@ class ShapedMotorController(Controller):
         self.estimator = None
         end = profile.end + shaper.duration
         self.horizon = end + settle_time
-        #: Shortest run whose final 0.3 s stability window follows the shaped move [s].
-        self.minimum_duration = end + 0.3
+        #: Shortest run whose final stability window (FINAL_WINDOW) follows the shaped move [s].
+        self.minimum_duration = end + FINAL_WINDOW
         samples = np.arange(int(math.ceil(end / self.period)) + 2) * self.period
         motor_table = shaper.apply(profile.evaluate, samples)
         tip_table = np.asarray(profile.evaluate(samples), dtype=float)

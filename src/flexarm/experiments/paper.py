@@ -43,6 +43,8 @@ __all__ = ["Run", "Claim", "ExperimentOutput", "run_experiment", "run_claims", "
 LITERAL = "literal, no preview"
 LAW = "law (35)-(36)"
 NOMINAL_KG = 0.054
+#: Payloads within this of each other are the same run's [kg].
+SAME_PAYLOAD = 1e-9
 #: The conclusions' payload range, 1/3 to 3 times the nominal 54 g (no figure).
 RANGE_KG = (0.018, 0.030, 0.090, 0.162)
 #: 6.2.3: "variations of the payload between 30 grams and 160 grams" (plus the nominal).
@@ -86,14 +88,14 @@ class ExperimentOutput:
                payload_kg: float | None = None) -> SimulationResult:
         for run, result in self.results:
             if run.figure == figure and run.label == controller and (
-                    payload_kg is None or abs(run.payload_kg - payload_kg) < 1e-9):
+                    payload_kg is None or abs(run.payload_kg - payload_kg) < SAME_PAYLOAD):
                 return result
         raise KeyError((figure, controller, payload_kg))
 
     def record(self, figure: int | None, controller: str, payload_kg: float | None = None) -> dict:
         for rec in self.records:
             if rec["figure"] == figure and rec["controller"] == controller and (
-                    payload_kg is None or abs(rec["payload_kg"] - payload_kg) < 1e-9):
+                    payload_kg is None or abs(rec["payload_kg"] - payload_kg) < SAME_PAYLOAD):
                 return rec
         raise KeyError((figure, controller, payload_kg))
 
@@ -101,7 +103,7 @@ class ExperimentOutput:
         """Records of the runs without a figure with this ``controller`` label, the
         nominal payload excluded."""
         return [r for r in self.records if r["figure"] is None and r["controller"] == controller
-                and abs(r["payload_kg"] - NOMINAL_KG) > 1e-9]
+                and abs(r["payload_kg"] - NOMINAL_KG) > SAME_PAYLOAD]
 
 
 def _estimate_error_runs(payload: float) -> tuple[Run, ...]:

@@ -38,7 +38,7 @@
     [controller]                                 # optional; build_controller defaults
     feedback = "sampled"                         # "auto" (default) | "lqr" (paper) | "sampled"
     retune = "poles"                             # "auto" (default) | "poles" | "lqr" | "law" | "sampled"
-    estimator = "double-integration"             # | "acceleration" | "intermediate"
+    estimator = "double-integration"             # | "acceleration" | "intermediate" | "output-error"
     transition = "0.2 s"                         # quasi-parabolic blend length
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
     input_weight = 1.0
@@ -77,8 +77,10 @@ import warnings
 from pathlib import Path
 
 from ..errors import ModelConsistencyWarning, ModelError, ModelTypeError, describe, positive_number
+from ..names import ESTIMATOR_METHODS, FEEDBACK_KINDS, RETUNE_METHODS
 from ..units import parse_quantity
 from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
+from .geometry import RADIUS_RTOL
 
 __all__ = ["read_arm_file", "parse_arm", "MAX_FILE_BYTES", "MAX_MASSES", "MAX_DEPTH"]
 
@@ -102,8 +104,8 @@ _FORMS = {
                      "tip_mass": "kg", "lumps": None}, ("tip_mass",)),
 }
 _MANEUVER_UNITS = {"distance": "rad", "duration": "s"}
-_CONTROLLER_CHOICES = {"feedback": ("auto", "lqr", "sampled"), "retune": ("auto", "poles", "lqr", "law", "sampled"),
-                       "estimator": ("double-integration", "acceleration", "intermediate")}
+_CONTROLLER_CHOICES = {"feedback": FEEDBACK_KINDS, "retune": RETUNE_METHODS,
+                       "estimator": ESTIMATOR_METHODS}
 # those of Arm.controller_options; sensor_positions comes from the [sensors] section
 _CONTROLLER_KEYS = tuple(k for k in CONTROLLER_OPTION_KEYS if k != "sensor_positions")
 
@@ -350,7 +352,7 @@ def _parse_undamped_beam(beam: dict, form: str, units: dict, sensors=None) -> Be
     tip = _scalar(beam, "tip_mass", "kg", "beam") if "tip_mass" in beam else 0.0
     length = _scalar(beam, "length", "m", "beam")
     if sensors is not None:
-        outside = [float(r) for r in sensors if not 0.0 < r <= length * (1 + 1e-9)]
+        outside = [float(r) for r in sensors if not 0.0 < r <= length * (1 + RADIUS_RTOL)]
         if outside:
             raise ModelError(f"[sensors] positions: {describe(outside)} m is not on the beam; "
                              f"expected radii in (0, {length:g}] m (the length)")

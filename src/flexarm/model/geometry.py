@@ -47,6 +47,10 @@ __all__ = [
     "convergence_table",
 ]
 
+#: A radius within this fraction of the beam's length of the tip, or of a node, counts as
+#: it (radii given in a file or computed from the lumps carry rounding errors).
+RADIUS_RTOL = 1e-9
+
 
 # -- validation helpers -------------------------------------------------------------------
 def _vector(name: str, value) -> np.ndarray:
@@ -262,7 +266,7 @@ def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_dens
     lumps
         Number of segments ``n >= 1`` of the uniform grid.
     nodes
-        Optional further node radii [m], each ``0 < r <= L``; one within ``1e-9·L`` of a
+        Optional further node radii [m], each ``0 < r <= L``; one within ``RADIUS_RTOL·L`` of a
         grid node is that node.
 
     Returns
@@ -283,12 +287,12 @@ def lumped_distributed_beam(length: float, flexural_rigidity: float, linear_dens
     positions = length * np.arange(1, n + 1) / n
     if nodes is not None:
         extra = np.atleast_1d(np.asarray(nodes, dtype=float)).ravel()
-        bad = extra[~(np.isfinite(extra) & (extra > 0.0) & (extra <= length * (1 + 1e-9)))]
+        bad = extra[~(np.isfinite(extra) & (extra > 0.0) & (extra <= length * (1 + RADIUS_RTOL)))]
         if bad.size:
             raise ModelError(f"nodes: expected radii in (0, {length:g}] m (on the beam), got "
                              f"{describe(bad.tolist())} m")
         for r in extra:
-            if np.min(np.abs(positions - r)) > 1e-9 * length:
+            if np.min(np.abs(positions - r)) > RADIUS_RTOL * length:
                 positions = np.sort(np.append(positions, r))
     if positions.size == n:
         masses = np.full(n, rho * length / n)

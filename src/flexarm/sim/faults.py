@@ -468,7 +468,7 @@ def sensor_faults(table, channels, state, draws, t, values):
     for f in range(table.shape[0]):
         row = table[f]
         kind = int(row[KIND])
-        active = row[START] - 1e-9 <= t < row[END] - 1e-9
+        active = row[START] - _EPS <= t < row[END] - _EPS
         if not active:
             if kind == STUCK:
                 state[f, HOLDING] = 0.0  # released: a later window freezes afresh

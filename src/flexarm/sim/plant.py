@@ -81,6 +81,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ..conventions import COUNT_SLACK
 from ..errors import SimulationError, describe
 from ..jit import inline, jit
 from ..model.arm import Arm
@@ -671,7 +672,7 @@ def advance_by(pt, x, regime, current, duration, t0, events, counts, work):
     """:func:`advance` over an interval of any ``duration`` [s] (e.g. a jittered sample):
     equal steps no longer than ``pt.max_step``, each integrated from its polynomial."""
     current = min(max(current, -pt.limit), pt.limit)
-    steps = max(1, int(math.ceil(duration / pt.max_step - 1e-9)))
+    steps = max(1, int(math.ceil(duration / pt.max_step - COUNT_SLACK)))
     h = duration / steps
     t = t0
     for _ in range(steps):
@@ -780,7 +781,7 @@ def _interval_maps(plant: "Plant", period: float):
     number if fewer (never more check points than the Taylor steps have)."""
     f_stick, f_slip = plant._f
     if plant.exact:
-        steps = min(EXACT_CHECKS * max(1, math.ceil(period / plant.requested_step - 1e-9)),
+        steps = min(EXACT_CHECKS * max(1, math.ceil(period / plant.requested_step - COUNT_SLACK)),
                     plant.steps_per(period, limit=MAX_FINE_STEPS_PER_INTERVAL))
         h = period / steps
         t_slip, s = _exact_maps(f_slip, h, True)
@@ -946,7 +947,7 @@ class Plant:
     def steps_per(self, duration: float, limit: int = MAX_STEPS_PER_INTERVAL) -> int:
         """Order-4 Taylor steps (of at most ``max_step`` and ``0.05/ρ``) in an interval
         of ``duration`` [s]; more than ``limit`` is refused."""
-        steps = max(1, math.ceil(duration / self.max_step - 1e-9))
+        steps = max(1, math.ceil(duration / self.max_step - COUNT_SLACK))
         if steps > limit:
             raise SimulationError(
                 f"arm {self.arm.name!r}: its fastest mode ({self.spectral_radius:.3g} rad/s) needs "
