@@ -132,7 +132,7 @@ def test_design_cli_exits_non_zero_on_an_unstable_running_loop(tmp_path, capsys,
         controller.reduction = reduction
         return controller
 
-    monkeypatch.setattr(design, "_checked", unchecked)
+    monkeypatch.setattr(design, "checked", unchecked)
     path = tmp_path / "lqr.toml"
     path.write_text(three_lumps() + '\n[controller]\nfeedback = "lqr"\ndesign_modes = 3\n')
     assert main(["design", str(path)]) == 1

@@ -23,11 +23,11 @@ from .version import __version__
 _EXPORTS = {
     "Arm": "model.arm", "Beam": "model.arm", "Maneuver": "model.arm", "Motor": "model.arm",
     "load_arm": "model.presets", "build_controller": "control.design",
-    "SafetySettings": "control.guard", "Sensors": "sim.sensors",
+    "SafetySettings": "control.guard", "EstimatorSettings": "control.estimator_settings", "Sensors": "sim.sensors",
     "SimulationResult": "sim.simulate", "simulate": "sim.simulate",
 }
 
-__all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "SafetySettings", "Sensors",
+__all__ = ["Arm", "Beam", "Maneuver", "Motor", "FlexarmError", "EstimatorSettings", "SafetySettings", "Sensors",
            "SimulationResult", "build_controller", "load_arm", "simulate", "__version__"]
 
 

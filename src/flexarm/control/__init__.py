@@ -8,6 +8,7 @@ from ..lazy import lazy_exports
 
 _EXPORTS = {
     "CONTROLLER_KINDS": "design", "build_controller": "design", "DiscreteFilter": "discrete",
+    "EstimatorSettings": "estimator_settings",
     "PAPER_TIP_PD": "minimum_phase", "LeadPD": "minimum_phase",
     "MinimumPhaseController": "minimum_phase", "PAPER_MOTOR_LOOP": "motor_loop",
     "MotorLoop": "motor_loop", "MotorLoopDesign": "motor_loop",

@@ -1,13 +1,38 @@
-"""Choose and build a tip-position controller for an arm (``build_controller``)."""
+"""Choose and build a tip-position controller for an arm (``build_controller``).
+
+The design is a short pipeline of named steps, each taking what the one before produced:
+
+1. :func:`design_request` — the options: the arguments, then the arm's ``[controller]``
+   section, then the defaults, checked (:class:`DesignRequest`);
+2. :func:`design_model_step` — the model the design is on: the arm itself, or its
+   reduction to the modes below the inner loop's bandwidth (:class:`DesignModel`);
+3. :func:`motor_loop_step` — the inner loop of Fig. 3 on that model;
+4. :func:`feedback_step` — the tip loop: the general scheme's state feedback (13)-(14)
+   (the LQR, tuned on the loop that runs, or given), or the minimum-phase scheme's tip PD
+   (27) (:class:`TipLoop`);
+5. :func:`estimator_step` — the payload estimator of 5.1 (adaptive only), its settings
+   (:class:`~flexarm.control.estimator_settings.EstimatorSettings`) resolved for the
+   scheme and the adaptation;
+6. :func:`supervisor_step` — the general scheme's phase switching (four phases or the
+   single move);
+7. :func:`assembly_step` — the controller object from the parts;
+8. :func:`checked` — the loop that runs (on the nominal, full arm) must be stable; it is
+   computed from the assembled controller (its discretised compensators and gains as
+   the kernel holds them), so this check comes last.
+
+The input-shaping baselines stop after step 3 (:func:`shaped_step`); ``"robust"``
+repeats the pipeline over design masses (:func:`_robust`).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..adapt.payload_estimator import ESTIMATOR_METHODS, PayloadEstimator
+from ..adapt.payload_estimator import PayloadEstimator
 from ..adapt.supervisor import (SINGLE_MOVE_CONSISTENCY, SINGLE_MOVE_ESTIMATOR, SupervisorSettings,
                                 adaptation_options)
 from ..determinism import one_blas_thread
@@ -15,30 +40,27 @@ from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
 from ..model.geometry import radius_from_identified
 from ..model.reduction import ReducedModel, design_mode_count, modal_plant, reduce_arm
+from ..names import (CONTROLLER_KINDS, FEEDBACK_KINDS, PAPER_CONTROLLER_KINDS, RETUNE_METHODS,
+                     SHAPER_KINDS, estimator_method)
 from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
-from .feedback import TUNING_TEXT, closed_loop_poles, lqr_design
+from .estimator_settings import EstimatorSettings
+from .feedback import TUNING_TEXT, FeedbackDesign, closed_loop_poles, lqr_design
 from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_poles,
                            lqr_on_sampled_loop, minimum_phase_scheme_poles)
-from .general import GENERAL_RETUNE_METHODS, GeneralController
+from .general import GeneralController
 from .guard import SafetySettings
 from .measurement_filter import MeasurementFilter
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_for_filter
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
-from .input_shaping import SHAPER_KINDS, shaper
+from .input_shaping import shaper
 from .robust import multi_model_gains, payload_grid, robust_design_mass, worst_abscissa
 from .shaped import ShapedMotorController
 
 __all__ = ["build_controller", "running_loop_poles", "check_plant", "tuning_loop", "CONTROLLER_KINDS",
-           "STABILITY_MARGIN"]
+           "STABILITY_MARGIN", "EstimatorSettings", "PAPER_CONTROLLER_KINDS", "FEEDBACK_KINDS"]
 
-#: ``"zv"``, ``"zvd"``, ``"ei"``: input shaping on the motor loop; ``"robust"``: the fixed
-#: design of the best worst case over 1/3-3x the payload (docs/comparison.md).
-#: The paper's two (the fault table, docs/robustness.md, runs these).
-PAPER_CONTROLLER_KINDS = ("nominal", "adaptive")
-CONTROLLER_KINDS = ("nominal", "adaptive", "zv", "zvd", "ei", "robust")
-FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: The four phases on a reduced design model refine the estimate through phase 2 until its
 #: relative standard deviation is within this, or the identification time ends
 #: (:func:`_estimation`), which is then :data:`REDUCED_IDENTIFICATION_TIME` after the
@@ -48,20 +70,28 @@ FEEDBACK_KINDS = ("auto", "lqr", "sampled")
 #: seeds, within 3.3 % at 0.4 s, 6.7 % at 0.6 s, 9.6 % at 1 s; at 0.1 mrad within 1.1 %).
 REDUCED_REFINE_TO = 0.002
 REDUCED_IDENTIFICATION_TIME = 0.4
+#: The general scheme's identification time without a reduced design model [s].
+IDENTIFICATION_TIME = 0.3
+#: On a reduced design model the single move estimates with (19), corrected for the beam
+#: between the points (the output-error fit needs the design model's own beam).
+REDUCED_MODEL_ESTIMATOR = "double-integration"
+#: The estimator otherwise (:class:`~flexarm.control.estimator_settings.EstimatorSettings`).
+DEFAULT_ESTIMATOR = "double-integration"
 
 
 @one_blas_thread
 def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuver | None = None,
                      start: float = 0.1, initial_angle: float = 0.0, settle_time: float = 1.0,
-                     estimator: str | None = None, release_after: float | None = None,
-                     regression: str = "compliance", max_uncertainty: float | None = None,
+                     estimation: EstimatorSettings | None = None, estimator: str | None = None,
+                     release_after: float | None = None, regression: str | None = None,
+                     max_uncertainty: float | None = None, refine_to: float | None = None,
+                     max_identification_time: float | None = None,
                      measurement_filter: float | str | None = "auto",
-                     noise_budget: float | None = 0.8, refine_to: float | None = None,
+                     noise_budget: float | None = 0.8,
                      motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD | None = None,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
                      retune: str | None = None, feedback=None,
-                     max_identification_time: float | None = None,
                      supervisor: SupervisorSettings | None = None,
                      adaptation: str = "four-phase",
                      safety: SafetySettings | None = None, design_modes: int | None = None,
@@ -79,6 +109,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         :class:`~flexarm.control.shaped.ShapedMotorController`) and ``"robust"`` (the
         nominal design for the tip mass of the best worst case over 1/3-3x the nominal,
         :func:`~flexarm.control.robust.robust_design_mass`).
+        (:data:`flexarm.names.CONTROLLER_KINDS`.)
     maneuver
         The tip motion; defaults to ``arm.maneuver``.
     start
@@ -88,23 +119,14 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         ``initial_angle + maneuver.distance``.
     settle_time
         Time after the motion included in the controller's ``horizon`` [s].
-    estimator
-        Payload estimator of 5.1: ``"double-integration"`` (19), ``"acceleration"`` (18)
-        or ``"intermediate"``, or beyond the paper ``"output-error"`` (the beam model's
-        response to the measured motor angle fitted to the mass angles). Default: (19)
-        for both schemes — the paper used (18) for the general scheme, but measured under
-        sensor noise (19) is the most accurate at the end of an identification
-        (docs/estimation.md); for ``adaptation="single-move"`` the output-error fit,
-        far tighter early in the move (docs/single-move.md), except on a reduced design
-        model.
-    regression, max_uncertainty
-        How the estimator fits its relation and when it may release
-        (:class:`~flexarm.adapt.payload_estimator.PayloadEstimator`): ``"compliance"``
-        (the noisy tip signal on the left, unbiased under noise; default) or ``"mass"``
-        (the paper's form, biased low under noise); an estimate whose relative standard
-        deviation exceeds ``max_uncertainty`` (default 5 %; 25 % for the single move's
-        first, rough release) is not released, and is rejected if still so at the end of
-        the identification (0: no check, the paper's release at ``release_after``).
+    estimation
+        The payload estimator of 5.1
+        (:class:`~flexarm.control.estimator_settings.EstimatorSettings`: its method,
+        release, regression, uncertainty limit, refinement and identification time, and
+        their defaults); ``None``: the defaults.
+    estimator, release_after, regression, max_uncertainty, refine_to, max_identification_time
+        One field of ``estimation`` each (``estimator`` is its ``method``), replacing
+        that field when given.
     measurement_filter
         Corner frequency [rad/s] of a first-order low-pass filter of the measured angles
         before the tip loop uses them (the paper filtered its camera at 100 rad/s;
@@ -117,26 +139,6 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         noise the estimator measures makes at most this fraction of the amplifier's
         current limit as current noise (standard deviation;
         :func:`~flexarm.control.minimum_phase.noise_limited_gain`), or ``None``.
-    refine_to
-        Minimum-phase scheme and the single move: after the release the identification
-        goes on, and the controller retunes (single move: and replans) once more when the
-        estimate's relative standard deviation is within ``refine_to`` (or at the end of
-        the identification); 0: the released estimate is final (the paper's). The general
-        scheme's four phases: the identification goes on through phase 2 until then, or
-        until phase 3 starts, whose feedforward (21) takes the estimate as it stands (the
-        gains stay those of the release). Default: 0.02 with the early release below,
-        0.03 for the single move, :data:`REDUCED_REFINE_TO` for the four phases on a
-        reduced design model (``design_modes``; there (19) is also corrected for the
-        beam between the measured points, :func:`~flexarm.model.reduction.tip_relation`),
-        else 0.
-    release_after
-        Earliest release of the estimate after the motion starts [s]. Default: 0.05 s
-        on the minimum-phase scheme with (19) solved for the compliance and an
-        uncertainty limit — the estimate is released as soon as it is certain to
-        ``max_uncertainty``, which matters when the nominal tuning is unstable for the
-        payload (Fig. 14) —, else 0.15 s (the paper's release of (19); on the general
-        scheme the earliest release of a *consistent* estimate): the other estimators'
-        stated uncertainty is optimistic (their filtered residuals are not white).
     motor_loop, pd
         Inner-loop compensators (Fig. 3) and tip PD. ``pd=None``: the paper's (27), its
         gain ``Kp`` re-tuned for the measurement filter when there is one so that the
@@ -174,10 +176,6 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         reproduction is kept), the re-tuned gains otherwise. Or the gains themselves,
         ``Λ = (Λ1, Λ2)`` (``2k`` numbers for a ``k``-mass design model), e.g. tuned on
         the bench; the loop that runs with them is checked like any other.
-    max_identification_time
-        General scheme: if (18) is not consistent this long after the motion starts,
-        the estimate is rejected and the nominal tuning kept [s]; a refinement ends then.
-        Default 0.3 s, :data:`REDUCED_IDENTIFICATION_TIME` on a reduced design model.
     supervisor
         General scheme: phase-switching settings of the four-phase experiment.
     adaptation
@@ -228,26 +226,85 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
     if controller == "robust":
         return _robust(arguments)
+    request = design_request(arguments)
+    model = design_model_step(request)
+    loop = motor_loop_step(request, model)
+    if controller in SHAPER_KINDS:
+        return shaped_step(request, model, loop)
+    tip_loop = feedback_step(request, model, loop)
+    estimator = estimator_step(request, model, loop)
+    supervisor = supervisor_step(request)
+    return checked(assembly_step(request, model, loop, tip_loop, estimator, supervisor),
+                   model.reduction)
+
+
+# -- 1. the options ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DesignRequest:
+    """What :func:`build_controller` was asked for, each option resolved from the
+    argument, then the arm's ``controller_options``, then the default, and checked
+    (``feedback``: a kind or the gains; ``measurement_filter``: a corner frequency or
+    ``None``). ``general``: the arm is not minimum phase (section 4.2). ``experiment``:
+    the adaptation the supervisor runs (``adaptation``, or a given supervisor's own)."""
+
+    arm: Arm
+    controller: str
+    general: bool
+    maneuver: Maneuver
+    start: float
+    initial_angle: float
+    settle_time: float
+    estimation: EstimatorSettings
+    measurement_filter: float | None
+    noise_budget: float | None
+    motor_loop: MotorLoopDesign
+    pd: LeadPD | None
+    friction_sign: str
+    transition: float | None
+    state_weight: object
+    input_weight: float
+    outer_ratio: int
+    retune: str
+    feedback: object
+    supervisor: SupervisorSettings | None
+    adaptation: str
+    experiment: str
+    safety: SafetySettings
+    design_modes: int | None
+    sensor_positions: object
+
+
+def design_request(arguments: dict) -> DesignRequest:
+    """Step 1: :func:`build_controller`'s ``arguments`` resolved and checked."""
+    arm, controller = arguments["arm"], arguments["controller"]
+    safety = arguments["safety"]
     if safety is None:
         safety = SafetySettings()
     elif not isinstance(safety, SafetySettings):
         raise DesignError(f"safety: expected a SafetySettings or None, got {describe(safety)}")
     options = arm.controller_options
-    estimator = options.get("estimator") if estimator is None else estimator
-    retune = options.get("retune") if retune is None else retune
-    feedback = options.get("feedback", "auto") if feedback is None else feedback
-    transition = options.get("transition") if transition is None else transition
-    state_weight = options.get("state_weight") if state_weight is None else state_weight
-    input_weight = options.get("input_weight", 1.0) if input_weight is None else input_weight
-    design_modes = options.get("design_modes") if design_modes is None else design_modes
-    sensor_positions = (options.get("sensor_positions") if sensor_positions is None
-                        else sensor_positions)
+    estimation = arguments["estimation"]
+    if estimation is None:
+        estimation = EstimatorSettings()
+    elif not isinstance(estimation, EstimatorSettings):
+        raise DesignError(f"estimation: expected an EstimatorSettings or None, got {describe(estimation)}")
+    estimation = estimation.given(
+        method=arguments["estimator"], release_after=arguments["release_after"],
+        regression=arguments["regression"], max_uncertainty=arguments["max_uncertainty"],
+        refine_to=arguments["refine_to"],
+        max_identification_time=arguments["max_identification_time"])
+    if estimation.method is None:
+        estimation = estimation.given(method=options.get("estimator"))
+
+    def option(name: str, default=None):
+        value = arguments[name]
+        return options.get(name, default) if value is None else value
+
     general = not arm.is_minimum_phase()  # from the full model's tip zeros
-    if estimator is not None and estimator not in ESTIMATOR_METHODS:
-        raise DesignError(f"estimator: expected one of {', '.join(ESTIMATOR_METHODS)}, got {describe(estimator)}")
-    maneuver = maneuver if maneuver is not None else arm.maneuver
+    maneuver = arguments["maneuver"] if arguments["maneuver"] is not None else arm.maneuver
     if maneuver is None:
         raise DesignError(f"arm {arm.name!r}: no maneuver given and the arm has no default maneuver")
+    feedback = option("feedback", "auto")
     if isinstance(feedback, str):
         if feedback not in FEEDBACK_KINDS:
             raise DesignError(f"feedback: expected one of {', '.join(FEEDBACK_KINDS)} or the gains "
@@ -255,86 +312,237 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     elif not general:
         raise DesignError(f"feedback: gains Lambda are for the general scheme; arm {arm.name!r} "
                           f"is minimum phase (its tip PD is the pd option), got {describe(feedback)}")
+    retune = option("retune", "auto")
     if retune is None:
         retune = "auto"
-    if retune not in GENERAL_RETUNE_METHODS:
-        raise DesignError(f"retune: expected one of {', '.join(GENERAL_RETUNE_METHODS)}, "
+    if retune not in RETUNE_METHODS:
+        raise DesignError(f"retune: expected one of {', '.join(RETUNE_METHODS)}, "
                           f"got {describe(retune)}")
-    reduction = (_reduction(arm, motor_loop, design_modes, sensor_positions)
-                 if general and controller not in SHAPER_KINDS else None)
+    adaptation, supervisor = arguments["adaptation"], arguments["supervisor"]
     if adaptation != "four-phase":
         if controller != "adaptive" or not general:
             raise DesignError(f"adaptation: {adaptation!r} is for the adaptive controller of the "
                               f"general (non-minimum-phase) scheme; got a {controller} controller "
                               f"of the {'general' if general else 'minimum-phase'} scheme")
-        if estimator is None:       # the single move's, except on a reduced design model
-            estimator = "double-integration" if reduction is not None else SINGLE_MOVE_ESTIMATOR
-        single = adaptation_options(adaptation, estimator=estimator)
-        supervisor = (single["supervisor"] if supervisor is None
-                      else dataclasses.replace(supervisor, adaptation=adaptation))
+        adaptation_options(adaptation)     # a known adaptation
+    noise_budget = arguments["noise_budget"]
+    if noise_budget is not None and controller not in SHAPER_KINDS:
+        noise_budget = positive_number("noise_budget", noise_budget, error=DesignError,
+                                       unit="(fraction of the current limit)")
+    measurement_filter = arguments["measurement_filter"]
+    if measurement_filter == "auto":
+        measurement_filter = None if general else 100.0
+    return DesignRequest(
+        arm=arm, controller=controller, general=general, maneuver=maneuver,
+        start=arguments["start"], initial_angle=arguments["initial_angle"],
+        settle_time=arguments["settle_time"], estimation=estimation,
+        measurement_filter=measurement_filter, noise_budget=noise_budget,
+        motor_loop=arguments["motor_loop"], pd=arguments["pd"],
+        friction_sign=arguments["friction_sign"], transition=option("transition"),
+        state_weight=option("state_weight"), input_weight=option("input_weight", 1.0),
+        outer_ratio=arguments["outer_ratio"], retune=retune, feedback=feedback,
+        supervisor=supervisor, adaptation=adaptation,
+        experiment=(adaptation if adaptation != "four-phase" or supervisor is None
+                    else supervisor.adaptation),
+        safety=safety, design_modes=option("design_modes"),
+        sensor_positions=option("sensor_positions"))
+
+
+# -- 2. the design model ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DesignModel:
+    """The model a controller is designed on: ``arm`` — the nominal arm ``full`` itself,
+    or the model of its ``reduction`` (:class:`~flexarm.model.reduction.ReducedModel`)."""
+
+    full: Arm
+    arm: Arm
+    reduction: ReducedModel | None
+
+
+def design_model_step(request: DesignRequest) -> DesignModel:
+    """Step 2: the general scheme's feedback controllers on an arm with more modes than
+    the inner loop's bandwidth are designed on a reduced model (:func:`_reduction`)."""
+    reduction = (_reduction(request.arm, request.motor_loop, request.design_modes,
+                            request.sensor_positions)
+                 if request.general and request.controller not in SHAPER_KINDS else None)
+    return DesignModel(full=request.arm, reduction=reduction,
+                       arm=request.arm if reduction is None else reduction.arm)
+
+
+# -- 3. the motor loop --------------------------------------------------------------------------
+def motor_loop_step(request: DesignRequest, model: DesignModel) -> MotorLoop:
+    """Step 3: the inner loop of Fig. 3 (``motor_loop``) on the design model."""
+    return MotorLoop(model.arm, request.motor_loop, friction_sign=request.friction_sign)
+
+
+def shaped_step(request: DesignRequest, model: DesignModel,
+                loop: MotorLoop) -> ShapedMotorController:
+    """The input-shaping baselines after step 3: the motor loop following the scheme's
+    own profile (parabolic, or quasi-parabolic on a general arm) shaped for the nominal
+    arm's first clamped mode."""
+    arm, maneuver, start = model.arm, request.maneuver, request.start
+    if request.general:
+        transition = maneuver.duration / 3.0 if request.transition is None else request.transition
+        profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                        transition=transition, start=start,
+                                        initial=request.initial_angle)
+    else:
+        profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                   start=start, initial=request.initial_angle)
+    design = shaper(request.controller, float(arm.natural_frequencies()[0]), arm.beam.damping)
+    return ShapedMotorController(arm, profile, loop, design, settle_time=request.settle_time,
+                                 safety=request.safety)
+
+
+# -- 4. the feedback ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TipLoop:
+    """The tip loop of a scheme: the general scheme's state feedback ``feedback`` (13)-(14)
+    and the LQR's closed-loop poles ``target_poles`` (what retuning places), or the
+    minimum-phase scheme's tip PD ``pd`` (27)."""
+
+    feedback: FeedbackDesign | None = None
+    target_poles: np.ndarray | None = None
+    pd: LeadPD | None = None
+
+
+def feedback_step(request: DesignRequest, model: DesignModel, loop: MotorLoop) -> TipLoop:
+    """Step 4: the general scheme's gains — the LQR (13)-(14), kept if the loop that runs
+    with them keeps :data:`STABILITY_MARGIN` (``feedback="auto"``), else tuned on that
+    loop, or the gains given — or the minimum-phase scheme's tip PD (the paper's (27),
+    re-tuned for the measurement filter)."""
+    arm = model.arm
+    if not request.general:
+        pd = request.pd
+        if pd is None:
+            alpha = MeasurementFilter(request.measurement_filter, period=loop.period,
+                                      n=arm.n).alpha
+            pd = PAPER_TIP_PD if alpha is None else tip_pd_for_filter(
+                arm, PAPER_TIP_PD, design=request.motor_loop, filter_alpha=alpha,
+                period=loop.period)
+        return TipLoop(pd=pd)
+    state_weight, feedback, outer_ratio = request.state_weight, request.feedback, request.outer_ratio
+    if model.reduction is not None and state_weight is not None:
+        state_weight = _reduced_state_weight(state_weight, model.reduction)
+    weights = default_state_weight(arm.n) if state_weight is None else state_weight
+    lqr = lqr_design(arm, weights, request.input_weight)
+    design = lqr
+    check = {} if model.reduction is None else dict(zip(("plant", "measurement"),
+                                                         check_plant(model.reduction, loop.period)[:2]))
+    if not isinstance(feedback, str):
+        design = dataclasses.replace(lqr, gains=_given_gains(feedback, arm.n),
+                                     tuning="given")
+        design = dataclasses.replace(design, poles=closed_loop_poles(arm, design.gains))
+    elif feedback == "auto":
+        running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
+                                       outer_ratio=outer_ratio,
+                                       model=arm if check else None,
+                                       measurement=check.get("measurement"))
+        feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
+    if isinstance(feedback, str) and feedback == "sampled":
+        tuned = lqr_on_sampled_loop(arm, lqr.gains, design=loop.design,
+                                    state_weight=lqr.state_weight, input_weight=lqr.input_weight,
+                                    outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
+        design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
+                                     tuning="sampled")
+    return TipLoop(feedback=design, target_poles=lqr.poles)
+
+
+# -- 5. the estimator -----------------------------------------------------------------------------
+def estimator_step(request: DesignRequest, model: DesignModel,
+                   loop: MotorLoop) -> PayloadEstimator | None:
+    """Step 5: the adaptive controller's payload estimator, its
+    :class:`~flexarm.control.estimator_settings.EstimatorSettings` resolved: the single
+    move's early, rough release (:func:`~flexarm.adapt.supervisor.adaptation_options`);
+    on the minimum-phase scheme an early release and a refinement where the stated
+    uncertainty is honest (:meth:`~flexarm.names.EstimatorMethod.white_tip_residuals`);
+    on the general scheme a release once consistent (:func:`_estimation`). ``None`` for
+    the nominal controller."""
+    if request.controller != "adaptive":
+        return None
+    settings, reduction = request.estimation, model.reduction
+    method = settings.method
+    release_after, max_uncertainty, refine_to = (settings.release_after, settings.max_uncertainty,
+                                                 settings.refine_to)
+    if request.adaptation != "four-phase":
+        if method is None:       # the single move's, except on a reduced design model
+            method = REDUCED_MODEL_ESTIMATOR if reduction is not None else SINGLE_MOVE_ESTIMATOR
+        single = adaptation_options(request.adaptation, estimator=method)
         release_after = single["release_after"] if release_after is None else release_after
         max_uncertainty = single["max_uncertainty"] if max_uncertainty is None else max_uncertainty
         refine_to = single["refine_to"] if refine_to is None else refine_to
     if max_uncertainty is None:
         max_uncertainty = 0.05
-    if estimator is None:
-        estimator = "double-integration"
-    if controller in SHAPER_KINDS:
-        return _shaped(arm, controller, maneuver, MotorLoop(arm, motor_loop, friction_sign=friction_sign),
-                       general=general, start=start, initial_angle=initial_angle,
-                       settle_time=settle_time, transition=transition, safety=safety)
-    if max_identification_time is None:
-        max_identification_time = 0.3 if reduction is None else REDUCED_IDENTIFICATION_TIME
-    full = arm
-    if reduction is not None:
-        arm = reduction.arm
-    loop = MotorLoop(arm, motor_loop, friction_sign=friction_sign)
-    if measurement_filter == "auto":
-        measurement_filter = None if general else 100.0
+    if method is None:
+        method = DEFAULT_ESTIMATOR
+    regression = "compliance" if settings.regression is None else settings.regression
+    start, mass_range = request.start, request.safety.mass_range
+    if request.general:
+        max_time = settings.max_identification_time
+        if max_time is None:
+            max_time = IDENTIFICATION_TIME if reduction is None else REDUCED_IDENTIFICATION_TIME
+        # on a reduced model (19) is corrected for the beam between the points (the
+        # other methods take the reduced model's relation as it is)
+        return PayloadEstimator(model.arm, period=loop.period, start=start, method=method,
+                                release_after=0.15 if release_after is None else release_after,
+                                release="consistent", max_time=max_time, mass_range=mass_range,
+                                reduction=reduction,
+                                **_estimation(request.experiment, regression, max_uncertainty,
+                                              refine_to, reduced=reduction is not None))
     # early release and refinement only where the stated uncertainty is honest (white residuals)
-    honest = (not general and estimator == "double-integration" and regression == "compliance"
-              and bool(max_uncertainty))
+    honest = estimator_method(method).white_tip_residuals(regression) and bool(max_uncertainty)
     if release_after is None:
         release_after = 0.05 if honest else 0.15
-    refine_given = refine_to
     if refine_to is None:
         refine_to = 0.02 if honest else 0.0
-    if noise_budget is not None:
-        noise_budget = positive_number("noise_budget", noise_budget, error=DesignError,
-                                       unit="(fraction of the current limit)")
-    if reduction is not None and state_weight is not None:
-        state_weight = _reduced_state_weight(state_weight, reduction)
-    if general:
-        return _checked(_general(arm, controller, maneuver, loop, start=start, initial_angle=initial_angle,
-                        settle_time=settle_time, estimator=estimator, release_after=release_after,
-                        transition=transition, state_weight=state_weight,
-                        input_weight=input_weight, outer_ratio=outer_ratio, retune=retune,
-                        feedback=feedback,
-                        max_identification_time=max_identification_time, supervisor=supervisor,
-                        safety=safety, estimation=_estimation(
-                            adaptation if supervisor is None else supervisor.adaptation,
-                            regression, max_uncertainty,
-                            refine_to if adaptation != "four-phase" else refine_given,
-                            reduced=reduction is not None),
-                        measurement_filter=measurement_filter, reduction=reduction), reduction)
+    return PayloadEstimator(model.arm, period=loop.period, start=start, method=method,
+                            release_after=release_after, mass_range=mass_range,
+                            regression=regression, max_uncertainty=max_uncertainty,
+                            refine_to=refine_to)
+
+
+# -- 6. the supervisor -------------------------------------------------------------------------
+def supervisor_step(request: DesignRequest) -> SupervisorSettings | None:
+    """Step 6: the general scheme's phase switching — the given settings, their
+    ``adaptation`` that of the request's (the single move's defaults when none are given);
+    ``None``: the controller's own defaults (the four phases), and on the minimum-phase
+    scheme, which has no phases."""
+    supervisor = request.supervisor
+    if not request.general or request.adaptation == "four-phase":
+        return supervisor
+    if supervisor is None:
+        return adaptation_options(request.adaptation)["supervisor"]
+    return dataclasses.replace(supervisor, adaptation=request.adaptation)
+
+
+# -- 7. the assembly ---------------------------------------------------------------------------
+def assembly_step(request: DesignRequest, model: DesignModel, loop: MotorLoop, tip_loop: TipLoop,
+                  estimator: PayloadEstimator | None, supervisor: SupervisorSettings | None):
+    """Step 7: the controller of the scheme from its parts, following the profile of
+    the maneuver (the general scheme's quasi-parabolic one of (21), the minimum-phase
+    scheme's parabolic one)."""
+    arm, maneuver, start = model.arm, request.maneuver, request.start
+    adaptive = request.controller == "adaptive"
+    if request.general:
+        transition = maneuver.duration / 3.0 if request.transition is None else request.transition
+        profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
+                                        transition=transition, start=start,
+                                        initial=request.initial_angle)
+        return GeneralController(arm, profile, loop, tip_loop.feedback, start=start,
+                                 outer_ratio=request.outer_ratio, adaptive=adaptive,
+                                 estimator=estimator, retune_method=request.retune,
+                                 supervisor=supervisor, hold_time=request.settle_time,
+                                 target_poles=tip_loop.target_poles, safety=request.safety,
+                                 measurement_filter=request.measurement_filter)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
-                               initial=initial_angle)
-    payload = None
-    if controller == "adaptive":
-        payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
-                                   release_after=release_after, mass_range=safety.mass_range,
-                                   regression=regression, max_uncertainty=max_uncertainty,
-                                   refine_to=refine_to)
-    if pd is None:
-        alpha = MeasurementFilter(measurement_filter, period=loop.period, n=arm.n).alpha
-        pd = PAPER_TIP_PD if alpha is None else tip_pd_for_filter(
-            arm, PAPER_TIP_PD, design=motor_loop, filter_alpha=alpha, period=loop.period)
-    return _checked(MinimumPhaseController(arm, profile, loop, pd=pd,
-                                           adaptive=controller == "adaptive", estimator=payload,
-                                           settle_time=settle_time, safety=safety,
-                                           measurement_filter=measurement_filter,
-                                           noise_budget=None if noise_budget is None
-                                           else noise_budget * arm.motor.current_limit), None)
+                               initial=request.initial_angle)
+    budget = request.noise_budget
+    return MinimumPhaseController(arm, profile, loop, pd=tip_loop.pd, adaptive=adaptive,
+                                  estimator=estimator, settle_time=request.settle_time,
+                                  safety=request.safety,
+                                  measurement_filter=request.measurement_filter,
+                                  noise_budget=None if budget is None
+                                  else budget * arm.motor.current_limit)
 
 
 def _estimation(adaptation: str, regression: str, max_uncertainty: float,
@@ -475,10 +683,10 @@ def _slowest_text(poles) -> str:
     return ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" for p in slow)
 
 
-def _checked(controller, reduction):
-    """``controller`` (with its ``reduction``, ``None`` for a full-model design) if the
-    loop that runs on the nominal (full) arm is stable, else a :class:`DesignError`
-    saying what to change."""
+def checked(controller, reduction):
+    """Step 8: ``controller`` (with its ``reduction``, ``None`` for a full-model design)
+    if the loop that runs on the nominal (full) arm is stable, else a
+    :class:`DesignError` saying what to change."""
     controller.reduction = reduction
     if isinstance(controller, GeneralController) and controller.planning:
         # what the observer-fed return and hold are checked on once retuned (service()):
@@ -528,69 +736,6 @@ def default_state_weight(n: int):
     """``R1 = diag(1, …, 1, 2, 0, …, 0)``: positions, the tip's twice (6.2.2)."""
     weights = [1.0] * (n - 1) + [2.0] + [0.0] * n
     return weights
-
-
-def _general(arm: Arm, controller: str, maneuver: Maneuver, loop: MotorLoop, *, start: float,
-             initial_angle: float, settle_time: float, estimator: str, release_after: float,
-             transition: float | None, state_weight, input_weight: float, outer_ratio: int,
-             retune: str, feedback: str, max_identification_time: float,
-             supervisor: SupervisorSettings | None, safety: SafetySettings,
-             estimation: dict, measurement_filter: float | None,
-             reduction: ReducedModel | None) -> GeneralController:
-    transition = maneuver.duration / 3.0 if transition is None else transition
-    profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
-                                    transition=transition, start=start, initial=initial_angle)
-    weights = default_state_weight(arm.n) if state_weight is None else state_weight
-    lqr = lqr_design(arm, weights, input_weight)
-    design = lqr
-    check = {} if reduction is None else dict(zip(("plant", "measurement"),
-                                                   check_plant(reduction, loop.period)[:2]))
-    if not isinstance(feedback, str):
-        design = dataclasses.replace(lqr, gains=_given_gains(feedback, arm.n),
-                                     tuning="given")
-        design = dataclasses.replace(design, poles=closed_loop_poles(arm, design.gains))
-    elif feedback == "auto":
-        running = general_scheme_poles(check.get("plant", arm), lqr.gains, design=loop.design,
-                                       outer_ratio=outer_ratio,
-                                       model=arm if check else None,
-                                       measurement=check.get("measurement"))
-        feedback = "lqr" if running.real.max() <= -STABILITY_MARGIN else "sampled"
-    if isinstance(feedback, str) and feedback == "sampled":
-        tuned = lqr_on_sampled_loop(arm, lqr.gains, design=loop.design,
-                                    state_weight=lqr.state_weight, input_weight=lqr.input_weight,
-                                    outer_ratio=outer_ratio, margin=STABILITY_MARGIN, **check)
-        design = dataclasses.replace(lqr, gains=tuned, poles=closed_loop_poles(arm, tuned),
-                                     tuning="sampled")
-    payload = None
-    if controller == "adaptive":
-        # on a reduced model (19) is corrected for the beam between the points (the
-        # other methods take the reduced model's relation as it is)
-        payload = PayloadEstimator(arm, period=loop.period, start=start, method=estimator,
-                                   release_after=release_after, release="consistent",
-                                   max_time=max_identification_time, mass_range=safety.mass_range,
-                                   reduction=reduction, **estimation)
-    return GeneralController(arm, profile, loop, design, start=start, outer_ratio=outer_ratio,
-                             adaptive=controller == "adaptive", estimator=payload,
-                             retune_method=retune, supervisor=supervisor, hold_time=settle_time,
-                             target_poles=lqr.poles, safety=safety,
-                             measurement_filter=measurement_filter)
-
-
-def _shaped(arm: Arm, kind: str, maneuver: Maneuver, loop: MotorLoop, *, general: bool,
-            start: float, initial_angle: float, settle_time: float, transition: float | None,
-            safety: SafetySettings) -> ShapedMotorController:
-    """The motor loop following the scheme's own profile (parabolic, or quasi-parabolic on
-    a general arm) shaped for the nominal arm's first clamped mode."""
-    if general:
-        transition = maneuver.duration / 3.0 if transition is None else transition
-        profile = QuasiParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
-                                        transition=transition, start=start, initial=initial_angle)
-    else:
-        profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration,
-                                   start=start, initial=initial_angle)
-    design = shaper(kind, float(arm.natural_frequencies()[0]), arm.beam.damping)
-    return ShapedMotorController(arm, profile, loop, design, settle_time=settle_time,
-                                 safety=safety)
 
 
 def _robust(arguments: dict):
