@@ -141,7 +141,7 @@ def test_ctrl_c_in_faults(workdir, capsys, monkeypatch):
 
 
 def test_ctrl_c_in_sweep_names_the_partial_table(workdir, capsys, monkeypatch):
-    import flexarm.analysis.sweep as sweep
+    import flexarm.analysis.sweep.command as sweep
 
     def partial(scenarios, *, out=None, **kwargs):
         Path(out).write_text("partial\n")
@@ -153,7 +153,7 @@ def test_ctrl_c_in_sweep_names_the_partial_table(workdir, capsys, monkeypatch):
 
 
 def test_ctrl_c_before_a_sweep_wrote_anything(workdir, capsys, monkeypatch):
-    import flexarm.analysis.sweep as sweep
+    import flexarm.analysis.sweep.command as sweep
 
     monkeypatch.setattr(sweep, "run_sweep", _interrupt)
     (workdir / "t.parquet").write_text("an older table\n")

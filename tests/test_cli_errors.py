@@ -242,7 +242,7 @@ def test_sweep_leaves_no_table_when_the_plot_fails(workdir, capsys):
 def test_sweep_removes_the_table_when_writing_the_figure_fails(workdir, capsys, monkeypatch):
     import errno
 
-    import flexarm.analysis.sweep as sweep
+    import flexarm.analysis.sweep.command as sweep
 
     class FullDisk:
         def savefig(self, path, **kwargs):
@@ -307,7 +307,7 @@ def test_sweep_limits(workdir, capsys, no_cluster, args, needle):
 
 def test_sweep_at_the_run_limit_is_accepted(workdir, capsys, monkeypatch):
     """Exactly MAX_SWEEP_RUNS runs pass the checks (the sweep itself is not run here)."""
-    import flexarm.analysis.sweep as sweep
+    import flexarm.analysis.sweep.command as sweep
 
     seen = {}
 

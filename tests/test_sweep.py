@@ -305,7 +305,7 @@ def test_auto_hands_the_rest_to_a_cluster_when_that_pays(scenarios, serial, monk
     of a kind and hands every run left to the cluster: the same table."""
     import distributed
 
-    from flexarm.analysis import sweep
+    from flexarm.analysis.sweep import engine as sweep
 
     started = []
     real = distributed.LocalCluster
@@ -337,7 +337,7 @@ def test_a_cluster_pays_past_its_start_up():
 
 
 def test_ctrl_c_in_this_process_writes_the_runs_done(monkeypatch, capsys, tmp_path):
-    from flexarm.analysis import sweep
+    from flexarm.analysis.sweep import engine as sweep
 
     calls = []
     real_chunk = sweep.run_chunk

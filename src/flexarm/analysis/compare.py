@@ -26,8 +26,11 @@ from pathlib import Path
 from ..errors import FlexarmValueError
 from ..outputs import check_destination, temporary_beside
 from .batch import CONTROLLERS, ScenarioError
-from .sweep import (MAX_SWEEP_RUNS, MAX_WORKERS_PER_CORE, SWEEP_SUFFIXES, _bounded_range, _count,
-                    add_engine_option, run_sweep, scenario_grid)
+from .sweep.command import MAX_WORKERS_PER_CORE, add_engine_option
+from .sweep.engine import run_sweep
+from .sweep.grid import MAX_SWEEP_RUNS, scenario_grid
+from .sweep.io import SWEEP_SUFFIXES
+from .sweep.ranges import _bounded_range, _count
 
 __all__ = ["compare_scenarios", "compare_summary", "compare_figure", "compare_markdown",
            "add_compare_command", "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
