@@ -12,7 +12,7 @@ $(BIN)/activate:
 # constraints.txt: the versions the tests and the documented numbers were run with
 $(VENV)/.installed: pyproject.toml constraints.txt | $(BIN)/activate
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,analysis]'
 	touch $@
 
 install: $(VENV)/.installed

@@ -15,7 +15,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-import flexarm
 from flexarm.errors import ModelConsistencyWarning
 from flexarm.errors import ModelError, ModelTypeError
 from flexarm.model.arm import Arm, Beam

@@ -15,7 +15,8 @@ the test XPASSes, fails, and the entry must be removed.
 The layers, lowest first (:data:`LAYERS`)::
 
     0 base         flexarm.errors, flexarm.units, flexarm.outputs, flexarm.jit, flexarm.lazy,
-                   flexarm.determinism, flexarm.version, flexarm.names, flexarm.conventions
+                   flexarm.determinism, flexarm.version, flexarm.names, flexarm.conventions,
+                   flexarm.extras
     1 model        flexarm.model.*
     2 control      flexarm.control.*, flexarm.adapt.*
     3 sim          flexarm.sim.*
@@ -45,7 +46,7 @@ PACKAGE = SRC / "flexarm"
 #: Layer of each top-level part of ``flexarm`` ("" is the package itself).
 LAYERS = {
     "errors": 0, "units": 0, "outputs": 0, "jit": 0, "lazy": 0, "determinism": 0, "version": 0,
-    "names": 0, "conventions": 0,
+    "names": 0, "conventions": 0, "extras": 0,
     "model": 1,
     "control": 2, "adapt": 2,
     "sim": 3,

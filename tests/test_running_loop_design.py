@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import flexarm
-from flexarm.analysis.design_report import design_report, stable_range
+from flexarm.analysis.design_report import stable_range
 from flexarm.cli import main
 from flexarm.control.design import STABILITY_MARGIN, running_loop_poles
 from flexarm.control.sampled_loop import general_scheme_matrices, general_scheme_poles

@@ -3,7 +3,6 @@
 import dataclasses
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
 
 import flexarm

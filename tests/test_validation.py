@@ -357,7 +357,7 @@ def test_with_tip_mass(single_mass, mass, error):
 @pytest.mark.parametrize("index, error", [(2, ModelError), (-1, ModelError), (True, ModelTypeError),
                                           ("0", ModelTypeError), (0.0, ModelTypeError)])
 def test_mass_index(two_mass, index, error):
-    with pytest.raises(error, match=_exact(f"mass index: expected")):
+    with pytest.raises(error, match=_exact("mass index: expected")):
         two_mass.mass_transfer_function(index)
     assert two_mass.mass_transfer_function(np.int64(1)) is not None
 

@@ -49,7 +49,6 @@ Pole placement reproduces the nominal poles to ~1e-13 (at 133 g:
 
 from __future__ import annotations
 
-import math
 
 import control
 import numpy as np

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from ..errors import FlexarmValueError
+from ..extras import require_analysis
 from ..outputs import check_destination, temporary_beside
 from .batch import CONTROLLERS, ScenarioError
 from .sweep.command import MAX_WORKERS_PER_CORE, add_engine_option
@@ -220,11 +221,13 @@ def add_compare_command(subparsers):
 
 def cmd_compare(args) -> int:
     """Handler of ``flexarm compare``: every argument checked before any run; prints the
-    summary and writes ``--out``, ``--summary``, ``--plot``."""
+    summary and writes ``--out``, ``--summary``, ``--plot`` (without the analysis extra:
+    one line saying what to install)."""
     from ..model.presets import load_arm
     from ..units import parse_quantity
     from .batch import available_cores
 
+    require_analysis("flexarm compare")
     arms = list(dict.fromkeys(args.arm))
     names = [load_arm(arm).name for arm in arms]
     for arm, name in zip(arms, names):

@@ -72,6 +72,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import FlexarmError
+from ..extras import missing_extra
 from ..version import __version__
 from .common import Parser, UsageError, show_warning
 from .design import add_design_command
@@ -157,6 +158,12 @@ def _run(argv: list[str] | None) -> int:
         return 2
     except FlexarmError as exc:
         print(f"flexarm: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:   # an optional dependency (flexarm[analysis]) not installed
+        missing = missing_extra(exc)
+        if missing is None:
+            raise
+        print(f"flexarm: error: {missing}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (`flexarm … | head`): stop quietly
         try:  # point stdout at nothing, so that the interpreter's final flush cannot fail

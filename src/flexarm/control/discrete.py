@@ -10,7 +10,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, describe
-from ..jit import inline, jit
+from ..jit import inline
 
 __all__ = ["DiscreteFilter", "filter_step"]
 

@@ -50,7 +50,6 @@ solver tolerance.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import control

@@ -896,7 +896,7 @@ class Plant:
         self.requested_step = float(max_step)
         n = arm.n
         self.n = n
-        motor, beam = arm.motor, arm.beam
+        motor = arm.motor
         f, g = arm.plant_matrices()
         f_stick = f.copy()
         f_stick[0, :] = 0.0

@@ -46,7 +46,7 @@ from ..errors import SimulationError, describe
 from ..jit import inline, jit, part
 from ..model.arm import Arm
 from .faults import FaultInjector, check_faults, sensor_faults
-from .plant import STICK, Plant, advance, advance_by, friction_events, work_arrays
+from .plant import Plant, advance, advance_by, friction_events, work_arrays
 from .sensors import Sensors, measure
 
 __all__ = ["SimulationResult", "simulate", "run_length"]

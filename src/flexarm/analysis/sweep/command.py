@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from ...errors import FlexarmError, FlexarmTypeError, FlexarmValueError
+from ...extras import require_analysis
 from ...outputs import check_destination, temporary_beside
 from ..batch import CONTROLLERS
 from .grid import MAX_SWEEP_RUNS, random_scenarios, scenario_grid
@@ -95,11 +96,13 @@ def cmd_sweep(args) -> int:
     file beside ``--plot`` and renamed into place; if drawing or writing it fails, the
     table just written to ``--out`` is removed too, so that a failed command leaves no
     output that looks complete. (On Ctrl-C during the sweep, the finished runs are
-    written to ``--out`` marked partial, as by :func:`run_sweep`.)
+    written to ``--out`` marked partial, as by :func:`run_sweep`.) Without the analysis
+    extra (pandas, pyarrow, Dask) one line says what to install.
     """
     from ...model.presets import load_arm
     from ..batch import available_cores
 
+    require_analysis("flexarm sweep")
     load_arm(args.arm)  # an unknown arm is one error line, not a table of error rows
     payloads = _bounded_range(args.payload, "kg", "--payload", positive=True)
     frictions = _bounded_range(args.friction, "dimensionless", "--friction", non_negative=True)
