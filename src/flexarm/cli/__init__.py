@@ -7,7 +7,7 @@
                          [--adaptation four-phase|single-move]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
                          [--log FILE.csv|FILE.parquet]
-    flexarm estimate ARM LOG [--estimator double-integration|acceleration|intermediate|output-error]
+    flexarm estimate ARM LOG [--estimator METHOD]  (flexarm.names.ESTIMATOR_METHODS)
                          [--start Q] [--release-after Q] [--json FILE] [--plot FILE]
     flexarm design ARM [--json FILE] [--plot FIG]
     flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]

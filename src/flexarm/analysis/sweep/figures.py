@@ -21,6 +21,17 @@ _VALUE_LABELS = {
 }
 
 
+def _check_table(df, needed: set) -> None:
+    """A :class:`~flexarm.analysis.batch.ScenarioError` unless ``df`` is a non-empty table
+    with the ``needed`` columns."""
+    missing = sorted(needed - set(getattr(df, "columns", ())))
+    if missing:
+        raise ScenarioError(f"df: expected a sweep table with columns {', '.join(sorted(needed))}; "
+                            f"missing {', '.join(missing)}")
+    if len(df) == 0:
+        raise ScenarioError("df: the sweep table is empty; nothing to plot")
+
+
 def _display(value: str) -> tuple[str, float, str]:
     """(label, scale, unit) for a value column."""
     label = _VALUE_LABELS.get(value, value.replace("_", " "))
@@ -58,12 +69,7 @@ def sweep_map_figure(df, *, value: str = "rms_tip_error_rad"):
     import matplotlib
 
     needed = {"arm", "payload_kg", "controller", "friction_scale", "mass_noise_rad", "stable", value}
-    missing = sorted(needed - set(getattr(df, "columns", ())))
-    if missing:
-        raise ScenarioError(f"df: expected a sweep table with columns {', '.join(sorted(needed))}; "
-                            f"missing {', '.join(missing)}")
-    if len(df) == 0:
-        raise ScenarioError("df: the sweep table is empty; nothing to plot")
+    _check_table(df, needed)
     arms = list(dict.fromkeys(df["arm"]))
     if len(arms) != 1:
         raise ScenarioError(f"df: expected runs of one arm, got {', '.join(map(str, arms))}; "
@@ -223,12 +229,7 @@ def sweep_scatter_figure(df, *, value: str = "rms_tip_error_rad"):
     from matplotlib.figure import Figure
 
     needed = {"payload_kg", "controller", "friction_scale", "stable", value}
-    missing = sorted(needed - set(getattr(df, "columns", ())))
-    if missing:
-        raise ScenarioError(f"df: expected a sweep table with columns {', '.join(sorted(needed))}; "
-                            f"missing {', '.join(missing)}")
-    if len(df) == 0:
-        raise ScenarioError("df: the sweep table is empty; nothing to plot")
+    _check_table(df, needed)
     label, scale, unit = _display(value)
     known = [c for c in CONTROLLERS if c in set(df["controller"])]
     controllers = known + sorted(set(df["controller"]) - set(known))
