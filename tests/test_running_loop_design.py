@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import flexarm
-from flexarm.analysis.design_report import design_report, stable_range
+from flexarm.analysis.design_report import stable_range
 from flexarm.cli import main
 from flexarm.control.design import STABILITY_MARGIN, running_loop_poles
 from flexarm.control.sampled_loop import general_scheme_matrices, general_scheme_poles
@@ -132,7 +132,7 @@ def test_design_cli_exits_non_zero_on_an_unstable_running_loop(tmp_path, capsys,
         controller.reduction = reduction
         return controller
 
-    monkeypatch.setattr(design, "_checked", unchecked)
+    monkeypatch.setattr(design, "checked", unchecked)
     path = tmp_path / "lqr.toml"
     path.write_text(three_lumps() + '\n[controller]\nfeedback = "lqr"\ndesign_modes = 3\n')
     assert main(["design", str(path)]) == 1

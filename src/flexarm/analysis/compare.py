@@ -24,10 +24,14 @@ import time
 from pathlib import Path
 
 from ..errors import FlexarmValueError
+from ..extras import require_analysis
 from ..outputs import check_destination, temporary_beside
 from .batch import CONTROLLERS, ScenarioError
-from .sweep import (MAX_SWEEP_RUNS, MAX_WORKERS_PER_CORE, SWEEP_SUFFIXES, _bounded_range, _count,
-                    add_engine_option, run_sweep, scenario_grid)
+from .sweep.command import MAX_WORKERS_PER_CORE, add_engine_option
+from .sweep.engine import run_sweep
+from .sweep.grid import MAX_SWEEP_RUNS, scenario_grid
+from .sweep.io import SWEEP_SUFFIXES
+from .sweep.ranges import _bounded_range, _count
 
 __all__ = ["compare_scenarios", "compare_summary", "compare_figure", "compare_markdown",
            "add_compare_command", "cmd_compare", "DEFAULT_CONTROLLERS", "SUMMARY_COLUMNS"]
@@ -217,11 +221,13 @@ def add_compare_command(subparsers):
 
 def cmd_compare(args) -> int:
     """Handler of ``flexarm compare``: every argument checked before any run; prints the
-    summary and writes ``--out``, ``--summary``, ``--plot``."""
+    summary and writes ``--out``, ``--summary``, ``--plot`` (without the analysis extra:
+    one line saying what to install)."""
     from ..model.presets import load_arm
     from ..units import parse_quantity
     from .batch import available_cores
 
+    require_analysis("flexarm compare")
     arms = list(dict.fromkeys(args.arm))
     names = [load_arm(arm).name for arm in arms]
     for arm, name in zip(arms, names):
