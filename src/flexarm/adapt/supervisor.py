@@ -160,7 +160,7 @@ class SupervisorSettings:
 
     rest_test: str = "fit"
     rest_tolerance: float = 0.02
-    ring_tolerance: float = 0.005
+    ring_tolerance: float = 0.0075
     rest_confidence: float = 2.0
     rest_position_tolerance: float = 5e-3
     rest_time: float = 0.1

@@ -73,8 +73,7 @@ from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
-from ..adapt.rest_test import (AT_REST, RestTest, clamped_modes, loop_modes, rest_check,
-                               rest_record, rest_restart)
+from ..adapt.rest_test import AT_REST, RestTest, rest_check, rest_record, rest_restart
 from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_noise_gain,
                            tune_on_sampled_loop)
 
@@ -88,7 +87,8 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT) = range(15)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT,
+ REST_LEAD) = range(16)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS, D_REST) = range(6, 14)
 # own state scalars (the signals among them); parts after the common ones
@@ -116,6 +116,8 @@ EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
 #: The hedged plan (``PlanSettings.hedge_weight``) serves ``m̂(1 ∓ u)`` with ``u`` at most
 #: this: the lighter arm keeps a tip mass of at least 0.4 m̂.
 HEDGE_SPREAD_LIMIT = 0.6
+#: The rest test's fit starts this long [s] before the planned return ends.
+REST_LEAD_TIME = 0.0
 #: Phase 2 abandons the observer at its timeout only if the sensor noise the estimator's
 #: fit shows (its residuals' standard deviation) is within this fraction of the rest
 #: tolerance: noisier, the rest test itself fails (5 mrad is 1.7 σ of 3 mrad of noise).
@@ -276,10 +278,12 @@ class GeneralController(Controller):
             self.rest_test = RestTest(n=arm.n, period=self.period,
                                       position_tolerance=self.settings.rest_tolerance * distance,
                                       ring_tolerance=self.settings.ring_tolerance * distance,
-                                      confidence=self.settings.rest_confidence,
-                                      max_modes=2 * arm.n, groups=1)
-        own = np.zeros(15)
+                                      confidence=self.settings.rest_confidence)
+        own = np.zeros(16)
         own[REST_FIT] = self.rest_test is not None
+        # the rest test's fit starts this many samples before the planned return ends
+        # (the arm is nearly there: the beam's model driven by the motor angle holds)
+        own[REST_LEAD] = int(round(REST_LEAD_TIME / self.period))
         own[REFINE_RETURN] = self.refines_in_return
         own[NOISY_GATE] = (NOISY_UNCERTAINTY if self.adaptive
                            and self.estimator.properties.tip_relation else math.inf)
@@ -399,28 +403,20 @@ class GeneralController(Controller):
         gains, self.retune_used = self._retuned(estimate, self.retune_method)
         self._pending[:] = gains
         if self.rest_test is not None:
-            self._configure_rest(estimate, gains)
+            self._configure_rest(estimate)
         if self.planning:
             observer = self._plan_at_switch(estimate)
             if not self.single_move and self.observer_check is not None:
                 self._check_observer(estimate, gains, observer)
         self._own[PENDING_READY] = 1.0
 
-    def _configure_rest(self, estimate: float, gains) -> None:
-        """Phase 2's rest test for the arm carrying ``estimate`` [kg]: the oscillations of
-        the loop that runs with the retuned ``gains`` and the clamped modes (a beam ringing
-        about a motor stuck by friction), the noise the estimator's fit showed."""
-        arm = self.arm.with_tip_mass(estimate)
-        loop = GeneralSchemeLoop(arm, design=self.motor_loop.design, outer_ratio=self.outer_ratio)
-        poles, vectors, outputs = loop.modes(gains)
-        loop_p, loop_phi = loop_modes(poles, vectors, outputs, count=arm.n, period=self.period)
-        clamped_p, clamped_phi = clamped_modes(arm)
-        # the oscillations undamped: a ring the loop should damp but does not (a limit
-        # cycle) is not rest
-        self.rest_test.configure(((1j * np.concatenate([loop_p, clamped_p]).imag,
-                                   np.hstack([loop_phi, clamped_phi])),),
-                                 noise=self._observer_noise(),
-                                 motor_noise=self.plan_settings.motor_noise)
+    def _configure_rest(self, estimate: float) -> None:
+        """Phase 2's rest test for the design model carrying ``estimate`` [kg], with the
+        noise the estimator's fit showed; the fit starts where the return is played (or
+        at once without a planned return)."""
+        self.rest_test.configure(self.arm.with_tip_mass(estimate), noise=self._observer_noise())
+        if not self.planning:
+            rest_restart(self.rest_test.parameters, self.rest_test.state)
 
     def observer_loop_poles(self, estimate: float, *, gains=None, observer=None) -> np.ndarray:
         """Poles [1/s] of the loop the four phases' return and hold run once retuned for
@@ -676,7 +672,7 @@ def _outer(d, s, own, log, t, masses):
         own[PLAN_ACTIVE] = 0.0
         supervisor_restart_return(ss, t)
         if own_d[REST_FIT] != 0.0:
-            rest_restart(part(s, S_REST))
+            rest_restart(part(d, D_REST), part(s, S_REST))
         log_observer_abandoned(log, t, sd[RETURN_TIMEOUT], np.nan)
     if own_d[REST_FIT] != 0.0:
         resting = (before == RETURN and (own[PLAN_ACTIVE] == 0.0 or own[PLAN_SETTLED] != 0.0)
@@ -762,6 +758,9 @@ def _play_plan(d, s, own, phase):
     nx = size - 3
     observer, motor = part(s, S_OBSERVER), part(s, S_MOTOR)
     correction = 0.0
+    if (own_d[REST_FIT] != 0.0 and four_phase and own[PLAN_SETTLED] == 0.0
+            and j == int(own[PLAN_LENGTH]) - int(own_d[REST_LEAD])):
+        rest_restart(part(d, D_REST), part(s, S_REST))   # the rest test's fit starts
     if j < int(own[PLAN_LENGTH]):
         plan = part(s, S_PLAN)
         predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]

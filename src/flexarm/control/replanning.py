@@ -114,7 +114,7 @@ class PlanSettings:
     settle_time: float = 0.3
     current_margin: float = 0.85
     current_weight: float = 1.0
-    return_time: float = 0.5
+    return_time: float = 0.45
     return_rest_weight: float = 10.0
     current_smoothing: float = 1e-4
     bumpless_weight: float = 0.3
