@@ -68,7 +68,7 @@ def test_identify_waits_for_the_estimator_only():
 
 
 def test_return_ends_after_rest_time_of_continuous_rest():
-    sup = _supervisor(rest_time=16 * DT, return_timeout=3.0)   # 0.096 s
+    sup = _supervisor(rest_time=16 * DT, return_timeout=3.0, rest_test="window")   # 0.096 s
     done = lambda t: t >= 0.3 - 1e-9          # RETURN from 0.3 s
     rest = lambda t: t >= 0.6 - 1e-9          # at rest from 0.6 s on
     times, phases = _drive(sup, 2.0, done=done, rest=rest)
@@ -100,7 +100,7 @@ def test_rest_window_spans_a_period_of_the_slowest_oscillation():
 
 
 def test_a_break_in_the_rest_resets_the_timer():
-    sup = _supervisor(rest_time=16 * DT, return_timeout=3.0)   # 0.096 s
+    sup = _supervisor(rest_time=16 * DT, return_timeout=3.0, rest_test="window")   # 0.096 s
     done = lambda t: t >= 0.3 - 1e-9
     # at rest from 0.6 s, except one sample at 0.69 s (0.09 s into the rest, < rest_time)
     broken = lambda t: t >= 0.6 - 1e-9 and abs(t - 0.69) > 1e-9
@@ -111,7 +111,7 @@ def test_a_break_in_the_rest_resets_the_timer():
 
 
 def test_return_times_out():
-    sup = _supervisor(rest_time=0.1, return_timeout=84 * DT)   # 0.504 s
+    sup = _supervisor(rest_time=0.1, return_timeout=84 * DT, rest_test="window")   # 0.504 s
     # never at rest long enough: alternating rest flags
     flicker = lambda t: int(round(t / DT)) % 2 == 0
     times, phases = _drive(sup, 2.0, done=lambda t: t >= 0.3 - 1e-9, rest=flicker)
@@ -133,7 +133,7 @@ def test_move_lasts_motion_time_plus_tail_then_hold():
 
 
 def test_full_adaptive_sequence_and_transitions():
-    sup = _supervisor(rest_time=0.1, return_timeout=3.0, move_tail=0.1)
+    sup = _supervisor(rest_time=0.1, return_timeout=3.0, move_tail=0.1, rest_test="window")
     times, phases = _drive(sup, 3.0, done=lambda t: t >= 0.252 - 1e-9,
                            rest=lambda t: t >= 0.9 - 1e-9)
     assert np.all(np.diff(phases) >= 0)
@@ -161,7 +161,8 @@ def test_nominal_goes_rest_move_hold():
 
 
 @pytest.mark.parametrize("name", ["rest_position_tolerance", "rest_time", "rest_periods",
-                                  "return_timeout", "move_tail"])
+                                  "return_timeout", "move_tail", "rest_tolerance",
+                                  "ring_tolerance", "rest_confidence"])
 @pytest.mark.parametrize("value", [-0.1, math.nan, math.inf, "0.1", None])
 def test_settings_validation_names_the_field(name, value):
     with pytest.raises(DesignError, match=rf"supervisor\.{name}"):
@@ -172,7 +173,24 @@ def test_settings_accept_zero_and_defaults():
     assert SupervisorSettings(rest_time=0, move_tail=0.0).rest_time == 0
     s = SupervisorSettings()
     assert (s.rest_position_tolerance, s.rest_time, s.rest_periods, s.return_timeout,
-            s.move_tail) == (5e-3, 0.1, 1.0, 3.0, 0.1)
+            s.move_tail) == (5e-3, 0.1, 1.0, 2.5, 0.1)
+    assert (s.rest_test, s.rest_tolerance, s.ring_tolerance, s.rest_confidence) == \
+        ("fit", 0.02, 0.0075, 2.0)
+
+
+def test_the_fits_verdict_ends_the_return_at_once():
+    """With the fitted rest test (the default) the verdict covers its own samples: the
+    return ends at the first sample judged at rest, not ``rest_time`` later."""
+    sup = _supervisor(rest_time=16 * DT, return_timeout=3.0)
+    done = lambda t: t >= 0.3 - 1e-9
+    rest = lambda t: t >= 0.6 - 1e-9
+    times, phases = _drive(sup, 2.0, done=done, rest=rest)
+    assert _first(times, phases, Phase.MOVE) == pytest.approx(0.6, abs=1e-9)
+
+
+def test_rest_test_is_one_of_the_known():
+    with pytest.raises(DesignError, match=r"supervisor\.rest_test: expected one of fit, window"):
+        SupervisorSettings(rest_test="peaks")
 
 
 # -- PayloadEstimator, release="consistent" -----------------------------------------------

@@ -23,19 +23,25 @@ model: a normalised innovation above 1 on average (the sensors noisier than assu
 motion the model lacks) widens the uncertainty by as much.
 
 **The decision.** At a sample, with ``z`` standard errors of the fit (``z = 2`` by
-default), the arm is at rest when
+default, widened by the square root of the mean normalised innovation when it is above
+1), the arm is at rest when
 
-- the tip does not swing with the whole arm: its rate over the slowest clamped
-  frequency, ``|Θ̂'_n|/ω_1``, is within the ring tolerance;
+- the motor is back: its mean angle over the last quarter period of the slowest clamped
+  mode, ``θ̄m`` (the static position the beam rests on; what the motor does faster the
+  beam follows only in part), is within the position tolerance of the rest position;
 - the beam rings by less than the ring tolerance at the tip: its clamped modes'
-  amplitudes ``A_j = √(q_j² + (q̇_j/ω_j)²)``, ``q = V⁻¹(Θ̂ − θm·1)``,
-  ``q̇ = V⁻¹(Θ̂' − θm'·1)`` (``V`` the clamped mode shapes, 1 at the tip; the motor's
-  angle and rate from the controller's observer where it has one), summed;
-- the motor and every mass are within the position tolerance of the rest position: the
-  motor's offset plus the mass's share ``|V_ij|`` of each mode's amplitude.
+  amplitudes ``A_j = √(q_j² + (q̇_j/ω_j)²)``, ``q = V⁻¹(Θ̂ − θ̄m·1)``,
+  ``q̇ = V⁻¹Θ̂'`` (``V`` the clamped mode shapes, 1 at the tip), summed, plus ``z``
+  times their standard errors (the fit's, and the encoder's :data:`MOTOR_NOISE` on
+  ``θ̄m``);
+- every mass is within the position tolerance: the motor's offset plus the mass's share
+  ``|V_ij|`` of each mode's amplitude, plus ``z`` times its standard error;
+
+and these have held at every sample for :data:`PERSISTENCE` of the slowest clamped
+period (and for at least :data:`MIN_SAMPLES` samples since the restart).
 
 Defaults (:class:`~flexarm.adapt.supervisor.SupervisorSettings`): position within 2 % of
-the move, ring within 0.5 % of it (4 and 1 mrad for the paper's 200 mrad move) — a
+the move, ring within 0.75 % of it (4 and 1.5 mrad for the paper's 200 mrad move) — a
 2 mrad ring is not rest at any noise. How soon a resting arm is recognised is what the
 sensors allow: the slowest clamped mode (6.0 rad/s on the two-mass arm at 54 g, 4.0 at
 133 g) must be told from a sensor offset; on the two-mass arm about 0.15 s at 0.1 mrad,
@@ -77,10 +83,9 @@ INNOVATION_MEMORY = 0.2
 MAX_SWING = 1024
 #: Fewest samples after a restart before a verdict.
 MIN_SAMPLES = 10
-#: The criteria must hold at every check for this fraction of the slowest clamped
-#: period: within any quarter of its period a ring of amplitude ``A`` deflects the beam
-#: by ``A/√2`` at least, so a beam whose deflection stays within the ring tolerance for a
-#: quarter period rings by at most √2 times it.
+#: The criteria must hold at every sample for this fraction of the slowest clamped
+#: period (a sixteenth): the fit's amplitudes, not single samples, carry the ring's
+#: phase, so a short persistence only rejects a verdict that one sample's noise gave.
 PERSISTENCE = 0.0625
 
 

@@ -112,17 +112,19 @@ class SupervisorSettings:
     Parameters
     ----------
     rest_test
-        How phase 2 decides the arm is back at rest: ``"fit"`` (default) fits the loop's
-        modes over a short window of the measured angles and judges the fit against the
+        How phase 2 decides the arm is back at rest: ``"fit"`` (default) fits the beam's
+        state and the sensors' offsets to the measured angles from the end of the planned
+        return on, the motor angle as the beam's input, and judges the fit against the
         noise it shows (:mod:`flexarm.adapt.rest_test`; ``rest_tolerance``,
-        ``ring_tolerance``, ``rest_confidence``); ``"window"`` asks every mass to stay
+        ``ring_tolerance``, ``rest_confidence``; its verdict covers its own samples, so
+        ``rest_time`` does not apply); ``"window"`` asks every mass to stay
         within ``rest_position_tolerance`` for ``rest_time`` and ``rest_periods`` (the
         paper's test with ``rest_periods=0``; a noisy sensor fails it on its noise, a
         ringing beam can pass it between two peaks).
     rest_tolerance, ring_tolerance
         ``"fit"``: at rest, every mass within ``rest_tolerance`` of the initial position
         (offset plus ring) and the tip's ring within ``ring_tolerance``, both fractions of
-        the move's distance (0.02 and 0.005: 4 and 1 mrad for a 200 mrad move).
+        the move's distance (0.02 and 0.0075: 4 and 1.5 mrad for a 200 mrad move).
     rest_confidence
         ``"fit"``: standard errors of the fit kept within the tolerances.
     rest_position_tolerance
