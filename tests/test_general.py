@@ -117,16 +117,20 @@ def test_outer_loop_updates_every_second_step_in_closed_loop_phases():
     assert_array_equal(references[1::2], references[0::2])     # held over odd steps
     assert np.all(np.diff(references[0::2]) != 0)              # updated on even ones
 
-    # and in a simulation: REST, RETURN and HOLD change θmr only at even samples
+    # and in a simulation: REST and HOLD change θmr only at even samples; phase 2's
+    # planned return, and after it the plan's regulator holding the rest state, at every
+    # (inner) sample
     _, result = _run("adaptive", 0.133)
     phase, reference = result.signals["phase"], result.signals["motor_reference"]
-    closed = np.isin(phase, [Phase.REST, Phase.RETURN, Phase.HOLD])
-    closed &= result.signals["tip_reference"] == np.where(phase == Phase.HOLD, ctrl_target(),
-                                                          0.0)  # after the planned return
     changes = np.nonzero(np.diff(reference) != 0)[0] + 1
-    changes = changes[closed[changes] & closed[changes - 1]]
-    assert changes.size > 500
-    assert np.all(changes % 2 == 0)
+    closed = np.isin(phase, [Phase.REST, Phase.HOLD])
+    closed &= result.signals["tip_reference"] == np.where(phase == Phase.HOLD, ctrl_target(), 0.0)
+    outer = changes[closed[changes] & closed[changes - 1]]
+    assert outer.size > 300
+    assert np.all(outer % 2 == 0)
+    returning = phase == Phase.RETURN
+    inner = changes[returning[changes] & returning[changes - 1]]
+    assert np.any(inner % 2 == 1) and np.any(inner % 2 == 0)
 
 
 def test_reset_gives_identical_runs():

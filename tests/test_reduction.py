@@ -321,17 +321,19 @@ def move_start(result):
 
 
 def test_the_move_starts_from_rest():
-    """Phase 2's rest test spans a period of the design's slowest closed-loop oscillation
-    (0.86 s here): the move starts with the tip within 0.5 mrad of its initial position
-    (measured 0.13 mrad at 18 g); with the paper's 0.1 s test alone (rest_periods=0) it
-    starts with the beam still ringing, 2.7 mrad."""
+    """Phase 2's rest test (the fit of the beam's state, the default) lets the move start
+    only with the beam at rest. With the return left to the feedback (no planned return,
+    so that the test alone decides when phase 3 starts): the tip within 0.5 mrad of its
+    initial position (measured 0.06 mrad at 18 g, phase 3 from 2.78 s). Told that a
+    10 mrad ring is rest (``ring_tolerance`` 5 % of the move) it starts the move at
+    1.07 s with the beam still ringing, 4.5 mrad off."""
     from flexarm.adapt.supervisor import SupervisorSettings
 
     arm = flexarm.load_arm(EXAMPLE)
     plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.018)
-    for periods, within in ((1.0, True), (0.0, False)):
-        ctrl = flexarm.build_controller(arm, "adaptive",
-                                        supervisor=SupervisorSettings(rest_periods=periods))
+    for tolerances, within in (({}, True), ({"ring_tolerance": 0.05, "rest_tolerance": 0.1}, False)):
+        settings = SupervisorSettings(planned_return=False, **tolerances)
+        ctrl = flexarm.build_controller(arm, "adaptive", supervisor=settings)
         result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon)
         assert (abs(result.tip_error[move_start(result)]) < 5e-4) == within
 

@@ -80,21 +80,25 @@ def test_return_ends_after_rest_time_of_continuous_rest():
 
 
 def test_rest_window_spans_a_period_of_the_slowest_oscillation():
-    """rest_periods: the rest test lasts max(rest_time, rest_periods·2π/ω) of the design's
+    """The window test: it lasts max(rest_time, rest_periods·2π/ω) of the design's
     slowest closed-loop oscillation ω; rest_periods = 0 (the paper's) or no oscillation:
     rest_time alone."""
     omega = 2 * math.pi / (50 * DT)                       # a period of 0.3 s
     done = lambda t: t >= 0.3 - 1e-9
     rest = lambda t: t >= 0.6 - 1e-9
     for periods, window in ((1.0, 50 * DT), (2.0, 100 * DT), (0.0, 16 * DT), (0.1, 16 * DT)):
-        sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT, rest_periods=periods),
+        sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT, rest_periods=periods,
+                                                     rest_test="window"),
                                   start=0.102, motion_time=0.4, oscillation=omega)
         assert sup.rest_window == pytest.approx(window)
         times, phases = _drive(sup, 3.0, done=done, rest=rest)
         assert _first(times, phases, Phase.MOVE) == pytest.approx(0.6 + window, abs=1e-9)
-    sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT), start=0.102,
-                              motion_time=0.4)
+    sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT, rest_test="window"),
+                              start=0.102, motion_time=0.4)
     assert sup.rest_window == pytest.approx(16 * DT)
+    sup = FourPhaseSupervisor(SupervisorSettings(rest_time=16 * DT), start=0.102,
+                              motion_time=0.4, oscillation=omega)
+    assert sup.rest_window == 0.0          # the fit's verdict covers its own samples
     with pytest.raises(DesignError, match="oscillation"):
         FourPhaseSupervisor(SupervisorSettings(), start=0.1, motion_time=0.4, oscillation=-1.0)
 

@@ -221,12 +221,12 @@ class FourPhaseSupervisor(Block):
         self.motion_time = float(motion_time)
         self.adaptive = bool(adaptive)
         window = settings.rest_time
-        if settings.rest_test == "fit":
-            window = 0.0                     # the fit's verdict covers its own window
-        elif oscillation is not None:
+        if oscillation is not None:
             frequency = positive_number("oscillation", oscillation, error=DesignError,
                                         unit="rad/s")
             window = max(window, settings.rest_periods * 2.0 * math.pi / frequency)
+        if settings.rest_test == "fit":
+            window = 0.0                     # the fit's verdict covers its own samples
         #: How long phase 2's rest test lasts [s].
         self.rest_window = float(window)
         d = np.empty(8)
