@@ -318,7 +318,9 @@ def test_settled_motor_is_at_rest(noise):
 
 def test_noisier_sensors_give_no_false_rest():
     """Configured for 0.1 mrad, measured with 1 mrad, the first mode ringing by 3 mrad:
-    never AT_REST over 2 s; the mean normalised innovation shows the 100× variance."""
+    never AT_REST over 2 s; the mean normalised innovation shows the 100× variance. (The
+    fit resolves a 3 mrad ring under 1 mrad noise without the widening too: the next
+    test is the one the widening decides.)"""
     for mass in MASSES:
         arm = _arm(mass)
         for k, phase in enumerate(PHASES):
@@ -326,6 +328,38 @@ def test_noisier_sensors_give_no_false_rest():
             verdicts, test = _verdicts(arm, motor, _measured(theta, 1e-3, 10 + k), noise=1e-4)
             _assert_moving_throughout(verdicts, times, f"{mass} kg, phase {phase:.2f}")
             assert 50.0 < test.state[rest_test.INNOVATION] < 200.0
+
+
+def test_widening_keeps_a_ring_past_tolerance_moving():
+    """Configured for 0.1 mrad, measured with 3 mrad, the first mode ringing by 1.1× the
+    ring tolerance: never AT_REST over 2 s. The widening by the mean normalised
+    innovation is what does it: checked with that mean held at 1 (``z`` = 2, the fit's
+    too-small errors taken at their word), 4 of the 24 runs give a false AT_REST
+    (measured). The 3 mrad ring of the test above is MOVING either way."""
+    def verdicts(arm, motor, masses, *, widen):
+        test = _test(arm, 1e-4)
+        d, s = test.parameters, test.state
+        rest_restart(d, s)
+        out = np.empty(motor.size, dtype=int)
+        for k in range(motor.size):
+            rest_record(d, s, float(motor[k]), np.ascontiguousarray(masses[k]))
+            kept = s[rest_test.INNOVATION]
+            if not widen:
+                s[rest_test.INNOVATION] = 1.0
+            out[k] = rest_check(d, s, REST)
+            s[rest_test.INNOVATION] = kept
+        return out
+
+    false_rests = 0
+    for mass in MASSES:
+        arm = _arm(mass)
+        for k, phase in enumerate(PHASES):
+            times, motor, theta = _ringing(arm, 0, 1.1 * RING, phase, 2.0)
+            masses = _measured(theta, 3e-3, 10 + k)
+            _assert_moving_throughout(verdicts(arm, motor, masses, widen=True), times,
+                                      f"{mass} kg, phase {phase:.2f}")
+            false_rests += np.any(verdicts(arm, motor, masses, widen=False) == AT_REST)
+    assert false_rests >= 2
 
 
 def test_somewhat_noisier_sensors_still_recognise_rest():

@@ -23,8 +23,8 @@ model: a normalised innovation above 1 on average (the sensors noisier than assu
 motion the model lacks) widens the uncertainty by as much.
 
 **The decision.** At a sample, with ``z`` standard errors of the fit (``z = 2`` by
-default, widened by the square root of the mean normalised innovation when it is above
-1), the arm is at rest when
+default; the fit's covariance widened by the mean normalised innovation when it is above
+1, the encoder's rounding not), the arm is at rest when
 
 - the motor is back: its mean angle over the last quarter period of the slowest clamped
   mode, ``θ̄m`` (the static position the beam rests on; what the motor does faster the
@@ -44,8 +44,10 @@ Defaults (:class:`~flexarm.adapt.supervisor.SupervisorSettings`): position withi
 the move, ring within 0.75 % of it (4 and 1.5 mrad for the paper's 200 mrad move) — a
 2 mrad ring is not rest at any noise. How soon a resting arm is recognised is what the
 sensors allow: the slowest clamped mode (6.0 rad/s on the two-mass arm at 54 g, 4.0 at
-133 g) must be told from a sensor offset; on the two-mass arm about 0.15 s at 0.1 mrad,
-0.4 s at 1 mrad and 0.9 s at 3 mrad (tests/test_rest_test.py).
+133 g) must be told from a sensor offset; on the two-mass arm at 54–162 g, resting with
+±2 mrad sensor offsets, 0.19–0.34 s at 0.1 mrad, 0.39–0.75 s at 1 mrad and 0.65–1.05 s
+at 3 mrad, later the heavier the payload (tests/test_rest_test.py). A sample with a
+non-finite angle restarts the fit.
 
 The block is compiled: :func:`rest_record` updates the fit with each sample (from
 :func:`rest_restart` on), :func:`rest_check` decides. :meth:`RestTest.configure`
@@ -189,11 +191,20 @@ class RestTest(Block):
         if masses.shape != (motor.size, self.n):
             raise DesignError(f"rest test: expected {motor.size} rows of {self.n} mass angles, "
                               f"got shape {masses.shape}")
+        for name, values in (("motor_angles", motor), ("mass_angles", masses),
+                             ("rest", np.asarray(rest, dtype=float))):
+            bad = np.argwhere(~np.isfinite(np.atleast_1d(values)))
+            if bad.size:
+                raise DesignError(f"rest test: {name}: expected finite angles in rad, got "
+                                  f"{describe(float(np.atleast_1d(values)[tuple(bad[0])]))} at "
+                                  f"index {tuple(int(i) for i in bad[0])}")
         rest_restart(self.parameters, self.state)
-        for k in range(motor.size):
+        verdict = NOT_YET
+        for k in range(motor.size):       # checked at every sample: the verdict persists
             rest_record(self.parameters, self.state, float(motor[k]),
                         np.ascontiguousarray(masses[k]))
-        return int(rest_check(self.parameters, self.state, float(rest)))
+            verdict = int(rest_check(self.parameters, self.state, float(rest)))
+        return verdict
 
 
 @jit
@@ -248,6 +259,12 @@ def rest_record(d, s, motor_angle, masses):
     if s[ACTIVE] == 0.0:
         return
     n = int(d[N])
+    finite = math.isfinite(motor_angle)
+    for i in range(n):
+        finite = finite and math.isfinite(masses[i])
+    if not finite:                      # a bad sample: the fit starts again after it
+        rest_restart(d, s)
+        return
     m = 2 * n
     size = 3 * n
     phi, hold, ramp, _, _, _, fit = _offsets(n)
@@ -316,6 +333,9 @@ def rest_check(d, s, rest):
     :data:`MIN_SAMPLES` samples)."""
     if s[ACTIVE] == 0.0 or s[SAMPLES] < MIN_SAMPLES:
         return NOT_YET
+    if not math.isfinite(rest):
+        s[HELD_SINCE] = -1.0
+        return MOVING
     if _criteria(d, s, rest) != AT_REST:
         s[HELD_SINCE] = -1.0
         return MOVING
@@ -335,7 +355,10 @@ def _criteria(d, s, rest):
     _, _, _, inverse, omega, shapes, fit = _offsets(n)
     x = fit
     p = fit + size
-    z = d[CONFIDENCE] * math.sqrt(max(s[INNOVATION], 1.0))
+    z = d[CONFIDENCE]
+    # the fit's covariance widened by the mean normalised innovation (sensors noisier than
+    # assumed, motion the model lacks); the encoder's rounding is what it is
+    widen = max(s[INNOVATION], 1.0)
     # the motor's mean angle over the last quarter period of the slowest clamped mode: the
     # static position the beam rests on (what the motor does quicker, the beam answers
     # only in part; a swing of the whole arm shows as the beam's excursion from it)
@@ -363,7 +386,7 @@ def _criteria(d, s, rest):
             rate += s[inverse + j * n + i] * s[x + n + i] / w
             rigid += s[inverse + j * n + i]
         amplitude[j] = math.sqrt(q * q + rate * rate)
-        pu = (rigid * MOTOR_NOISE) ** 2
+        pu = 0.0
         pv = 0.0
         puv = 0.0
         for a in range(n):
@@ -372,7 +395,7 @@ def _criteria(d, s, rest):
                 pu += ua * ub * s[p + a * size + b]
                 pv += ua * ub * s[p + (n + a) * size + n + b] / (w * w)
                 puv += ua * ub * s[p + a * size + n + b] / w
-        error[j] = _axis(pu, pv, puv)
+        error[j] = _axis(widen * pu + (rigid * MOTOR_NOISE) ** 2, widen * pv, widen * puv)
     # the tip rings by the modes' amplitudes (V = 1 at the tip); mass i by its share of
     # each, about the motor's angle
     ring = 0.0
