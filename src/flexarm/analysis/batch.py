@@ -52,7 +52,8 @@ RECORD_COLUMNS = ("scenario_index", "experiment", "figure", "arm", "payload_kg",
                   "payload_estimate_kg", "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad",
                   "final_tip_error_rad", "max_current_A", "stable", "seed", "duration_s",
                   "settling_time_s", "motion_rms_tip_error_rad", "motion_max_tip_error_rad",
-                  "saturated_fraction", "friction_scale", "mass_noise_rad", "wall_time_s", "error",
+                  "saturated_fraction", "completed", "phase_reached", "incomplete_reason",
+                  "friction_scale", "mass_noise_rad", "wall_time_s", "error",
                   "hold_s", "residual_vibration_rad")
 
 _FINITE_FIELDS = ("rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad",
@@ -137,6 +138,7 @@ def _error_record(scenario: Scenario, error: str, wall: float) -> dict:
         "max_current_A": math.nan, "stable": False, "seed": scenario.seed,
         "duration_s": math.nan, "settling_time_s": None, "motion_rms_tip_error_rad": math.nan,
         "motion_max_tip_error_rad": math.nan, "saturated_fraction": math.nan,
+        "completed": False, "phase_reached": None, "incomplete_reason": error,
         "friction_scale": scenario.friction_scale,
         "mass_noise_rad": scenario.mass_noise_rad, "wall_time_s": wall, "error": error,
         "hold_s": scenario.hold_s, "residual_vibration_rad": math.nan,
@@ -238,6 +240,7 @@ def records_frame(records: Sequence[dict], indices: Sequence[int] | None = None)
                  "mass_noise_rad", "wall_time_s", "hold_s", "residual_vibration_rad"):
         frame[name] = frame[name].astype("float64")  # None → NaN, one dtype for parquet
     frame["stable"] = frame["stable"].astype(bool)
+    frame["completed"] = frame["completed"].astype(bool)
     frame["figure"] = frame["figure"].astype("object")
     return frame
 

@@ -126,16 +126,14 @@ def summarise_events(events) -> str:
 
 
 def _metrics(result):
-    from .metrics import tip_metrics
+    from .metrics import completion, tip_metrics
 
-    try:
+    if completion(result).completed:
         return tip_metrics(result), ""
-    except SimulationError as exc:
-        if "never reached the motion phase" not in str(exc):
-            raise
-        signals = {k: v for k, v in result.signals.items() if k != "phase"}
-        return tip_metrics(dataclasses.replace(result, signals=signals)), \
-            "never reached the motion (phase 3): evaluated over the whole run"
+    # a fault that keeps the arm from its motion: judged as a closed loop over the run
+    signals = {k: v for k, v in result.signals.items() if k != "phase"}
+    return tip_metrics(dataclasses.replace(result, signals=signals)), \
+        "never reached the motion (phase 3): evaluated over the whole run"
 
 
 def _row(label: str, kind: str, result) -> dict:

@@ -4,7 +4,10 @@ Windows (all on the simulator's sample instants, true plant angles). The *evalua
 window* is the whole run ``[0, duration]``, except for controllers that report a
 ``phase`` signal (the four-phase experiment of 6.2.3): there it starts with the real
 motion, phase 3 (``MOVE``), so the identification and return phases — whose tip
-reference is reset to the start by design — do not count.
+reference is reset to the start by design — do not count. A run that never reached the
+motion (the simulation ended in phase 1 or 2) is evaluated over the whole run, is not
+``stable`` and is recorded as not ``completed``, with the phase it reached and why
+(:func:`completion`): it still has its record.
 
 - ``rms_tip_error_rad``, ``max_tip_error_rad``: over the evaluation window,
   error = commanded tip reference ``θnr`` − true tip angle ``θn``;
@@ -56,11 +59,13 @@ from ..conventions import FINAL_WINDOW, TIME_SLACK
 from ..errors import SimulationError, describe
 from ..sim.simulate import SimulationResult
 
-__all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS",
+__all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS", "Completion", "completion",
            "evaluation_start", "phase_rms_tip_error", "MotionMetrics", "motion_metrics",
            "motion_start", "residual_vibration"]
 
 MOVE_PHASE = 3
+#: The phases' names by code (:class:`flexarm.adapt.supervisor.Phase`).
+PHASE_NAMES = ("REST", "IDENTIFY", "RETURN", "MOVE", "HOLD")
 #: Settled: the final window's ``|e|`` within this fraction of the move.
 SETTLE_TOLERANCE = 0.02
 #: Decaying: the peak over the final window's second half at most this times the first's…
@@ -72,7 +77,8 @@ RUN_RECORD_FIELDS = (
     "experiment", "figure", "arm", "payload_kg", "controller", "payload_estimate_kg",
     "payload_estimate_std_kg", "rms_tip_error_rad", "max_tip_error_rad", "final_tip_error_rad", "max_current_A",
     "stable", "seed", "duration_s", "settling_time_s", "motion_rms_tip_error_rad",
-    "motion_max_tip_error_rad", "saturated_fraction",
+    "motion_max_tip_error_rad", "saturated_fraction", "completed", "phase_reached",
+    "incomplete_reason",
 )
 
 
@@ -91,16 +97,40 @@ def _finite_or_inf(value: float) -> float:
     return float(value) if math.isfinite(value) else math.inf
 
 
+@dataclass(frozen=True)
+class Completion:
+    """Did the run finish its maneuver? ``phase_reached``: the last phase's name (``None``
+    for a controller that reports none); ``reason``: why not, in one sentence (empty when
+    completed)."""
+
+    completed: bool
+    phase_reached: str | None
+    reason: str
+
+
+def completion(result: SimulationResult) -> Completion:
+    """Whether ``result`` reached its motion: always, for a controller reporting no
+    ``phase``; for one that does, once phase 3 (``MOVE``) started."""
+    phase = result.signals.get("phase")
+    if phase is None or phase.size == 0:
+        return Completion(True, None, "")
+    last = int(phase[-1])
+    name = PHASE_NAMES[last] if 0 <= last < len(PHASE_NAMES) else str(last)
+    if np.any(phase == MOVE_PHASE):
+        return Completion(True, name, "")
+    return Completion(False, name, f"the run ended at {float(result.t[-1]):.3g} s in phase {last} "
+                                   f"({name}), before the motion (phase 3, MOVE) started; "
+                                   "simulate longer")
+
+
 def evaluation_start(result: SimulationResult) -> float:
-    """Start of the evaluation window [s]: 0, or the start of phase ``MOVE`` if reported."""
+    """Start of the evaluation window [s]: 0, or the start of phase ``MOVE`` if reported
+    (0 for a run that never reached it: see :func:`completion`)."""
     phase = result.signals.get("phase")
     if phase is None:
         return 0.0
     moving = np.nonzero(phase == MOVE_PHASE)[0]
-    if moving.size == 0:
-        raise SimulationError("result: the run never reached the motion phase (MOVE); "
-                              "simulate longer")
-    return float(result.t[moving[0]])
+    return float(result.t[moving[0]]) if moving.size else 0.0
 
 
 def phase_rms_tip_error(result: SimulationResult, phase: int = MOVE_PHASE) -> float:
@@ -148,6 +178,7 @@ def tip_metrics(result: SimulationResult, *, settle_tolerance: float | None = No
     if window.size < 4:
         raise SimulationError(f"final_window: {final_window} s holds fewer than 4 samples")
     half = window.size // 2
+    finite = finite and completion(result).completed      # no motion: nothing is judged stable
     settled = finite and float(window.max()) <= settle_tolerance
     shrinking = float(window[half:].max()) <= DECAY_RATIO * float(window[:half].max())
     decaying = finite and shrinking and float(window.max()) <= decay_bound
@@ -240,6 +271,7 @@ def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
     """The run record of ``result`` (fields ``RUN_RECORD_FIELDS``), JSON-ready."""
     metrics = tip_metrics(result, **metric_options)
     motion = motion_metrics(result)
+    done = completion(result)
     estimate = result.payload_estimate
     return {
         "experiment": experiment,
@@ -261,4 +293,7 @@ def run_record(result: SimulationResult, *, experiment: str, figure: int | None,
         "motion_rms_tip_error_rad": motion.motion_rms_tip_error_rad,
         "motion_max_tip_error_rad": motion.motion_max_tip_error_rad,
         "saturated_fraction": motion.saturated_fraction,
+        "completed": done.completed,
+        "phase_reached": done.phase_reached,
+        "incomplete_reason": done.reason or None,
     }

@@ -94,7 +94,8 @@ def write_sweep(frame, path, *, partial: bool, total: int) -> Path:
     return write_parquet(frame, path, partial=partial, total=total)
 
 
-_CSV_TEXT = ("experiment", "figure", "arm", "controller", "error")
+_CSV_TEXT = ("experiment", "figure", "arm", "controller", "error", "phase_reached",
+             "incomplete_reason")
 _CSV_INTEGERS = ("scenario_index", "seed")
 _CSV_BOOLS = {"True": True, "False": False}
 
@@ -108,7 +109,7 @@ def _csv_column(name: str, texts: list[str]):
         return np.array([t if t != "" else None for t in texts], dtype=object)
     if name in _CSV_INTEGERS and all(texts):
         return np.array([int(t) for t in texts], dtype=np.int64)
-    if name == "stable" and all(t in _CSV_BOOLS for t in texts):
+    if name in ("stable", "completed") and all(t in _CSV_BOOLS for t in texts):
         return np.array([_CSV_BOOLS[t] for t in texts], dtype=bool)
     try:
         return np.array([float(t) if t != "" else math.nan for t in texts], dtype=float)
