@@ -361,11 +361,11 @@ def return_trajectory(position: float, velocity: float, final: float, duration: 
     return position + v * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
 
 
-def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
-              final: float) -> tuple[np.ndarray, np.ndarray]:
-    """States ``z_j = free_j + Σ_i response[j, i] r_i`` (``j = 0 … total``) of ``model``
-    from ``z0`` under free references ``r_0 … r_{count−1}``, then ``r = final`` held:
-    ``free`` (shape ``(total+1, size)``) and ``response`` (``(total+1, count, size)``)."""
+def _free_and_pulse(model: LoopModel, z0: np.ndarray, count: int, total: int,
+                    final: float) -> tuple[np.ndarray, np.ndarray]:
+    """``free`` (the states from ``z0`` under zero references, then ``r = final`` from
+    sample ``count`` on; shape ``(total+1, size)``) and ``pulse`` (the response at lag
+    ``m`` to a unit reference, ``pulse[0] = 0``; same shape) of :func:`responses`."""
     a, b = model.a, model.b
     size = a.shape[0]
     free = np.empty((total + 1, size))
@@ -373,16 +373,41 @@ def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
     for j in range(total + 1):
         free[j] = z
         z = a @ z + b * (final if j >= count else 0.0)
-    pulse = np.empty((total + 1, size))   # response at lag m to a unit reference
+    pulse = np.empty((total + 1, size))
     z = b.copy()
     pulse[0] = 0.0
     for m in range(1, total + 1):
         pulse[m] = z
         z = a @ z
-    lag = np.arange(total + 1)[:, None] - np.arange(count)[None, :]   # j − i
+    return free, pulse
+
+
+def _lagged(pulse: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
+    """``pulse[j − i]`` for the samples ``j`` in ``rows`` and references ``i < count``
+    (zero where ``j − i < 1``): shape ``(rows.size, count) + pulse.shape[1:]``."""
+    lag = rows[:, None] - np.arange(count)[None, :]
     mask = lag >= 1
-    lag = np.where(mask, lag, 0)
-    return free, pulse[lag] * mask[..., None]
+    picked = pulse[np.where(mask, lag, 0)]
+    return picked * mask.reshape(mask.shape + (1,) * (pulse.ndim - 1))
+
+
+def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
+              final: float) -> tuple[np.ndarray, np.ndarray]:
+    """States ``z_j = free_j + Σ_i response[j, i] r_i`` (``j = 0 … total``) of ``model``
+    from ``z0`` under free references ``r_0 … r_{count−1}``, then ``r = final`` held:
+    ``free`` (shape ``(total+1, size)``) and ``response`` (``(total+1, count, size)``)."""
+    free, pulse = _free_and_pulse(model, z0, count, total, final)
+    return free, _lagged(pulse, np.arange(total + 1), count)
+
+
+def _triangle(matrix: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, c)`` with ``‖matrix·r − target‖² = ‖R r − c‖² + const``: the upper triangle
+    of the QR factorisation of ``[matrix target]`` (``matrix`` of full column rank, at
+    least as many rows as columns)."""
+    columns = matrix.shape[1]
+    factor = scipy.linalg.qr(np.column_stack([matrix, target]), mode="r",
+                             check_finite=False)[0]
+    return factor[:columns, :columns], factor[:columns, columns]
 
 
 def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desired: np.ndarray,
@@ -425,33 +450,34 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     total = period_count + settle
     tip = 2 + n - 1
     nx = model.plant_size
-    free, response = responses(model, z0, period_count, total, final)
+    # the states z_j = free_j + Σ_i pulse_{j−i} r_i: only the rows the cost needs are formed
+    free, pulse = _free_and_pulse(model, z0, period_count, total, final)
     c_row = model.current[:-1]
     c_ref = model.current[-1]
-    rows, targets = [], []
     wanted = np.concatenate([desired, np.full(total - period_count, final)])   # j = 1 … total
+    later = np.arange(1, total + 1)
 
-    def tip_tracking(free, response, weight):
-        """Tip tracking over the horizon and the settling window."""
-        for j in range(1, total + 1):
-            rows.append(weight * response[j, :, tip])
-            targets.append(weight * (wanted[j - 1] - free[j, tip]))
+    def tip_tracking(free, pulse, weight):
+        """Rows of the tip tracking over the horizon and the settling window."""
+        return (weight * _lagged(pulse[:, tip], later, period_count),
+                weight * (wanted - free[1:total + 1, tip]))
 
-    tip_tracking(free, response, 1.0)
+    parts = [tip_tracking(free, pulse, 1.0)]
     hedge = math.sqrt(settings.hedge_weight)
     for other, other_z0 in hedges if hedge > 0 else ():
-        tip_tracking(*responses(other, other_z0, period_count, total, final), hedge)
-    # rest after the horizon: positions on the target, velocities zero
+        parts.append(tip_tracking(*_free_and_pulse(other, other_z0, period_count, total, final),
+                                  hedge))
+    # rest after the horizon: positions on the target, velocities zero (rows j-major)
     rest = np.full(nx, final)
     rest[1] = 0.0
     rest[2 + n:] = 0.0
-    weight = math.sqrt(settings.rest_weight)
     scale = np.ones(nx)
     scale[1] = scale[2 + n:] = 0.05                    # velocities in rad/s: ~20 ms lever
-    for j in range(period_count + 1, total + 1):
-        for i in range(nx):
-            rows.append(weight * scale[i] * response[j, :, i])
-            targets.append(weight * scale[i] * (rest[i] - free[j, i]))
+    scale *= math.sqrt(settings.rest_weight)
+    after = np.arange(period_count + 1, total + 1)
+    parts.append(((_lagged(pulse[:, :nx], after, period_count) * scale).transpose(0, 2, 1)
+                  .reshape(-1, period_count),
+                  (scale[None, :] * (rest[None, :] - free[after, :nx])).ravel()))
     # smooth, continuous references: (r_0 − r_{−1}), (r_i − r_{i−1}), (final − r_{N−1})
     sigma = settings.smoothing
     diff = np.zeros((period_count + 1, period_count))
@@ -462,7 +488,7 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     diff_target[0] = previous_reference
     diff_target[-1] = -final
     # predicted currents i_j = c·z_j + c_ref r_j
-    current_rows = response[:total, :, :] @ c_row
+    current_rows = _lagged(pulse @ c_row, np.arange(total), period_count)
     current_free = free[:total] @ c_row
     reference_part = np.zeros((total, period_count))
     reference_part[np.arange(period_count), np.arange(period_count)] = c_ref
@@ -475,27 +501,38 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     blend = max(1.0, settings.bumpless_time / model.period)
     step_weight = settings.current_smoothing + settings.bumpless_weight * np.exp(
         -np.arange(total) / blend)
-    base = np.vstack(rows + [sigma * diff, step_weight[:, None] * step_rows])
-    base_target = np.concatenate([np.asarray(targets), sigma * diff_target,
-                                  -step_weight * step_free])
+    parts += [(sigma * diff, sigma * diff_target),
+              (step_weight[:, None] * step_rows, -step_weight * step_free)]
+    base = np.vstack([rows for rows, _ in parts])
+    base_target = np.concatenate([target for _, target in parts])
+    # the tall problem reduced once to its triangle: min ‖A r − b‖² = ‖R r − c‖² + const
+    # (R, c from the triangular factor of [A b]; Q is never formed), so each pass of the
+    # current bounds factors only R with the bounded currents' rows
+    triangle, reduced = _triangle(base, base_target)
+    diagonal = np.abs(np.diag(triangle))
+    full_rank = diagonal.min() > 1e-10 * diagonal.max()
     bound = settings.current_margin * limit
     active = np.zeros(total, dtype=bool)
     references = np.zeros(period_count)
     for _ in range(8):
         extra = np.nonzero(active)[0]
+        matrix, target = triangle, reduced
         if extra.size:
             currents = current_free + current_rows @ references
             side = np.sign(currents[extra])
-            matrix = np.vstack([base, settings.current_weight * current_rows[extra]])
-            target = np.concatenate([base_target, settings.current_weight
+            matrix = np.vstack([triangle, settings.current_weight * current_rows[extra]])
+            target = np.concatenate([reduced, settings.current_weight
                                      * (side * bound - current_free[extra])])
+        if full_rank:
+            factor, rhs = _triangle(matrix, target) if extra.size else (triangle, reduced)
+            references = scipy.linalg.solve_triangular(factor, rhs, check_finite=False)
         else:
-            matrix, target = base, base_target
-        references = np.linalg.lstsq(matrix, target, rcond=None)[0]
+            references = np.linalg.lstsq(matrix, target, rcond=None)[0]
         currents = current_free + current_rows @ references
         over = np.abs(currents) > bound
         if not np.any(over & ~active):
             break
         active |= over
     return references, current_free + current_rows @ references
+
 
