@@ -826,6 +826,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         add_sweep_command(sub)
         from .analysis.compare import add_compare_command
         add_compare_command(sub)
+        from .hardware.cli import add_hardware_commands
+        add_hardware_commands(sub)
     return parser
 
 

@@ -51,7 +51,8 @@ import numpy as np
 from ..errors import FlexarmValueError, describe
 from ..outputs import temporary_beside
 
-__all__ = ["RunLog", "RunLogError", "OfflineEstimate", "write_run_log", "read_run_log",
+__all__ = ["RunLog", "RunLogError", "OfflineEstimate", "write_run_log", "write_log_table",
+           "read_run_log",
            "run_log_columns", "offline_estimator", "estimator_settings", "estimate_from_log",
            "estimate_figure", "run_log_figure",
            "LOG_SUFFIXES", "PARQUET_METADATA_KEY", "TIME_TOLERANCE", "FORMAT_VERSION"]
@@ -156,15 +157,30 @@ def write_run_log(result, path) -> Path:
         If the folder cannot be created; an ``OSError`` while writing propagates (no
         file is left behind).
     """
+    return write_log_table(_log_table(result), path, metadata=_metadata(result))
+
+
+def write_log_table(columns: Mapping[str, np.ndarray], path, *,
+                    metadata: dict | None = None) -> Path:
+    """Write float ``columns`` (name → array, in order) to ``path`` as :func:`write_run_log`
+    writes a log: ``.csv`` (floats as ``repr``, NaN as ``nan``) or ``.parquet`` (float64,
+    ``metadata`` as JSON under :data:`PARQUET_METADATA_KEY`), to a temporary file beside
+    ``path`` renamed into place. (``flexarm run`` writes its log with it.)
+
+    Raises
+    ------
+    RunLogError
+        If the suffix is neither ``.csv`` nor ``.parquet``.
+    """
     import pandas as pd
 
     path = Path(path)
     suffix = _suffix(path)
-    columns = _log_table(result)
     tmp = temporary_beside(path, "run log")
     try:
         if suffix == ".csv":
-            text = pd.DataFrame(columns).to_csv(index=False, na_rep="nan", lineterminator="\n")
+            text = pd.DataFrame(dict(columns)).to_csv(index=False, na_rep="nan",
+                                                      lineterminator="\n")
             with open(tmp, "w", encoding="utf-8", newline="") as handle:
                 handle.write(text)
         else:
@@ -173,8 +189,9 @@ def write_run_log(result, path) -> Path:
 
             table = pa.table({name: pa.array(values, type=pa.float64())
                               for name, values in columns.items()})
-            table = table.replace_schema_metadata(
-                {PARQUET_METADATA_KEY: json.dumps(_metadata(result)).encode()})
+            if metadata is not None:
+                table = table.replace_schema_metadata(
+                    {PARQUET_METADATA_KEY: json.dumps(metadata).encode()})
             pq.write_table(table, tmp)
         os.replace(tmp, path)
     finally:
@@ -386,7 +403,7 @@ def _listing(names, limit: int = 8) -> str:
     return shown if len(names) <= limit else f"{shown}, … ({len(names) - limit} more)"
 
 
-def read_run_log(path, n: int, *, period: float | None = None) -> RunLog:
+def read_run_log(path, n: int, *, period: float | None = None, missing: bool = False) -> RunLog:
     """Read and check a run log (``.csv`` or ``.parquet``) for an arm of ``n`` masses.
 
     Parameters
@@ -399,6 +416,11 @@ def read_run_log(path, n: int, *, period: float | None = None) -> RunLog:
     period
         The controller period [s]: every step of ``t_s`` must equal it within
         :data:`TIME_TOLERANCE` (relative). ``None``: the first step is the reference.
+    missing
+        Let the angle columns hold NaN (an empty CSV cell reads as NaN): samples the
+        controller was given as missing (a real-time run's lost samples, which
+        ``flexarm run`` logs so), for replaying the controller over the log; the
+        estimator cannot take them (:func:`estimate_from_log` needs the default).
 
     Returns
     -------
@@ -453,8 +475,9 @@ def read_run_log(path, n: int, *, period: float | None = None) -> RunLog:
         where = " after the header" if suffix == ".csv" else ""
         raise RunLogError(f"{path}: no rows{where}; expected one row per controller sample")
     t = columns.floats(TIME, finite=True)
-    motor = columns.floats(MOTOR, finite=True)
-    mass_angles = np.column_stack([columns.floats(name, finite=True) for name in expected_masses])
+    motor = columns.floats(MOTOR, finite=not missing)
+    mass_angles = np.column_stack([columns.floats(name, finite=not missing)
+                                   for name in expected_masses])
     current = columns.floats(CURRENT, finite=True)
     extra = {}
     for name in names:
