@@ -159,6 +159,7 @@ def test_lost_and_reordered_datagrams_are_counted_and_held(tmp_path):
                      "nominal", "--duration", "1.5s", "--log", str(tmp_path / "run.csv"),
                      "--json", str(tmp_path / "run.json"))
         status, err = run.finish()
+        assert arm_child.finish(timeout=30)[0] == 0   # its session ended: its log written
     finally:
         proxy.close()
         arm_child.stop()

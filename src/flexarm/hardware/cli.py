@@ -437,7 +437,7 @@ def _report(args, arm, controller, adapter, result, printer, stop, scheduling, l
     if result.status in (ARM_SILENT, NO_SAMPLE):
         print(f"flexarm: error: {result.message}", file=sys.stderr, flush=True)
     elif result.status == INTERRUPTED:
-        print(f"flexarm: interrupted; command set to 0 A"
+        print("flexarm: interrupted; command set to 0 A"
               + (f", wrote {', '.join(written)}" if written else ", nothing written"),
               file=sys.stderr, flush=True)
     elif result.status != COMPLETED:

@@ -38,13 +38,14 @@ delivered nothing): the controller's guard holds that channel.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from ..errors import FlexarmValueError
 
-__all__ = ["Sample", "LinkCounters", "ArmAdapter", "HardwareError", "DROP_REASONS", "COMMAND",
-           "HELLO", "BYE"]
+__all__ = ["Sample", "LinkCounters", "ArmAdapter", "StreamingArm", "HardwareError",
+           "DROP_REASONS", "COMMAND", "HELLO", "BYE"]
 
 #: Why a received frame was dropped (the keys of :attr:`LinkCounters.dropped`).
 DROP_REASONS = ("size", "checksum", "sequence", "sender", "value")
@@ -120,6 +121,41 @@ class ArmAdapter(Protocol):
     def write(self, current: float, sequence: int) -> None: ...
 
     def close(self) -> None: ...
+
+
+class StreamingArm:
+    """What the adapters to a device that streams share (UDP, serial): samples kept in
+    sequence (:meth:`accept`), a command sent with the sequence it answers, and a close
+    that commands 0 A then says bye. A subclass sets ``counters`` and defines
+    ``_frame(kind, sequence, current) -> bytes`` and ``_send(frame)``."""
+
+    clock = "device"
+    counters: LinkCounters
+    _last = -1
+    _sequence = 0
+
+    def accept(self, sequence: int, t: float, motor: float, masses) -> Sample | None:
+        """The sample, if it comes after the last one accepted (else counted
+        ``"sequence"``: a repeat or a reordering)."""
+        if sequence <= self._last:
+            self.counters.drop("sequence")
+            return None
+        self._last = sequence
+        self.counters.received += 1
+        return Sample(sequence, t, motor, masses, time.perf_counter())
+
+    def hello(self) -> None:
+        """Ask the arm to stream (again: a hello may be lost)."""
+        self._send(self._frame(HELLO, 0, 0.0))
+
+    def write(self, current: float, sequence: int) -> None:
+        self._sequence = sequence
+        self._send(self._frame(COMMAND, sequence, current))
+
+    def _goodbye(self) -> None:
+        """0 A for the last sample answered, then bye."""
+        self._send(self._frame(COMMAND, self._sequence, 0.0))
+        self._send(self._frame(BYE, 0, 0.0))
 
 
 def finite_values(*values: float) -> bool:

@@ -28,13 +28,13 @@ from __future__ import annotations
 import binascii
 import os
 import struct
-import time
 import tty
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from .protocol import BYE, COMMAND, HELLO, HardwareError, LinkCounters, Sample, finite_values
+from .protocol import (BYE, COMMAND, HELLO, HardwareError, LinkCounters, Sample, StreamingArm,
+                       finite_values)
 
 __all__ = ["SerialArm", "PtyEndpoint", "FrameDecoder", "sample_frame", "command_frame",
            "sample_frame_size", "COMMAND_FRAME_SIZE", "parse_serial_url", "DEFAULT_BAUD"]
@@ -164,7 +164,7 @@ def parse_serial_url(url: str) -> tuple[str, int]:
     return device, baud
 
 
-class SerialArm:
+class SerialArm(StreamingArm):
     """The runner's adapter to a microcontroller speaking the frames above.
 
     Parameters
@@ -179,8 +179,6 @@ class SerialArm:
         The controller's period [s].
     """
 
-    clock = "device"
-
     def __init__(self, device: str, n: int, *, baud: int = DEFAULT_BAUD, period: float) -> None:
         self.device, self.n, self.baud = device, int(n), int(baud)
         self.url = f"serial://{device}" + ("" if baud == DEFAULT_BAUD else f"?baud={baud}")
@@ -194,8 +192,6 @@ class SerialArm:
         self._decoder = FrameDecoder({"sample": size}, self.counters, self.n)
         self._port = None
         self._pending: list = []
-        self._last = -1
-        self._sequence = 0
 
     @classmethod
     def from_url(cls, url: str, n: int, *, period: float) -> "SerialArm":
@@ -218,9 +214,7 @@ class SerialArm:
         self._port.reset_input_buffer()
         self.hello()
 
-    def hello(self) -> None:
-        """Ask the microcontroller to stream (again: a hello may be lost)."""
-        self._send(command_frame(HELLO))
+    _frame = staticmethod(command_frame)
 
     def _send(self, frame: bytes) -> None:
         import serial as pyserial
@@ -242,25 +236,16 @@ class SerialArm:
             if data:
                 self._pending = self._decoder.feed(data)
         while self._pending:
-            _, sequence, t, motor, masses = self._pending.pop(0)
-            if sequence <= self._last:
-                self.counters.drop("sequence")
-                continue
-            self._last = sequence
-            self.counters.received += 1
-            return Sample(sequence, t, motor, masses, time.perf_counter())
+            sample = self.accept(*self._pending.pop(0)[1:])
+            if sample is not None:
+                return sample
         return None
-
-    def write(self, current: float, sequence: int) -> None:
-        self._sequence = sequence
-        self._send(command_frame(COMMAND, sequence, current))
 
     def close(self) -> None:
         if self._port is None:
             return
         try:
-            self._send(command_frame(COMMAND, self._sequence, 0.0))
-            self._send(command_frame(BYE))
+            self._goodbye()
             self._port.flush()
         except Exception:  # noqa: BLE001 - closing must not fail
             pass

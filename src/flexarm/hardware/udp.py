@@ -32,11 +32,11 @@ import errno
 import ipaddress
 import socket
 import struct
-import time
 import zlib
 from urllib.parse import parse_qs, urlsplit
 
-from .protocol import BYE, COMMAND, HELLO, HardwareError, LinkCounters, Sample, finite_values
+from .protocol import (BYE, COMMAND, HELLO, HardwareError, LinkCounters, Sample, StreamingArm,
+                       finite_values)
 
 __all__ = ["UdpArm", "UdpEndpoint", "sample_datagram", "command_datagram", "parse_sample",
            "parse_command", "MAGIC", "COMMAND_SIZE", "sample_size", "parse_udp_url"]
@@ -180,7 +180,7 @@ def _datagrams(sock: socket.socket):
         yield data, sender
 
 
-class UdpArm:
+class UdpArm(StreamingArm):
     """The runner's adapter to an arm speaking the UDP datagrams above.
 
     Parameters
@@ -194,8 +194,6 @@ class UdpArm:
         on a loopback address, all interfaces otherwise.
     """
 
-    clock = "device"
-
     def __init__(self, host: str, port: int, n: int, *, bind: str | None = None) -> None:
         self.host, self.port, self.n = host, int(port), int(n)
         self.bind = bind if bind is not None else ("127.0.0.1" if _loopback(host) else None)
@@ -204,8 +202,6 @@ class UdpArm:
         self._size = sample_size(self.n)
         self._sock: socket.socket | None = None
         self._arm = None
-        self._last = -1
-        self._sequence = 0
 
     @classmethod
     def from_url(cls, url: str, n: int) -> "UdpArm":
@@ -232,9 +228,7 @@ class UdpArm:
         self._sock = _bound_socket(family, local, "--arm")
         self.hello()
 
-    def hello(self) -> None:
-        """Ask the arm to stream (again: a hello may be lost)."""
-        self._send(command_datagram(HELLO))
+    _frame = staticmethod(command_datagram)
 
     def _send(self, data: bytes) -> None:
         try:
@@ -252,25 +246,16 @@ class UdpArm:
             if sender[:2] != self._arm[:2]:
                 self.counters.drop("sender")
                 continue
-            sequence, t, motor, masses = parsed
-            if sequence <= self._last:
-                self.counters.drop("sequence")
-                continue
-            self._last = sequence
-            self.counters.received += 1
-            return Sample(sequence, t, motor, masses, time.perf_counter())
+            sample = self.accept(*parsed)
+            if sample is not None:
+                return sample
         return None
-
-    def write(self, current: float, sequence: int) -> None:
-        self._sequence = sequence
-        self._send(command_datagram(COMMAND, sequence, current))
 
     def close(self) -> None:
         if self._sock is None:
             return
         try:
-            self._send(command_datagram(COMMAND, self._sequence, 0.0))
-            self._send(command_datagram(BYE))
+            self._goodbye()
         finally:
             self._sock.close()
             self._sock = None
