@@ -84,10 +84,11 @@ def _choices(parser) -> set[str]:
 def test_own_commands_are_the_commands_cli_defines():
     # a command added to flexarm/cli/ without _OWN_COMMANDS would still parse (the full
     # parser), but a new command there must be listed to keep the light parser complete
+    others = {"sweep", "compare", "run", "virtual-arm"}   # registered by other packages
     assert _choices(_parser("design")) == _OWN_COMMANDS
-    assert _choices(_parser(None)) == _OWN_COMMANDS | {"sweep", "compare"}
-    for word in ("sweep", "compare", "--help", "--version", "desing"):
-        assert _choices(_parser(word)) == _OWN_COMMANDS | {"sweep", "compare"}
+    assert _choices(_parser(None)) == _OWN_COMMANDS | others
+    for word in ("sweep", "compare", "run", "--help", "--version", "desing"):
+        assert _choices(_parser(word)) == _OWN_COMMANDS | others
 
 
 #: Loaded by the command line below, then the compiled blocks numba has loaded printed.

@@ -20,7 +20,8 @@ The layers, lowest first (:data:`LAYERS`)::
     1 model        flexarm.model.*
     2 control      flexarm.control.*, flexarm.adapt.*
     3 sim          flexarm.sim.*
-    4 analysis     flexarm.analysis.*, flexarm.experiments.*
+    4 analysis     flexarm.analysis.*, flexarm.experiments.*, flexarm.hardware.* (the real-time
+                   runner and the virtual arm: they run the simulator's plant and write run logs)
     5 report       flexarm.report.*
     6 cli          flexarm.cli, flexarm.__main__ (``python -m flexarm``), and the package
                    itself (flexarm/__init__.py, the public facade, which re-exports
@@ -50,7 +51,7 @@ LAYERS = {
     "model": 1,
     "control": 2, "adapt": 2,
     "sim": 3,
-    "analysis": 4, "experiments": 4,
+    "analysis": 4, "experiments": 4, "hardware": 4,
     "report": 5,
     "cli": 6, "__main__": 6, "": 6,
 }
