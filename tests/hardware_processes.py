@@ -21,7 +21,7 @@ import zlib
 #: The first run of a process after an edit compiles the kernels (numba, cached on disk).
 START_TIMEOUT = 300.0
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-FLEXARM = [sys.executable, "-m", "flexarm"]
+FLEXARM = (sys.executable, "-m", "flexarm")
 
 # the datagrams of docs/hardware.md
 SAMPLE_MAGIC, COMMAND_MAGIC, HELLO_MAGIC, BYE_MAGIC = b"FXS1", b"FXC1", b"FXH1", b"FXB1"
@@ -40,11 +40,12 @@ def command_datagram(magic: bytes, sequence: int = 0, current: float = 0.0) -> b
 
 
 class Child:
-    """A child process whose stdout lines are collected by a thread."""
+    """A child process whose stdout lines are collected by a thread: ``command`` (the
+    ``flexarm`` command line by default) followed by ``args``."""
 
-    def __init__(self, args: list[str]) -> None:
+    def __init__(self, args: list[str], command: tuple[str, ...] = FLEXARM) -> None:
         self.args = args
-        self.proc = subprocess.Popen(FLEXARM + args, stdout=subprocess.PIPE,
+        self.proc = subprocess.Popen(list(command) + args, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, env=ENV)
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -91,15 +92,15 @@ class Child:
             self.proc.wait(timeout=10)
 
 
-def virtual_arm(*args: str) -> tuple[Child, str]:
+def virtual_arm(*args: str, command: tuple[str, ...] = FLEXARM) -> tuple[Child, str]:
     """Start ``flexarm virtual-arm ARGS``: the child and the URL it listens on."""
-    child = Child(["virtual-arm", *args])
+    child = Child(["virtual-arm", *args], command)
     line = child.wait_for("listening on ")
     return child, line.split()[-1]
 
 
-def runner(*args: str) -> Child:
-    return Child(["run", *args])
+def runner(*args: str, command: tuple[str, ...] = FLEXARM) -> Child:
+    return Child(["run", *args], command)
 
 
 def udp_port(url: str) -> int:

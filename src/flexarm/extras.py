@@ -27,11 +27,11 @@ class MissingExtraError(FlexarmError):
     """An optional dependency a command needs is not installed."""
 
 
-def missing_analysis_modules() -> list[str]:
-    """The modules of :data:`ANALYSIS_MODULES` that cannot be imported (found without
-    importing them)."""
+def missing_analysis_modules(modules=ANALYSIS_MODULES) -> list[str]:
+    """The top-level ``modules`` (default: all of :data:`ANALYSIS_MODULES`) that cannot be
+    imported (found without importing them)."""
     missing = []
-    for name in ANALYSIS_MODULES:
+    for name in modules:
         try:
             found = importlib.util.find_spec(name) is not None
         except (ImportError, ValueError):
@@ -46,10 +46,11 @@ def _text(what: str, missing) -> str:
             f"install it with: {ANALYSIS_INSTALL}")
 
 
-def require_analysis(what: str) -> None:
+def require_analysis(what: str, *, modules=ANALYSIS_MODULES) -> None:
     """Raise :class:`MissingExtraError` naming ``what`` (``"flexarm sweep"``) and the
-    install command unless every module of the analysis extra is there."""
-    missing = missing_analysis_modules()
+    install command unless every one of ``modules`` of the analysis extra (default: all
+    of them; a Parquet file needs only ``("pyarrow",)``) is there."""
+    missing = missing_analysis_modules(modules)
     if missing:
         raise MissingExtraError(_text(what, missing))
 

@@ -23,7 +23,8 @@ only).
 
 CSV: a plain header row of column names, then the rows; floats written in the shortest
 form that reads back exactly (``repr``), NaN as ``nan``. No comment lines and no
-metadata. Parquet: the same columns (float64) and schema metadata under
+metadata. Written with the standard library's :mod:`csv` (an arm's PC writes logs
+without the analysis extra); read with pandas. Parquet: the same columns (float64) and schema metadata under
 :data:`PARQUET_METADATA_KEY`, a JSON object with ``format``, ``version``, ``arm``,
 ``period_s``, ``masses``, ``seed``, ``tip_mass_kg`` (the simulated arm's true tip mass)
 and ``payload_estimate_kg`` (the controller's released estimate, or null).
@@ -50,10 +51,11 @@ import numpy as np
 
 from ..conventions import TIME_SLACK
 from ..errors import FlexarmValueError, describe
+from ..extras import require_analysis
 from ..outputs import temporary_beside
 
 __all__ = ["RunLog", "RunLogError", "OfflineEstimate", "write_run_log", "write_log_table",
-           "read_run_log",
+           "load_log_writer", "read_run_log",
            "run_log_columns", "offline_estimator", "estimator_settings", "estimate_from_log",
            "estimate_figure", "run_log_figure",
            "LOG_SUFFIXES", "PARQUET_METADATA_KEY", "TIME_TOLERANCE", "FORMAT_VERSION"]
@@ -154,6 +156,8 @@ def write_run_log(result, path) -> Path:
     ------
     RunLogError
         If the suffix is neither ``.csv`` nor ``.parquet``.
+    flexarm.extras.MissingExtraError
+        For ``.parquet`` without pyarrow (a CSV log needs only the standard library).
     FlexarmValueError
         If the folder cannot be created; an ``OSError`` while writing propagates (no
         file is left behind).
@@ -163,33 +167,42 @@ def write_run_log(result, path) -> Path:
 
 def write_log_table(columns: Mapping[str, np.ndarray], path, *,
                     metadata: dict | None = None) -> Path:
-    """Write float ``columns`` (name → array, in order) to ``path`` as :func:`write_run_log`
-    writes a log: ``.csv`` (floats as ``repr``, NaN as ``nan``) or ``.parquet`` (float64,
-    ``metadata`` as JSON under :data:`PARQUET_METADATA_KEY`), to a temporary file beside
-    ``path`` renamed into place. (``flexarm run`` writes its log with it.)
+    """Write float ``columns`` (name → 1-D array, all of one length, in order) to ``path``
+    as :func:`write_run_log` writes a log, to a temporary file beside ``path`` renamed into
+    place. (``flexarm run`` and ``flexarm virtual-arm`` write their logs with it.)
+
+    ``.csv``: written with the standard library (:func:`_write_csv`: floats as ``repr``,
+    NaN as ``nan``), so that a computer without the analysis extra writes it — an arm's
+    PC; ``metadata`` is not written. ``.parquet``: float64 columns, ``metadata`` as JSON
+    under :data:`PARQUET_METADATA_KEY`; needs pyarrow (``flexarm[analysis]``).
 
     Raises
     ------
     RunLogError
         If the suffix is neither ``.csv`` nor ``.parquet``.
+    flexarm.extras.MissingExtraError
+        For ``.parquet`` without pyarrow: one line saying what to install (nothing is
+        written).
+    FlexarmValueError
+        If a column is not 1-D or the columns differ in length.
     """
-    import pandas as pd
-
     path = Path(path)
     suffix = _suffix(path)
+    arrays = {name: np.asarray(values, dtype=float) for name, values in columns.items()}
+    lengths = {name: values.shape for name, values in arrays.items()}
+    if len(set(lengths.values())) > 1 or any(len(shape) != 1 for shape in lengths.values()):
+        raise FlexarmValueError(f"{path}: expected 1-D log columns of one length, got the shapes "
+                                + ", ".join(f"{name} {shape}" for name, shape in lengths.items()))
+    if suffix == ".parquet":
+        pa, pq = _parquet_writer(f"writing the run log {path}")
     tmp = temporary_beside(path, "run log")
     try:
         if suffix == ".csv":
-            text = pd.DataFrame(dict(columns)).to_csv(index=False, na_rep="nan",
-                                                      lineterminator="\n")
             with open(tmp, "w", encoding="utf-8", newline="") as handle:
-                handle.write(text)
+                _write_csv(arrays, handle)
         else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
             table = pa.table({name: pa.array(values, type=pa.float64())
-                              for name, values in columns.items()})
+                              for name, values in arrays.items()})
             if metadata is not None:
                 table = table.replace_schema_metadata(
                     {PARQUET_METADATA_KEY: json.dumps(metadata).encode()})
@@ -198,6 +211,45 @@ def write_log_table(columns: Mapping[str, np.ndarray], path, *,
     finally:
         tmp.unlink(missing_ok=True)  # gone already once moved into place
     return path
+
+
+def _write_csv(arrays: Mapping[str, np.ndarray], handle) -> None:
+    """The CSV of a log: a header row of the column names, then one row per sample, each
+    float as ``repr`` (the shortest text that reads back bit for bit: ``-0.0``, ``nan``,
+    ``inf``, ``5e-324``), ``\\n`` line ends — byte for byte what pandas'
+    ``DataFrame.to_csv(index=False, na_rep="nan", lineterminator="\\n")`` wrote before
+    (``tests/test_extras.py`` compares them)."""
+    writer = csv.writer(handle, lineterminator="\n")
+    writer.writerow(list(arrays))
+    writer.writerows(zip(*(map(repr, values.tolist()) for values in arrays.values())))
+
+
+def _parquet_writer(what: str):
+    """``(pyarrow, pyarrow.parquet)``, imported; a one-line
+    :class:`~flexarm.extras.MissingExtraError` naming ``what`` if pyarrow is not installed."""
+    require_analysis(what, modules=("pyarrow",))
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    return pa, pq
+
+
+def load_log_writer(path, field: str = "run log") -> None:
+    """Check, before any work, that a log can be written at ``path`` on this computer, and
+    load its writer now: nothing to load for ``.csv`` (the standard library); pyarrow for
+    ``.parquet``, a one-line :class:`~flexarm.extras.MissingExtraError` naming ``field``
+    (``"--log"``) and what to install if it is not installed. ``flexarm run`` calls it
+    before its loop, so that it never runs an arm for a log it cannot write, and writes
+    the log as soon as the run ends.
+
+    Raises
+    ------
+    RunLogError
+        If the suffix is neither ``.csv`` nor ``.parquet``.
+    """
+    path = Path(path)
+    if _suffix(path) == ".parquet":
+        _parquet_writer(f"{field} {path}")
 
 
 # ---------------------------------------------------------------------------------------

@@ -140,6 +140,12 @@ def _destinations(args) -> tuple[Path | None, Path | None]:
         if log is not None and log.resolve() == json_path.resolve():
             raise FlexarmValueError(f"--json: {args.json!r} is also the --log file; expected two "
                                     "different paths")
+    if log is not None:
+        # its writer loaded now: a Parquet log without pyarrow is refused before any work,
+        # and nothing is imported once the arm runs
+        from ..analysis.run_log import load_log_writer
+
+        load_log_writer(log, "--log")
     return log, json_path
 
 
@@ -364,8 +370,7 @@ def cmd_run(args) -> int:
     warm_up(controller, measured)
     planned = controller.horizon if duration is None else duration
     printer = _EventPrinter()
-    import pandas  # noqa: F401 - the log's writer, loaded now: the run ends without waiting
-    with _Stop() as stop:   # until the log is written: a Ctrl-C then only ends the run
+    with _Stop() as stop:
         scheduling = realtime(enabled=not args.no_realtime, cpu=cpu, prefer="last")
         _say(f"real time: {scheduling.description}")
         _say(f"run {arm.name}, {args.controller} controller, every {controller.period * 1e3:g} ms "
