@@ -199,6 +199,33 @@ def test_urls_are_checked():
         serial_link.SerialArm("/dev/null", 2, baud=9600, period=0.003)
 
 
+@pytest.mark.parametrize("command", [["run", "two-mass", "--arm", "udp://127.0.0.1:9"],
+                                     ["virtual-arm", "two-mass"]])
+def test_outputs_are_checked_before_any_work(tmp_path, capsys, monkeypatch, command):
+    """``--log`` and ``--json`` of both commands are checked as every command's
+    (flexarm.cli.staging.check_outputs), before the arm file is read or an arm is run:
+    one line naming the option, the value and what was expected, exit 2, nothing
+    written."""
+    from flexarm.cli import main
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the outputs were not checked first")
+
+    monkeypatch.setattr("flexarm.model.presets.load_arm", no_work)
+    (tmp_path / "folder").mkdir()
+    cases = [(["--log", "run.txt"], "--log: 'run.txt' has no supported suffix; expected one of "
+                                    ".csv, .parquet"),
+             (["--log", "same.csv", "--json", "same.csv"],
+              "--log: 'same.csv' is also the --json file; expected different paths"),
+             (["--json", "folder"], "--json: cannot write 'folder': it is a folder; expected a "
+                                    "file path in a writable folder")]
+    monkeypatch.chdir(tmp_path)
+    for options, message in cases:
+        assert main([*command, *options]) == 2, options
+        assert capsys.readouterr().err == f"flexarm: error: {message}\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["folder"]
+
+
 def test_fault_specs():
     assert parse_fault("sensor-dropout:channel=tip,start=0.5s,duration=30ms") == \
         SensorDropout("tip", 0.5, 0.03)

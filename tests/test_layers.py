@@ -20,12 +20,13 @@ The layers, lowest first (:data:`LAYERS`)::
     1 model        flexarm.model.*
     2 control      flexarm.control.*, flexarm.adapt.*
     3 sim          flexarm.sim.*
-    4 analysis     flexarm.analysis.*, flexarm.experiments.*, flexarm.hardware.* (the real-time
-                   runner and the virtual arm: they run the simulator's plant and write run logs)
+    4 analysis     flexarm.analysis.*, flexarm.experiments.*, flexarm.hardware.* but its cli
+                   (the real-time runner and the virtual arm: they run the simulator's plant
+                   and write run logs)
     5 report       flexarm.report.*
-    6 cli          flexarm.cli, flexarm.__main__ (``python -m flexarm``), and the package
-                   itself (flexarm/__init__.py, the public facade, which re-exports
-                   from every layer)
+    6 cli          flexarm.cli, flexarm.__main__ (``python -m flexarm``), flexarm.hardware.cli
+                   (``flexarm run`` and ``flexarm virtual-arm``), and the package itself
+                   (flexarm/__init__.py, the public facade, which re-exports from every layer)
 
 A module that is not in the table fails :func:`test_every_module_has_a_layer`: place a
 new module deliberately.
@@ -44,7 +45,9 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "flexarm"
 
-#: Layer of each top-level part of ``flexarm`` ("" is the package itself).
+#: Layer of each top-level part of ``flexarm`` ("" is the package itself); a dotted entry
+#: places a module of a part apart from the rest of it (the longest entry that holds a
+#: module gives its layer).
 LAYERS = {
     "errors": 0, "units": 0, "outputs": 0, "jit": 0, "lazy": 0, "determinism": 0, "version": 0,
     "names": 0, "conventions": 0, "extras": 0,
@@ -53,7 +56,7 @@ LAYERS = {
     "sim": 3,
     "analysis": 4, "experiments": 4, "hardware": 4,
     "report": 5,
-    "cli": 6, "__main__": 6, "": 6,
+    "cli": 6, "__main__": 6, "": 6, "hardware.cli": 6,
 }
 LAYER_NAMES = ["base", "model", "control/adapt", "sim", "analysis/experiments", "report", "cli"]
 
@@ -103,7 +106,11 @@ def layer_of(module: str) -> int | None:
     parts = module.split(".")
     if parts[0] != "flexarm":
         return None
-    return LAYERS.get(parts[1] if len(parts) > 1 else "")
+    for depth in range(len(parts) - 1, 0, -1):
+        layer = LAYERS.get(".".join(parts[1:depth + 1]))
+        if layer is not None:
+            return layer
+    return LAYERS.get("") if len(parts) == 1 else None
 
 
 def imported_modules(name: str, path: Path) -> list[tuple[int, str]]:
@@ -155,6 +162,9 @@ def test_the_layer_checker_sees_relative_lazy_and_package_imports(tmp_path):
     found = dict((module, line) for line, module in imported_modules("flexarm.control.probe", source))
     assert found == {"flexarm.errors": 1, "flexarm.sim.plant": 3, "flexarm.cli": 4, "flexarm": 5}
     assert [layer_of(m) for m in found] == [0, 3, 6, 6]
+    # a dotted entry of LAYERS places one module apart from its part
+    assert [layer_of(m) for m in ("flexarm.hardware.runner", "flexarm.hardware.cli",
+                                  "flexarm.hardware", "flexarm.nothing")] == [4, 6, 4, None]
 
 
 @pytest.mark.parametrize("name", [_layer_case(name) for name in MODULES if layer_of(name) is not None])

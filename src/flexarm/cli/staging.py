@@ -61,8 +61,8 @@ def commit(json_path: Path | None, json_text: str, staged: list[tuple[Path, Path
 def check_outputs(args, *, log: bool = False) -> tuple[Path | None, Path | None, Path | None]:
     """``(json, plot, log)`` destinations of a command, checked before any work: a plot
     has an image suffix, a log ``.csv`` or ``.parquet``; each can be written; no two are
-    the same file."""
-    plot = Path(args.plot) if args.plot else None
+    the same file. (A command without ``--plot``, such as ``flexarm run``: ``None``.)"""
+    plot = Path(args.plot) if getattr(args, "plot", None) else None
     json_path = Path(args.json) if args.json else None
     log_path = Path(args.log) if log and args.log else None
     if plot is not None and plot.suffix.lower() not in PLOT_FORMATS:

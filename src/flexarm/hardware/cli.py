@@ -24,9 +24,10 @@ import sys
 import time
 from pathlib import Path
 
+from ..cli.common import quantity
+from ..cli.staging import check_outputs, write_text
 from ..errors import FlexarmValueError
-from ..outputs import check_destination, write_atomic, write_error
-from ..units import parse_quantity
+from ..names import CONTROLLER_KINDS
 
 __all__ = ["add_run_command", "add_virtual_arm_command", "cmd_run", "cmd_virtual_arm", "open_adapter", "EXIT_SILENT"]
 
@@ -34,7 +35,6 @@ __all__ = ["add_run_command", "add_virtual_arm_command", "cmd_run", "cmd_virtual
 EXIT_SILENT = 3
 #: Longest run or session [s] (the run keeps its log in memory: ~100 bytes a sample).
 MAX_DURATION = 3600.0
-_LOG_SUFFIXES = (".csv", ".parquet")
 #: Events that repeat every sample in an outage: printed at most once per second.
 _REPEATING = ("bad-sample", "missed-sample")
 
@@ -82,7 +82,7 @@ def add_run_command(sub):
                      help="the arm's I/O: udp://HOST:PORT[?bind=ADDR] or "
                           "serial:///dev/ttyX[?baud=N]")
     run.add_argument("--controller", default="adaptive",
-                     help="nominal, adaptive, zv, zvd, ei or robust (default adaptive)")
+                     help=f"{', '.join(CONTROLLER_KINDS)} (default adaptive)")
     run.add_argument("--payload-range", help="physical range of the tip mass, LOW:HIGH with "
                      "units (e.g. 20g:200g): an estimate outside it is rejected")
     run.add_argument("--duration", help="run length (e.g. 2s); default: the controller's horizon")
@@ -103,10 +103,6 @@ def _realtime_options(parser) -> None:
 # ---------------------------------------------------------------------------------------
 # parsing
 # ---------------------------------------------------------------------------------------
-def _quantity(text: str, unit: str, field: str) -> float:
-    return parse_quantity(text, unit, field=field, require_unit=True)
-
-
 def _whole(text, field: str, *, low: int = 0) -> int:
     try:
         value = int(text)
@@ -120,7 +116,7 @@ def _whole(text, field: str, *, low: int = 0) -> int:
 def _duration(text: str | None, field: str = "--duration") -> float | None:
     if text is None:
         return None
-    value = _quantity(text, "s", field)
+    value = quantity(text, "s", field)
     if not 0 < value <= MAX_DURATION:
         raise FlexarmValueError(f"{field}: expected a time > 0 s and at most {MAX_DURATION:g} s, "
                                 f"got {text!r}")
@@ -128,23 +124,13 @@ def _duration(text: str | None, field: str = "--duration") -> float | None:
 
 
 def _destinations(args) -> tuple[Path | None, Path | None]:
-    log = Path(args.log) if args.log else None
-    json_path = Path(args.json) if args.json else None
-    if log is not None:
-        if log.suffix.lower() not in _LOG_SUFFIXES:
-            raise FlexarmValueError(f"--log: {args.log!r} has no supported suffix; expected one of "
-                                    f"{', '.join(_LOG_SUFFIXES)}")
-        check_destination(log, "--log")
-    if json_path is not None:
-        check_destination(json_path, "--json")
-        if log is not None and log.resolve() == json_path.resolve():
-            raise FlexarmValueError(f"--json: {args.json!r} is also the --log file; expected two "
-                                    "different paths")
-    if log is not None:
-        # its writer loaded now: a Parquet log without pyarrow is refused before any work,
-        # and nothing is imported once the arm runs
-        from ..analysis.run_log import load_log_writer
+    """``(log, json)``, checked before any work (:func:`flexarm.cli.staging.check_outputs`),
+    and the log's writer loaded: a Parquet log without pyarrow is refused in one line, and
+    nothing is imported once the arm runs."""
+    from ..analysis.run_log import load_log_writer
 
+    json_path, _, log = check_outputs(args, log=True)
+    if log is not None:
         load_log_writer(log, "--log")
     return log, json_path
 
@@ -156,8 +142,8 @@ def _payload_range(text: str | None):
     if not colon:
         raise FlexarmValueError(f"--payload-range: expected LOW:HIGH with units (e.g. 20g:200g), "
                                 f"got {text!r}")
-    low = _quantity(low.strip(), "kg", "--payload-range")
-    high = _quantity(high.strip(), "kg", "--payload-range")
+    low = quantity(low.strip(), "kg", "--payload-range")
+    high = quantity(high.strip(), "kg", "--payload-range")
     if not 0 < low < high:
         raise FlexarmValueError(f"--payload-range: expected 0 < LOW < HIGH, got {text!r}")
     return (low, high)
@@ -186,11 +172,8 @@ def _finite(value):
     return value if isinstance(value, float) and math.isfinite(value) else None
 
 
-def _write_json(path: Path, record: dict, field: str = "--json") -> None:
-    try:
-        write_atomic(path, json.dumps(record, indent=2, allow_nan=False) + "\n")
-    except OSError as exc:
-        raise write_error(field, path, exc) from None
+def _write_json(path: Path, record: dict) -> None:
+    write_text(path, json.dumps(record, indent=2, allow_nan=False) + "\n", "--json")
 
 
 class _Stop:
@@ -238,17 +221,17 @@ def cmd_virtual_arm(args) -> int:
 
     log, json_path = _destinations(args)
     nominal = load_arm(args.arm)
-    payload = nominal.tip_mass if args.payload is None else _quantity(args.payload, "kg", "--payload")
+    payload = nominal.tip_mass if args.payload is None else quantity(args.payload, "kg", "--payload")
     if payload <= 0:
         raise FlexarmValueError(f"--payload: expected a mass > 0, got {args.payload!r}")
     sensors = Sensors()
     if args.noise is not None:
-        noise = _quantity(args.noise, "rad", "--noise")
+        noise = quantity(args.noise, "rad", "--noise")
         if noise < 0:
             raise FlexarmValueError(f"--noise: expected an angle >= 0, got {args.noise!r}")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
     seed = _whole(args.seed, "--seed")
-    period = _quantity(args.period, "s", "--period")
+    period = quantity(args.period, "s", "--period")
     if not 1e-4 <= period <= 1.0:
         raise FlexarmValueError(f"--period: expected 0.1 ms to 1 s, got {args.period!r}")
     duration = _duration(args.duration)
@@ -348,7 +331,7 @@ class _EventPrinter:
 
 def cmd_run(args) -> int:
     """``flexarm run``: see the module docstring and docs/hardware.md."""
-    from ..control.design import CONTROLLER_KINDS, build_controller
+    from ..control.design import build_controller
     from ..control.guard import SafetySettings
     from ..model.presets import load_arm
     from .runner import run, warm_up
