@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 from .errors import DesignError, describe
 
-__all__ = ["SHAPER_KINDS", "PAPER_CONTROLLER_KINDS", "CONTROLLER_KINDS", "SCENARIO_CONTROLLERS",
+__all__ = ["SHAPER_KINDS", "PAPER_CONTROLLER_KINDS", "CONTROLLER_KINDS", "EXCITATION_KIND",
+           "SCENARIO_CONTROLLERS",
            "FEEDBACK_KINDS", "RETUNE_METHODS", "ADAPTATIONS", "REGRESSIONS", "EstimatorMethod",
            "ESTIMATORS", "ESTIMATOR_METHODS", "estimator_method", "estimator_label"]
 
@@ -35,6 +36,10 @@ PAPER_CONTROLLER_KINDS = ("nominal", "adaptive")
 #: shapers, and ``"robust"`` (the fixed design of the best worst case over 1/3-3x the
 #: payload, docs/comparison.md).
 CONTROLLER_KINDS = (*PAPER_CONTROLLER_KINDS, *SHAPER_KINDS, "robust")
+#: The identification experiment (:mod:`flexarm.control.excitation`, docs/identification.md):
+#: built by :func:`~flexarm.control.design.build_controller`, run by ``flexarm simulate
+#: --controller``; not a scenario's controller (it tracks a motor reference, no tip one).
+EXCITATION_KIND = "excite"
 #: A scenario's controller (batch, sweep, compare): those above, and ``"oracle"`` (the
 #: nominal controller designed for the scenario's true tip mass).
 SCENARIO_CONTROLLERS = (*CONTROLLER_KINDS, "oracle")

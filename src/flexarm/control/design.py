@@ -40,8 +40,8 @@ from ..errors import DesignError, ModelError, describe, positive_number
 from ..model.arm import Arm, Maneuver
 from ..model.geometry import radius_from_identified
 from ..model.reduction import ReducedModel, design_mode_count, modal_plant, reduce_arm
-from ..names import (CONTROLLER_KINDS, FEEDBACK_KINDS, PAPER_CONTROLLER_KINDS, RETUNE_METHODS,
-                     SHAPER_KINDS, estimator_method)
+from ..names import (CONTROLLER_KINDS, EXCITATION_KIND, FEEDBACK_KINDS, PAPER_CONTROLLER_KINDS,
+                     RETUNE_METHODS, SHAPER_KINDS, estimator_method)
 from .motor_loop_design import loop_bandwidth
 from .discrete import DiscreteFilter
 from .estimator_settings import EstimatorSettings
@@ -109,7 +109,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         :class:`~flexarm.control.shaped.ShapedMotorController`) and ``"robust"`` (the
         nominal design for the tip mass of the best worst case over 1/3-3x the nominal,
         :func:`~flexarm.control.robust.robust_design_mass`).
-        (:data:`flexarm.names.CONTROLLER_KINDS`.)
+        (:data:`flexarm.names.CONTROLLER_KINDS`.) Also ``"excite"``
+        (:data:`flexarm.names.EXCITATION_KIND`): the identification experiment on the
+        motor alone (``arm`` may be a :class:`~flexarm.model.arm.Motor`; only
+        ``motor_loop`` applies, the excitation's own options are those of
+        :func:`flexarm.control.excitation.build_excitation`; docs/identification.md).
     maneuver
         The tip motion; defaults to ``arm.maneuver``.
     start
@@ -209,9 +213,9 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
 
     Returns
     -------
-    MinimumPhaseController, GeneralController or ShapedMotorController
+    MinimumPhaseController, GeneralController, ShapedMotorController or ExcitationController
         Section 4.1 for minimum-phase arms, section 4.2 otherwise; a shaper kind gives the
-        shaped motor loop.
+        shaped motor loop; ``"excite"`` the excitation.
 
     Raises
     ------
@@ -222,8 +226,12 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         change.
     """
     arguments = dict(locals())
+    if controller == EXCITATION_KIND:   # an arm or a motor: the excitation's defaults
+        from .excitation import build_excitation
+        return build_excitation(arm, motor_loop=motor_loop)
     if controller not in CONTROLLER_KINDS:
-        raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)}, got {describe(controller)}")
+        raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)} or "
+                          f"{EXCITATION_KIND}, got {describe(controller)}")
     if controller == "robust":
         return _robust(arguments)
     request = design_request(arguments)
