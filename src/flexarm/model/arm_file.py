@@ -82,7 +82,8 @@ from ..units import parse_quantity
 from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
 from .geometry import RADIUS_RTOL
 
-__all__ = ["read_arm_file", "parse_arm", "MAX_FILE_BYTES", "MAX_MASSES", "MAX_DEPTH"]
+__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "MAX_FILE_BYTES", "MAX_MASSES",
+           "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000  # an arm description is a few hundred bytes
 MAX_MASSES = 500
@@ -470,3 +471,88 @@ def read_arm_file(path: str | os.PathLike) -> Arm:
     except RecursionError:  # not reached after _prescan; kept as a last line of defence
         raise ModelError(f"{where}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     return parse_arm(data, where=where)
+
+
+# -- writing ------------------------------------------------------------------------------
+def _quantity_text(value: float, unit: str) -> str:
+    """``"<repr> <unit>"``: the shortest text that reads back bit for bit (the units are
+    the SI ones the reader converts to, factor 1)."""
+    return f'"{float(value)!r} {unit}"'
+
+
+def _line(key: str, value: str, comment: str | None) -> str:
+    return f"{key} = {value}" + (f"  # {comment}" if comment else "")
+
+
+def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
+    """The arm file (TOML) of ``arm``, the beam in the identified form of (28)–(29), that
+    :func:`read_arm_file` reads back to the same arm (every number written as the
+    shortest text that reads back bit for bit, in SI units).
+
+    Parameters
+    ----------
+    arm
+        The arm. Its ``[controller]`` options are written, except sensor positions
+        (meaningful for the geometry and distributed forms only).
+    header
+        Comment lines put first (each line gets ``# ``).
+    comments
+        ``{"motor.inertia": "...", "beam.masses": "...", ...}``: a comment after the
+        key's line (for a matrix, a comment line above it).
+
+    Returns
+    -------
+    str
+    """
+    comments = {} if comments is None else dict(comments)
+    lines = [f"# {line}".rstrip() for line in header.splitlines()] if header else []
+    lines.append(f"name = {_toml_string(arm.name)}")
+    motor = arm.motor
+    lines += ["", "[motor]"]
+    for key, unit in _MOTOR_UNITS.items():
+        value = getattr(motor, key)
+        if value is None:
+            continue
+        lines.append(_line(key, _quantity_text(value, unit), comments.get(f"motor.{key}")))
+    beam = arm.beam
+    lines += ["", "[beam]                                    # identified matrices, (28)-(29)"]
+
+    def vector(values, unit):
+        return "[" + ", ".join(_quantity_text(v, unit) for v in values) + "]"
+
+    lines.append(_line("masses", vector(beam.masses, "kg"), comments.get("beam.masses")))
+    if comments.get("beam.stiffness"):
+        lines.append(f"# stiffness: {comments['beam.stiffness']}")
+    rows = [vector(row, "N/m") for row in beam.stiffness]
+    lines.append("stiffness = [" + (",\n             ".join(rows)) + "]")
+    lines.append(_line("input", vector(beam.input, "N/m"), comments.get("beam.input")))
+    lines.append(_line("coupling", vector(beam.coupling, "N*m/rad"), comments.get("beam.coupling")))
+    lines.append(_line("coupling_motor", _quantity_text(beam.coupling_motor, "N*m/rad"),
+                       comments.get("beam.coupling_motor")))
+    lines.append(_line("damping", repr(float(beam.damping)), comments.get("beam.damping")))
+    if arm.maneuver is not None:
+        lines += ["", "[maneuver]",
+                  _line("distance", _quantity_text(arm.maneuver.distance, "rad"),
+                        comments.get("maneuver.distance")),
+                  _line("duration", _quantity_text(arm.maneuver.duration, "s"),
+                        comments.get("maneuver.duration"))]
+    options = {k: v for k, v in arm.controller_options.items() if k != "sensor_positions"}
+    if options:
+        lines += ["", "[controller]"]
+        for key, value in options.items():
+            if isinstance(value, str):
+                text = _toml_string(value)
+            elif key == "transition":
+                text = _quantity_text(value, "s")
+            elif isinstance(value, (list, tuple)):
+                text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
+            else:
+                text = repr(value)
+            lines.append(f"{key} = {text}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{escaped}"'
