@@ -22,10 +22,11 @@ The layers, lowest first (:data:`LAYERS`)::
     3 sim          flexarm.sim.*
     4 analysis     flexarm.analysis.*, flexarm.experiments.*, flexarm.hardware.* but its cli
                    (the real-time runner and the virtual arm: they run the simulator's plant
-                   and write run logs)
+                   and write run logs), flexarm.identify.* (the fit of an arm to run logs)
     5 report       flexarm.report.*
     6 cli          flexarm.cli, flexarm.__main__ (``python -m flexarm``), flexarm.hardware.cli
-                   (``flexarm run`` and ``flexarm virtual-arm``), and the package itself
+                   (``flexarm run`` and ``flexarm virtual-arm``), flexarm.identify.cli
+                   (``flexarm identify`` and ``flexarm validate``), and the package itself
                    (flexarm/__init__.py, the public facade, which re-exports from every layer)
 
 A module that is not in the table fails :func:`test_every_module_has_a_layer`: place a
@@ -54,9 +55,9 @@ LAYERS = {
     "model": 1,
     "control": 2, "adapt": 2,
     "sim": 3,
-    "analysis": 4, "experiments": 4, "hardware": 4,
+    "analysis": 4, "experiments": 4, "hardware": 4, "identify": 4,
     "report": 5,
-    "cli": 6, "__main__": 6, "": 6, "hardware.cli": 6,
+    "cli": 6, "__main__": 6, "": 6, "hardware.cli": 6, "identify.cli": 6,
 }
 LAYER_NAMES = ["base", "model", "control/adapt", "sim", "analysis/experiments", "report", "cli"]
 
