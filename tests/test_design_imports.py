@@ -84,7 +84,8 @@ def _choices(parser) -> set[str]:
 def test_own_commands_are_the_commands_cli_defines():
     # a command added to flexarm/cli/ without _OWN_COMMANDS would still parse (the full
     # parser), but a new command there must be listed to keep the light parser complete
-    others = {"sweep", "compare", "run", "virtual-arm"}   # registered by other packages
+    others = {"sweep", "compare", "run", "virtual-arm", "identify",
+              "validate"}   # registered by other packages
     assert _choices(_parser("design")) == _OWN_COMMANDS
     assert _choices(_parser(None)) == _OWN_COMMANDS | others
     for word in ("sweep", "compare", "run", "--help", "--version", "desing"):

@@ -130,6 +130,9 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         from ..hardware.cli import add_run_command, add_virtual_arm_command
         add_virtual_arm_command(sub)
         add_run_command(sub)
+        from ..identify.cli import add_identify_command, add_validate_command
+        add_identify_command(sub)
+        add_validate_command(sub)
     return parser
 
 

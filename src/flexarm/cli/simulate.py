@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..conventions import FINAL_WINDOW
 from ..errors import FlexarmValueError
-from ..names import ADAPTATIONS, PAPER_CONTROLLER_KINDS
+from ..names import ADAPTATIONS, EXCITATION_KIND, PAPER_CONTROLLER_KINDS
 from ..outputs import check_destination
 from .common import grams, human, json_ready, quantity, seed_number, warn
 from .staging import LOG_FORMATS, check_outputs, commit, save_figure, stage
@@ -95,7 +95,12 @@ def cmd_simulate(args) -> int:
                                f"arm and controller (the motion and {FINAL_WINDOW:g} s after it), got {args.duration!r}")
     result = simulate(nominal.with_tip_mass(payload), controller, seed=args.seed,
                       sensors=sensors, duration=duration)
-    record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
+    if args.controller == EXCITATION_KIND:   # no tip reference: its own record and figure
+        from ..identify.report import excitation_record
+        from ..identify.figures import excitation_figure
+        record = excitation_record(result)
+    else:
+        record = run_record(result, experiment="simulate", figure=None, controller=args.controller)
     for caution in cautions:
         warn(caution)
     width = max(22, *(len(key) + 1 for key in record))
@@ -113,7 +118,8 @@ def cmd_simulate(args) -> int:
     staged: list[tuple[Path, Path, str]] = []
     try:
         if plot is not None:
-            fig = tip_response_figure([(args.controller, result)])  # says "tip mass"
+            fig = (excitation_figure(result) if args.controller == EXCITATION_KIND
+                   else tip_response_figure([(args.controller, result)]))  # says "tip mass"
             staged.append((stage(plot, "--plot", lambda tmp: save_figure(fig, tmp)), plot, "--plot"))
         if log_path is not None:
             from ..analysis.run_log import write_run_log
@@ -144,8 +150,9 @@ def add_simulate_command(sub):
     sim.add_argument("arm", help="preset name (single-mass, two-mass) or arm file (.toml)")
     sim.add_argument("--payload", help="tip mass, payload included, with its unit (e.g. 142g, "
                      "0.2lb; a bare number is refused); default: the arm's nominal tip mass")
-    sim.add_argument("--controller", choices=PAPER_CONTROLLER_KINDS, default="adaptive",
-                     help="controller (default: adaptive)")
+    sim.add_argument("--controller", choices=(*PAPER_CONTROLLER_KINDS, EXCITATION_KIND),
+                     default="adaptive", help="controller (default: adaptive); excite: the "
+                     "identification experiment (docs/identification.md)")
     sim.add_argument("--seed", type=seed_number, default=0, help="sensor-noise seed (default 0)")
     sim.add_argument("--adaptation", choices=ADAPTATIONS, default="four-phase",
                      help="general scheme, adaptive: the paper's four phases (identify, "
