@@ -328,3 +328,25 @@ def test_current_beyond_the_limit_is_clamped_at_the_arm(tmp_path):
     assert session["clamped"] == session["commands_applied"] >= sent - 2
     applied = _arm_log(tmp_path / "arm.csv")["applied_current_A"].to_numpy()
     assert set(np.unique(np.abs(applied[applied != 0.0]))) == {3.0}
+
+
+def test_the_excitation_runs_through_the_virtual_arm(tmp_path):
+    """``flexarm run --controller excite`` (issue 25: the experiment runs on a real arm like
+    any controller): the log's commands are the excitation controller's, stepped offline
+    over the log, bit for bit; the motor moves and the command stays under the 90 % margin
+    of the 3 A limit."""
+    arm_child, url = virtual_arm("two-mass", "--noise", "1mrad", "--seed", "0", "--sessions", "1")
+    try:
+        run = runner("two-mass", "--arm", url, "--controller", "excite", "--duration", "3s",
+                     "--log", str(tmp_path / "id.csv"))
+        status, err = run.finish()
+        assert status == 0, (run.lines, err)
+        assert arm_child.finish(timeout=30)[0] == 0
+    finally:
+        arm_child.stop()
+    log = read_run_log(tmp_path / "id.csv", 2, period=0.003, missing=True)
+    assert len(log) == 1001
+    replayed = replay(flexarm.build_controller(flexarm.load_arm("two-mass"), "excite"), log)
+    np.testing.assert_array_equal(replayed, log.current_command)
+    assert np.nanmax(np.abs(log.current_command)) < 0.9 * 3.0
+    assert np.nanmax(np.abs(log.motor_angle - log.motor_angle[0])) > 0.02   # rad: it moved

@@ -27,7 +27,11 @@ from pathlib import Path
 from ..cli.common import quantity
 from ..cli.staging import check_outputs, write_text
 from ..errors import FlexarmValueError
-from ..names import CONTROLLER_KINDS
+from ..names import CONTROLLER_KINDS, EXCITATION_KIND
+
+#: What ``flexarm run --controller`` accepts: the controllers, and the identification
+#: experiment (docs/identification.md: its log goes to ``flexarm identify``).
+RUN_CONTROLLERS = (*CONTROLLER_KINDS, EXCITATION_KIND)
 
 __all__ = ["add_run_command", "add_virtual_arm_command", "cmd_run", "cmd_virtual_arm", "open_adapter", "EXIT_SILENT"]
 
@@ -82,7 +86,8 @@ def add_run_command(sub):
                      help="the arm's I/O: udp://HOST:PORT[?bind=ADDR] or "
                           "serial:///dev/ttyX[?baud=N]")
     run.add_argument("--controller", default="adaptive",
-                     help=f"{', '.join(CONTROLLER_KINDS)} (default adaptive)")
+                     help=f"{', '.join(RUN_CONTROLLERS)} (default adaptive; excite: the "
+                          "identification experiment, docs/identification.md)")
     run.add_argument("--payload-range", help="physical range of the tip mass, LOW:HIGH with "
                      "units (e.g. 20g:200g): an estimate outside it is rejected")
     run.add_argument("--duration", help="run length (e.g. 2s); default: the controller's horizon")
@@ -338,8 +343,8 @@ def cmd_run(args) -> int:
     from .timing import normal, realtime
 
     log, json_path = _destinations(args)
-    if args.controller not in CONTROLLER_KINDS:
-        raise FlexarmValueError(f"--controller: expected one of {', '.join(CONTROLLER_KINDS)}, "
+    if args.controller not in RUN_CONTROLLERS:
+        raise FlexarmValueError(f"--controller: expected one of {', '.join(RUN_CONTROLLERS)}, "
                                 f"got {args.controller!r}")
     duration = _duration(args.duration)
     mass_range = _payload_range(args.payload_range)
