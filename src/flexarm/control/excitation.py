@@ -58,8 +58,8 @@ __all__ = ["ExcitationSignal", "ExcitationController", "design_excitation",
 
 EXCITATION_KINDS = ("multisine", "chirp")
 #: Default band [rad/s]: the first two clamped modes of the paper's arms (6.0-6.6 and
-#: 40 rad/s), of the three-mass example (10.6, 52.1 rad/s) and of the distributed example
-#: beam (5.9, 59.5 rad/s) lie inside it, with an octave to spare below and above.
+#: 40 rad/s), of the three-mass example (3.0, 18.8 rad/s) and of the distributed example
+#: beam (5.9, 59.5 rad/s) lie inside it.
 DEFAULT_BAND = (2.0, 100.0)
 #: Default excitation length [s] (ramps included).
 DEFAULT_DURATION = 20.0

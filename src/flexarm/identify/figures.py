@@ -4,6 +4,8 @@ angles, the frequency responses) and the validation. Each returns a
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import scipy.signal
 
@@ -123,7 +125,7 @@ def identification_figure(result: Identification, experiments: list[Experiment])
         ax.set_ylabel("angle − mean [mrad]")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(True, alpha=0.3)
-    ax.set_xlabel(f"time [s] ({WINDOW:g} s in the middle of {experiment.path})")
+    ax.set_xlabel(f"time [s] ({WINDOW:g} s in the middle of {Path(experiment.path).name})")
     omega, h = empirical_response(experiment)
     keep = (omega > 0) & (omega <= 1.5 * result.modal.omega.max() * 1.5)
     model = frequency_response(result.arm, omega[keep])
@@ -150,7 +152,8 @@ def identification_figure(result: Identification, experiments: list[Experiment])
     phase.set_xlabel("frequency ω [rad/s]")
     for ax in (magnitude, phase):
         ax.grid(True, which="both", alpha=0.3)
-    fig.suptitle(f"{result.arm.name}: identified from {len(experiments)} log(s)", fontsize=11)
+    fig.suptitle(f"{result.arm.name}: identified from " + ", ".join(
+        Path(e.path).name for e in experiments), fontsize=11)
     fig.tight_layout()
     return fig
 
@@ -183,6 +186,6 @@ def validation_figure(result: Validation):
             ax.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     axes[-1, 1].set_xlabel("time [s]")
-    fig.suptitle(f"{result.arm.name} on {log.path}", fontsize=11)
+    fig.suptitle(f"{result.arm.name} on {Path(log.path).name}", fontsize=11)
     fig.tight_layout()
     return fig

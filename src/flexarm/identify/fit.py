@@ -17,9 +17,9 @@ parameter free.
 
 The hub is fitted **with its stick–slip**: no sample is excluded, the simulated motor
 sticks where the model's friction holds it. The output error is continuous in the
-parameters but not smooth: where the hub only just sticks, the stick's length grows like
-the square root of a change in ``CF`` (the cost has a kink there). Forward differences of
-small steps then mislead the trust region; the final solve takes central differences of
+parameters but not smooth everywhere: where the hub only just sticks, a stick starts an
+integration step earlier or later as a parameter changes. Forward differences of small
+steps can then mislead the trust region; the final solve takes central differences of
 :data:`DIFF_STEP` of each parameter's size and is restarted with steps
 :data:`RESTART_FACTORS` times larger and smaller while that lowers the cost.
 
@@ -34,8 +34,8 @@ usual ``s²(JᵀJ)⁻¹``, the Cramér–Rao bound to first order; residuals cor
 model lacks leaves coloured residuals) widen it. Derived quantities (masses, frequencies,
 the paper's matrices) get theirs by the delta method. It is the spread of the estimate
 over repeated experiments *if the model's structure is right* and the cost smooth in the
-parameter — not so for ``CF``, whose stated deviation is too small (the kinks above) —
-and it does not include the bias of a model that lacks modes (docs/identification.md).
+parameter; over seeds it is 1–2 times too small on the paper's arms (docs/identification.md
+measures it), and it does not include the bias of a model that lacks modes.
 """
 
 from __future__ import annotations
