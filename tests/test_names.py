@@ -24,7 +24,8 @@ def test_the_command_line_offers_the_registry_s_choices():
     from flexarm.cli import _parser
 
     parser = _parser(None)
-    assert tuple(_choices(parser, "simulate", "--controller")) == names.PAPER_CONTROLLER_KINDS
+    assert tuple(_choices(parser, "simulate", "--controller")) == (*names.PAPER_CONTROLLER_KINDS,
+                                                                   names.EXCITATION_KIND)
     assert tuple(_choices(parser, "faults", "--controller")) == names.PAPER_CONTROLLER_KINDS
     assert tuple(_choices(parser, "simulate", "--adaptation")) == names.ADAPTATIONS
     assert tuple(_choices(parser, "estimate", "--estimator")) == names.ESTIMATOR_METHODS
