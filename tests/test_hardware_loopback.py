@@ -150,14 +150,16 @@ def test_lost_and_reordered_datagrams_are_counted_and_held(tmp_path):
     """A proxy drops samples 100, 200, 300 and delivers 150 and 250 after the next one:
     each is stepped as missed (NaN in the log, held by the controller's guard as a bad
     sample), a reordered one that arrives late is dropped as out of sequence, and the run
-    goes on (held like a bad sample, replayable)."""
+    goes on (held like a bad sample, replayable). The arm counts as silent only after
+    100 ms (``--silent-after``): a lost sample leaves a gap of two periods, which the
+    default 2.5 periods would turn into a stop whenever loopback is 1.5 ms late under load."""
     drop, swap = {100, 200, 300}, {150, 250}
     arm_child, url = virtual_arm("two-mass", "--sessions", "1", "--log", str(tmp_path / "arm.csv"))
     proxy = LossyProxy(udp_port(url), drop=drop, swap=swap)
     try:
         run = runner("two-mass", "--arm", f"udp://127.0.0.1:{proxy.port}", "--controller",
                      "nominal", "--duration", "1.5s", "--log", str(tmp_path / "run.csv"),
-                     "--json", str(tmp_path / "run.json"))
+                     "--json", str(tmp_path / "run.json"), "--silent-after", "100ms")
         status, err = run.finish()
         assert arm_child.finish(timeout=30)[0] == 0   # its session ended: its log written
     finally:

@@ -226,6 +226,24 @@ def test_outputs_are_checked_before_any_work(tmp_path, capsys, monkeypatch, comm
     assert sorted(path.name for path in tmp_path.iterdir()) == ["folder"]
 
 
+def test_silent_after_sets_the_runners_limit(capsys):
+    """``--silent-after`` is the time without a sample that stops the run: 20 ms at 3 ms is
+    20/3 - 0.5 periods of silence; less than 1.5 periods (one lost sample would stop the
+    run) and no time at all are refused in one line naming the option."""
+    from flexarm.cli import main
+    from flexarm.hardware.cli import _runner_settings
+    from flexarm.hardware.runner import RunnerSettings
+
+    assert _runner_settings(None, 0.003) == RunnerSettings()
+    settings = _runner_settings(0.020, 0.003)
+    np.testing.assert_allclose((settings.silence_periods + settings.late_fraction) * 0.003, 0.020,
+                               rtol=1e-12)
+    with pytest.raises(FlexarmValueError, match=r"--silent-after: expected at least 4.5 ms"):
+        _runner_settings(0.004, 0.003)
+    assert main(["run", "two-mass", "--arm", "udp://127.0.0.1:9", "--silent-after", "3"]) == 2
+    assert "--silent-after" in capsys.readouterr().err
+
+
 def test_fault_specs():
     assert parse_fault("sensor-dropout:channel=tip,start=0.5s,duration=30ms") == \
         SensorDropout("tip", 0.5, 0.03)

@@ -16,6 +16,7 @@ every sample stepped. docs/hardware.md describes both commands, the datagrams an
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import json
 import math
@@ -86,6 +87,8 @@ def add_run_command(sub):
     run.add_argument("--payload-range", help="physical range of the tip mass, LOW:HIGH with "
                      "units (e.g. 20g:200g): an estimate outside it is rejected")
     run.add_argument("--duration", help="run length (e.g. 2s); default: the controller's horizon")
+    run.add_argument("--silent-after", help="stop the run (exit 3) when no sample has come for "
+                     "this long (e.g. 20ms); default 2.5 periods, and at least 1.5 periods")
     run.add_argument("--log", help="write the run log to this .csv or .parquet file")
     run.add_argument("--json", help="write the run record (timing included) to this JSON file")
     _realtime_options(run)
@@ -147,6 +150,21 @@ def _payload_range(text: str | None):
     if not 0 < low < high:
         raise FlexarmValueError(f"--payload-range: expected 0 < LOW < HIGH, got {text!r}")
     return (low, high)
+
+
+def _runner_settings(silent_after: float | None, period: float):
+    """The runner's settings for ``--silent-after`` (the default ones without it)."""
+    from .runner import RunnerSettings
+
+    settings = RunnerSettings()
+    if silent_after is None:
+        return settings
+    periods = silent_after / period - settings.late_fraction
+    if periods < 1.0:
+        raise FlexarmValueError(f"--silent-after: expected at least "
+                                f"{(1.0 + settings.late_fraction) * period * 1e3:g} ms "
+                                f"(1.5 periods of {period * 1e3:g} ms), got {silent_after * 1e3:g} ms")
+    return dataclasses.replace(settings, silence_periods=periods)
 
 
 def _cpu(text):
@@ -344,6 +362,7 @@ def cmd_run(args) -> int:
     duration = _duration(args.duration)
     mass_range = _payload_range(args.payload_range)
     cpu = _cpu(args.cpu)
+    silent_after = _duration(args.silent_after, "--silent-after")
     arm = load_arm(args.arm)
     options = {} if mass_range is None else {"safety": SafetySettings(mass_range=mass_range)}
     controller = build_controller(arm, args.controller, **options)
@@ -352,6 +371,7 @@ def cmd_run(args) -> int:
         else controller.reduction.indices.size
     warm_up(controller, measured)
     planned = controller.horizon if duration is None else duration
+    settings = _runner_settings(silent_after, controller.period)
     printer = _EventPrinter()
     with _Stop() as stop:
         scheduling = realtime(enabled=not args.no_realtime, cpu=cpu, prefer="last")
@@ -360,6 +380,7 @@ def cmd_run(args) -> int:
              f"for {planned:g} s, on {adapter.url}")
         try:
             result = run(controller, adapter, duration=duration, stop=stop, on_event=printer,
+                         settings=settings,
                          on_open=lambda a: _say(f"connected to {a.url} from {a.local_url}"))
         finally:
             normal(scheduling)
