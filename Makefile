@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= results
 
-.PHONY: reproduce test test-fast install clean
+.PHONY: reproduce test test-slow test-all install clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -20,12 +20,20 @@ install: $(VENV)/.installed
 reproduce: install
 	$(BIN)/flexarm reproduce all --out $(OUT)
 
-# one BLAS thread: the matrices are tiny, and threads only contend on a small machine
-test: install
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest
+# one BLAS thread: the matrices are tiny, and threads only contend on a small machine;
+# one pytest worker per core (pytest-xdist; every test is seeded, so the results do not
+# depend on the workers). `make test` leaves out the end-to-end runs marked slow, which
+# `make test-slow` runs (CI runs both: .ci/run); `make test-all` runs everything at once.
+PYTEST := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n auto
 
-test-fast: install
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -m "not slow"
+test: install
+	$(PYTEST) -m "not slow"
+
+test-slow: install
+	$(PYTEST) -m slow
+
+test-all: install
+	$(PYTEST)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache build src/*.egg-info
