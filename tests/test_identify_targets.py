@@ -199,3 +199,20 @@ def test_the_adaptive_controller_from_the_identified_file(beam, tmp_path, payloa
     assert run_record(run, experiment="x", figure=None, controller="adaptive")["stable"]
     estimate = run.payload_estimate - controller.reduction.tip_offset
     assert estimate == pytest.approx(model.tip_mass + payload - 0.054, rel=0.10)
+
+
+@pytest.mark.xfail(strict=True, reason="known problem (docs/identification.md, section 5): "
+                   "with 1 mrad sensors the adaptive design from the identified two-mass model "
+                   "is not stable on the 40-lump plant at 54 g, while the beam's own reduced "
+                   "design is; cause not found")
+def test_the_adaptive_controller_from_the_identified_file_with_1_mrad_sensors(beam, tmp_path):
+    arm, result, _, experiment = beam
+    from flexarm.identify.report import arm_file_text
+
+    path = tmp_path / "identified.toml"
+    path.write_text(arm_file_text(result, [experiment]))
+    model = flexarm.load_arm(path)
+    controller = measured_on(flexarm.build_controller(model, "adaptive"), arm, [0.25, 0.5])
+    run = flexarm.simulate(arm, controller, seed=0, sensors=flexarm.Sensors(mass_noise=1e-3),
+                           duration=controller.horizon + 4.0)
+    assert run_record(run, experiment="x", figure=None, controller="adaptive")["stable"]
