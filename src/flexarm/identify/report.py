@@ -178,15 +178,16 @@ def validation_report(result: Validation) -> dict:
 def validation_lines(result: Validation) -> list[str]:
     """The table ``flexarm validate`` prints."""
     log = result.log
+    labels = [c.name + (" (tip)" if c is result.channels[-1] else "") for c in result.channels]
+    width = max(len("channel"), *(len(label) for label in labels))
     lines = [f"arm    {result.arm.name}",
              f"log    {log.path} ({len(log)} samples every {log.period:g} s), simulated from rest "
              "on its current",
-             f"{'channel':8s} {'fit [%]':>8s} {'NRMSE':>8s} {'RMS [mrad]':>10s} "
+             f"{'channel':{width}s} {'fit [%]':>8s} {'NRMSE':>8s} {'RMS [mrad]':>10s} "
              f"{'white':>6s} {'worst band [rad/s]':>20s} {'error/signal':>12s}"]
-    for c in result.channels:
+    for c, label in zip(result.channels, labels):
         band = f"{c.worst_band[0]:.3g}-{c.worst_band[1]:.3g}"
-        label = c.name + (" (tip)" if c is result.channels[-1] else "")
-        lines.append(f"{label:8s} {c.fit_percent:8.2f} {c.nrmse:8.4f} {c.rms_error * 1e3:10.3g} "
+        lines.append(f"{label:{width}s} {c.fit_percent:8.2f} {c.nrmse:8.4f} {c.rms_error * 1e3:10.3g} "
                      f"{('yes' if c.white else 'no'):>6s} {band:>20s} "
                      f"{c.worst_band_ratio:12.3g}")
     lines.append("(white: Ljung-Box p >= 0.01 over 25 lags; each channel's offset removed)")
