@@ -396,3 +396,47 @@ def test_validate_command(capsys, tmp_path, two_mass_log):
     assert main(["validate", "single-mass", str(two_mass_log)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "expected 1 for an arm of 1 mass" in err
+
+
+# -- the excitation's band on the command line -------------------------------------------
+def test_band_option_reads_hertz_as_cycles():
+    from flexarm.cli.common import band_option
+
+    # pint takes the radian as dimensionless: 1 Hz would become 1 rad/s without the 2π
+    assert band_option("0.5Hz,10 Hz") == pytest.approx((np.pi, 20 * np.pi), rel=1e-12)
+    assert band_option("2 rad/s,100 rad/s") == (2.0, 100.0)
+    assert band_option(None) == BAND
+
+
+def _shares(motor):
+    """Shares of the motor angle's power in 5-30 rad/s and above 45 rad/s (numpy FFT)."""
+    omega = 2 * np.pi * np.fft.rfftfreq(motor.size, 0.003)
+    power = np.abs(np.fft.rfft(motor - motor.mean())) ** 2
+    return (power[(omega >= 5.0) & (omega <= 30.0)].sum() / power.sum(),
+            power[omega > 45.0].sum() / power.sum())
+
+
+def test_simulate_excites_the_band_asked(capsys, tmp_path, two_mass_run):
+    log = tmp_path / "band.csv"
+    assert main(["simulate", "two-mass", "--controller", "excite", "--band", "5 rad/s,30 rad/s",
+                 "--log", str(log)]) == 0
+    inside, above = _shares(read_run_log(log, 2).motor_angle)
+    # measured: 0.85 and 0.0034 (the hub's sticks and the ramps spread some power)
+    assert inside > 0.8 and above < 0.01
+    # the default band's run: 0.33 and 0.023 (the check can fail)
+    default_inside, default_above = _shares(two_mass_run[1].measured_motor_angle)
+    assert default_inside < 0.5 and default_above > 0.015
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--band", "1 rad/s,10 rad/s"], "--band: the band of the excitation; expected it with "
+                                     "--controller excite, got --controller adaptive"),
+    (["--controller", "excite", "--band", "1Hz,100Hz"], "--band: '1Hz,100Hz': expected 0 < low "
+                                                        "< high <= 523.6 rad/s"),
+])
+def test_bad_band_options(capsys, tmp_path, options, message):
+    capsys.readouterr()
+    assert main(["simulate", "two-mass", *options, "--log", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not (tmp_path / "x.csv").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 
 from ..units import parse_quantity
@@ -72,3 +73,52 @@ def seed_number(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
     return value
+
+
+def band_option(text: str | None, option: str = "--band") -> tuple[float, float]:
+    """``"low,high"`` frequencies with units (e.g. ``"2 rad/s,100 rad/s"``, ``"0.5Hz,15Hz"``:
+    hertz are cycles, times 2π) as ``(low, high)`` [rad/s]; ``None`` gives the excitation's
+    default band (:data:`flexarm.control.excitation.DEFAULT_BAND`)."""
+    from ..control.excitation import DEFAULT_BAND
+    from ..errors import FlexarmValueError
+
+    if text is None:
+        return DEFAULT_BAND
+    parts = str(text).split(",")
+    if len(parts) != 2:
+        raise FlexarmValueError(f"{option}: expected two frequencies 'low,high', e.g. "
+                                f"'2 rad/s,100 rad/s', got {text!r}")
+    low, high = (_angular_frequency(p.strip(), option) for p in parts)
+    if not 0 < low < high:
+        raise FlexarmValueError(f"{option}: expected 0 < low < high, got {text!r}")
+    return float(low), float(high)
+
+
+def _angular_frequency(text: str, option: str) -> float:
+    """``text`` [rad/s]. pint takes the radian as dimensionless, so ``1 Hz`` would convert
+    to ``1 rad/s``: a frequency in hertz (cycles per second) is converted by 2π here."""
+    if re.search(r"hz|hertz", text, flags=re.IGNORECASE):
+        return 2.0 * math.pi * quantity(text, "Hz", option)
+    return quantity(text, "rad/s", option)
+
+
+def excitation_option(arm, controller: str, band: str | None):
+    """``--controller``/``--band`` of ``flexarm simulate`` and ``flexarm run``: the
+    excitation for ``arm`` over ``--band`` if ``controller`` is ``excite``, else ``None``
+    (and ``--band`` refused: it is the excitation's)."""
+    from ..control.excitation import build_excitation
+    from ..errors import DesignError, FlexarmValueError
+    from ..names import EXCITATION_KIND
+
+    if controller != EXCITATION_KIND:
+        if band is not None:
+            raise FlexarmValueError(f"--band: the band of the excitation; expected it with "
+                                    f"--controller {EXCITATION_KIND}, got --controller {controller}")
+        return None
+    try:
+        return build_excitation(arm, band=band_option(band))
+    except DesignError as exc:
+        text = str(exc)
+        if text.startswith("band: "):
+            raise FlexarmValueError(f"--band: {band!r}: {text[len('band: '):]}") from None
+        raise

@@ -9,7 +9,7 @@ from ..conventions import FINAL_WINDOW
 from ..errors import FlexarmValueError
 from ..names import ADAPTATIONS, EXCITATION_KIND, PAPER_CONTROLLER_KINDS
 from ..outputs import check_destination
-from .common import grams, human, json_ready, quantity, seed_number, warn
+from .common import excitation_option, grams, human, json_ready, quantity, seed_number, warn
 from .staging import LOG_FORMATS, check_outputs, commit, save_figure, stage
 
 __all__ = ["add_simulate_command", "cmd_simulate", "MAX_DURATION", "NOISE_WARNING", "MAX_NOISE",
@@ -35,6 +35,14 @@ def _adaptation(args, nominal) -> dict:
                                 "minimum-phase and its adaptive controller already adapts "
                                 "within one move")
     return {"adaptation": args.adaptation}
+
+
+def _controller(args, arm, build_controller):
+    """The controller asked; ``--band`` is the excitation's (docs/identification.md)."""
+    excitation = excitation_option(arm, args.controller, args.band)
+    if excitation is not None:
+        return excitation
+    return build_controller(arm, args.controller, **_adaptation(args, arm))
 
 
 def cmd_simulate(args) -> int:
@@ -83,7 +91,7 @@ def cmd_simulate(args) -> int:
                             f"is {sensors.mass_noise * 1e3:g} mrad; above {NOISE_WARNING * 1e3:g} "
                             "mrad the tip loop mostly feeds back noise); check the unit")
         sensors = Sensors(motor_resolution=sensors.motor_resolution, mass_noise=noise)
-    controller = build_controller(nominal, args.controller, **_adaptation(args, nominal))
+    controller = _controller(args, nominal, build_controller)
     duration = None
     if args.duration is not None:
         duration = quantity(args.duration, "s", "--duration")
@@ -153,6 +161,8 @@ def add_simulate_command(sub):
     sim.add_argument("--controller", choices=(*PAPER_CONTROLLER_KINDS, EXCITATION_KIND),
                      default="adaptive", help="controller (default: adaptive); excite: the "
                      "identification experiment (docs/identification.md)")
+    sim.add_argument("--band", help="excite: the band to excite, 'low,high' with units (e.g. "
+                     "'2 rad/s,100 rad/s' or '0.3Hz,16Hz'; default 2-100 rad/s)")
     sim.add_argument("--seed", type=seed_number, default=0, help="sensor-noise seed (default 0)")
     sim.add_argument("--adaptation", choices=ADAPTATIONS, default="four-phase",
                      help="general scheme, adaptive: the paper's four phases (identify, "

@@ -5,8 +5,8 @@
                         [--port N | --pty] [--host ADDR] [--period Q] [--duration Q]
                         [--log FILE] [--json FILE] [--sessions N] [--no-realtime] [--cpu N]
     flexarm run ARM --arm udp://HOST:PORT|serial:///dev/ttyX[?baud=N]
-                    [--controller KIND] [--payload-range LOW:HIGH] [--duration Q]
-                    [--log FILE] [--json FILE] [--no-realtime] [--cpu N]
+                    [--controller KIND] [--band "lo,hi"] [--payload-range LOW:HIGH]
+                    [--duration Q] [--log FILE] [--json FILE] [--no-realtime] [--cpu N]
 
 Exit status of ``run``: 0 when it ran to its end, 3 when the arm fell silent (or never
 sent a sample), 130 on Ctrl-C (SIGINT; 143 on SIGTERM), 1 when the run failed, 2 for a
@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli.common import quantity
+from ..cli.common import excitation_option, quantity
 from ..cli.staging import check_outputs, write_text
 from ..errors import FlexarmValueError
 from ..names import CONTROLLER_KINDS, EXCITATION_KIND
@@ -89,6 +89,8 @@ def add_run_command(sub):
     run.add_argument("--controller", default="adaptive",
                      help=f"{', '.join(RUN_CONTROLLERS)} (default adaptive; excite: the "
                           "identification experiment, docs/identification.md)")
+    run.add_argument("--band", help="excite: the band to excite, 'low,high' with units (e.g. "
+                     "'2 rad/s,100 rad/s'; default 2-100 rad/s)")
     run.add_argument("--payload-range", help="physical range of the tip mass, LOW:HIGH with "
                      "units (e.g. 20g:200g): an estimate outside it is rejected")
     run.add_argument("--duration", help="run length (e.g. 2s); default: the controller's horizon")
@@ -370,7 +372,8 @@ def cmd_run(args) -> int:
     silent_after = _duration(args.silent_after, "--silent-after")
     arm = load_arm(args.arm)
     options = {} if mass_range is None else {"safety": SafetySettings(mass_range=mass_range)}
-    controller = build_controller(arm, args.controller, **options)
+    controller = (excitation_option(arm, args.controller, args.band)
+                  or build_controller(arm, args.controller, **options))
     adapter = open_adapter(args.url, arm.n, period=controller.period)
     measured = arm.n if getattr(controller, "reduction", None) is None \
         else controller.reduction.indices.size

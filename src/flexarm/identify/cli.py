@@ -18,7 +18,7 @@ import json
 import math
 from pathlib import Path
 
-from ..cli.common import json_ready, progress, quantity
+from ..cli.common import band_option, json_ready, progress, quantity
 from ..cli.staging import check_outputs, commit, save_figure, stage
 from ..errors import FlexarmValueError, ModelError
 from ..outputs import check_destination
@@ -89,21 +89,6 @@ def _radii(text: str) -> list[float]:
     return radii
 
 
-def _band(text: str | None) -> tuple[float, float]:
-    from ..control.excitation import DEFAULT_BAND
-
-    if text is None:
-        return DEFAULT_BAND
-    parts = str(text).split(",")
-    if len(parts) != 2:
-        raise FlexarmValueError(f"--band: expected two frequencies 'low,high', e.g. "
-                                f"'2 rad/s,100 rad/s', got {text!r}")
-    low, high = (quantity(p.strip(), "rad/s", "--band") for p in parts)
-    if not 0 < low < high:
-        raise FlexarmValueError(f"--band: expected 0 < low < high, got {text!r}")
-    return float(low), float(high)
-
-
 def _positive(text: str, unit: str, option: str) -> float:
     value = quantity(text, unit, option)
     if not (math.isfinite(value) and value > 0):
@@ -167,7 +152,7 @@ def cmd_identify(args) -> int:
         maneuver = Maneuver(distance=distance, duration=duration)
     except ModelError as exc:
         raise FlexarmValueError(f"--distance/--duration: {exc}") from None
-    band = _band(args.band)
+    band = band_option(args.band)
     experiments = read_experiments(args.logs, len(radii), current_limit=limit, band=band)
     result = identify(experiments, radii=radii, torque_constant=torque_constant,
                       current_limit=limit, band=band, name=args.name, maneuver=maneuver,
