@@ -20,6 +20,8 @@
                       [--noise 0.1mrad] [--seeds N] [--hold 1s] [--out FILE.parquet]
                       [--summary FILE.csv] [--plot FILE.png] [--workers N]
                       [--engine auto|local|dask]
+    flexarm virtual-arm ARM [--port N | --pty] ...     (flexarm.hardware.cli, docs/hardware.md)
+    flexarm run ARM --arm udp://HOST:PORT|serial:///dev/ttyX ...
 
 ARM is a preset name (single-mass, two-mass) or the path of an arm file (TOML).
 
@@ -27,7 +29,8 @@ One module per command (:mod:`flexarm.cli.simulate`, ...), each with its
 ``add_<command>_command(sub)`` and ``cmd_<command>(args)``; :mod:`~flexarm.cli.common`
 (parsing, printing) and :mod:`~flexarm.cli.staging` (output files) are what they share.
 A command of another package registers itself the same way, with one call in
-:func:`_parser` (``flexarm sweep``: :func:`flexarm.analysis.sweep.add_sweep_command`).
+:func:`_parser` (``flexarm sweep``: :func:`flexarm.analysis.sweep.add_sweep_command`;
+``flexarm run``: :func:`flexarm.hardware.cli.add_run_command`).
 
 Quantities take units (``133g``, ``0.5mrad``, ``2 s``). A bare number is refused
 (``--payload: '133' has no unit; expected a mass such as '133 g' or '0.133 kg'``; a bare
@@ -124,6 +127,12 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         add_sweep_command(sub)
         from ..analysis.compare import add_compare_command
         add_compare_command(sub)
+        from ..hardware.cli import add_run_command, add_virtual_arm_command
+        add_virtual_arm_command(sub)
+        add_run_command(sub)
+        from ..identify.cli import add_identify_command, add_validate_command
+        add_identify_command(sub)
+        add_validate_command(sub)
     return parser
 
 
