@@ -367,3 +367,33 @@ def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
         truth = flexarm.build_controller(plant, "nominal")
         reference = flexarm.simulate(plant, truth, seed=0, duration=truth.horizon)
         assert phase_rms_tip_error(result) < 2.0 * phase_rms_tip_error(reference)
+
+
+def test_one_answer_to_what_the_arm_carries(tmp_path):
+    """On a reduced design (the distributed example, 2-mode model, 54 g tip), the
+    controller's ``payload_estimate`` is the full arm's tip mass — the same number the
+    simulation's result, the signals and the estimate events give, and the same when the
+    controller is driven through ``step()`` over the run's log (as on a real arm): the
+    design model's own estimate (``model_payload_estimate``) plus the reduction's tip
+    offset, within 3 % of the true 54 g (the model's own value is 8.8 g off)."""
+    from flexarm.analysis.run_log import write_run_log
+    from flexarm.hardware.replay import replay
+
+    arm = flexarm.load_arm(EXAMPLE)
+    plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.054)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    result = flexarm.simulate(plant, ctrl, seed=0)
+    offset = ctrl.reduction.tip_offset
+    assert abs(offset) > 5e-3                      # the two answers would differ visibly
+    assert ctrl.payload_estimate == result.payload_estimate
+    assert ctrl.payload_estimate == pytest.approx(ctrl.model_payload_estimate + offset, abs=1e-15)
+    assert abs(ctrl.payload_estimate / plant.tip_mass - 1.0) < 0.03
+    assert abs(ctrl.model_payload_estimate / plant.tip_mass - 1.0) > 0.1
+    assert result.signals["payload_estimate_kg"][-1] == pytest.approx(ctrl.payload_estimate,
+                                                                      rel=1e-12)
+    last = [e for e in result.controller_events if e.kind.startswith("estimate-")][-1]
+    assert last.detail.startswith(f"{ctrl.payload_estimate * 1e3:.4g} g")
+    log = write_run_log(result, tmp_path / "run.csv")
+    stepped = flexarm.build_controller(arm, "adaptive")
+    replay(stepped, log)
+    assert stepped.payload_estimate == pytest.approx(result.payload_estimate, rel=1e-12)

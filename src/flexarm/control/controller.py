@@ -191,7 +191,21 @@ class Controller:
 
     @property
     def payload_estimate(self) -> float | None:
-        """The released tip-mass estimate [kg], or ``None``."""
+        """The released estimate as the tip mass of the arm the controller drives [kg], or
+        ``None``: for a design on a reduced model (``reduction``), the model's estimate
+        (:attr:`model_payload_estimate`) plus its tip offset
+        (:meth:`~flexarm.model.reduction.ReducedModel.full_tip_mass`), as the events, the
+        signals and the run log say it."""
+        estimate = self.model_payload_estimate
+        reduction = getattr(self, "reduction", None)
+        if estimate is None or reduction is None:
+            return estimate
+        return reduction.full_tip_mass(estimate)
+
+    @property
+    def model_payload_estimate(self) -> float | None:
+        """The released estimate of the design model's tip mass [kg] (what the retuning
+        uses; the arm's own tip mass without a reduction), or ``None``."""
         return None if self.estimator is None else self.estimator.estimate
 
     @property

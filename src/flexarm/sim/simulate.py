@@ -297,7 +297,7 @@ def simulate(arm: Arm, controller, *, duration: float | None = None, seed: int |
         measured_motor_angle=out.measured_motor, measured_mass_angles=out.measured_masses,
         current=out.applied, current_command=out.command, stuck=out.stuck, signals=signals,
         events=tuple(friction_events(run.events, int(run.event_count[0]))),
-        payload_estimate=_tip_mass_estimate(controller),
+        payload_estimate=getattr(controller, "payload_estimate", None),
         payload_estimate_std=getattr(controller, "payload_estimate_std", None),
         controller_events=tuple(event if isinstance(event, tuple) else tuple(event)
                                 for event in getattr(controller, "events", ())),
@@ -324,15 +324,6 @@ def _measured_masses(arm: Arm, controller) -> np.ndarray:
         raise SimulationError(f"arm: the controller measures masses {reduction.indices.tolist()} "
                               f"of a {reduction.full.n}-mass arm, got an arm of {arm.n} masses")
     return np.asarray(reduction.indices, dtype=np.int64)
-
-
-def _tip_mass_estimate(controller) -> float | None:
-    """The controller's estimate as a tip mass of the simulated (full) arm [kg]."""
-    estimate = getattr(controller, "payload_estimate", None)
-    reduction = getattr(controller, "reduction", None)
-    if estimate is None or reduction is None:
-        return estimate
-    return reduction.full_tip_mass(estimate)
 
 
 def _outputs(steps: int, n: int, measured: int, signals: int) -> Outputs:
