@@ -24,7 +24,8 @@ reproduce: install
 # one pytest worker per core (pytest-xdist; every test is seeded, so the results do not
 # depend on the workers). `make test` leaves out the end-to-end runs marked slow, which
 # `make test-slow` runs (CI runs both: .ci/run); `make test-all` runs everything at once.
-PYTEST := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n auto
+# the tests that run real-time processes (xdist_group "realtime") one at a time
+PYTEST := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n auto --dist loadgroup
 
 test: install
 	$(PYTEST) -m "not slow"

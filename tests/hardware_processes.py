@@ -99,7 +99,14 @@ def virtual_arm(*args: str, command: tuple[str, ...] = FLEXARM) -> tuple[Child, 
     return child, line.split()[-1]
 
 
-def runner(*args: str, command: tuple[str, ...] = FLEXARM) -> Child:
+def runner(*args: str, command: tuple[str, ...] = FLEXARM,
+           silent_after: str | None = "250ms") -> Child:
+    """Start ``flexarm run ARGS``. The arm counts as silent after ``silent_after`` of no
+    sample (``--silent-after``), not the default 2.5 periods: the tests run beside other
+    processes on a small machine, where loopback is late by more than a period now and
+    then; ``None`` keeps the default (the test of a silent arm)."""
+    if silent_after is not None and "--silent-after" not in args:
+        args = (*args, "--silent-after", silent_after)
     return Child(["run", *args], command)
 
 

@@ -132,6 +132,7 @@ def _csv_columns(path) -> dict:
     return {name: np.array([float(row[i]) for row in rows]) for i, name in enumerate(header)}
 
 
+@pytest.mark.xdist_group("realtime")   # real-time processes: one such test at a time
 def test_run_and_virtual_arm_write_csv_logs_without_the_extra(tmp_path):
     """``flexarm virtual-arm --log arm.csv`` and ``flexarm run --log run.csv`` on loopback,
     both where pandas, pyarrow and Dask cannot be imported (any import of them would stop

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from flexarm.hardware import serial as serial_link
 from flexarm.hardware import udp
 
@@ -24,6 +26,7 @@ def _client() -> str:
     return clients[0]
 
 
+@pytest.mark.xdist_group("realtime")   # real-time processes: one such test at a time
 def test_the_documented_client_drives_the_virtual_arm(tmp_path):
     """The page's client, without flexarm, holds the motor near 50 mrad (a PD loop: the
     Coulomb friction leaves an offset of a few mrad) and leaves the amplifier at 0 A."""

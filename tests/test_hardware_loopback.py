@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import pandas as pd
+import pytest
 
 import flexarm
 from flexarm.analysis.run_log import read_run_log
@@ -23,6 +24,10 @@ from flexarm.hardware.replay import replay
 
 from hardware_processes import (BYE_MAGIC, COMMAND_MAGIC, FakeArm, LossyProxy, command_datagram,
                                 runner, sample_datagram, udp_port, virtual_arm)
+
+#: The processes of these tests keep real time (the runner and the virtual arm each pin a
+#: core): one such test at a time, whatever the pytest workers (``--dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("realtime")
 
 MOVE = 0.2   # rad: the two-mass arm's maneuver
 SETTLED = 0.02 * MOVE   # flexarm's settle tolerance (analysis.metrics.SETTLE_TOLERANCE)
@@ -121,7 +126,8 @@ def test_killed_arm_stops_the_run_with_exit_3(tmp_path):
     (every sample stepped, the one after the last received as missed)."""
     arm_child, url = virtual_arm("two-mass", "--sessions", "1")
     run = runner("two-mass", "--arm", url, "--controller", "nominal", "--duration", "20s",
-                 "--log", str(tmp_path / "run.csv"), "--json", str(tmp_path / "run.json"))
+                 "--log", str(tmp_path / "run.csv"), "--json", str(tmp_path / "run.json"),
+                 silent_after=None)
     try:
         run.wait_for("connected to ")
         time.sleep(0.5)
