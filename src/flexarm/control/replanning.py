@@ -400,6 +400,43 @@ def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
     return free, _lagged(pulse, np.arange(total + 1), count)
 
 
+def _held_rest(model: LoopModel, final: float) -> np.ndarray | None:
+    """A rest state of the loop under the reference held at ``final``, ``z = A z + b·final``
+    (the least-norm one: states that do not act on the loop, such as the last reference,
+    may be anywhere), or ``None`` if there is none."""
+    size = model.a.shape[0]
+    lhs, rhs = np.eye(size) - model.a, model.b * final
+    rest = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    if np.abs(lhs @ rest - rhs).max() > 1e-12 * max(1.0, abs(final)):
+        return None
+    return rest
+
+
+def _window_form(model: LoopModel, *, tip: int, scale: np.ndarray, c_row: np.ndarray,
+                 step_weight: np.ndarray, settle: int) -> np.ndarray:
+    """Rows ``F`` with ``‖F e_0‖²`` = the settling window's cost for the offset ``e_0`` from
+    the held rest at its first sample: ``Σ_m |e_m,tip|² + ‖scale·e_m,plant‖²`` over its
+    ``settle`` samples and ``Σ_m w_m² (c (A − I) e_m)²`` over the current increments after
+    its second (``e_m = A^m e_0``; ``w`` = ``step_weight``)."""
+    a = model.a
+    size = a.shape[0]
+    q = np.zeros((size, size))
+    q[tip, tip] = 1.0
+    nx = scale.size
+    q[np.arange(nx), np.arange(nx)] += scale ** 2
+    g = (a - np.eye(size)).T @ c_row
+    g = np.outer(g, g)
+    form = np.zeros((size, size))
+    power = np.eye(size)
+    for m in range(settle):
+        term = q + (step_weight[m] ** 2 * g if m < step_weight.size else 0.0)
+        form += power.T @ term @ power
+        power = a @ power
+    values, vectors = np.linalg.eigh(0.5 * (form + form.T))
+    keep = values > 1e-14 * max(values.max(), 0.0)
+    return np.sqrt(values[keep])[:, None] * vectors[:, keep].T
+
+
 def _triangle(matrix: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(R, c)`` with ``‖matrix·r − target‖² = ‖R r − c‖² + const``: the upper triangle
     of the QR factorisation of ``[matrix target]`` (``matrix`` of full column rank, at
@@ -462,22 +499,31 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
         return (weight * _lagged(pulse[:, tip], later, period_count),
                 weight * (wanted - free[1:total + 1, tip]))
 
-    parts = [tip_tracking(free, pulse, 1.0)]
-    hedge = math.sqrt(settings.hedge_weight)
-    for other, other_z0 in hedges if hedge > 0 else ():
-        parts.append(tip_tracking(*_free_and_pulse(other, other_z0, period_count, total, final),
-                                  hedge))
-    # rest after the horizon: positions on the target, velocities zero (rows j-major)
+    # rest after the horizon: positions on the target, velocities zero
     rest = np.full(nx, final)
     rest[1] = 0.0
     rest[2 + n:] = 0.0
     scale = np.ones(nx)
     scale[1] = scale[2 + n:] = 0.05                    # velocities in rad/s: ~20 ms lever
     scale *= math.sqrt(settings.rest_weight)
-    after = np.arange(period_count + 1, total + 1)
-    parts.append(((_lagged(pulse[:, :nx], after, period_count) * scale).transpose(0, 2, 1)
-                  .reshape(-1, period_count),
-                  (scale[None, :] * (rest[None, :] - free[after, :nx])).ravel()))
+    # Over the settling window the reference is held, so the state's offset from the loop's
+    # rest under r = final is e_m = A^m e_0 (e_0 at sample N + 1): the window's tip, rest and
+    # current-increment terms are one quadratic form in e_0, folded into a few rows.
+    held = _held_rest(model, final)
+    folded = held is not None and np.allclose(held[:nx], rest, rtol=0.0,
+                                              atol=1e-9 * max(1.0, abs(final)))
+    rows_tip = period_count if folded else total
+    parts = [tip_tracking(free, pulse, 1.0)]
+    parts[0] = (parts[0][0][:rows_tip], parts[0][1][:rows_tip])
+    hedge = math.sqrt(settings.hedge_weight)
+    for other, other_z0 in hedges if hedge > 0 else ():
+        parts.append(tip_tracking(*_free_and_pulse(other, other_z0, period_count, total, final),
+                                  hedge))
+    if not folded:                                     # the window's states one row each
+        after = np.arange(period_count + 1, total + 1)
+        parts.append(((_lagged(pulse[:, :nx], after, period_count) * scale).transpose(0, 2, 1)
+                      .reshape(-1, period_count),
+                      (scale[None, :] * (rest[None, :] - free[after, :nx])).ravel()))
     # smooth, continuous references: (r_0 − r_{−1}), (r_i − r_{i−1}), (final − r_{N−1})
     sigma = settings.smoothing
     diff = np.zeros((period_count + 1, period_count))
@@ -501,8 +547,15 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     blend = max(1.0, settings.bumpless_time / model.period)
     step_weight = settings.current_smoothing + settings.bumpless_weight * np.exp(
         -np.arange(total) / blend)
+    explicit = period_count + 2 if folded else total   # increments i_j − i_{j−1}, j < this
     parts += [(sigma * diff, sigma * diff_target),
-              (step_weight[:, None] * step_rows, -step_weight * step_free)]
+              (step_weight[:explicit, None] * step_rows[:explicit],
+               -step_weight[:explicit] * step_free[:explicit])]
+    if folded:
+        form = _window_form(model, tip=tip, scale=scale, c_row=c_row,
+                            step_weight=step_weight[period_count + 2:], settle=settle)
+        start = _lagged(pulse, np.array([period_count + 1]), period_count)[0]   # (count, size)
+        parts.append((form @ start.T, form @ (held - free[period_count + 1])))
     base = np.vstack([rows for rows, _ in parts])
     base_target = np.concatenate([target for _, target in parts])
     # the tall problem reduced once to its triangle: min ‖A r − b‖² = ‖R r − c‖² + const
