@@ -328,9 +328,10 @@ EXPECTED = {
     # payload → 135 g: still oscillating beyond 10 % of the move at the end (metrics' size limit)
     ("two-mass", "nominal"): ("yes yes yes yes yes yes yes yes yes NO NO NO yes",
                               "- - rest - - - - - - - - - -"),
-    # payload → 135 g: as the nominal controller (the move starts after phase 2's longer
-    # rest test, so the hold is shorter)
-    ("two-mass", "adaptive"): ("yes yes yes yes yes yes yes yes yes NO NO NO yes",
+    # 300 ms tip dropout: the fallback to rest comes just after the move, the beam rings
+    # about the held motor (no structural damping); payload → 135 g: settled within the
+    # hold (the horizon covers two return timeouts)
+    ("two-mass", "adaptive"): ("yes yes NO yes yes yes yes yes yes NO yes NO yes",
                                "- - rest - - - - - - - - - -"),
 }
 

@@ -49,7 +49,7 @@ def test_adaptive_run_through_the_virtual_arm(tmp_path):
     arm_child, url = virtual_arm("two-mass", "--payload", "133g", "--noise", "1mrad", "--seed",
                                  "0", "--log", str(tmp_path / "arm.csv"), "--sessions", "1")
     try:
-        run = runner("two-mass", "--arm", url, "--controller", "adaptive", "--duration", "2s",
+        run = runner("two-mass", "--arm", url, "--controller", "adaptive", "--duration", "3s",
                      "--log", str(tmp_path / "run.csv"), "--json", str(tmp_path / "run.json"))
         status, err = run.finish()
         assert status == 0, (run.lines, err)
@@ -57,7 +57,7 @@ def test_adaptive_run_through_the_virtual_arm(tmp_path):
     finally:
         arm_child.stop()
     record = _json(tmp_path / "run.json")
-    assert record["samples"] == 668 and record["status"] == "completed"
+    assert record["samples"] == 1001 and record["status"] == "completed"
     estimate = record["payload_estimate_kg"]
     assert abs(estimate / 0.133 - 1) < 0.10, estimate
     assert any(line.startswith("event  t = ") and "estimate-released" in line for line in run.lines)

@@ -201,18 +201,25 @@ def test_the_adaptive_controller_from_the_identified_file(beam, tmp_path, payloa
     assert estimate == pytest.approx(model.tip_mass + payload - 0.054, rel=0.10)
 
 
-@pytest.mark.xfail(strict=True, reason="known problem (docs/identification.md, section 5): "
-                   "with 1 mrad sensors the adaptive design from the identified two-mass model "
-                   "is not stable on the 40-lump plant at 54 g, while the beam's own reduced "
-                   "design is; cause not found")
-def test_the_adaptive_controller_from_the_identified_file_with_1_mrad_sensors(beam, tmp_path):
+@pytest.mark.parametrize("payload", [0.018, 0.054, 0.162])
+def test_the_adaptive_controller_from_the_identified_file_with_1_mrad_sensors(beam, tmp_path,
+                                                                              payload):
+    """With 1 mrad of mass-sensor noise the adaptive design from the identified two-mass
+    model is stable on the 40-lump plant at 1/3, 1 and 3 times the tip mass, the estimate
+    within 10 % (docs/identification.md, section 5: it was not, at 54 and 162 g, before
+    the four phases' observer and rest test of issue 23)."""
     arm, result, _, experiment = beam
     from flexarm.identify.report import arm_file_text
 
     path = tmp_path / "identified.toml"
     path.write_text(arm_file_text(result, [experiment]))
     model = flexarm.load_arm(path)
+    share = arm.tip_mass - 0.054
     controller = measured_on(flexarm.build_controller(model, "adaptive"), arm, [0.25, 0.5])
-    run = flexarm.simulate(arm, controller, seed=0, sensors=flexarm.Sensors(mass_noise=1e-3),
+    run = flexarm.simulate(arm.with_tip_mass(share + payload), controller, seed=0,
+                           sensors=flexarm.Sensors(mass_noise=1e-3),
                            duration=controller.horizon + 4.0)
-    assert run_record(run, experiment="x", figure=None, controller="adaptive")["stable"]
+    record = run_record(run, experiment="x", figure=None, controller="adaptive")
+    assert record["stable"] and record["completed"]
+    estimate = run.payload_estimate - controller.reduction.tip_offset
+    assert estimate == pytest.approx(model.tip_mass + payload - 0.054, rel=0.10)

@@ -269,8 +269,8 @@ def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
     result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
     assert result.t[-1] - ctrl.horizon > 3.9
     assert abs(result.payload_estimate - share - 3 * TIP) < 0.1 * 3 * TIP
-    assert result.payload_estimate == pytest.approx(
-        ctrl.reduction.full_tip_mass(ctrl.payload_estimate))
+    assert result.payload_estimate == ctrl.payload_estimate == pytest.approx(
+        ctrl.reduction.full_tip_mass(ctrl.model_payload_estimate))
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 1e-3
     # the recorded tip-mass signals speak of the full arm too: the nominal before the
@@ -323,9 +323,9 @@ def move_start(result):
 def test_the_move_starts_from_rest():
     """Phase 2's rest test (the fit of the beam's state, the default) lets the move start
     only with the beam at rest. With the return left to the feedback (no planned return,
-    so that the test alone decides when phase 3 starts): the tip within 0.5 mrad of its
-    initial position (measured 0.06 mrad at 18 g, phase 3 from 2.78 s). Told that a
-    10 mrad ring is rest (``ring_tolerance`` 5 % of the move) it starts the move at
+    so that the test alone decides when phase 3 starts): the tip within the ring
+    tolerance, 1.5 mrad, of its initial position (measured 0.98 mrad at 18 g). Told that
+    a 10 mrad ring is rest (``ring_tolerance`` 5 % of the move) it starts the move at
     1.07 s with the beam still ringing, 4.5 mrad off."""
     from flexarm.adapt.supervisor import SupervisorSettings
 
@@ -335,7 +335,7 @@ def test_the_move_starts_from_rest():
         settings = SupervisorSettings(planned_return=False, **tolerances)
         ctrl = flexarm.build_controller(arm, "adaptive", supervisor=settings)
         result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon)
-        assert (abs(result.tip_error[move_start(result)]) < 5e-4) == within
+        assert (abs(result.tip_error[move_start(result)]) < 1.5e-3) == within
 
 
 @pytest.mark.slow

@@ -149,7 +149,7 @@ def cmd_simulate(args) -> int:
             tmp.unlink(missing_ok=True)
         raise
     commit(json_path, json.dumps(json_ready(record), indent=2) + "\n", staged)
-    if not record["completed"]:     # every output written; the record says so too
+    if not record.get("completed", True):     # every output written; the record says so
         warn(f"the maneuver did not finish: {record['incomplete_reason']} (record: "
              "completed = false, stable = false)")
     return 0

@@ -225,7 +225,8 @@ class GeneralController(Controller):
         self.observer_check = None
         #: The slowest pole [1/s] of that loop at the last retuning, or ``None``.
         self.observer_slowest: float | None = None
-        self.plan_settings = replanning.PlanSettings() if plan is None else plan
+        self.plan_settings = replanning.for_adaptation(
+            replanning.PlanSettings() if plan is None else plan, self.adaptation)
         relative = QuasiParabolicProfile(distance=profile.distance, duration=profile.duration,
                                          transition=profile.transition, start=0.0,
                                          initial=profile.initial)

@@ -49,6 +49,7 @@ controller's compiled step pauses (``STATUS_PYTHON``) for it, as for retuning.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,7 +61,14 @@ from ..model.arm import Arm
 from .sampled_loop import general_scheme_matrices
 
 __all__ = ["LoopModel", "loop_model", "observer_map", "observer_update", "observer_replay",
-           "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
+           "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states",
+           "BEAM_ACCELERATION_NOISE", "for_adaptation"]
+
+#: ``PlanSettings.beam_acceleration_noise`` by adaptation [rad/s²] when it is ``None``.
+#: Measured on the two-mass arm (18-162 g, seeds 0-2): 1.0 in the four phases makes
+#: phase 2 time out at 3 mrad (0.1: at most 1.9 s); 0.1 in the single move lets it settle
+#: in 0.86 s at 133 g with 1 mrad (1.0: 0.40 s, within the 0.8 s target).
+BEAM_ACCELERATION_NOISE = {"four-phase": 0.1, "single-move": 1.0}
 
 
 @dataclass(frozen=True)
@@ -106,7 +114,11 @@ class PlanSettings:
         Standard deviation of the unmodelled current on the motor (friction, coupling) [A].
     beam_acceleration_noise
         Standard deviation of the unmodelled acceleration of each mass in the observer's
-        beam model [rad/s²] (its tip mass is an estimate; :func:`observer_map`).
+        beam model [rad/s²] (its tip mass is an estimate; :func:`observer_map`). ``None``
+        (default): that of the adaptation, :data:`BEAM_ACCELERATION_NOISE` — the arm
+        nearly at rest where the four phases' observer is used (the return's end, the
+        hold), accelerating hard where the single move switches, so an estimate's error
+        acts ten times as strongly.
     """
 
     smoothing: float = 0.3
@@ -124,14 +136,13 @@ class PlanSettings:
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
     input_noise: float = 0.02
-    beam_acceleration_noise: float = 0.1
+    beam_acceleration_noise: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("smoothing", "rest_weight", "return_rest_weight", "settle_time",
                      "current_margin",
                      "current_weight", "return_time", "motor_noise", "mass_noise",
-                     "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time",
-                     "beam_acceleration_noise"):
+                     "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise DesignError(f"plan.{name}: expected a finite number > 0, got {describe(value)}")
@@ -140,9 +151,24 @@ class PlanSettings:
                 and math.isfinite(self.tracking_weight) and self.tracking_weight > 0):
             raise DesignError(f"plan.tracking_weight: expected a number > 0 or None, got "
                               f"{describe(self.tracking_weight)}")
+        noise = self.beam_acceleration_noise
+        if noise is not None and not (isinstance(noise, (int, float)) and math.isfinite(noise)
+                                      and noise > 0):
+            raise DesignError(f"plan.beam_acceleration_noise: expected a number > 0 or None, got "
+                              f"{describe(noise)}")
         if self.current_margin > 1:
             raise DesignError(f"plan.current_margin: expected a fraction in (0, 1], got "
                               f"{describe(self.current_margin)}")
+
+
+def for_adaptation(settings: "PlanSettings", adaptation: str | None) -> "PlanSettings":
+    """``settings`` with ``beam_acceleration_noise`` that of ``adaptation``
+    (:data:`BEAM_ACCELERATION_NOISE`; ``None``, a controller that does not adapt, as the
+    four phases) where it is ``None``."""
+    if settings.beam_acceleration_noise is not None:
+        return settings
+    key = "four-phase" if adaptation is None else adaptation
+    return dataclasses.replace(settings, beam_acceleration_noise=BEAM_ACCELERATION_NOISE[key])
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,6 +312,9 @@ def observer_map(model: LoopModel, settings: PlanSettings, *,
     beam filter can trust its model and average the mass sensors' noise away."""
     n, nx = model.n, model.plant_size
     noise = settings.mass_noise if mass_noise is None else float(mass_noise)
+    if settings.beam_acceleration_noise is None:
+        raise DesignError("observer: plan.beam_acceleration_noise: expected a number > 0, got "
+                          "None (resolve it with for_adaptation)")
     if not (math.isfinite(noise) and noise > 0):
         raise DesignError(f"observer: mass_noise: expected a finite angle > 0 rad, got "
                           f"{describe(noise)}")

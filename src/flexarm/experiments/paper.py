@@ -146,8 +146,8 @@ Progress = Callable[[int, int, str], None]
 #: retuned gain unlimited, the two-mass feedback retuned by pole placement (our
 #: departure from (35)–(36), which is unstable at several payloads), phase 2 the paper's
 #: step of the reference with the feedback on backward differences (17), not the planned
-#: return, and its rest test (every mass within 5 mrad for 0.1 s), not the fitted one —
-#: not flexarm's defaults (docs/estimation.md, docs/single-move.md).
+#: return, and its rest test (every mass within 5 mrad for 0.1 s, or 3 s), not the fitted
+#: one — not flexarm's defaults (docs/estimation.md, docs/single-move.md).
 PAPER_ESTIMATION = {
     "single-mass": {"estimator": "double-integration", "regression": "mass", "max_uncertainty": 0.0,
                     "release_after": 0.15, "measurement_filter": None, "noise_budget": None},
@@ -155,7 +155,7 @@ PAPER_ESTIMATION = {
                  "release_after": 0.15, "measurement_filter": None, "noise_budget": None,
                  "retune": "poles",
                  "supervisor": SupervisorSettings(planned_return=False, rest_test="window",
-                                                  rest_periods=0.0)},
+                                                  rest_periods=0.0, return_timeout=3.0)},
 }
 
 
