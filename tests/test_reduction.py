@@ -269,8 +269,8 @@ def test_adaptive_run_of_a_reduced_design_on_the_full_arm():
     result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon + 4.0)
     assert result.t[-1] - ctrl.horizon > 3.9
     assert abs(result.payload_estimate - share - 3 * TIP) < 0.1 * 3 * TIP
-    assert result.payload_estimate == pytest.approx(
-        ctrl.reduction.full_tip_mass(ctrl.payload_estimate))
+    assert result.payload_estimate == ctrl.payload_estimate == pytest.approx(
+        ctrl.reduction.full_tip_mass(ctrl.model_payload_estimate))
     late = result.t > result.t[-1] - 1.0
     assert np.abs(result.tip_error[late]).max() < 1e-3
     # the recorded tip-mass signals speak of the full arm too: the nominal before the
@@ -321,19 +321,21 @@ def move_start(result):
 
 
 def test_the_move_starts_from_rest():
-    """Phase 2's rest test spans a period of the design's slowest closed-loop oscillation
-    (0.86 s here): the move starts with the tip within 0.5 mrad of its initial position
-    (measured 0.13 mrad at 18 g); with the paper's 0.1 s test alone (rest_periods=0) it
-    starts with the beam still ringing, 2.7 mrad."""
+    """Phase 2's rest test (the fit of the beam's state, the default) lets the move start
+    only with the beam at rest. With the return left to the feedback (no planned return,
+    so that the test alone decides when phase 3 starts): the tip within the ring
+    tolerance, 1.5 mrad, of its initial position (measured 0.98 mrad at 18 g). Told that
+    a 10 mrad ring is rest (``ring_tolerance`` 5 % of the move) it starts the move at
+    1.07 s with the beam still ringing, 4.5 mrad off."""
     from flexarm.adapt.supervisor import SupervisorSettings
 
     arm = flexarm.load_arm(EXAMPLE)
     plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.018)
-    for periods, within in ((1.0, True), (0.0, False)):
-        ctrl = flexarm.build_controller(arm, "adaptive",
-                                        supervisor=SupervisorSettings(rest_periods=periods))
+    for tolerances, within in (({}, True), ({"ring_tolerance": 0.05, "rest_tolerance": 0.1}, False)):
+        settings = SupervisorSettings(planned_return=False, **tolerances)
+        ctrl = flexarm.build_controller(arm, "adaptive", supervisor=settings)
         result = flexarm.simulate(plant, ctrl, seed=0, duration=ctrl.horizon)
-        assert (abs(result.tip_error[move_start(result)]) < 5e-4) == within
+        assert (abs(result.tip_error[move_start(result)]) < 1.5e-3) == within
 
 
 @pytest.mark.slow
@@ -365,3 +367,33 @@ def test_adaptive_runs_of_the_example_beam_as_its_lumps_grow(lumps):
         truth = flexarm.build_controller(plant, "nominal")
         reference = flexarm.simulate(plant, truth, seed=0, duration=truth.horizon)
         assert phase_rms_tip_error(result) < 2.0 * phase_rms_tip_error(reference)
+
+
+def test_one_answer_to_what_the_arm_carries(tmp_path):
+    """On a reduced design (the distributed example, 2-mode model, 54 g tip), the
+    controller's ``payload_estimate`` is the full arm's tip mass — the same number the
+    simulation's result, the signals and the estimate events give, and the same when the
+    controller is driven through ``step()`` over the run's log (as on a real arm): the
+    design model's own estimate (``model_payload_estimate``) plus the reduction's tip
+    offset, within 3 % of the true 54 g (the model's own value is 8.8 g off)."""
+    from flexarm.analysis.run_log import write_run_log
+    from flexarm.hardware.replay import replay
+
+    arm = flexarm.load_arm(EXAMPLE)
+    plant = arm.with_tip_mass(arm.tip_mass - TIP + 0.054)
+    ctrl = flexarm.build_controller(arm, "adaptive")
+    result = flexarm.simulate(plant, ctrl, seed=0)
+    offset = ctrl.reduction.tip_offset
+    assert abs(offset) > 5e-3                      # the two answers would differ visibly
+    assert ctrl.payload_estimate == result.payload_estimate
+    assert ctrl.payload_estimate == pytest.approx(ctrl.model_payload_estimate + offset, abs=1e-15)
+    assert abs(ctrl.payload_estimate / plant.tip_mass - 1.0) < 0.03
+    assert abs(ctrl.model_payload_estimate / plant.tip_mass - 1.0) > 0.1
+    assert result.signals["payload_estimate_kg"][-1] == pytest.approx(ctrl.payload_estimate,
+                                                                      rel=1e-12)
+    last = [e for e in result.controller_events if e.kind.startswith("estimate-")][-1]
+    assert last.detail.startswith(f"{ctrl.payload_estimate * 1e3:.4g} g")
+    log = write_run_log(result, tmp_path / "run.csv")
+    stepped = flexarm.build_controller(arm, "adaptive")
+    replay(stepped, log)
+    assert stepped.payload_estimate == pytest.approx(result.payload_estimate, rel=1e-12)

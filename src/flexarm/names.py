@@ -24,7 +24,7 @@ from .errors import DesignError, describe
 
 __all__ = ["SHAPER_KINDS", "PAPER_CONTROLLER_KINDS", "CONTROLLER_KINDS", "EXCITATION_KIND",
            "SCENARIO_CONTROLLERS",
-           "FEEDBACK_KINDS", "RETUNE_METHODS", "ADAPTATIONS", "REGRESSIONS", "EstimatorMethod",
+           "FEEDBACK_KINDS", "RETUNE_METHODS", "ADAPTATIONS", "REST_TESTS", "REGRESSIONS", "EstimatorMethod",
            "ESTIMATORS", "ESTIMATOR_METHODS", "estimator_method", "estimator_label"]
 
 # -- controllers ----------------------------------------------------------------------------
@@ -51,6 +51,11 @@ RETUNE_METHODS = ("auto", "poles", "lqr", "law", "sampled")
 #: The adaptive experiments of the general scheme: the paper's four phases, or one move
 #: replanned mid-motion (docs/single-move.md).
 ADAPTATIONS = ("four-phase", "single-move")
+#: How the four phases' phase 2 decides the arm is back at rest
+#: (:class:`~flexarm.adapt.supervisor.SupervisorSettings`): ``"fit"`` (the loop's modes
+#: fitted over a window, :mod:`flexarm.adapt.rest_test`) or ``"window"`` (every mass within
+#: a tolerance for a while: the paper's test).
+REST_TESTS = ("fit", "window")
 
 
 # -- payload estimators -----------------------------------------------------------------------

@@ -49,6 +49,7 @@ controller's compiled step pauses (``STATUS_PYTHON``) for it, as for retuning.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,8 +60,15 @@ from ..jit import jit
 from ..model.arm import Arm
 from .sampled_loop import general_scheme_matrices
 
-__all__ = ["LoopModel", "loop_model", "observer_gain", "observer_update", "observer_replay",
-           "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states"]
+__all__ = ["LoopModel", "loop_model", "observer_map", "observer_update", "observer_replay",
+           "plan_move", "responses", "return_trajectory", "PlanSettings", "tracking_gain", "predicted_states",
+           "BEAM_ACCELERATION_NOISE", "for_adaptation"]
+
+#: ``PlanSettings.beam_acceleration_noise`` by adaptation [rad/s²] when it is ``None``.
+#: Measured on the two-mass arm (18-162 g, seeds 0-2): 1.0 in the four phases makes
+#: phase 2 time out at 3 mrad (0.1: at most 1.9 s); 0.1 in the single move lets it settle
+#: in 0.86 s at 133 g with 1 mrad (1.0: 0.40 s, within the 0.8 s target).
+BEAM_ACCELERATION_NOISE = {"four-phase": 0.1, "single-move": 1.0}
 
 
 @dataclass(frozen=True)
@@ -81,6 +89,11 @@ class PlanSettings:
         Weight of a predicted current's excess over the margin [rad/A].
     return_time
         Duration of the planned return of the four-phase experiment's phase 2 [s].
+    return_rest_weight
+        ``rest_weight`` of that return: heavier than the single move's, so that the arm
+        reaches rest where the return ends (the rest test then ends phase 2 within a
+        fraction of a second; with the single move's weight the two-mass arm ends the
+        return 1–2 mrad off, and the slowest loop pole, −2.5 1/s at 133 g, takes the rest).
     current_smoothing, bumpless_weight, bumpless_time
         Weights of the predicted current's increments [rad/A], and the extra weight of the
         first ones (the switch: a bumpless transfer), decaying as ``e^{−t/bumpless_time}``.
@@ -94,9 +107,18 @@ class PlanSettings:
         the plan serves the mass the estimate leaves possible, not its value alone
         (docs/single-move.md; 0: the estimate alone).
     motor_noise, mass_noise
-        Measurement standard deviations the observer is designed for [rad].
+        Measurement standard deviations the observer is designed for [rad] (the mass
+        sensors' until a switch, which designs it for the noise the estimator's fit
+        showed).
     input_noise
-        Standard deviation of the unmodelled current (friction, coupling) [A].
+        Standard deviation of the unmodelled current on the motor (friction, coupling) [A].
+    beam_acceleration_noise
+        Standard deviation of the unmodelled acceleration of each mass in the observer's
+        beam model [rad/s²] (its tip mass is an estimate; :func:`observer_map`). ``None``
+        (default): that of the adaptation, :data:`BEAM_ACCELERATION_NOISE` — the arm
+        nearly at rest where the four phases' observer is used (the return's end, the
+        hold), accelerating hard where the single move switches, so an estimate's error
+        acts ten times as strongly.
     """
 
     smoothing: float = 0.3
@@ -104,7 +126,8 @@ class PlanSettings:
     settle_time: float = 0.3
     current_margin: float = 0.85
     current_weight: float = 1.0
-    return_time: float = 0.6
+    return_time: float = 0.45
+    return_rest_weight: float = 10.0
     current_smoothing: float = 1e-4
     bumpless_weight: float = 0.3
     bumpless_time: float = 0.015
@@ -113,9 +136,11 @@ class PlanSettings:
     motor_noise: float = 2e-4
     mass_noise: float = 1e-3
     input_noise: float = 0.02
+    beam_acceleration_noise: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("smoothing", "rest_weight", "settle_time", "current_margin",
+        for name in ("smoothing", "rest_weight", "return_rest_weight", "settle_time",
+                     "current_margin",
                      "current_weight", "return_time", "motor_noise", "mass_noise",
                      "input_noise", "current_smoothing", "bumpless_weight", "bumpless_time"):
             value = getattr(self, name)
@@ -126,9 +151,24 @@ class PlanSettings:
                 and math.isfinite(self.tracking_weight) and self.tracking_weight > 0):
             raise DesignError(f"plan.tracking_weight: expected a number > 0 or None, got "
                               f"{describe(self.tracking_weight)}")
+        noise = self.beam_acceleration_noise
+        if noise is not None and not (isinstance(noise, (int, float)) and math.isfinite(noise)
+                                      and noise > 0):
+            raise DesignError(f"plan.beam_acceleration_noise: expected a number > 0 or None, got "
+                              f"{describe(noise)}")
         if self.current_margin > 1:
             raise DesignError(f"plan.current_margin: expected a fraction in (0, 1], got "
                               f"{describe(self.current_margin)}")
+
+
+def for_adaptation(settings: "PlanSettings", adaptation: str | None) -> "PlanSettings":
+    """``settings`` with ``beam_acceleration_noise`` that of ``adaptation``
+    (:data:`BEAM_ACCELERATION_NOISE`; ``None``, a controller that does not adapt, as the
+    four phases) where it is ``None``."""
+    if settings.beam_acceleration_noise is not None:
+        return settings
+    key = "four-phase" if adaptation is None else adaptation
+    return dataclasses.replace(settings, beam_acceleration_noise=BEAM_ACCELERATION_NOISE[key])
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +188,10 @@ class LoopModel:
         Number of masses.
     period
         The inner period ``T`` [s].
+    beam_phi, beam_hold, beam_ramp
+        The beam alone driven by the motor angle (first-order hold,
+        :meth:`~flexarm.model.arm.Arm.beam_transition`): ``(Θ, Θ')_{k+1} = Φb (Θ, Θ')_k +
+        Γ0 θm_k + Γ1 θm_{k+1}``; the observer's beam part.
     """
 
     a: np.ndarray
@@ -157,6 +201,9 @@ class LoopModel:
     current: np.ndarray
     n: int
     period: float
+    beam_phi: np.ndarray
+    beam_hold: np.ndarray
+    beam_ramp: np.ndarray
 
     @property
     def plant_size(self) -> int:
@@ -198,7 +245,9 @@ def loop_model(arm: Arm, design, *, model: Arm | None = None) -> LoopModel:
     phi = hold[:nx, :nx].copy()
     gamma = hold[:nx, nx].copy()
     current = np.append(hold[nx] @ p, hold[nx, held])
-    return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period)
+    beam_phi, beam_hold, beam_ramp = arm.beam_transition(design.period)
+    return LoopModel(a=a, b=b, phi=phi, gamma=gamma, current=current, n=n, period=design.period,
+                     beam_phi=beam_phi, beam_hold=beam_hold, beam_ramp=beam_ramp)
 
 
 def tracking_gain(model: LoopModel, weight: float) -> np.ndarray:
@@ -228,56 +277,102 @@ def predicted_states(model: LoopModel, z0: np.ndarray, references: np.ndarray) -
     return out
 
 
-def observer_gain(model: LoopModel, settings: PlanSettings) -> np.ndarray:
-    """Steady-state Kalman gain ``L`` (shape ``(2n+2, n+1)``) of the plant of ``model``
-    measured at ``(θm, Θ)``, for the noises of ``settings``: ``x̂ ← x̂⁻ + L (y − C x̂⁻)``."""
-    n = model.n
-    nx = model.plant_size
-    c = np.zeros((n + 1, nx))
-    c[0, 0] = 1.0
-    c[1:, 2:2 + n] = np.eye(n)
-    # unmodelled current on the motor, and an acceleration error on each mass (the
-    # payload model's) of the same order
-    g = np.zeros((nx, 1 + n))
-    g[:, 0] = model.gamma
-    g[2 + n:, 1:] = np.eye(n) * model.gamma[1]
-    q = np.diag([settings.input_noise**2] * (1 + n))
-    r = np.diag([settings.motor_noise**2] + [settings.mass_noise**2] * n)
-    p = scipy.linalg.solve_discrete_are(model.phi.T, c.T, g @ q @ g.T, r)
-    return p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+#: Slowest decay of the observer's beam error [1/s] (:func:`observer_map`): twice the
+#: margin the loop that runs must keep (:data:`~flexarm.control.sampled_loop.STABILITY_MARGIN`),
+#: so that trusting the beam's model, lightly damped as it is, never leaves the loop slow.
+OBSERVER_DECAY = 2.0
+
+
+def _kalman_gain(phi: np.ndarray, c: np.ndarray, process: np.ndarray,
+                 measurement: np.ndarray, shift: float = 1.0) -> np.ndarray:
+    """Steady-state Kalman gain ``L`` of ``x_{k+1} = Φ x_k + w``, ``y = C x + v``
+    (covariances ``process``, ``measurement``): ``x̂ ← x̂⁻ + L (y − C x̂⁻)``; designed
+    on ``shift·Φ`` (``shift ≥ 1``), its error dynamics ``(I − L C) Φ`` have every
+    eigenvalue within ``1/shift`` (a prescribed degree of stability, Anderson & Moore)."""
+    p = scipy.linalg.solve_discrete_are(shift * phi.T, c.T, process, measurement)
+    return p @ c.T @ np.linalg.inv(c @ p @ c.T + measurement)
+
+
+def observer_map(model: LoopModel, settings: PlanSettings, *,
+                 mass_noise: float | None = None) -> np.ndarray:
+    """The observer's sample as one linear map ``x̂_{k+1} = M (x̂_k, u_k, θm_{k+1}, Θ_{k+1})``
+    (shape ``(2n+2, 2n+2+1+n+1)``), ``u_k`` the current applied over the sample (its
+    Coulomb compensation taken off), ``θm, Θ`` the angles measured at its end.
+
+    Two steady-state Kalman filters (module notes): the **motor** ``(θm, ωm)`` driven by
+    the current, with the beam's coupling torque (3) from the estimated beam state, and an
+    unmodelled current of ``settings.input_noise`` (friction, the compensation's error),
+    measured by the encoder (``settings.motor_noise``); the **beam** ``(Θ, Θ')`` of (1)
+    driven by the motor angle the motor filter has just estimated (first-order hold
+    between samples, :attr:`LoopModel.beam_phi`), with an unmodelled acceleration of
+    ``settings.beam_acceleration_noise`` on each mass (the model's error: its tip mass is
+    an estimate), measured with ``mass_noise`` (default ``settings.mass_noise``; at a
+    switch, the noise the estimator's fit showed). Friction, the inner loop and the
+    amplifier never enter the beam's model: the precise encoder stands for them, so the
+    beam filter can trust its model and average the mass sensors' noise away."""
+    n, nx = model.n, model.plant_size
+    noise = settings.mass_noise if mass_noise is None else float(mass_noise)
+    if settings.beam_acceleration_noise is None:
+        raise DesignError("observer: plan.beam_acceleration_noise: expected a number > 0, got "
+                          "None (resolve it with for_adaptation)")
+    if not (math.isfinite(noise) and noise > 0):
+        raise DesignError(f"observer: mass_noise: expected a finite angle > 0 rad, got "
+                          f"{describe(noise)}")
+    # motor filter: the beam's coupling is a known input here
+    motor_phi, motor_gamma = model.phi[:2, :2], model.gamma[:2]
+    motor_gain = _kalman_gain(motor_phi, np.array([[1.0, 0.0]]),
+                              np.outer(motor_gamma, motor_gamma) * settings.input_noise**2
+                              + np.diag([0.0, 1e-12]) * motor_gamma[1]**2,
+                              np.array([[settings.motor_noise**2]]))[:, 0]
+    # beam filter, driven by the motor angle
+    c = np.hstack([np.eye(n), np.zeros((n, n))])
+    g = np.vstack([np.zeros((n, n)), np.eye(n) * model.period])
+    beam_gain = _kalman_gain(model.beam_phi, c,
+                             g @ g.T * settings.beam_acceleration_noise**2,
+                             np.eye(n) * noise**2,
+                             shift=math.exp(OBSERVER_DECAY * model.period))
+    # as one map on (x̂, u, θm, Θ): first the motor, then the beam on its new angle
+    width = nx + 1 + n + 1
+    u, y = nx, nx + 1
+    prior = np.zeros((2, width))
+    prior[:, :nx] = model.phi[:2]
+    prior[:, u] = motor_gamma
+    motor = prior - np.outer(motor_gain, prior[0])
+    motor[:, y] += motor_gain
+    beam = np.zeros((2 * n, width))
+    beam[:, 2:nx] = model.beam_phi
+    beam[:, 0] += model.beam_hold
+    beam += np.outer(model.beam_ramp, motor[0])
+    correction = np.eye(2 * n) - beam_gain @ c
+    beam = correction @ beam
+    beam[:, y + 1:] += beam_gain
+    return np.vstack([motor, beam])
 
 
 @jit
-def observer_update(phi, gamma, gain, x, applied, motor_angle, masses):
-    """One step of the observer: predict ``x̂⁻ = Φ x̂ + Γ u`` with the current ``applied``
-    over the last sample, correct with the measured ``(θm, Θ)``; ``x`` is updated in place."""
+def observer_update(m, x, applied, motor_angle, masses):
+    """One sample of the observer (:func:`observer_map` ``m``): ``x̂ ← M (x̂, u, θm, Θ)``
+    with the current ``applied`` over the last sample and the angles measured at its end;
+    ``x`` is updated in place."""
     nx = x.size
     n = masses.size
-    predicted = np.empty(nx)
+    new = np.empty(nx)
     for i in range(nx):
-        total = gamma[i] * applied
+        total = m[i, nx] * applied + m[i, nx + 1] * motor_angle
         for j in range(nx):
-            total += phi[i, j] * x[j]
-        predicted[i] = total
-    innovation = np.empty(n + 1)
-    innovation[0] = motor_angle - predicted[0]
-    for i in range(n):
-        innovation[1 + i] = masses[i] - predicted[2 + i]
-    for i in range(nx):
-        total = predicted[i]
-        for j in range(n + 1):
-            total += gain[i, j] * innovation[j]
-        x[i] = total
+            total += m[i, j] * x[j]
+        for j in range(n):
+            total += m[i, nx + 2 + j] * masses[j]
+        new[i] = total
+    x[:] = new
 
 
-def observer_replay(model: LoopModel, gain: np.ndarray, start_state: np.ndarray,
-                    history: np.ndarray) -> np.ndarray:
-    """The observer run from ``start_state`` over recorded rows
+def observer_replay(m: np.ndarray, start_state: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """The observer (map ``m``) run from ``start_state`` over recorded rows
     ``(applied current, θm, Θ…)``: the state estimate after the last row."""
     x = np.array(start_state, dtype=float)
     for row in history:
-        observer_update(model.phi, model.gamma, gain, x, float(row[0]), float(row[1]),
-                        np.ascontiguousarray(row[2:]))
+        observer_update(m, x, float(row[0]), float(row[1]), np.ascontiguousarray(row[2:]))
     return x
 
 
@@ -295,11 +390,11 @@ def return_trajectory(position: float, velocity: float, final: float, duration: 
     return position + v * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
 
 
-def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
-              final: float) -> tuple[np.ndarray, np.ndarray]:
-    """States ``z_j = free_j + Σ_i response[j, i] r_i`` (``j = 0 … total``) of ``model``
-    from ``z0`` under free references ``r_0 … r_{count−1}``, then ``r = final`` held:
-    ``free`` (shape ``(total+1, size)``) and ``response`` (``(total+1, count, size)``)."""
+def _free_and_pulse(model: LoopModel, z0: np.ndarray, count: int, total: int,
+                    final: float) -> tuple[np.ndarray, np.ndarray]:
+    """``free`` (the states from ``z0`` under zero references, then ``r = final`` from
+    sample ``count`` on; shape ``(total+1, size)``) and ``pulse`` (the response at lag
+    ``m`` to a unit reference, ``pulse[0] = 0``; same shape) of :func:`responses`."""
     a, b = model.a, model.b
     size = a.shape[0]
     free = np.empty((total + 1, size))
@@ -307,16 +402,78 @@ def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
     for j in range(total + 1):
         free[j] = z
         z = a @ z + b * (final if j >= count else 0.0)
-    pulse = np.empty((total + 1, size))   # response at lag m to a unit reference
+    pulse = np.empty((total + 1, size))
     z = b.copy()
     pulse[0] = 0.0
     for m in range(1, total + 1):
         pulse[m] = z
         z = a @ z
-    lag = np.arange(total + 1)[:, None] - np.arange(count)[None, :]   # j − i
+    return free, pulse
+
+
+def _lagged(pulse: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
+    """``pulse[j − i]`` for the samples ``j`` in ``rows`` and references ``i < count``
+    (zero where ``j − i < 1``): shape ``(rows.size, count) + pulse.shape[1:]``."""
+    lag = rows[:, None] - np.arange(count)[None, :]
     mask = lag >= 1
-    lag = np.where(mask, lag, 0)
-    return free, pulse[lag] * mask[..., None]
+    picked = pulse[np.where(mask, lag, 0)]
+    return picked * mask.reshape(mask.shape + (1,) * (pulse.ndim - 1))
+
+
+def responses(model: LoopModel, z0: np.ndarray, count: int, total: int,
+              final: float) -> tuple[np.ndarray, np.ndarray]:
+    """States ``z_j = free_j + Σ_i response[j, i] r_i`` (``j = 0 … total``) of ``model``
+    from ``z0`` under free references ``r_0 … r_{count−1}``, then ``r = final`` held:
+    ``free`` (shape ``(total+1, size)``) and ``response`` (``(total+1, count, size)``)."""
+    free, pulse = _free_and_pulse(model, z0, count, total, final)
+    return free, _lagged(pulse, np.arange(total + 1), count)
+
+
+def _held_rest(model: LoopModel, final: float) -> np.ndarray | None:
+    """A rest state of the loop under the reference held at ``final``, ``z = A z + b·final``
+    (the least-norm one: states that do not act on the loop, such as the last reference,
+    may be anywhere), or ``None`` if there is none."""
+    size = model.a.shape[0]
+    lhs, rhs = np.eye(size) - model.a, model.b * final
+    rest = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    if np.abs(lhs @ rest - rhs).max() > 1e-12 * max(1.0, abs(final)):
+        return None
+    return rest
+
+
+def _window_form(model: LoopModel, *, tip: int, scale: np.ndarray, c_row: np.ndarray,
+                 step_weight: np.ndarray, settle: int) -> np.ndarray:
+    """Rows ``F`` with ``‖F e_0‖²`` = the settling window's cost for the offset ``e_0`` from
+    the held rest at its first sample: ``Σ_m |e_m,tip|² + ‖scale·e_m,plant‖²`` over its
+    ``settle`` samples and ``Σ_m w_m² (c (A − I) e_m)²`` over the current increments after
+    its second (``e_m = A^m e_0``; ``w`` = ``step_weight``)."""
+    a = model.a
+    size = a.shape[0]
+    q = np.zeros((size, size))
+    q[tip, tip] = 1.0
+    nx = scale.size
+    q[np.arange(nx), np.arange(nx)] += scale ** 2
+    g = (a - np.eye(size)).T @ c_row
+    g = np.outer(g, g)
+    form = np.zeros((size, size))
+    power = np.eye(size)
+    for m in range(settle):
+        term = q + (step_weight[m] ** 2 * g if m < step_weight.size else 0.0)
+        form += power.T @ term @ power
+        power = a @ power
+    values, vectors = np.linalg.eigh(0.5 * (form + form.T))
+    keep = values > 1e-14 * max(values.max(), 0.0)
+    return np.sqrt(values[keep])[:, None] * vectors[:, keep].T
+
+
+def _triangle(matrix: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, c)`` with ``‖matrix·r − target‖² = ‖R r − c‖² + const``: the upper triangle
+    of the QR factorisation of ``[matrix target]`` (``matrix`` of full column rank, at
+    least as many rows as columns)."""
+    columns = matrix.shape[1]
+    factor = scipy.linalg.qr(np.column_stack([matrix, target]), mode="r",
+                             check_finite=False)[0]
+    return factor[:columns, :columns], factor[:columns, columns]
 
 
 def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desired: np.ndarray,
@@ -359,33 +516,43 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     total = period_count + settle
     tip = 2 + n - 1
     nx = model.plant_size
-    free, response = responses(model, z0, period_count, total, final)
+    # the states z_j = free_j + Σ_i pulse_{j−i} r_i: only the rows the cost needs are formed
+    free, pulse = _free_and_pulse(model, z0, period_count, total, final)
     c_row = model.current[:-1]
     c_ref = model.current[-1]
-    rows, targets = [], []
     wanted = np.concatenate([desired, np.full(total - period_count, final)])   # j = 1 … total
+    later = np.arange(1, total + 1)
 
-    def tip_tracking(free, response, weight):
-        """Tip tracking over the horizon and the settling window."""
-        for j in range(1, total + 1):
-            rows.append(weight * response[j, :, tip])
-            targets.append(weight * (wanted[j - 1] - free[j, tip]))
+    def tip_tracking(free, pulse, weight):
+        """Rows of the tip tracking over the horizon and the settling window."""
+        return (weight * _lagged(pulse[:, tip], later, period_count),
+                weight * (wanted - free[1:total + 1, tip]))
 
-    tip_tracking(free, response, 1.0)
-    hedge = math.sqrt(settings.hedge_weight)
-    for other, other_z0 in hedges if hedge > 0 else ():
-        tip_tracking(*responses(other, other_z0, period_count, total, final), hedge)
     # rest after the horizon: positions on the target, velocities zero
     rest = np.full(nx, final)
     rest[1] = 0.0
     rest[2 + n:] = 0.0
-    weight = math.sqrt(settings.rest_weight)
     scale = np.ones(nx)
     scale[1] = scale[2 + n:] = 0.05                    # velocities in rad/s: ~20 ms lever
-    for j in range(period_count + 1, total + 1):
-        for i in range(nx):
-            rows.append(weight * scale[i] * response[j, :, i])
-            targets.append(weight * scale[i] * (rest[i] - free[j, i]))
+    scale *= math.sqrt(settings.rest_weight)
+    # Over the settling window the reference is held, so the state's offset from the loop's
+    # rest under r = final is e_m = A^m e_0 (e_0 at sample N + 1): the window's tip, rest and
+    # current-increment terms are one quadratic form in e_0, folded into a few rows.
+    held = _held_rest(model, final)
+    folded = held is not None and np.allclose(held[:nx], rest, rtol=0.0,
+                                              atol=1e-9 * max(1.0, abs(final)))
+    rows_tip = period_count if folded else total
+    parts = [tip_tracking(free, pulse, 1.0)]
+    parts[0] = (parts[0][0][:rows_tip], parts[0][1][:rows_tip])
+    hedge = math.sqrt(settings.hedge_weight)
+    for other, other_z0 in hedges if hedge > 0 else ():
+        parts.append(tip_tracking(*_free_and_pulse(other, other_z0, period_count, total, final),
+                                  hedge))
+    if not folded:                                     # the window's states one row each
+        after = np.arange(period_count + 1, total + 1)
+        parts.append(((_lagged(pulse[:, :nx], after, period_count) * scale).transpose(0, 2, 1)
+                      .reshape(-1, period_count),
+                      (scale[None, :] * (rest[None, :] - free[after, :nx])).ravel()))
     # smooth, continuous references: (r_0 − r_{−1}), (r_i − r_{i−1}), (final − r_{N−1})
     sigma = settings.smoothing
     diff = np.zeros((period_count + 1, period_count))
@@ -396,7 +563,7 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     diff_target[0] = previous_reference
     diff_target[-1] = -final
     # predicted currents i_j = c·z_j + c_ref r_j
-    current_rows = response[:total, :, :] @ c_row
+    current_rows = _lagged(pulse @ c_row, np.arange(total), period_count)
     current_free = free[:total] @ c_row
     reference_part = np.zeros((total, period_count))
     reference_part[np.arange(period_count), np.arange(period_count)] = c_ref
@@ -409,27 +576,45 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     blend = max(1.0, settings.bumpless_time / model.period)
     step_weight = settings.current_smoothing + settings.bumpless_weight * np.exp(
         -np.arange(total) / blend)
-    base = np.vstack(rows + [sigma * diff, step_weight[:, None] * step_rows])
-    base_target = np.concatenate([np.asarray(targets), sigma * diff_target,
-                                  -step_weight * step_free])
+    explicit = period_count + 2 if folded else total   # increments i_j − i_{j−1}, j < this
+    parts += [(sigma * diff, sigma * diff_target),
+              (step_weight[:explicit, None] * step_rows[:explicit],
+               -step_weight[:explicit] * step_free[:explicit])]
+    if folded:
+        form = _window_form(model, tip=tip, scale=scale, c_row=c_row,
+                            step_weight=step_weight[period_count + 2:], settle=settle)
+        start = _lagged(pulse, np.array([period_count + 1]), period_count)[0]   # (count, size)
+        parts.append((form @ start.T, form @ (held - free[period_count + 1])))
+    base = np.vstack([rows for rows, _ in parts])
+    base_target = np.concatenate([target for _, target in parts])
+    # the tall problem reduced once to its triangle: min ‖A r − b‖² = ‖R r − c‖² + const
+    # (R, c from the triangular factor of [A b]; Q is never formed), so each pass of the
+    # current bounds factors only R with the bounded currents' rows
+    triangle, reduced = _triangle(base, base_target)
+    diagonal = np.abs(np.diag(triangle))
+    full_rank = diagonal.min() > 1e-10 * diagonal.max()
     bound = settings.current_margin * limit
     active = np.zeros(total, dtype=bool)
     references = np.zeros(period_count)
     for _ in range(8):
         extra = np.nonzero(active)[0]
+        matrix, target = triangle, reduced
         if extra.size:
             currents = current_free + current_rows @ references
             side = np.sign(currents[extra])
-            matrix = np.vstack([base, settings.current_weight * current_rows[extra]])
-            target = np.concatenate([base_target, settings.current_weight
+            matrix = np.vstack([triangle, settings.current_weight * current_rows[extra]])
+            target = np.concatenate([reduced, settings.current_weight
                                      * (side * bound - current_free[extra])])
+        if full_rank:
+            factor, rhs = _triangle(matrix, target) if extra.size else (triangle, reduced)
+            references = scipy.linalg.solve_triangular(factor, rhs, check_finite=False)
         else:
-            matrix, target = base, base_target
-        references = np.linalg.lstsq(matrix, target, rcond=None)[0]
+            references = np.linalg.lstsq(matrix, target, rcond=None)[0]
         currents = current_free + current_rows @ references
         over = np.abs(currents) > bound
         if not np.any(over & ~active):
             break
         active |= over
     return references, current_free + current_rows @ references
+
 
