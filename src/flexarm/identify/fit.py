@@ -28,14 +28,22 @@ Uncertainty: the covariance of ``p`` at the solution is the sandwich ``(JᵀJ)�
 standard deviation of each parameter, :data:`SECANT_PASSES` times from the solver's
 Jacobian, so that the kinks below the estimate's own spread do not count —, ``S`` the
 Newey–West estimate of the long-run covariance of the scores ``Jᵀe``,
-:func:`_covariance`): for white noise the
+:func:`_covariance`; Newey & West, Econometrica 55, 1987): for white noise the
 usual ``s²(JᵀJ)⁻¹``, the Cramér–Rao bound to first order; residuals correlated in time
 (the encoder's quantisation error is constant while the hub sticks; a beam with modes the
-model lacks leaves coloured residuals) widen it. Derived quantities (masses, frequencies,
-the paper's matrices) get theirs by the delta method. It is the spread of the estimate
-over repeated experiments *if the model's structure is right* and the cost smooth in the
-parameter; over seeds it is 1–2 times too small on the paper's arms (docs/identification.md
-measures it), and it does not include the bias of a model that lacks modes.
+model lacks leaves coloured residuals) widen it. That is the covariance of the minimum of
+the cost *smoothed* over the estimate's spread (the secants' cost). The stick–slip cost is
+rough on that scale: the trust region can stop where the secant Gauss–Newton step is still
+up to 3.6 standard deviations long, which no local covariance sees (longer Newey–West lags do not
+help: over 8 seeds they leave the coverage as it is). So the fit takes up to
+:data:`SMOOTHED_STEPS` such steps while they lower the cost, and the step left over, ``δ``
+(the estimate's distance from the smoothed minimum, this realisation's error of the
+optimiser), is added as ``δδᵀ``: the stated covariance is the mean-square error
+``Σ + δδᵀ`` (variance plus squared bias, the bias estimated by ``δ``). Derived quantities
+(masses, frequencies, the paper's matrices) get theirs by the delta method. It is the
+spread of the estimate over repeated experiments *if the model's structure is right*
+(docs/identification.md measures its coverage over seeds); it does not include the bias
+of a model that lacks modes.
 """
 
 from __future__ import annotations
@@ -76,6 +84,10 @@ HAC_LAGS = 256
 #: Passes of the secant covariance: the Jacobian by central secants over one standard
 #: deviation of each parameter, the deviations from the previous pass.
 SECANT_PASSES = 2
+#: Gauss–Newton steps at most on the secant Jacobian after the solve (:func:`identify`),
+#: and the step (in standard deviations of every parameter) below which they stop.
+SMOOTHED_STEPS = 4
+SMOOTHED_TOLERANCE = 0.05
 #: The fit's growing horizons [s] (then the whole log): a short log's output error has
 #: wider valleys (phase errors have less time to grow).
 HORIZONS = (2.0, 4.0, 8.0)
@@ -403,10 +415,41 @@ def identify(experiments: list[Experiment], *, radii, torque_constant: float,
             Parameters.from_vector(v, n), experiments, noise=noise, **options)])
 
     base = steps * np.maximum(1.0, np.abs(vector))
-    for _ in range(SECANT_PASSES):
+    residual = solution.fun
+    correction = size / max(dof, 1)
+
+    def secant_covariance(vector, block, residual):
         spread = np.maximum(np.sqrt(np.maximum(np.diag(block), 0.0)), base[free])
         jacobian = _secants(weighted, vector, np.flatnonzero(free), spread, low, high)
-        block = _covariance(jacobian, solution.fun, lengths, n + 1, size / max(dof, 1))
+        return jacobian, spread, _covariance(jacobian, residual, lengths, n + 1, correction)
+
+    for _ in range(SECANT_PASSES):
+        jacobian, spread, block = secant_covariance(vector, block, residual)
+    # the trust region, misled by the rough cost, can stop short of the minimum by more
+    # than the estimate's spread: Gauss–Newton steps on the secant Jacobian (the cost
+    # smoothed over that spread) while they lower the cost
+    for _ in range(SMOOTHED_STEPS):
+        shift = spread * np.linalg.lstsq(jacobian * spread, -residual, rcond=None)[0]
+        trial = vector.copy()
+        trial[free] = np.clip(vector[free] + shift, low[free], high[free])
+        try:
+            candidate = weighted(trial)
+        except (ModelError, SimulationError):
+            break
+        if candidate @ candidate >= residual @ residual:
+            break
+        vector, residual = trial, candidate
+        jacobian, spread, block = secant_covariance(vector, block, residual)
+        if np.all(np.abs(shift) < SMOOTHED_TOLERANCE * np.sqrt(np.maximum(np.diag(block), 0))):
+            break
+    # what is left of the step: the estimate's distance from the smoothed cost's minimum,
+    # an error of this realisation the local covariance does not see (its mean square
+    # is added: the stated deviation is a root-mean-square error)
+    shift = spread * np.linalg.lstsq(jacobian * spread, -residual, rcond=None)[0]
+    shift = np.clip(vector[free] + shift, low[free], high[free]) - vector[free]
+    block = block + np.outer(shift, shift)
+    parameters = Parameters.from_vector(vector, n)
+    parts = residuals(parameters, experiments, **options)
     covariance = np.zeros((vector.size, vector.size))
     covariance[np.ix_(free, free)] = block
     offsets = []
