@@ -86,22 +86,24 @@ def test_the_targets_on_flexarms_own_plant(own_plant, name):
 def test_the_stated_uncertainty_covers_the_error(own_plant):
     """Over 4 arms × 3 seeds, the errors of J, V, CF, the tip mass, the natural
     frequencies and the damping (where estimated) against their stated standard
-    deviations: as many
-    within 2 s.d. as a Gaussian puts there (95 %; at least 85 % asked) and none beyond
-    4.5 (the single-mass arm's are 1.5-2 times too small: docs/identification.md).
+    deviations: as many within 2 s.d. as a Gaussian puts there (95 %; at least 90 % asked)
+    and none beyond 4 (measured: 99 % of 83, the largest 2.3; over 8 seeds 89-97 % per
+    arm, the largest 2.9: docs/identification.md). Half the stated deviations fail it (the
+    check can fail).
     """
     z = []
     for (name, seed), (arm, _, result) in own_plant.items():
         derived = result.derived()
         truth = {"inertia": arm.motor.inertia, "viscous_friction": arm.motor.viscous_friction,
-                 "coulomb_friction": arm.motor.coulomb_friction, "tip_mass": arm.tip_mass, "natural_frequencies": arm.natural_frequencies(),
-                 "damping": arm.beam.damping}
+                 "coulomb_friction": arm.motor.coulomb_friction, "tip_mass": arm.tip_mass,
+                 "natural_frequencies": arm.natural_frequencies(), "damping": arm.beam.damping}
         for key, value in truth.items():
             estimate, std = (np.ravel(a) for a in derived[key])
             estimated = std > 0
             z.extend((estimate[estimated] - np.ravel(value)[estimated]) / std[estimated])
     z = np.abs(np.array(z))
-    assert np.mean(z <= 2.0) >= 0.85 and z.max() < 4.5, np.round(z, 2)
+    assert np.mean(z <= 2.0) >= 0.90 and z.max() < 4.0, np.round(z, 2)
+    assert not (np.mean(2 * z <= 2.0) >= 0.90 and 2 * z.max() < 4.0)
 
 
 def test_a_wrong_torque_constant_is_a_wrong_mass(own_plant):
