@@ -64,8 +64,6 @@ __all__ = ["TipMetrics", "tip_metrics", "run_record", "RUN_RECORD_FIELDS", "Comp
            "motion_start", "residual_vibration"]
 
 MOVE_PHASE = 3
-#: The phases' names by code (:class:`flexarm.adapt.supervisor.Phase`).
-PHASE_NAMES = ("REST", "IDENTIFY", "RETURN", "MOVE", "HOLD")
 #: Settled: the final window's ``|e|`` within this fraction of the move.
 SETTLE_TOLERANCE = 0.02
 #: Decaying: the peak over the final window's second half at most this times the first's…
@@ -114,8 +112,13 @@ def completion(result: SimulationResult) -> Completion:
     phase = result.signals.get("phase")
     if phase is None or phase.size == 0:
         return Completion(True, None, "")
+    from ..adapt.supervisor import Phase   # the phases' names, in one place
+
     last = int(phase[-1])
-    name = PHASE_NAMES[last] if 0 <= last < len(PHASE_NAMES) else str(last)
+    try:
+        name = Phase(last).name
+    except ValueError:                     # a controller's own phase code
+        name = str(last)
     if np.any(phase == MOVE_PHASE):
         return Completion(True, name, "")
     return Completion(False, name, f"the run ended at {float(result.t[-1]):.3g} s in phase {last} "

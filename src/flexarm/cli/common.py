@@ -122,3 +122,10 @@ def excitation_option(arm, controller: str, band: str | None):
         if text.startswith("band: "):
             raise FlexarmValueError(f"--band: {band!r}: {text[len('band: '):]}") from None
         raise
+
+
+def add_band_option(parser) -> None:
+    """``--band`` of the commands that run the identification experiment (``simulate``,
+    ``run``: ``--controller excite``, docs/identification.md)."""
+    parser.add_argument("--band", help="excite: the band to excite, 'low,high' with units "
+                        "(e.g. '2 rad/s,100 rad/s' or '0.3Hz,16Hz'; default 2-100 rad/s)")

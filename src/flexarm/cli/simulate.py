@@ -9,7 +9,7 @@ from ..conventions import FINAL_WINDOW
 from ..errors import FlexarmValueError
 from ..names import ADAPTATIONS, EXCITATION_KIND, PAPER_CONTROLLER_KINDS
 from ..outputs import check_destination
-from .common import excitation_option, grams, human, json_ready, quantity, seed_number, warn
+from .common import add_band_option, excitation_option, grams, human, json_ready, quantity, seed_number, warn
 from .staging import LOG_FORMATS, check_outputs, commit, save_figure, stage
 
 __all__ = ["add_simulate_command", "cmd_simulate", "MAX_DURATION", "NOISE_WARNING", "MAX_NOISE",
@@ -164,8 +164,7 @@ def add_simulate_command(sub):
     sim.add_argument("--controller", choices=(*PAPER_CONTROLLER_KINDS, EXCITATION_KIND),
                      default="adaptive", help="controller (default: adaptive); excite: the "
                      "identification experiment (docs/identification.md)")
-    sim.add_argument("--band", help="excite: the band to excite, 'low,high' with units (e.g. "
-                     "'2 rad/s,100 rad/s' or '0.3Hz,16Hz'; default 2-100 rad/s)")
+    add_band_option(sim)
     sim.add_argument("--seed", type=seed_number, default=0, help="sensor-noise seed (default 0)")
     sim.add_argument("--adaptation", choices=ADAPTATIONS, default="four-phase",
                      help="general scheme, adaptive: the paper's four phases (identify, "

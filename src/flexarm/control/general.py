@@ -87,8 +87,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
 # own design scalars; parts after the common ones
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT,
- REST_LEAD) = range(16)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT) = range(15)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
  D_NOMINAL_GAINS, D_REST) = range(6, 14)
 # own state scalars (the signals among them); parts after the common ones
@@ -116,8 +115,6 @@ EARLY_NOISE, NOISY_UNCERTAINTY = 5e-4, 0.12
 #: The hedged plan (``PlanSettings.hedge_weight``) serves ``m̂(1 ∓ u)`` with ``u`` at most
 #: this: the lighter arm keeps a tip mass of at least 0.4 m̂.
 HEDGE_SPREAD_LIMIT = 0.6
-#: The rest test's fit starts this long [s] before the planned return ends.
-REST_LEAD_TIME = 0.0
 #: Phase 2 abandons the observer at its timeout only if the sensor noise the estimator's
 #: fit shows (its residuals' standard deviation) is within this fraction of the rest
 #: tolerance: noisier, the rest test itself fails (5 mrad is 1.7 σ of 3 mrad of noise).
@@ -280,11 +277,8 @@ class GeneralController(Controller):
                                       position_tolerance=self.settings.rest_tolerance * distance,
                                       ring_tolerance=self.settings.ring_tolerance * distance,
                                       confidence=self.settings.rest_confidence)
-        own = np.zeros(16)
+        own = np.zeros(15)
         own[REST_FIT] = self.rest_test is not None
-        # the rest test's fit starts this many samples before the planned return ends
-        # (the arm is nearly there: the beam's model driven by the motor angle holds)
-        own[REST_LEAD] = int(round(REST_LEAD_TIME / self.period))
         own[REFINE_RETURN] = self.refines_in_return
         own[NOISY_GATE] = (NOISY_UNCERTAINTY if self.adaptive
                            and self.estimator.properties.tip_relation else math.inf)
@@ -760,8 +754,8 @@ def _play_plan(d, s, own, phase):
     observer, motor = part(s, S_OBSERVER), part(s, S_MOTOR)
     correction = 0.0
     if (own_d[REST_FIT] != 0.0 and four_phase and own[PLAN_SETTLED] == 0.0
-            and j == int(own[PLAN_LENGTH]) - int(own_d[REST_LEAD])):
-        rest_restart(part(d, D_REST), part(s, S_REST))   # the rest test's fit starts
+            and j == int(own[PLAN_LENGTH])):
+        rest_restart(part(d, D_REST), part(s, S_REST))   # the return played: the fit starts
     if j < int(own[PLAN_LENGTH]):
         plan = part(s, S_PLAN)
         predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]

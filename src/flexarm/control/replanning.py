@@ -523,10 +523,11 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     wanted = np.concatenate([desired, np.full(total - period_count, final)])   # j = 1 … total
     later = np.arange(1, total + 1)
 
-    def tip_tracking(free, pulse, weight):
-        """Rows of the tip tracking over the horizon and the settling window."""
-        return (weight * _lagged(pulse[:, tip], later, period_count),
-                weight * (wanted - free[1:total + 1, tip]))
+    def tip_tracking(free, pulse, weight, rows=total):
+        """Rows of the tip tracking over the first ``rows`` samples (the horizon and the
+        settling window unless that is folded)."""
+        return (weight * _lagged(pulse[:, tip], later[:rows], period_count),
+                weight * (wanted[:rows] - free[1:rows + 1, tip]))
 
     # rest after the horizon: positions on the target, velocities zero
     rest = np.full(nx, final)
@@ -541,9 +542,7 @@ def plan_move(model: LoopModel, z0: np.ndarray, previous_reference: float, desir
     held = _held_rest(model, final)
     folded = held is not None and np.allclose(held[:nx], rest, rtol=0.0,
                                               atol=1e-9 * max(1.0, abs(final)))
-    rows_tip = period_count if folded else total
-    parts = [tip_tracking(free, pulse, 1.0)]
-    parts[0] = (parts[0][0][:rows_tip], parts[0][1][:rows_tip])
+    parts = [tip_tracking(free, pulse, 1.0, period_count if folded else total)]
     hedge = math.sqrt(settings.hedge_weight)
     for other, other_z0 in hedges if hedge > 0 else ():
         parts.append(tip_tracking(*_free_and_pulse(other, other_z0, period_count, total, final),

@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli.common import excitation_option, quantity
+from ..cli.common import add_band_option, excitation_option, quantity
 from ..cli.staging import check_outputs, write_text
 from ..errors import FlexarmValueError
 from ..names import CONTROLLER_KINDS, EXCITATION_KIND
@@ -89,8 +89,7 @@ def add_run_command(sub):
     run.add_argument("--controller", default="adaptive",
                      help=f"{', '.join(RUN_CONTROLLERS)} (default adaptive; excite: the "
                           "identification experiment, docs/identification.md)")
-    run.add_argument("--band", help="excite: the band to excite, 'low,high' with units (e.g. "
-                     "'2 rad/s,100 rad/s'; default 2-100 rad/s)")
+    add_band_option(run)
     run.add_argument("--payload-range", help="physical range of the tip mass, LOW:HIGH with "
                      "units (e.g. 20g:200g): an estimate outside it is rejected")
     run.add_argument("--duration", help="run length (e.g. 2s); default: the controller's horizon")
