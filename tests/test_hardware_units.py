@@ -294,21 +294,43 @@ class SimulatedBoard:
         self.writes.append(0.0)
 
 
-def test_runner_on_a_board_keeps_the_one_sample_delay():
+class StallingBoard(SimulatedBoard):
+    """A simulated board whose read at ``stall_at`` takes ``stall`` seconds (a machine
+    that stalls the runner for several periods)."""
+
+    def __init__(self, virtual: VirtualArm, *, stall_at: int, stall: float) -> None:
+        super().__init__(virtual)
+        self.stall_at, self.stall, self.reads = stall_at, stall, 0
+
+    def read(self) -> Sample:
+        if self.reads == self.stall_at:
+            time.sleep(self.stall)
+        self.reads += 1
+        return super().read()
+
+
+@pytest.mark.xdist_group("realtime")   # raises the priority: one such test at a time
+@pytest.mark.parametrize("stall", [0.0, 0.012])
+def test_runner_on_a_board_keeps_the_one_sample_delay(stall):
     """The runner on a board it samples: it writes the current computed at k at the
     deadline of k + 1, so the run is flexarm.simulate's bit for bit, and its last write is
-    0 A."""
+    0 A. A board is not sampled in the past: when the machine stalls the runner for 4
+    periods the deadlines it passed are skipped and counted as missed, and the samples it
+    steps are still the board's next ones (the run is unchanged, only later). Whether an
+    unstalled run misses a deadline depends on the machine's load, so it is not asserted."""
     arm = flexarm.load_arm("two-mass")
     controller = flexarm.build_controller(arm, "nominal")
     result = flexarm.simulate(arm, controller, seed=2, sensors=SENSORS, duration=0.6)
-    board = SimulatedBoard(VirtualArm(arm, period=0.003, sensors=SENSORS, seed=2, steps=200))
+    virtual = VirtualArm(arm, period=0.003, sensors=SENSORS, seed=2, steps=200)
+    board = StallingBoard(virtual, stall_at=50, stall=stall)
     scheduling = realtime()
     try:
         outcome = run(controller, board, duration=0.6)
     finally:
         normal(scheduling)
     assert outcome.status == COMPLETED and outcome.samples == 201
-    assert outcome.missed == 0, "a deadline was skipped (the machine stalled the test > 3 ms)"
+    if stall:
+        assert outcome.missed >= 3, outcome.missed    # 12 ms = 4 periods, ≥ 3 deadlines passed
     np.testing.assert_array_equal(outcome.columns["current_command_A"], result.current_command)
     np.testing.assert_array_equal(outcome.columns["mass2_angle_rad"],
                                   result.measured_mass_angles[:, 1])
