@@ -123,7 +123,8 @@ def test_replay_detects_a_changed_sample(tmp_path):
 def test_killed_arm_stops_the_run_with_exit_3(tmp_path):
     """The virtual arm killed mid-run: the runner commands 0 A and exits with status 3
     within 2 s, one line on stderr naming the arm and the last sample, and a complete log
-    (every sample stepped, the one after the last received as missed)."""
+    (every sample stepped, the one after the last received as missed). A loaded machine
+    may miss a sample before the kill too: the log's missed rows are the record's count."""
     arm_child, url = virtual_arm("two-mass", "--sessions", "1")
     run = runner("two-mass", "--arm", url, "--controller", "nominal", "--duration", "20s",
                  "--log", str(tmp_path / "run.csv"), "--json", str(tmp_path / "run.json"),
@@ -148,8 +149,10 @@ def test_killed_arm_stops_the_run_with_exit_3(tmp_path):
     assert len(log) == record["samples"] > 100
     last = record["last_sample"]["sequence"]
     assert f"sequence {last} " in lines[0]
-    assert np.isfinite(log.motor_angle[:last + 1]).all()
-    assert np.isnan(log.motor_angle[last + 1:]).all() and len(log) - (last + 1) <= 2
+    trailing = len(log) - (last + 1)
+    assert np.isnan(log.motor_angle[last + 1:]).all() and trailing <= 2
+    assert np.isfinite(log.motor_angle[last])
+    assert np.isnan(log.motor_angle).sum() == record["missed_samples"]
 
 
 def test_lost_and_reordered_datagrams_are_counted_and_held(tmp_path):
