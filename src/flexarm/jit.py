@@ -29,8 +29,10 @@ import types
 import numba
 import numpy as np
 from numba.core import caching
+from numba.core import types as nbtypes
+from numba.experimental.function_type import _get_wrapper_address
 
-__all__ = ["jit", "inline", "interpreted", "pack", "part", "view", "Block"]
+__all__ = ["jit", "inline", "interpreted", "first_class", "pack", "part", "view", "Block"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -97,6 +99,45 @@ def interpreted(block):
                  for name, value in function.__globals__.items()}
     return types.FunctionType(function.__code__, namespace, function.__name__,
                               function.__defaults__, function.__closure__)
+
+
+class _FirstClass(nbtypes.WrapperAddressProtocol):
+    """A compiled function, compiled for one signature, as a value compiled code takes
+    (numba's wrapper address protocol): typed ``FunctionType(signature)``, so a compiled
+    function that takes it is compiled, and cached, once for every function of that
+    signature; it calls it through its address."""
+
+    def __init__(self, function, signature) -> None:
+        self.function, self._signature = function, signature
+
+    def __wrapper_address__(self) -> int:
+        return _get_wrapper_address(self.function, self._signature)
+
+    def signature(self):
+        return self._signature
+
+    def __call__(self, *args):
+        return self.function(*args)
+
+
+@functools.cache
+def first_class(function, signature):
+    """``function`` (a :data:`jit` block) as a first-class function of ``signature``
+    (``numba.types`` of its arguments and result): a value a compiled function may take
+    as an argument and call, whichever function it is — a dispatch open to blocks defined
+    anywhere, with one compilation of the caller, kept in the on-disk cache.
+
+    ``function`` is compiled for ``signature``'s arguments here; a :class:`TypeError` if
+    its result is not of ``signature``'s type (called through its address, it must be).
+    With ``NUMBA_DISABLE_JIT=1``, ``function`` itself."""
+    if not isinstance(function, numba.core.registry.CPUDispatcher):
+        return function
+    function.compile(signature.args)
+    result = function.overloads[tuple(signature.args)].signature.return_type
+    if nbtypes.unliteral(result) != signature.return_type:  # a literal is its type's data
+        raise TypeError(f"{function.__name__}: returns {result}, expected "
+                        f"{signature.return_type} (signature {signature})")
+    return _FirstClass(function, signature)
 
 
 # ---------------------------------------------------------------------------------------

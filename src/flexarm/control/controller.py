@@ -18,6 +18,15 @@ again for the same sample, which it resumes where it stopped.
 The base class owns what both controllers share: the guard and its events, the
 fail-safe output (a finite current within the amplifier's limit, whatever happens), the
 calling convention, ``reset()``.
+
+Kernel registry. Every subclass is registered when it is defined
+(``__init_subclass__``): its :attr:`Controller.kernel_code` is its place in the
+registry, and :func:`compiled_kernel` turns a code into the class's kernel as a
+first-class function of :data:`KERNEL_SIGNATURE`, which the simulator's compiled loop
+takes as an argument. The loop is compiled once for every kernel, flexarm's or a
+controller defined anywhere else (a test file); an unregistered code, or a class that
+sets no kernel, raises :class:`~flexarm.errors.SimulationError` — no other kernel runs
+in its place.
 """
 
 from __future__ import annotations
@@ -29,11 +38,14 @@ import numpy as np
 
 from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
-from ..jit import jit, pack, part, view
+from numba import types
+
+from ..jit import first_class, jit, pack, part, view
 from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE,
                     MeasurementGuard, guard_rest_current, refined_text)
 
-__all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
+__all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "KERNEL_SIGNATURE",
+           "compiled_kernel", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
            "S_ESTIMATOR", "S_FILTER"]
 
@@ -44,6 +56,41 @@ STATUS_PYTHON = 2
 # parts every controller's design and state arrays begin with
 D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
 S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
+
+_VECTOR = types.float64[::1]
+#: What every controller's kernel takes and returns:
+#: ``(design, state, log, t, motor_angle, masses) -> (current, status)``.
+KERNEL_SIGNATURE = types.Tuple((types.float64, types.int64))(
+    _VECTOR, _VECTOR, types.float64[:, ::1], types.float64, types.float64, _VECTOR)
+
+#: The controller classes by kernel code (:meth:`Controller.__init_subclass__`).
+_REGISTRY: list[type] = []
+
+
+def compiled_kernel(code):
+    """The kernel of the controller class registered under ``code``, as a first-class
+    function of :data:`KERNEL_SIGNATURE` (:func:`flexarm.jit.first_class`).
+
+    Raises
+    ------
+    SimulationError
+        If no class is registered under ``code``, or the class has no kernel, or its
+        kernel does not return ``(float, int)``.
+    """
+    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) \
+            or not 0 <= code < len(_REGISTRY):
+        known = ", ".join(f"{i} ({cls.__name__})" for i, cls in enumerate(_REGISTRY))
+        raise SimulationError(f"kernel code: expected a registered controller's code, one of "
+                              f"{known}; got {code!r}")
+    cls = _REGISTRY[int(code)]
+    kernel = cls.__dict__.get("kernel", cls.kernel)
+    kernel = getattr(kernel, "__func__", kernel)
+    if kernel is None:
+        raise SimulationError(f"{cls.__name__}: no compiled kernel (set the class's `kernel`)")
+    try:
+        return first_class(kernel, KERNEL_SIGNATURE)
+    except TypeError as error:
+        raise SimulationError(f"{cls.__name__}.kernel: {error}") from None
 
 
 @jit
@@ -78,15 +125,22 @@ class Controller:
     """Base of the controllers: ``period``, ``reset()``, ``step()``, ``signals()``,
     ``payload_estimate``, ``events``, ``bad_samples``.
 
-    Subclasses set ``kernel`` (their compiled step), ``kind`` (its code in the
-    simulator's dispatch), ``SIGNALS`` (names of ``signals()``) and call
-    :meth:`_assemble` once their blocks exist.
+    Subclasses set ``kernel`` (their compiled step, of :data:`KERNEL_SIGNATURE`),
+    ``SIGNALS`` (names of ``signals()``) and call :meth:`_assemble` once their blocks
+    exist; each is registered when defined, its ``kernel_code`` assigned
+    (:func:`compiled_kernel`).
     """
 
     kernel = None
-    kind = -1
+    #: The class's code in the kernel registry (assigned by ``__init_subclass__``).
+    kernel_code = -1
     SIGNALS: tuple[str, ...] = ()
     guard: MeasurementGuard
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.kernel_code = len(_REGISTRY)
+        _REGISTRY.append(cls)
 
     def _assemble(self, own_design, own_state, design_parts=(), state_parts=(),
                   signal_indices=()) -> None:

@@ -188,7 +188,6 @@ class MinimumPhaseController(Controller):
         limit.
     """
 
-    kind = 0
     SIGNALS = ("tip_reference", "motor_reference", "eta", "gain_kg", "payload_estimate_kg")
 
     def __init__(self, arm: Arm, profile: ParabolicProfile, motor_loop: MotorLoop, *,

@@ -75,7 +75,6 @@ class ShapedMotorController(Controller):
         Measurement screening and fallback; ``None``: the defaults.
     """
 
-    kind = 2
     SIGNALS = ("tip_reference", "motor_reference")
 
     def __init__(self, arm: Arm, profile, motor_loop: MotorLoop, shaper: InputShaper, *,

@@ -38,10 +38,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, Controller)
-from ..control.general import general_step
-from ..control.minimum_phase import minimum_phase_step
-from ..control.shaped import shaped_step
+from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, Controller,
+                                  compiled_kernel)
 from ..errors import SimulationError, describe
 from ..jit import inline, jit, part
 from ..model.arm import Arm
@@ -364,8 +362,9 @@ _DONE, _PAUSE_PYTHON, _PAUSE_PLANT, _PAUSE_LOG, _PAUSE_EVENTS, _FRICTION_STORM =
 def _run_compiled(run: _Run, controller: Controller) -> dict:
     inj = run.injector
     table = inj.table[:inj.sensor_count]
+    kernel = compiled_kernel(controller.kernel_code)
     while True:
-        status = _loop(controller.kind, controller.design_array, controller.state_array,
+        status = _loop(kernel, controller.design_array, controller.state_array,
                        controller.guard.log.array, run.tables, run.sensors, run.draws,
                        run.times, run.clock, inj.jitter is not None, run.x, run.regime, table,
                        inj.channels, inj.state, inj.draws, run.next_change(), run.loop, run.out,
@@ -391,15 +390,6 @@ def _storm(run: _Run):
     k = int(run.loop[0])
     raise SimulationError(f"friction model: more than 8 stick/slip transitions in one step "
                           f"near t={run.times[k]:.6f} s; reduce max_step")
-
-
-@inline
-def _controller_step(kind, d, s, log, t, motor_angle, masses):
-    if kind == 0:
-        return minimum_phase_step(d, s, log, t, motor_angle, masses)
-    if kind == 2:
-        return shaped_step(d, s, log, t, motor_angle, masses)
-    return general_step(d, s, log, t, motor_angle, masses)
 
 
 @inline
@@ -430,10 +420,11 @@ def _interval(pt, k, x, regime, held, times, jitter, events, counts, work):
 
 
 @jit
-def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, table,
+def _loop(kernel, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, table,
           channels, fault_state, fault_draws, change_at, loop, out, events, counts, work):
-    """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel;
-    returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
+    """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel
+    (a first-class function, :func:`~flexarm.control.controller.compiled_kernel`: this
+    loop is compiled once for all of them); returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
     steps = times.size - 1
     n = out.measured_masses.shape[1]
     values = np.empty(n + 1)
@@ -454,7 +445,7 @@ def _loop(kind, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, 
                 return _PAUSE_EVENTS
             _sample(out, k, x, regime, sensors, draws, table, channels, fault_state,
                     fault_draws, times[k], values)
-        current, status = _controller_step(kind, d, s, log, clock[k], values[0], values[1:])
+        current, status = kernel(d, s, log, clock[k], values[0], values[1:])
         if status & STATUS_PYTHON:
             loop[0], loop[1] = k, 1.0
             return _PAUSE_PYTHON
