@@ -18,11 +18,13 @@ from flexarm.control.guard import MeasurementGuard, SafetySettings
 from flexarm.control.measurement_filter import MeasurementFilter
 from flexarm.control.motor_loop import MotorLoop, motor_loop_step
 from flexarm.errors import SimulationError
-from flexarm.jit import part
+from flexarm.jit import Layout, part
 
-# the throwaway controller's own parts: design (start, target), state (the two signals)
-START, TARGET = range(2)
-REFERENCE, CURRENT = range(2)
+# the throwaway controller's own scalars: design (start, target), state (the two signals)
+OWN_DESIGN = Layout("START TARGET")
+START, TARGET = OWN_DESIGN
+OWN_STATE = Layout("REFERENCE CURRENT")
+REFERENCE, CURRENT = OWN_STATE
 
 
 @numba.njit
@@ -48,8 +50,9 @@ class _HoldController(Controller):
         self.period = self.motor_loop.period
         self.guard = MeasurementGuard(SafetySettings(), period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(None, period=self.period, n=arm.n)
-        self._assemble(np.array([start, target]), np.zeros(2),
-                       signal_indices=(REFERENCE, CURRENT))
+        own = OWN_DESIGN.zeros()
+        own[START], own[TARGET] = start, target
+        self._assemble(own, OWN_STATE.zeros(), signal_indices=(REFERENCE, CURRENT))
         self.reset()
 
     def reset(self):

@@ -32,7 +32,8 @@ from numba.core import caching
 from numba.core import types as nbtypes
 from numba.experimental.function_type import _get_wrapper_address
 
-__all__ = ["jit", "inline", "interpreted", "first_class", "pack", "part", "view", "Block"]
+__all__ = ["jit", "inline", "interpreted", "first_class", "Layout", "pack", "part", "view",
+           "Block"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -164,6 +165,65 @@ def pack(*parts) -> tuple[np.ndarray, list[np.ndarray]]:
         views.append(out[start:stop])
         start = stop
     return out, views
+
+
+class Layout:
+    """The named slots of one array, declared once: a block's scalars, or the parts of a
+    packed array (:func:`pack`).
+
+    ``Layout("A B C")`` names slots 0, 1, 2; ``after=prefix`` starts them where
+    ``prefix`` stops (a controller's own parts after the prefix every controller shares);
+    ``tail="H"`` names the start of a run of values whose length is known only when the
+    array is made (``n`` coefficients, the channels). Iterating gives the indices — plain
+    ints, to be unpacked into the module's constants, which numba freezes into the
+    kernels: ``A, B, C = LAYOUT`` (tests/test_layouts.py checks every such unpacking
+    against the names). :meth:`zeros` makes the array, :meth:`pack` packs the parts in
+    their declared order.
+    """
+
+    def __init__(self, names: str, *, after: Layout | None = None, tail: str | None = None):
+        if after is not None and after.tail is not None:
+            raise ValueError(f"after: {after} ends in a tail of unknown length")
+        self.names = tuple(names.split())
+        self.tail = tail
+        self.start = 0 if after is None else after.stop
+        self.stop = self.start + len(self.names)
+
+    def __iter__(self):
+        yield from range(self.start, self.stop)
+        if self.tail is not None:
+            yield self.stop
+
+    def __repr__(self) -> str:
+        tail = "" if self.tail is None else f", tail {self.tail}"
+        return f"Layout({' '.join(self.names)!r}, slots {self.start}-{self.stop - 1}{tail})"
+
+    @property
+    def fields(self) -> dict[str, int]:
+        """Every name (the tail's too) and its index."""
+        names = self.names if self.tail is None else (*self.names, self.tail)
+        return dict(zip(names, self))
+
+    def zeros(self, tail: int = 0) -> np.ndarray:
+        """The array: zeros in every slot up to :attr:`stop`, then ``tail`` more."""
+        return np.zeros(self.stop + tail)
+
+    def pack(self, parts: dict) -> np.ndarray:
+        """:func:`pack` of ``parts`` (``{index: 1-D array}``, every index from 0 to
+        :attr:`stop`, the prefix's too) in the order of their indices; a
+        :class:`ValueError` naming the missing or unknown slots otherwise."""
+        return pack(*ordered_parts(parts, self.stop))[0]
+
+
+def ordered_parts(parts: dict, count: int) -> list:
+    """The values of ``parts`` (``{index: array}``) by index, which must be exactly
+    ``0 … count − 1``."""
+    if sorted(parts) != list(range(count)):
+        missing = sorted(set(range(count)) - set(parts))
+        unknown = sorted(set(parts) - set(range(count)))
+        raise ValueError(f"parts: expected the slots 0-{count - 1}, missing {missing}, "
+                         f"unknown {unknown}")
+    return [parts[i] for i in range(count)]
 
 
 @inline

@@ -89,7 +89,7 @@ import numpy as np
 
 from ..conventions import TIME_SLACK
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, inline, interpreted, jit, pack, part
+from ..jit import Block, Layout, inline, interpreted, jit, part, view
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 from ..model.reduction import ReducedModel, TipRelation, tip_relation
@@ -115,26 +115,36 @@ REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTA
 
 # design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit,
 # part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
+DESIGN_SCALARS = Layout("METHOD PERIOD START RELEASE_AFTER LOW HIGH WINDOW SUBTRACT_REST "
+                        "TIME_RELEASE CONSISTENCY_SAMPLES TOLERANCE MAX_TIME ROW_B UNKNOWNS "
+                        "COMPLIANCE MAX_UNCERTAINTY REFINE_TO EXTRA MASS_OFFSET GRID NOMINAL")
 (METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
  CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL) = range(21)
+ MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL) = DESIGN_SCALARS
 # part 4 the tip relation's corrections (relation=, :class:`~flexarm.model.reduction.TipRelation`):
 # the inertia row (n + 1), log of the table's masses (GRID), the damping table (GRID × n)
-D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION = range(5)
+# (part 5, D_BANK: the output-error method's bank, below)
+DESIGN = Layout("D_SCALARS D_ROW_A D_FIT D_FILTER D_RELATION D_BANK")
+D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION, D_BANK = DESIGN
 # state: part 0 the scalars below, then the arrays
+STATE_SCALARS = Layout("ESTIMATE RUNNING RELEASED_AT OFFSET I1 I2 PREVIOUS_F HAS_ESTIMATE "
+                       "HAS_RUNNING REJECTED REJECTED_VALUE STARTED REST_N REST_HEAD TIPS_N "
+                       "TIPS_HEAD HISTORY_N SAMPLES TARGET_SQUARES UNCERTAINTY RESIDUAL_STD "
+                       "FINAL REFINED_AT")
 (ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
  REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
- HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT) = range(23)
-S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH = range(9)
+ HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT) = STATE_SCALARS
+STATE = Layout("S_SCALARS S_FILTERED S_REST S_TIPS S_TERMS S_NORMAL S_RHS S_HISTORY S_SCRATCH "
+               "S_GRAM S_Z S_WEIGHTS S_RELATION S_BANK")
+(S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH,
+ S_GRAM, S_Z, S_WEIGHTS, S_RELATION, S_BANK) = STATE
 # then: the Gram matrix of the relation's terms z (S_GRAM, z·z; z = the force side's EXTRA + 1
 # terms, the tip side, the nuisance unknowns), z itself (S_Z), the force side's weights
 # (S_WEIGHTS, EXTRA + 1) and the corrections' state (S_RELATION: the angles at the start
 # (n + 1), the last deflections (n), their running integrals (n))
-S_GRAM, S_Z, S_WEIGHTS, S_RELATION = range(9, 13)
 # output-error: design part 5 the bank (its size G, the step in ln m, ln of its first mass,
 # then per model Φ (2n × 2n), Γ0 and Γ1 (2n each)); state part 13 (started, samples, the
 # previous motor angle, then per model its state (2n), Σ e_i and Σ e_i² over the masses (n each))
-D_BANK, S_BANK = 5, 13
 
 
 class PayloadEstimator(Block):
@@ -264,7 +274,7 @@ class PayloadEstimator(Block):
         self.relation = _relation(reduction, method, arm, self.mass_range)
         self.tip_offset = 0.0 if reduction is None else float(reduction.tip_offset)
         extra = 0 if self.relation is None else arm.n
-        scalars = np.zeros(21)
+        scalars = DESIGN_SCALARS.zeros()
         scalars[EXTRA] = extra
         scalars[NOMINAL] = arm.tip_mass
         if self.relation is None:
@@ -296,16 +306,19 @@ class PayloadEstimator(Block):
                                           period=period, n=arm.n)
         bank = _bank(arm, self.mass_range, self.period) if method == "output-error" else np.zeros(1)
         models = int(bank[0]) if method == "output-error" else 0
-        self.parameters, _ = pack(scalars, np.array(arm.beam.stiffness[-1]), fit,
-                                  signal_filter.parameters, corrections, bank)
+        self.parameters = DESIGN.pack({
+            D_SCALARS: scalars, D_ROW_A: np.array(arm.beam.stiffness[-1]), D_FIT: fit,
+            D_FILTER: signal_filter.parameters, D_RELATION: corrections, D_BANK: bank})
         terms = extra + unknowns + 1
-        self.state, _ = pack(np.zeros(23), signal_filter.state, np.zeros(max(int(rest_samples), 1)),
-                             np.zeros(window), np.zeros(window), np.zeros(unknowns * unknowns),
-                             np.zeros(unknowns), np.zeros(consistency_samples),
-                             np.zeros(max(7 * unknowns + 2 * unknowns * unknowns, 2 * arm.n)),
-                             np.zeros(terms * terms), np.zeros(terms), np.zeros(extra + 1),
-                             np.zeros(3 * arm.n + 1),
-                             np.zeros(3 + models * 4 * arm.n if method == "output-error" else 1))
+        self.state = STATE.pack({
+            S_SCALARS: STATE_SCALARS.zeros(), S_FILTERED: signal_filter.state,
+            S_REST: np.zeros(max(int(rest_samples), 1)), S_TIPS: np.zeros(window),
+            S_TERMS: np.zeros(window), S_NORMAL: np.zeros(unknowns * unknowns),
+            S_RHS: np.zeros(unknowns), S_HISTORY: np.zeros(consistency_samples),
+            S_SCRATCH: np.zeros(max(7 * unknowns + 2 * unknowns * unknowns, 2 * arm.n)),
+            S_GRAM: np.zeros(terms * terms), S_Z: np.zeros(terms), S_WEIGHTS: np.zeros(extra + 1),
+            S_RELATION: np.zeros(3 * arm.n + 1),
+            S_BANK: np.zeros(3 + models * 4 * arm.n if method == "output-error" else 1)})
         self.reset()
 
     def reset(self) -> None:
@@ -314,7 +327,7 @@ class PayloadEstimator(Block):
 
     # -- what the state says --------------------------------------------------------------
     def _scalar(self, index: int) -> float:
-        return float(self.state[int(self.state[2 * S_SCALARS]) + index])
+        return float(view(self.state, S_SCALARS)[index])
 
     @property
     def estimate(self) -> float | None:

@@ -62,7 +62,7 @@ import math
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, interpreted, jit
+from ..jit import Block, Layout, interpreted, jit
 
 __all__ = ["RestTest", "rest_record", "rest_check", "rest_reset", "rest_restart",
            "AT_REST", "MOVING", "NOT_YET", "NOISE_FLOOR", "MEMORY"]
@@ -92,14 +92,15 @@ PERSISTENCE = 0.0625
 
 
 # design array
-N, POSITION_TOLERANCE, RING_TOLERANCE, CONFIDENCE, FORGET, INNOVATION_WEIGHT, PERIOD = range(7)
-DESIGN_SIZE = 7
+DESIGN = Layout("N POSITION_TOLERANCE RING_TOLERANCE CONFIDENCE FORGET INNOVATION_WEIGHT PERIOD")
+N, POSITION_TOLERANCE, RING_TOLERANCE, CONFIDENCE, FORGET, INNOVATION_WEIGHT, PERIOD = DESIGN
 # state array: scalars, the model (configure: Φ (2n×2n), Γ0, Γ1 (2n), V⁻¹ (n×n), the clamped
 # frequencies ω (n), the tip's share |V_tip,j| (n), 1/noise²), then the fit: x̂ (2n), ĉ (n),
 # P ((3n)²)
+STATE = Layout("CONFIGURED ACTIVE SAMPLES PREVIOUS_MOTOR INNOVATION NOISE HELD_SINCE "
+               "SWING_SAMPLES", tail="SCALARS")
 (CONFIGURED, ACTIVE, SAMPLES, PREVIOUS_MOTOR, INNOVATION, NOISE, HELD_SINCE,
- SWING_SAMPLES) = range(8)
-SCALARS = 8
+ SWING_SAMPLES, SCALARS) = STATE
 # rest_check's verdicts
 NOT_YET, MOVING, AT_REST = -1, 0, 1
 
@@ -135,7 +136,7 @@ class RestTest(Block):
             raise DesignError(f"rest test: n: expected an integer >= 1, got {describe(n)}")
         self.period = positive_number("rest test: period", period, error=DesignError, unit="s")
         self.n = n
-        d = np.zeros(DESIGN_SIZE)
+        d = DESIGN.zeros()
         d[N] = n
         d[POSITION_TOLERANCE] = positive_number("rest test: position_tolerance",
                                                 position_tolerance, error=DesignError,
@@ -148,7 +149,7 @@ class RestTest(Block):
         d[INNOVATION_WEIGHT] = 1.0 - math.exp(-self.period / INNOVATION_MEMORY)
         d[PERIOD] = self.period
         self.parameters = d
-        self.state = np.zeros(SCALARS + _model_size(n) + _fit_size(n))
+        self.state = STATE.zeros(_model_size(n) + _fit_size(n))
 
     def reset(self) -> None:
         interpreted(rest_reset)(self.state)

@@ -84,13 +84,21 @@ def adaptation_options(adaptation: str, *, estimator: str = SINGLE_MOVE_ESTIMATO
             "refine_to": SINGLE_MOVE_REFINE_TO}
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
-# design array
-START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL, SINGLE_MOVE = range(8)
-# state array: scalars, then the transitions
-PHASE, PHASE_START, REST_SINCE, TRANSITIONS = range(4)
-FIRST_ROW = 4
+# design array (issue 24: this import belongs with the others above; here, beside the
+# layouts, so that this block is the only change)
+from ..jit import Layout  # noqa: E402
+
+DESIGN = Layout("START MOTION_TIME ADAPTIVE REST_TOLERANCE REST_TIME RETURN_TIMEOUT MOVE_TAIL "
+                "SINGLE_MOVE")
+START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL, SINGLE_MOVE = DESIGN
+# state array: scalars, then from FIRST_ROW the transitions, MAX_TRANSITIONS rows of
+# TRANSITION_ROW (time, the phase left, the phase entered, the reason)
+STATE = Layout("PHASE PHASE_START REST_SINCE TRANSITIONS", tail="FIRST_ROW")
+PHASE, PHASE_START, REST_SINCE, TRANSITIONS, FIRST_ROW = STATE
+TRANSITION_ROW = Layout("ROW_TIME ROW_FROM ROW_TO ROW_REASON")
+ROW_TIME, ROW_FROM, ROW_TO, ROW_REASON = TRANSITION_ROW
 MAX_TRANSITIONS = 16
-STATE_SIZE = FIRST_ROW + 4 * MAX_TRANSITIONS
+STATE_SIZE = FIRST_ROW + TRANSITION_ROW.stop * MAX_TRANSITIONS
 # reasons, by code
 STARTS_IDENTIFY, STARTS_MOVE, ESTIMATE_DONE, BACK_AT_REST, RETURN_TIMED_OUT, MOTION_DONE = range(6)
 

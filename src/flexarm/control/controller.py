@@ -40,12 +40,12 @@ from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
 from numba import types
 
-from ..jit import first_class, jit, pack, part, view
+from ..jit import Layout, first_class, jit, ordered_parts, pack, part, view
 from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE,
                     MeasurementGuard, guard_rest_current, refined_text)
 
 __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "KERNEL_SIGNATURE",
-           "compiled_kernel", "D_OWN", "D_MOTOR", "D_GUARD",
+           "compiled_kernel", "DESIGN_PREFIX", "STATE_PREFIX", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
            "S_ESTIMATOR", "S_FILTER"]
 
@@ -53,9 +53,16 @@ __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "KERNEL_SIGNATU
 STATUS_LOG = 1
 STATUS_PYTHON = 2
 
-# parts every controller's design and state arrays begin with
-D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
-S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
+#: The parts every controller's design array begins with (:meth:`Controller._assemble`
+#: packs them): its own scalars, the motor loop, the guard, the estimator (empty without
+#: one), the indices of its signals in its own state, the measurement filter. A
+#: controller's own parts follow: ``Layout("D_X D_Y", after=DESIGN_PREFIX)``.
+DESIGN_PREFIX = Layout("D_OWN D_MOTOR D_GUARD D_ESTIMATOR D_SIGNALS D_FILTER")
+D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = DESIGN_PREFIX
+#: The parts every controller's state array begins with (its own scalars, the motor
+#: loop, the guard, the estimator, the measurement filter); its own parts follow.
+STATE_PREFIX = Layout("S_OWN S_MOTOR S_GUARD S_ESTIMATOR S_FILTER")
+S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = STATE_PREFIX
 
 _VECTOR = types.float64[::1]
 #: What every controller's kernel takes and returns:
@@ -106,6 +113,19 @@ def rest_current(d, s, own, motor_angle, masses, tip_reference, motor_reference)
     return current
 
 
+def _pack_after(prefix: dict, parts) -> np.ndarray:
+    """The prefix's parts and a controller's own ``parts`` (``{index: array}``, or a
+    sequence: the parts in order after the prefix), packed by index."""
+    if parts is None:
+        parts = {}
+    elif not isinstance(parts, dict):
+        parts = dict(enumerate(parts, start=len(prefix)))
+    if set(parts) & set(prefix):
+        raise ValueError(f"parts: slots {sorted(set(parts) & set(prefix))} are the prefix's")
+    every = {**prefix, **parts}
+    return pack(*ordered_parts(every, len(every)))[0]
+
+
 class Event(NamedTuple):
     """One fail-safe or estimate event of a controller (:attr:`Controller.events`).
 
@@ -142,21 +162,27 @@ class Controller:
         cls.kernel_code = len(_REGISTRY)
         _REGISTRY.append(cls)
 
-    def _assemble(self, own_design, own_state, design_parts=(), state_parts=(),
+    def _assemble(self, own_design, own_state, design_parts=None, state_parts=None,
                   signal_indices=()) -> None:
-        """Pack the blocks into the controller's two arrays (own part, motor loop, guard,
-        estimator, signal indices, then ``design_parts`` / ``state_parts``) and point
-        the blocks at their views."""
+        """Pack the blocks into the controller's two arrays (the prefixes,
+        :data:`DESIGN_PREFIX` and :data:`STATE_PREFIX`, then the controller's own parts)
+        and point the blocks at their views.
+
+        ``design_parts`` / ``state_parts``: ``{index: array}`` of the controller's own
+        parts (its layout's indices after the prefix, every one of them), packed in the
+        order of their indices; a plain sequence is taken as the parts in that order."""
         estimator = self.estimator
         empty = np.zeros(0)
-        self.design_array, _ = pack(own_design, self.motor_loop.parameters,
-                                    self.guard.parameters,
-                                    empty if estimator is None else estimator.parameters,
-                                    np.asarray(signal_indices, dtype=float),
-                                    self.measurement_filter.parameters, *design_parts)
-        self.state_array, _ = pack(own_state, self.motor_loop.state, self.guard.state,
-                                   empty if estimator is None else estimator.state,
-                                   self.measurement_filter.state, *state_parts)
+        design = {D_OWN: own_design, D_MOTOR: self.motor_loop.parameters,
+                  D_GUARD: self.guard.parameters,
+                  D_ESTIMATOR: empty if estimator is None else estimator.parameters,
+                  D_SIGNALS: np.asarray(signal_indices, dtype=float),
+                  D_FILTER: self.measurement_filter.parameters}
+        state = {S_OWN: own_state, S_MOTOR: self.motor_loop.state, S_GUARD: self.guard.state,
+                 S_ESTIMATOR: empty if estimator is None else estimator.state,
+                 S_FILTER: self.measurement_filter.state}
+        self.design_array = _pack_after(design, design_parts)
+        self.state_array = _pack_after(state, state_parts)
         self._signal_indices = [int(i) for i in signal_indices]
         self._shape = (self.arm.n,)
         self._bind_views()

@@ -85,23 +85,41 @@ __all__ = ["GeneralController", "general_step"]
 #: sampled loop ``"sampled"``.
 GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
 
-# own design scalars; parts after the common ones
+# own design scalars; parts after the common ones (issue 24: these two imports belong
+# with the others above; here, beside the layouts, so that this block is the only change)
+from ..jit import Layout  # noqa: E402
+from .controller import DESIGN_PREFIX, STATE_PREFIX  # noqa: E402
+
+OWN_DESIGN = Layout("ADAPTIVE NOMINAL_MASS PERIOD OUTER_RATIO OUTER_PERIOD INITIAL TARGET "
+                    "LAST_INDEX SINGLE PLANNING HISTORY_ROWS KEEP_NOMINAL REFINE_RETURN "
+                    "NOISY_GATE REST_FIT")
 (ADAPTIVE, NOMINAL_MASS, PERIOD, OUTER_RATIO, OUTER_PERIOD, INITIAL, TARGET, LAST_INDEX,
- SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT) = range(15)
+ SINGLE, PLANNING, HISTORY_ROWS, KEEP_NOMINAL, REFINE_RETURN, NOISY_GATE, REST_FIT) = OWN_DESIGN
+DESIGN = Layout("D_SUPERVISOR D_TIP D_FREE D_COEFFICIENT D_COMMAND_FREE D_COMMAND_COEFFICIENT "
+                "D_NOMINAL_GAINS D_REST", after=DESIGN_PREFIX)
 (D_SUPERVISOR, D_TIP, D_FREE, D_COEFFICIENT, D_COMMAND_FREE, D_COMMAND_COEFFICIENT,
- D_NOMINAL_GAINS, D_REST) = range(6, 14)
+ D_NOMINAL_GAINS, D_REST) = DESIGN
 # own state scalars (the signals among them); parts after the common ones
+OWN_STATE = Layout("TIP_MASS_MODEL COUNT HAS_PREVIOUS MOTOR_REFERENCE FEEDFORWARD TIP_REFERENCE "
+                   "PHASE_SIGNAL RUNNING_ESTIMATE ESTIMATING ABANDONED RESUME CLEAN RETUNED "
+                   "PENDING_READY PLAN_ACTIVE PLAN_LENGTH PLAN_START FRICTION_PART "
+                   "HISTORY_COUNT SWITCH_INDEX REFINING DEFERRED SWITCH_ESTIMATE "
+                   "SWITCH_UNCERTAINTY OBSERVER_OFF PLAN_SETTLED")
 (TIP_MASS_MODEL, COUNT, HAS_PREVIOUS, MOTOR_REFERENCE, FEEDFORWARD, TIP_REFERENCE,
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
  SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY,
- OBSERVER_OFF, PLAN_SETTLED) = range(26)
-S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
-# the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
-# model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
-S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
-# the plan's predicted states and the gain of the LQ feedback about them; the rest test
-S_PLAN_STATES, S_TRACKING_GAIN, S_REST = range(15, 18)
+ OBSERVER_OFF, PLAN_SETTLED) = OWN_STATE
+# the supervisor, the gains, ...; the replanning's parts (issue 13): observer (x̂, the last
+# two applied currents), its model (Φ, Γ, L), the history of the identification, the x̂ it
+# started from, the plan; the plan's predicted states and the gain of the LQ feedback
+# about them; the rest test
+STATE = Layout("S_SUPERVISOR S_GAINS S_PENDING S_PREVIOUS S_VELOCITY "
+               "S_OBSERVER S_OBSERVER_MODEL S_HISTORY S_HISTORY_START S_PLAN "
+               "S_PLAN_STATES S_TRACKING_GAIN S_REST", after=STATE_PREFIX)
+(S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY,
+ S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN,
+ S_PLAN_STATES, S_TRACKING_GAIN, S_REST) = STATE
 CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
 #: Single move with a refinement to come: an estimate released this many of its standard
 #: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass

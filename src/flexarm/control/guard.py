@@ -74,7 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe, positive_number
-from ..jit import Block, inline, interpreted, jit
+from ..jit import Block, Layout, inline, interpreted, jit
 from .motor_loop import motor_loop_reset, motor_loop_step
 from .sampled_loop import STABILITY_MARGIN
 
@@ -92,11 +92,18 @@ MODES = (NORMAL, NOMINAL, REST)
 MODE_NORMAL, MODE_NOMINAL, MODE_REST = 0, 1, 2
 
 # design array
-LIMIT, MAX_BAD, FALLBACK_NOMINAL, CHANNELS = range(4)
-# state array: scalars, then five arrays of one value per channel (motor, mass1 … massN)
+DESIGN = Layout("LIMIT MAX_BAD FALLBACK_NOMINAL CHANNELS")
+LIMIT, MAX_BAD, FALLBACK_NOMINAL, CHANNELS = DESIGN
+# state array: scalars, then from GOOD the arrays of CHANNEL_ARRAYS, each one value per
+# channel (motor, mass1 … massN)
+STATE = Layout("MODE BAD_SAMPLES CONSECUTIVE MOTOR_CONSECUTIVE SLOW READY MOTOR_GOOD "
+               "REST_ANGLE HAS_REST_ANGLE FALLBACK_TIME LOOP_IDLE", tail="GOOD")
 (MODE, BAD_SAMPLES, CONSECUTIVE, MOTOR_CONSECUTIVE, SLOW, READY, MOTOR_GOOD, REST_ANGLE,
- HAS_REST_ANGLE, FALLBACK_TIME, LOOP_IDLE) = range(11)
-GOOD = 11  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
+ HAS_REST_ANGLE, FALLBACK_TIME, LOOP_IDLE, GOOD) = STATE
+#: The per-channel arrays from GOOD, in order: the last good values, whether there is one,
+#: the gaps since it, the channels bad now, the screened sample.
+CHANNEL_ARRAYS = Layout("GOOD_VALUES HAS_GOOD_VALUES GAPS_VALUES BAD_VALUES SCREENED_VALUES")
+GOOD_VALUES, HAS_GOOD_VALUES, GAPS_VALUES, BAD_VALUES, SCREENED_VALUES = CHANNEL_ARRAYS
 
 # event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
@@ -161,15 +168,12 @@ class SafetySettings:
             object.__setattr__(self, "mass_range", (low, high))
 
 
-def _state_size(channels: int) -> int:
-    return GOOD + 5 * channels
-
-
 @jit
 def _offsets(d):
     """``(channels, good, has_good, gaps, channel_bad, screened)`` offsets in the state."""
     c = int(d[CHANNELS])
-    return c, GOOD, GOOD + c, GOOD + 2 * c, GOOD + 3 * c, GOOD + 4 * c
+    return (c, GOOD + GOOD_VALUES * c, GOOD + HAS_GOOD_VALUES * c, GOOD + GAPS_VALUES * c,
+            GOOD + BAD_VALUES * c, GOOD + SCREENED_VALUES * c)
 
 
 @jit
@@ -350,7 +354,7 @@ def guard_screened(d, s):
     """The screened sample ``(θm, θ1 … θn)`` of the last :func:`guard_screen` that
     returned False (a view)."""
     c = int(d[CHANNELS])
-    return s[GOOD + 4 * c:GOOD + 5 * c]
+    return s[GOOD + SCREENED_VALUES * c:GOOD + (SCREENED_VALUES + 1) * c]
 
 
 @jit
@@ -531,13 +535,13 @@ class MeasurementGuard(Block):
         self.settings = settings
         self.period = float(period)
         self.n = int(n)
-        d = np.empty(4)
+        d = DESIGN.zeros()
         d[LIMIT] = settings.max_speed * self.period  # L = max_speed · period
         d[MAX_BAD] = settings.max_bad_samples
         d[FALLBACK_NOMINAL] = settings.fallback == "nominal"
         d[CHANNELS] = self.n + 1
         self.parameters = d
-        self.state = np.zeros(_state_size(self.n + 1))
+        self.state = STATE.zeros(CHANNEL_ARRAYS.stop * (self.n + 1))
         self.log = EventLog(self.n)
         #: ``(kind, row) -> (kind, detail)`` of estimate events (set by the controller).
         self.estimate_text = None
@@ -552,6 +556,7 @@ class MeasurementGuard(Block):
 
     # -- what the state says --------------------------------------------------------------
     def _part(self, k: int) -> np.ndarray:
+        """Per-channel array ``k`` of :data:`CHANNEL_ARRAYS` (a view)."""
         c = self.n + 1
         return self.state[GOOD + k * c:GOOD + (k + 1) * c]
 
@@ -579,15 +584,15 @@ class MeasurementGuard(Block):
 
     @property
     def channel_bad_samples(self) -> list[int]:
-        return [int(v) for v in self._part(3)]
+        return [int(v) for v in self._part(BAD_VALUES)]
 
     @property
     def motor_angle(self) -> float:
-        return float(self._part(4)[0])
+        return float(self._part(SCREENED_VALUES)[0])
 
     @property
     def mass_angles(self) -> np.ndarray:
-        return self._part(4)[1:].copy()
+        return self._part(SCREENED_VALUES)[1:].copy()
 
     @property
     def ready(self) -> bool:

@@ -20,17 +20,17 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..errors import DesignError, describe
-from ..jit import Block, inline
+from ..jit import Block, Layout, inline
 
 __all__ = ["MeasurementFilter", "filter_measurements"]
 
 # design array
-ALPHA, ENABLED = range(2)
+DESIGN = Layout("ALPHA ENABLED")
+ALPHA, ENABLED = DESIGN
 # state array: started, then the filtered channels (motor, mass1 … massN)
-STARTED, VALUES = 0, 1
+STATE = Layout("STARTED", tail="VALUES")
+STARTED, VALUES = STATE
 
 
 class MeasurementFilter(Block):
@@ -52,11 +52,11 @@ class MeasurementFilter(Block):
             raise DesignError(f"measurement_filter: expected a corner frequency > 0 in rad/s or "
                               f"None, got {describe(cutoff)}")
         self.cutoff = None if cutoff is None else float(cutoff)
-        d = np.zeros(2)
+        d = DESIGN.zeros()
         if cutoff is not None:
             d[ALPHA], d[ENABLED] = math.exp(-cutoff * period), 1.0
         self.parameters = d
-        self.state = np.zeros(1 + n + 1)
+        self.state = STATE.zeros(n + 1)
 
     @property
     def alpha(self) -> float | None:

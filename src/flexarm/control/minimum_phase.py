@@ -43,10 +43,11 @@ from ..adapt.payload_estimator import (ESTIMATE, HAS_ESTIMATE, HAS_RUNNING, REJE
                                        estimator_refined, estimator_update)
 from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe, positive_number
-from ..jit import inline, jit, part, view
+from ..jit import Layout, inline, jit, part, view
 from ..model.arm import Arm
-from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_FILTER,
-                         S_GUARD, S_MOTOR, S_OWN, Controller, rest_current)
+from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, DESIGN_PREFIX,
+                         S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, STATE_PREFIX,
+                         Controller, rest_current)
 from .discrete import DiscreteFilter, filter_step
 from .guard import (MODE, MODE_NOMINAL, MODE_REST, READY, MeasurementGuard, SafetySettings,
                     guard_output_failed, guard_screen, guard_screened, log_estimate,
@@ -60,11 +61,17 @@ __all__ = ["LeadPD", "PAPER_TIP_PD", "MinimumPhaseController", "minimum_phase_st
            "noise_limited_gain", "tip_pd_for_filter"]
 
 # own design scalars; parts after the common ones
-ADAPTIVE, NOMINAL_MASS, ROW_B, NOISE_BUDGET = range(4)
-D_PROFILE, D_GC_B, D_GC_A, D_ROW_A, D_NOISE_MASS, D_NOISE_GAIN = range(6, 12)
+OWN_DESIGN = Layout("ADAPTIVE NOMINAL_MASS ROW_B NOISE_BUDGET")
+ADAPTIVE, NOMINAL_MASS, ROW_B, NOISE_BUDGET = OWN_DESIGN
+DESIGN = Layout("D_PROFILE D_GC_B D_GC_A D_ROW_A D_NOISE_MASS D_NOISE_GAIN", after=DESIGN_PREFIX)
+D_PROFILE, D_GC_B, D_GC_A, D_ROW_A, D_NOISE_MASS, D_NOISE_GAIN = DESIGN
 # own state scalars (the signals among them); parts after the common ones
-GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE, RETUNED = range(8)
-S_GC_Z = 5
+OWN_STATE = Layout("GAIN ESTIMATING REVERTED TIP_REFERENCE MOTOR_REFERENCE ETA RUNNING_ESTIMATE "
+                   "RETUNED")
+(GAIN, ESTIMATING, REVERTED, TIP_REFERENCE, MOTOR_REFERENCE, ETA, RUNNING_ESTIMATE,
+ RETUNED) = OWN_STATE
+STATE = Layout("S_GC_Z", after=STATE_PREFIX)
+S_GC_Z, = STATE
 
 
 @dataclass(frozen=True)
@@ -226,13 +233,14 @@ class MinimumPhaseController(Controller):
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(measurement_filter, period=self.period, n=arm.n)
         noise_masses, noise_gains = self._noise_table(noise_budget, gc)
-        own = np.zeros(4)
+        own = OWN_DESIGN.zeros()
         own[ADAPTIVE], own[NOMINAL_MASS], own[ROW_B] = self.adaptive, self._nominal_mass, row_b
         own[NOISE_BUDGET] = 0.0 if noise_masses.size == 0 else noise_budget
-        self._assemble(own, np.zeros(8),
-                       design_parts=(profile.parameters, gc.b, gc.a, row_a, noise_masses,
-                                     noise_gains),
-                       state_parts=(np.zeros(gc.b.size - 1),),
+        self._assemble(own, OWN_STATE.zeros(),
+                       design_parts={D_PROFILE: profile.parameters, D_GC_B: gc.b, D_GC_A: gc.a,
+                                     D_ROW_A: row_a, D_NOISE_MASS: noise_masses,
+                                     D_NOISE_GAIN: noise_gains},
+                       state_parts={S_GC_Z: np.zeros(gc.b.size - 1)},
                        signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE, ETA, GAIN, RUNNING_ESTIMATE))
         self.reset()
 

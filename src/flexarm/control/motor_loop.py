@@ -33,17 +33,18 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SimulationError, describe
-from ..jit import Block, inline, interpreted, jit
+from ..jit import Block, Layout, inline, interpreted, jit
 from ..model.arm import Arm
 
 __all__ = ["MotorLoopDesign", "MotorLoop", "PAPER_MOTOR_LOOP", "motor_loop_step",
            "motor_loop_reset"]
 
 # design array d: the compensators, the constants of (4), then H (n values)
-A0, A1, B0, B1, K, CF, H_MOTOR, LIMIT, USE_DEMAND, H = range(10)
+DESIGN = Layout("A0 A1 B0 B1 K CF H_MOTOR LIMIT USE_DEMAND", tail="H")
+A0, A1, B0, B1, K, CF, H_MOTOR, LIMIT, USE_DEMAND, H = DESIGN
 # state array s
-PREVIOUS_MOTOR, HAS_PREVIOUS, PREVIOUS_W, COMPENSATION = range(4)
-STATE_SIZE = 4
+STATE = Layout("PREVIOUS_MOTOR HAS_PREVIOUS PREVIOUS_W COMPENSATION")
+PREVIOUS_MOTOR, HAS_PREVIOUS, PREVIOUS_W, COMPENSATION = STATE
 
 _FRICTION_SIGNS = ("velocity-or-demand", "velocity")
 
@@ -166,7 +167,7 @@ class MotorLoop(Block):
         self.period = design.period
         self.n = arm.n
         coupling = np.array(arm.beam.coupling) if compensate_coupling else np.zeros(arm.n)
-        d = np.empty(H + arm.n)
+        d = DESIGN.zeros(arm.n)
         d[A0], d[A1], d[B0], d[B1] = design.a0, design.a1, design.b0, design.b1
         d[K] = arm.motor.torque_constant
         d[CF] = arm.motor.coulomb_friction if compensate_friction else 0.0
@@ -175,7 +176,7 @@ class MotorLoop(Block):
         d[USE_DEMAND] = 1.0 if friction_sign == "velocity-or-demand" else 0.0
         d[H:] = coupling
         self.parameters = d
-        self.state = np.zeros(STATE_SIZE)
+        self.state = STATE.zeros()
 
     @property
     def current_limit(self) -> float:

@@ -34,9 +34,10 @@ import numpy as np
 
 from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe
-from ..jit import jit, part
+from ..jit import Layout, jit, part
 from ..model.arm import Arm
-from .controller import D_GUARD, D_MOTOR, D_OWN, S_GUARD, S_MOTOR, S_OWN, Controller, rest_current
+from .controller import (D_GUARD, D_MOTOR, D_OWN, DESIGN_PREFIX, S_GUARD, S_MOTOR, S_OWN,
+                         Controller, rest_current)
 from .guard import (MODE, MODE_REST, READY, MeasurementGuard, SafetySettings,
                     guard_output_failed, guard_screen, guard_screened, log_status)
 from .input_shaping import InputShaper
@@ -46,10 +47,13 @@ from .motor_loop import MotorLoop, motor_loop_step
 __all__ = ["ShapedMotorController", "shaped_step"]
 
 # own design scalars; parts after the common ones
-PERIOD, = range(1)
-D_MOTOR_TABLE, D_TIP_TABLE = 6, 7
+OWN_DESIGN = Layout("PERIOD")
+PERIOD, = OWN_DESIGN
+DESIGN = Layout("D_MOTOR_TABLE D_TIP_TABLE", after=DESIGN_PREFIX)
+D_MOTOR_TABLE, D_TIP_TABLE = DESIGN
 # own state (the signals)
-TIP_REFERENCE, MOTOR_REFERENCE = range(2)
+OWN_STATE = Layout("TIP_REFERENCE MOTOR_REFERENCE")
+TIP_REFERENCE, MOTOR_REFERENCE = OWN_STATE
 
 
 class ShapedMotorController(Controller):
@@ -98,8 +102,10 @@ class ShapedMotorController(Controller):
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(None, period=self.period, n=arm.n)
-        own = np.array([self.period])
-        self._assemble(own, np.zeros(2), design_parts=(motor_table, tip_table),
+        own = OWN_DESIGN.zeros()
+        own[PERIOD] = self.period
+        self._assemble(own, OWN_STATE.zeros(),
+                       design_parts={D_MOTOR_TABLE: motor_table, D_TIP_TABLE: tip_table},
                        signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE))
         self.reset()
 

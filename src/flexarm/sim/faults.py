@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SimulationError, describe, positive_number
-from ..jit import jit
+from ..jit import Layout, jit
 from ..model.arm import Arm
 
 __all__ = ["Fault", "SensorDropout", "NoiseBurst", "StuckSensor", "SensorGlitch",
@@ -372,12 +372,14 @@ def _indices(fault: _SensorFault, n: int, position: int) -> list[int]:
 
 
 # sensor-fault table: one row per fault
-KIND, START, END, VALUE, DRAWS_AT, WIDTH = range(6)
+TABLE = Layout("KIND START END VALUE DRAWS_AT WIDTH")
+KIND, START, END, VALUE, DRAWS_AT, WIDTH = TABLE
 DROPOUT, BURST, GLITCH, STUCK, QUANTISE = range(5)
 _KINDS = {SensorDropout: DROPOUT, NoiseBurst: BURST, SensorGlitch: GLITCH, StuckSensor: STUCK,
           EncoderQuantisation: QUANTISE, CalibrationOffset: GLITCH}
 # fault state: one row per fault: (draws used, stuck now, the stuck values per channel)
-USED, HOLDING, HELD = range(3)
+STATE = Layout("USED HOLDING", tail="HELD")
+USED, HOLDING, HELD = STATE
 
 
 class FaultInjector:
@@ -432,9 +434,9 @@ class FaultInjector:
                 delta[0] = 0.0
                 self.times = nominal + delta
         channels = n + 1
-        self.table = np.zeros((max(len(sensor), 1), 6))
+        self.table = np.zeros((max(len(sensor), 1), TABLE.stop))
         self.channels = np.zeros((max(len(sensor), 1), channels))
-        self.state = np.zeros((max(len(sensor), 1), HELD + channels))
+        self.state = np.zeros((max(len(sensor), 1), STATE.stop + channels))
         draws = []
         offset = 0
         for row, ((fault, indices), rng) in enumerate(zip(sensor, rngs)):
