@@ -40,12 +40,14 @@ from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
 from numba import types
 
-from ..jit import Layout, first_class, jit, ordered_parts, pack, part, view
-from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE,
-                    MeasurementGuard, guard_rest_current, refined_text)
+from ..jit import Layout, first_class, inline, jit, ordered_parts, pack, part, view
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL,
+                    MODE_REST, READY, REST_ANGLE, MeasurementGuard, guard_output_failed,
+                    guard_rest_current, guard_screen, guard_screened, refined_text)
 
 __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "KERNEL_SIGNATURE",
-           "compiled_kernel", "DESIGN_PREFIX", "STATE_PREFIX", "D_OWN", "D_MOTOR", "D_GUARD",
+           "compiled_kernel", "DESIGN_PREFIX", "STATE_PREFIX", "guard_entry", "output_ok",
+           "GUARD_RUN", "GUARD_REST", "GUARD_WAIT", "GUARD_NOMINAL", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
            "S_ESTIMATOR", "S_FILTER"]
 
@@ -98,6 +100,48 @@ def compiled_kernel(code):
         return first_class(kernel, KERNEL_SIGNATURE)
     except TypeError as error:
         raise SimulationError(f"{cls.__name__}.kernel: {error}") from None
+
+
+#: What a kernel does after the guard's screen (:func:`guard_entry`): run on (the sample,
+#: or the screened one), return the rest mode's current (:func:`rest_current`), return
+#: 0 A (no good value to hold yet: the arm rests before the motion), or run on in the
+#: ``"nominal"`` fallback (the controller reverts to its nominal tuning once).
+GUARD_RUN, GUARD_REST, GUARD_WAIT, GUARD_NOMINAL = 0, 1, 2, 3
+
+
+@inline
+def guard_entry(d, s, log, t, motor_angle, masses):
+    """The guard's entry into a controller's kernel, written once: screen ``(θm, Θ)``
+    (:func:`~flexarm.control.guard.guard_screen`) and say what to do.
+
+    Returns ``(action, clean, motor_angle, masses)``: one of :data:`GUARD_RUN`,
+    :data:`GUARD_REST`, :data:`GUARD_WAIT`, :data:`GUARD_NOMINAL`; whether the sample was
+    clean; the angles to use (the sample's, or the screened ones: bad channels held)."""
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
+    if clean:
+        return GUARD_RUN, True, motor_angle, masses
+    screened = guard_screened(gd, gs)
+    action = GUARD_RUN
+    if gs[MODE] == MODE_REST:
+        action = GUARD_REST
+    elif gs[READY] == 0.0:
+        action = GUARD_WAIT
+    elif gs[MODE] == MODE_NOMINAL:
+        action = GUARD_NOMINAL
+    return action, False, screened[0], screened[1:]
+
+
+@inline
+def output_ok(d, s, log, t, what, value, clean):
+    """The guard's exit, written once: True if the kernel's ``value`` (``what``: 0 the
+    motor reference, 1 the current) is finite; else it is recorded and the rest mode
+    latched (:func:`~flexarm.control.guard.guard_output_failed`), False: the kernel
+    returns the rest mode's current (:func:`rest_current`) instead."""
+    if math.isfinite(value):
+        return True
+    guard_output_failed(part(d, D_GUARD), part(s, S_GUARD), log, t, what, value, clean)
+    return False
 
 
 @jit

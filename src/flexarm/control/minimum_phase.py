@@ -45,13 +45,12 @@ from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe, positive_number
 from ..jit import Layout, inline, jit, part, view
 from ..model.arm import Arm
-from .controller import (D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN, DESIGN_PREFIX,
-                         S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, STATE_PREFIX,
-                         Controller, rest_current)
+from .controller import (D_ESTIMATOR, D_FILTER, D_MOTOR, D_OWN, DESIGN_PREFIX, GUARD_NOMINAL,
+                         GUARD_REST, GUARD_WAIT, S_ESTIMATOR, S_FILTER, S_MOTOR, S_OWN,
+                         STATE_PREFIX, Controller, guard_entry, output_ok, rest_current)
 from .discrete import DiscreteFilter, filter_step
-from .guard import (MODE, MODE_NOMINAL, MODE_REST, READY, MeasurementGuard, SafetySettings,
-                    guard_output_failed, guard_screen, guard_screened, log_estimate,
-                    log_gain_limited, log_refined, log_status)
+from .guard import (MeasurementGuard, SafetySettings, log_estimate, log_gain_limited,
+                    log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_loop import MotorLoop, motor_loop_step
 from .profiles import ParabolicProfile, parabolic_at
@@ -367,21 +366,17 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
     A non-finite internal value is never used: the guard brings the motor to rest."""
     own_d = part(d, D_OWN)
     own = part(s, S_OWN)
-    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
-    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
-    if not clean:
-        screened = guard_screened(gd, gs)
-        motor_angle, masses = screened[0], screened[1:]
-        if gs[MODE] == MODE_REST:
-            current = _rest(d, s, own, motor_angle, masses)
-            _running(d, s, own)
-            return current, log_status(log)
-        if gs[READY] == 0.0:
-            return 0.0, log_status(log)  # no value to hold yet: the arm rests before the motion
-        if gs[MODE] == MODE_NOMINAL and own[REVERTED] == 0.0:
-            own[REVERTED] = 1.0  # the "nominal" fallback: the nominal gain, no more estimation
-            own[ESTIMATING] = 0.0
-            own[GAIN] = own_d[NOMINAL_MASS]
+    action, clean, motor_angle, masses = guard_entry(d, s, log, t, motor_angle, masses)
+    if action == GUARD_REST:
+        current = _rest(d, s, own, motor_angle, masses)
+        _running(d, s, own)
+        return current, log_status(log)
+    if action == GUARD_WAIT:
+        return 0.0, log_status(log)  # no value to hold yet: the arm rests before the motion
+    if action == GUARD_NOMINAL and own[REVERTED] == 0.0:
+        own[REVERTED] = 1.0  # the "nominal" fallback: the nominal gain, no more estimation
+        own[ESTIMATING] = 0.0
+        own[GAIN] = own_d[NOMINAL_MASS]
     if own[ESTIMATING] != 0.0:  # the estimator takes the raw angles (white residuals)
         es = part(s, S_ESTIMATOR)
         estimator_update(part(d, D_ESTIMATOR), es, t, motor_angle, masses)
@@ -412,8 +407,7 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
     for i in range(n):
         total += row_a[i] * masses[i]
     motor_reference = (eta - total) / own_d[ROW_B]                            # (7)
-    if not math.isfinite(motor_reference):
-        guard_output_failed(gd, gs, log, t, 0, motor_reference, clean)
+    if not output_ok(d, s, log, t, 0, motor_reference, clean):
         current = _rest(d, s, own, motor_angle, masses)
         _running(d, s, own)
         return current, log_status(log)
@@ -421,8 +415,7 @@ def minimum_phase_step(d, s, log, t, motor_angle, masses):
                               masses)
     own[TIP_REFERENCE], own[MOTOR_REFERENCE], own[ETA] = reference, motor_reference, eta
     _running(d, s, own)
-    if not math.isfinite(current):
-        guard_output_failed(gd, gs, log, t, 1, current, clean)
+    if not output_ok(d, s, log, t, 1, current, clean):
         current = _rest(d, s, own, motor_angle, masses)
     return current, log_status(log)
 

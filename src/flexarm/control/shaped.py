@@ -36,10 +36,9 @@ from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe
 from ..jit import Layout, jit, part
 from ..model.arm import Arm
-from .controller import (D_GUARD, D_MOTOR, D_OWN, DESIGN_PREFIX, S_GUARD, S_MOTOR, S_OWN,
-                         Controller, rest_current)
-from .guard import (MODE, MODE_REST, READY, MeasurementGuard, SafetySettings,
-                    guard_output_failed, guard_screen, guard_screened, log_status)
+from .controller import (D_MOTOR, D_OWN, DESIGN_PREFIX, GUARD_REST, GUARD_WAIT, S_MOTOR, S_OWN,
+                         Controller, guard_entry, output_ok, rest_current)
+from .guard import MeasurementGuard, SafetySettings, log_status
 from .input_shaping import InputShaper
 from .measurement_filter import MeasurementFilter
 from .motor_loop import MotorLoop, motor_loop_step
@@ -154,23 +153,18 @@ def shaped_step(d, s, log, t, motor_angle, masses):
     2. ``θmr`` = the shaped profile at ``t`` (the table);
     3. the motor loop (4) turns ``θmr`` into the current."""
     own = part(s, S_OWN)
-    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
-    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
-    if not clean:
-        screened = guard_screened(gd, gs)
-        motor_angle, masses = screened[0], screened[1:]
-        if gs[MODE] == MODE_REST:
-            return _rest(d, s, own, motor_angle, masses), log_status(log)
-        if gs[READY] == 0.0:
-            return 0.0, log_status(log)
+    action, clean, motor_angle, masses = guard_entry(d, s, log, t, motor_angle, masses)
+    if action == GUARD_REST:
+        return _rest(d, s, own, motor_angle, masses), log_status(log)
+    if action == GUARD_WAIT:
+        return 0.0, log_status(log)
     period = part(d, D_OWN)[PERIOD]
     motor_reference = _table_at(part(d, D_MOTOR_TABLE), t, period)
     current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
                               masses)
     own[TIP_REFERENCE] = _table_at(part(d, D_TIP_TABLE), t, period)
     own[MOTOR_REFERENCE] = motor_reference
-    if not math.isfinite(current):
-        guard_output_failed(gd, gs, log, t, 1, current, clean)
+    if not output_ok(d, s, log, t, 1, current, clean):
         current = _rest(d, s, own, motor_angle, masses)
     return current, log_status(log)
 
