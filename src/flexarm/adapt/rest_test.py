@@ -106,8 +106,8 @@ NOT_YET, MOVING, AT_REST = -1, 0, 1
 
 
 def _model_size(n: int) -> int:
-    m = 2 * n
-    return m * m + 2 * m + 2 * n * n + n
+    """The model's parts in the state (from SCALARS to the fit: :func:`_offsets`)."""
+    return interpreted(_offsets)(n)[-1] - SCALARS
 
 
 def _fit_size(n: int) -> int:

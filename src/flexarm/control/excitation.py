@@ -49,6 +49,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..conventions import COUNT_SLACK
 from ..errors import DesignError, describe, positive_number
 from ..model.arm import Arm, Motor
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
@@ -182,7 +183,8 @@ def _schroeder(power: np.ndarray) -> np.ndarray:
 
 def _lines(band: tuple[float, float], duration: float) -> np.ndarray:
     base = 2.0 * np.pi / duration
-    k = np.arange(math.ceil(band[0] / base - 1e-9), math.floor(band[1] / base + 1e-9) + 1)
+    k = np.arange(math.ceil(band[0] / base - COUNT_SLACK),
+                  math.floor(band[1] / base + COUNT_SLACK) + 1)
     return k[k >= 1] * base
 
 
