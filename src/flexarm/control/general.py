@@ -110,17 +110,20 @@ OWN_STATE = Layout("TIP_MASS_MODEL COUNT HAS_PREVIOUS MOTOR_REFERENCE FEEDFORWAR
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
  SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY,
  OBSERVER_OFF, PLAN_SETTLED) = OWN_STATE
-# the supervisor, the gains, ...; the replanning's parts (issue 13): observer (x̂, the last
-# two applied currents), its model (Φ, Γ, L), the history of the identification, the x̂ it
-# started from, the plan; the plan's predicted states and the gain of the LQ feedback
-# about them; the rest test
+# own parts: the supervisor, the gains in force and pending, the previous angles and the
+# velocities; the replanning's parts (issue 13): observer (x̂, the last two applied
+# currents), its model (Φ, Γ, L), the history of the identification, the x̂ it started
+# from, the plan; the plan's predicted states and the gain of the LQ feedback about them;
+# the rest test
 STATE = Layout("S_SUPERVISOR S_GAINS S_PENDING S_PREVIOUS S_VELOCITY "
                "S_OBSERVER S_OBSERVER_MODEL S_HISTORY S_HISTORY_START S_PLAN "
                "S_PLAN_STATES S_TRACKING_GAIN S_REST", after=STATE_PREFIX)
 (S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY,
  S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN,
  S_PLAN_STATES, S_TRACKING_GAIN, S_REST) = STATE
-CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
+# S_OBSERVER: the last two applied currents, then x̂ from OBSERVER_X
+OBSERVER = Layout("CURRENT_LAST CURRENT_BEFORE", tail="OBSERVER_X")
+CURRENT_LAST, CURRENT_BEFORE, OBSERVER_X = OBSERVER
 #: Single move with a refinement to come: an estimate released this many of its standard
 #: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass
 #: waits for the refinement before anything is switched.
