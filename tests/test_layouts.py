@@ -89,3 +89,31 @@ def test_the_python_faces_read_named_views(single_mass):
         ctrl._assemble(view(d, mp.D_OWN), mp.OWN_STATE.zeros(),
                        design_parts={mp.D_PROFILE: ctrl.profile.parameters,
                                      mp.D_GC_A: view(d, mp.D_GC_A)})
+
+
+def test_event_rows_are_read_where_they_are_written():
+    """The event log's rows (guard.EVENT_HEADER and a layout per kind): each kind written
+    by its compiled logger and read back into its text — every field in its place."""
+    import math
+
+    from flexarm.control import guard as g
+    from flexarm.control.sampled_loop import STABILITY_MARGIN
+
+    log = g.EventLog(2)
+    assert log.array.shape[1] == max(7, 2 + 3 * 3)   # the widest row: gain-limited, 3 channels
+    g.log_gain_limited(log.array, 1.0, 0.2, 0.15, 1e-3, 0.9, 0.8)
+    g.log_observer_abandoned(log.array, 2.0, 1.5, math.nan)
+    g.log_observer_abandoned(log.array, 2.5, math.nan, -3.0)
+    g.log_refined(log.array, 3.0, 0.1, 0.02)
+    assert log.drain() == [
+        (1.0, "gain-limited", "m̂_n retuned to 150 g, not to the estimate 200 g: with the "
+         "sensor noise the fit shows (1 mrad) the full gain would make 0.9 A of current "
+         "noise (std), more than the 0.8 A allowed"),
+        (2.0, "observer-abandoned", "phase 2 did not bring the arm to rest within 1.5 s on "
+         "the observer's state (its model is not the arm's): the feedback (13) takes the "
+         "measured angles and (17) from here on, and phase 2 starts again"),
+        (2.5, "observer-abandoned", "the loop fed by the observer's state is too slow or "
+         "unstable on the arm for the retuned gains (slowest pole -3 1/s; required "
+         f"≤ −{STABILITY_MARGIN:g}): the feedback (13) takes the measured angles and (17) "
+         "after the planned return"),
+        (3.0, "estimate-refined", "100 g ± 2 %; retuned for the refined estimate")]

@@ -41,7 +41,8 @@ from ..errors import SimulationError
 from numba import types
 
 from ..jit import Layout, first_class, inline, jit, ordered_parts, pack, part, view
-from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL,
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, EVENT_ESTIMATE, EVENT_REASON,
+                    EVENT_REJECTED_VALUE, EVENT_UNCERTAINTY, HAS_REST_ANGLE, MODE, MODE_NOMINAL,
                     MODE_REST, READY, REST_ANGLE, MeasurementGuard, guard_output_failed,
                     guard_rest_current, guard_screen, guard_screened, refined_text)
 
@@ -354,9 +355,10 @@ class Controller:
         if kind == ESTIMATE_REFINED:
             return "estimate-refined", refined_text(row)
         if kind == ESTIMATE_RELEASED:
-            return self.estimate_event(row[2], None, row[3])
-        reason = self.estimator.rejection(REJECTIONS[int(row[2])],
-                                          None if math.isnan(row[3]) else row[3])
+            return self.estimate_event(row[EVENT_ESTIMATE], None, row[EVENT_UNCERTAINTY])
+        value = row[EVENT_REJECTED_VALUE]
+        reason = self.estimator.rejection(REJECTIONS[int(row[EVENT_REASON])],
+                                          None if math.isnan(value) else value)
         return self.estimate_event(None, reason)
 
     def estimate_event(self, estimate: float | None, rejected: str | None,

@@ -105,7 +105,35 @@ STATE = Layout("MODE BAD_SAMPLES CONSECUTIVE MOTOR_CONSECUTIVE SLOW READY MOTOR_
 CHANNEL_ARRAYS = Layout("GOOD_VALUES HAS_GOOD_VALUES GAPS_VALUES BAD_VALUES SCREENED_VALUES")
 GOOD_VALUES, HAS_GOOD_VALUES, GAPS_VALUES, BAD_VALUES, SCREENED_VALUES = CHANNEL_ARRAYS
 
-# event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
+# event log: row 0 = (rows written, rows lost); each event a row: EVENT_HEADER (its time,
+# its kind, below), then its data, a layout per kind after the header
+EVENT_HEADER = Layout("EVENT_TIME EVENT_KIND")
+EVENT_TIME, EVENT_KIND = EVENT_HEADER
+#: bad-sample: per channel (motor, mass1 … massN), from EVENT_HEADER.stop, this triple
+CHANNEL_EVENT = Layout("CHANNEL_IS_BAD CHANNEL_READ CHANNEL_HELD")
+CHANNEL_IS_BAD, CHANNEL_READ, CHANNEL_HELD = CHANNEL_EVENT
+_CHANNEL_EVENTS_AT, _CHANNEL_EVENT_SIZE = EVENT_HEADER.stop, CHANNEL_EVENT.stop  # ints, for numba
+FALLBACK_EVENT = Layout("FALLBACK_MODE FALLBACK_WHY FALLBACK_COUNT FALLBACK_REST_ANGLE",
+                        after=EVENT_HEADER)
+FALLBACK_MODE, FALLBACK_WHY, FALLBACK_COUNT, FALLBACK_REST_ANGLE = FALLBACK_EVENT
+#: non-finite-output: which output (0 the motor reference, 1 the current), its value
+OUTPUT_EVENT = Layout("OUTPUT_WHAT OUTPUT_VALUE", after=EVENT_HEADER)
+OUTPUT_WHAT, OUTPUT_VALUE = OUTPUT_EVENT
+#: estimate-released and estimate-refined: the estimate [kg], its relative standard
+#: deviation (released in a single move: then the band it was kept nominal within, or NaN)
+ESTIMATE_EVENT = Layout("EVENT_ESTIMATE EVENT_UNCERTAINTY EVENT_KEPT_WITHIN", after=EVENT_HEADER)
+EVENT_ESTIMATE, EVENT_UNCERTAINTY, EVENT_KEPT_WITHIN = ESTIMATE_EVENT
+#: estimate-rejected: the reason's code (payload_estimator.REJECTIONS), the offending value
+REJECTED_EVENT = Layout("EVENT_REASON EVENT_REJECTED_VALUE", after=EVENT_HEADER)
+EVENT_REASON, EVENT_REJECTED_VALUE = REJECTED_EVENT
+GAIN_EVENT = Layout("GAIN_ESTIMATE GAIN_RETUNED GAIN_NOISE GAIN_PREDICTED GAIN_BUDGET",
+                    after=EVENT_HEADER)
+GAIN_ESTIMATE, GAIN_RETUNED, GAIN_NOISE, GAIN_PREDICTED, GAIN_BUDGET = GAIN_EVENT
+#: observer-abandoned: phase 2's timeout [s] or NaN, the loop's slowest pole [1/s] or NaN
+OBSERVER_EVENT = Layout("OBSERVER_TIMEOUT OBSERVER_SLOWEST", after=EVENT_HEADER)
+OBSERVER_TIMEOUT, OBSERVER_SLOWEST = OBSERVER_EVENT
+_EVENT_LAYOUTS = (FALLBACK_EVENT, OUTPUT_EVENT, ESTIMATE_EVENT, REJECTED_EVENT, GAIN_EVENT,
+                  OBSERVER_EVENT)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
 GAIN_LIMITED, ESTIMATE_REFINED, OBSERVER_ABANDONED = 6, 7, 8
 EVENT_NAMES = {BAD_SAMPLE: "bad-sample", FALLBACK: "fallback",
@@ -176,6 +204,17 @@ def _offsets(d):
             GOOD + BAD_VALUES * c, GOOD + SCREENED_VALUES * c)
 
 
+@inline
+def _channel_event(channel):
+    """Where channel ``channel``'s triple (:data:`CHANNEL_EVENT`) of a bad-sample event
+    starts in its row."""
+    return _CHANNEL_EVENTS_AT + _CHANNEL_EVENT_SIZE * channel
+
+
+#: The same, called from Python (no compilation; the function itself without numba).
+_channel_event_in_python = getattr(_channel_event, "py_func", _channel_event)
+
+
 @jit
 def log_row(log):
     """The next free row of an event log (its index), or -1 if the log is full (the
@@ -219,9 +258,11 @@ def _fall_back(d, s, log, t, mode, why, count):
             s[HAS_REST_ANGLE] = 0.0
             s[LOOP_IDLE] = 1.0
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, FALLBACK, mode, why
-        log[row, 4] = count
-        log[row, 5] = s[REST_ANGLE] if (mode == MODE_REST and s[HAS_REST_ANGLE] != 0.0) else np.nan
+        log[row, EVENT_TIME], log[row, EVENT_KIND] = t, FALLBACK
+        log[row, FALLBACK_MODE], log[row, FALLBACK_WHY] = mode, why
+        log[row, FALLBACK_COUNT] = count
+        log[row, FALLBACK_REST_ANGLE] = s[REST_ANGLE] if (mode == MODE_REST
+                                                          and s[HAS_REST_ANGLE] != 0.0) else np.nan
     s[SLOW] = 1.0
 
 
@@ -248,16 +289,17 @@ def _screen_slowly(d, s, log, t, motor_angle, masses):
                 motor_bad = ch == 0
                 row = log_row(log)
                 if row >= 0:
-                    log[row, 0], log[row, 1] = t, BAD_SAMPLE
+                    log[row, EVENT_TIME], log[row, EVENT_KIND] = t, BAD_SAMPLE
                     for other in range(c):
-                        log[row, 2 + 3 * other] = 0.0
+                        log[row, _channel_event(other) + CHANNEL_IS_BAD] = 0.0
             if s[has_good + ch] != 0.0:
                 s[gaps + ch] += 1.0
             s[channel_bad + ch] += 1.0
             if row >= 0:  # (bad, read, held) of the channel
-                log[row, 2 + 3 * ch] = 1.0
-                log[row, 3 + 3 * ch] = value
-                log[row, 4 + 3 * ch] = s[good + ch] if s[has_good + ch] != 0.0 else np.nan
+                at = _channel_event(ch)
+                log[row, at + CHANNEL_IS_BAD] = 1.0
+                log[row, at + CHANNEL_READ] = value
+                log[row, at + CHANNEL_HELD] = s[good + ch] if s[has_good + ch] != 0.0 else np.nan
     if any_bad:
         s[BAD_SAMPLES] += 1.0
         s[CONSECUTIVE] += 1.0
@@ -324,7 +366,8 @@ def guard_output_failed(d, s, log, t, what, value, clean):
         s[READY] = 1.0
     row = log_row(log)
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, NON_FINITE_OUTPUT, what, value
+        log[row, EVENT_TIME], log[row, EVENT_KIND] = t, NON_FINITE_OUTPUT
+        log[row, OUTPUT_WHAT], log[row, OUTPUT_VALUE] = what, value
     if s[MODE] != MODE_REST:
         _fall_back(d, s, log, t, MODE_REST, WHY_MOTOR_REFERENCE + what, 0.0)
     s[LOOP_IDLE] = 1.0
@@ -364,11 +407,13 @@ def log_estimate(log, t, released, estimate, reason, value):
     offending ``value``) of the payload estimate."""
     row = log_row(log)
     if row >= 0:
-        log[row, 0] = t
+        log[row, EVENT_TIME] = t
         if released:
-            log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_RELEASED, estimate, value
+            log[row, EVENT_KIND] = ESTIMATE_RELEASED
+            log[row, EVENT_ESTIMATE], log[row, EVENT_UNCERTAINTY] = estimate, value
         else:
-            log[row, 1], log[row, 2], log[row, 3] = ESTIMATE_REJECTED, reason, value
+            log[row, EVENT_KIND] = ESTIMATE_REJECTED
+            log[row, EVENT_REASON], log[row, EVENT_REJECTED_VALUE] = reason, value
 
 
 @jit
@@ -378,8 +423,9 @@ def log_gain_limited(log, t, estimate, gain, noise, predicted, budget):
     noise at the full gain, more than the ``budget`` [A]."""
     row = log_row(log)
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, GAIN_LIMITED, estimate, gain
-        log[row, 4], log[row, 5], log[row, 6] = noise, predicted, budget
+        log[row, EVENT_TIME], log[row, EVENT_KIND] = t, GAIN_LIMITED
+        log[row, GAIN_ESTIMATE], log[row, GAIN_RETUNED] = estimate, gain
+        log[row, GAIN_NOISE], log[row, GAIN_PREDICTED], log[row, GAIN_BUDGET] = noise, predicted, budget
 
 
 @jit
@@ -388,7 +434,8 @@ def log_refined(log, t, estimate, uncertainty):
     standard deviation ``uncertainty``) and the controller retuned for it."""
     row = log_row(log)
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, ESTIMATE_REFINED, estimate, uncertainty
+        log[row, EVENT_TIME], log[row, EVENT_KIND] = t, ESTIMATE_REFINED
+        log[row, EVENT_ESTIMATE], log[row, EVENT_UNCERTAINTY] = estimate, uncertainty
 
 
 @jit
@@ -399,7 +446,8 @@ def log_observer_abandoned(log, t, timeout, slowest):
     (``timeout`` NaN)."""
     row = log_row(log)
     if row >= 0:
-        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, OBSERVER_ABANDONED, timeout, slowest
+        log[row, EVENT_TIME], log[row, EVENT_KIND] = t, OBSERVER_ABANDONED
+        log[row, OBSERVER_TIMEOUT], log[row, OBSERVER_SLOWEST] = timeout, slowest
 
 
 @inline
@@ -410,7 +458,8 @@ def log_status(log):
 
 def refined_text(row: list) -> str:
     """The detail of an ``estimate-refined`` event (the controller retuned for it)."""
-    return f"{row[2] * 1e3:.4g} g ± {100 * row[3]:.2g} %; retuned for the refined estimate"
+    return (f"{row[EVENT_ESTIMATE] * 1e3:.4g} g ± {100 * row[EVENT_UNCERTAINTY]:.2g} %; "
+            "retuned for the refined estimate")
 
 
 class EventLog:
@@ -423,7 +472,8 @@ class EventLog:
 
     def __init__(self, n: int, capacity: int = 256) -> None:
         self.channels = ["motor"] + [f"mass{i}" for i in range(1, n + 1)]
-        self.array = np.zeros((capacity + 1, max(7, 2 + 3 * (n + 1))))
+        widest = max(layout.stop for layout in _EVENT_LAYOUTS)
+        self.array = np.zeros((capacity + 1, max(widest, _channel_event_in_python(n + 1))))
 
     @property
     def pending(self) -> int:
@@ -437,12 +487,12 @@ class EventLog:
         lost = int(a[0, 1])
         events = []
         for row in a[1:1 + count].tolist():
-            kind = int(row[1])
+            kind, t = int(row[EVENT_KIND]), row[EVENT_TIME]
             if kind in (ESTIMATE_RELEASED, ESTIMATE_REJECTED) or (
                     kind == ESTIMATE_REFINED and estimate_text is not None):
-                events.append((row[0], *estimate_text(kind, row)))
+                events.append((t, *estimate_text(kind, row)))
             else:
-                events.append((row[0], EVENT_NAMES[kind], self.detail(kind, row)))
+                events.append((t, EVENT_NAMES[kind], self.detail(kind, row)))
         if lost:
             events.append((events[-1][0] if events else math.nan, "events-lost",
                            f"{lost} events not recorded (the log was full)"))
@@ -454,35 +504,38 @@ class EventLog:
         if kind == BAD_SAMPLE:
             parts = []
             for c, name in enumerate(self.channels):
-                if row[2 + 3 * c] == 1.0:
-                    held = row[4 + 3 * c]
+                at = _channel_event_in_python(c)
+                if row[at + CHANNEL_IS_BAD] == 1.0:
+                    held = row[at + CHANNEL_HELD]
                     kept = "nothing to hold" if math.isnan(held) else f"held {held:.6g}"
-                    parts.append(f"{name} read {row[3 + 3 * c]!r}, {kept}")
+                    parts.append(f"{name} read {row[at + CHANNEL_READ]!r}, {kept}")
             return "; ".join(parts)
         if kind == ESTIMATE_REFINED:
             return refined_text(row)
-        if kind == OBSERVER_ABANDONED and math.isnan(row[2]):
+        if kind == OBSERVER_ABANDONED and math.isnan(row[OBSERVER_TIMEOUT]):
             return (f"the loop fed by the observer's state is too slow or unstable on the arm "
-                    f"for the retuned gains (slowest pole {row[3]:+.3g} 1/s; required "
+                    f"for the retuned gains (slowest pole {row[OBSERVER_SLOWEST]:+.3g} 1/s; required "
                     f"≤ −{STABILITY_MARGIN:g}): the feedback (13) takes the measured angles "
                     "and (17) after the planned return")
         if kind == OBSERVER_ABANDONED:
-            return (f"phase 2 did not bring the arm to rest within {row[2]:g} s on the "
+            return (f"phase 2 did not bring the arm to rest within {row[OBSERVER_TIMEOUT]:g} s on the "
                     "observer's state (its model is not the arm's): the feedback (13) takes "
                     "the measured angles and (17) from here on, and phase 2 starts again")
         if kind == GAIN_LIMITED:
-            return (f"m̂_n retuned to {row[3] * 1e3:.4g} g, not to the estimate "
-                    f"{row[2] * 1e3:.4g} g: with the sensor noise the fit shows "
-                    f"({row[4] * 1e3:.2g} mrad) the full gain would make {row[5]:.2g} A of "
-                    f"current noise (std), more than the {row[6]:.2g} A allowed")
+            return (f"m̂_n retuned to {row[GAIN_RETUNED] * 1e3:.4g} g, not to the estimate "
+                    f"{row[GAIN_ESTIMATE] * 1e3:.4g} g: with the sensor noise the fit shows "
+                    f"({row[GAIN_NOISE] * 1e3:.2g} mrad) the full gain would make "
+                    f"{row[GAIN_PREDICTED]:.2g} A of current noise (std), more than the "
+                    f"{row[GAIN_BUDGET]:.2g} A allowed")
         if kind == NON_FINITE_OUTPUT:
-            return (f"{_OUTPUTS[int(row[2])]} was {row[3]!r}; not used, the motor is "
+            return (f"{_OUTPUTS[int(row[OUTPUT_WHAT])]} was {row[OUTPUT_VALUE]!r}; not used, the motor is "
                     "brought to rest")
-        mode, why, count = int(row[2]), int(row[3]), int(row[4])
+        mode, why = int(row[FALLBACK_MODE]), int(row[FALLBACK_WHY])
+        count = int(row[FALLBACK_COUNT])
         reason = (f"{count} bad motor-encoder samples in a row", f"{count} bad samples in a row",
                   "non-finite motor reference", "non-finite current")[why]
         if mode == MODE_REST:
-            rest = row[5]
+            rest = row[FALLBACK_REST_ANGLE]
             held = ("0 A while the encoder is bad, then the motor held where it is"
                     if math.isnan(rest) else f"the motor held at {rest:.6g} rad")
             return f"rest: {reason}; {held}"
