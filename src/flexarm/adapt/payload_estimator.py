@@ -142,9 +142,14 @@ STATE = Layout("S_SCALARS S_FILTERED S_REST S_TIPS S_TERMS S_NORMAL S_RHS S_HIST
 # terms, the tip side, the nuisance unknowns), z itself (S_Z), the force side's weights
 # (S_WEIGHTS, EXTRA + 1) and the corrections' state (S_RELATION: the angles at the start
 # (n + 1), the last deflections (n), their running integrals (n))
-# output-error: design part 5 the bank (its size G, the step in ln m, ln of its first mass,
-# then per model Φ (2n × 2n), Γ0 and Γ1 (2n each)); state part 13 (started, samples, the
-# previous motor angle, then per model its state (2n), Σ e_i and Σ e_i² over the masses (n each))
+# output-error: design part D_BANK the bank (its size G, the step in ln m, ln of its first
+# mass, then from BANK_MODELS per model Φ (2n × 2n), Γ0 and Γ1 (2n each)); state part S_BANK
+# (started, samples, the previous motor angle, then from BANK_STATES per model its state
+# (2n), Σ e_i and Σ e_i² over the masses (n each))
+BANK = Layout("BANK_SIZE BANK_LOG_STEP BANK_FIRST", tail="BANK_MODELS")
+BANK_SIZE, BANK_LOG_STEP, BANK_FIRST, BANK_MODELS = BANK
+BANK_STATE = Layout("BANK_STARTED BANK_SAMPLES BANK_PREVIOUS", tail="BANK_STATES")
+BANK_STARTED, BANK_SAMPLES, BANK_PREVIOUS, BANK_STATES = BANK_STATE
 
 
 class PayloadEstimator(Block):
@@ -305,7 +310,7 @@ class PayloadEstimator(Block):
         signal_filter = MeasurementFilter(None if method == "double-integration" else filter_cutoff,
                                           period=period, n=arm.n)
         bank = _bank(arm, self.mass_range, self.period) if method == "output-error" else np.zeros(1)
-        models = int(bank[0]) if method == "output-error" else 0
+        models = int(bank[BANK_SIZE]) if method == "output-error" else 0
         self.parameters = DESIGN.pack({
             D_SCALARS: scalars, D_ROW_A: np.array(arm.beam.stiffness[-1]), D_FIT: fit,
             D_FILTER: signal_filter.parameters, D_RELATION: corrections, D_BANK: bank})
@@ -318,7 +323,8 @@ class PayloadEstimator(Block):
             S_SCRATCH: np.zeros(max(7 * unknowns + 2 * unknowns * unknowns, 2 * arm.n)),
             S_GRAM: np.zeros(terms * terms), S_Z: np.zeros(terms), S_WEIGHTS: np.zeros(extra + 1),
             S_RELATION: np.zeros(3 * arm.n + 1),
-            S_BANK: np.zeros(3 + models * 4 * arm.n if method == "output-error" else 1)})
+            S_BANK: BANK_STATE.zeros(models * 4 * arm.n) if method == "output-error"
+            else np.zeros(1)})
         self.reset()
 
     def reset(self) -> None:
@@ -422,7 +428,9 @@ def _bank(arm: Arm, mass_range: tuple[float, float], period: float) -> np.ndarra
     inner = max(int(math.ceil((high - low) / BANK_STEP)), 2)
     step = (high - low) / inner
     logs = low + step * np.arange(-BANK_BEYOND, inner + BANK_BEYOND + 1)
-    rows = [np.array([logs.size, step, logs[0]])]
+    head = BANK.zeros()
+    head[BANK_SIZE], head[BANK_LOG_STEP], head[BANK_FIRST] = logs.size, step, logs[0]
+    rows = [head]
     for log_mass in logs:
         phi, hold, ramp = arm.with_tip_mass(math.exp(log_mass)).beam_transition(period)
         rows += [phi.ravel(), hold, ramp]
@@ -823,11 +831,11 @@ def _bank_step(d, state, motor_angle, n):
     b = part(state, S_BANK)
     width = size * size + 2 * size           # per model: Φ, Γ0, Γ1
     stride = size + 2 * n
-    previous = b[2]
+    previous = b[BANK_PREVIOUS]
     scratch = part(state, S_SCRATCH)
-    for g in range(int(bank[0])):
-        model = bank[3 + g * width:3 + (g + 1) * width]
-        x = b[3 + g * stride:3 + g * stride + size]
+    for g in range(int(bank[BANK_SIZE])):
+        model = bank[BANK_MODELS + g * width:BANK_MODELS + (g + 1) * width]
+        x = b[BANK_STATES + g * stride:BANK_STATES + g * stride + size]
         for i in range(size):
             total = model[size * size + i] * previous + model[size * size + size + i] * motor_angle
             for j in range(size):
@@ -835,7 +843,7 @@ def _bank_step(d, state, motor_angle, n):
             scratch[i] = total
         for i in range(size):
             x[i] = scratch[i]
-    b[2] = motor_angle
+    b[BANK_PREVIOUS] = motor_angle
 
 
 @jit
@@ -850,24 +858,24 @@ def _output_error(d, state, t, motor_angle, masses):
     size = 2 * n
     bank = part(d, D_BANK)
     b = part(state, S_BANK)
-    models = int(bank[0])
-    step, first = bank[1], bank[2]
+    models = int(bank[BANK_SIZE])
+    step, first = bank[BANK_LOG_STEP], bank[BANK_FIRST]
     stride = size + 2 * n                    # per model: x, Σe, Σe²
-    if b[0] == 0.0:                          # at rest: Θ = θm·1, no velocity
-        b[0] = 1.0
+    if b[BANK_STARTED] == 0.0:               # at rest: Θ = θm·1, no velocity
+        b[BANK_STARTED] = 1.0
         for g in range(models):
-            x = b[3 + g * stride:3 + g * stride + size]
+            x = b[BANK_STATES + g * stride:BANK_STATES + g * stride + size]
             for i in range(n):
                 x[i] = motor_angle
                 x[n + i] = 0.0
-        b[2] = motor_angle
+        b[BANK_PREVIOUS] = motor_angle
     else:
         _bank_step(d, state, motor_angle, n)
-    b[1] += 1.0
-    count = b[1]
+    b[BANK_SAMPLES] += 1.0
+    count = b[BANK_SAMPLES]
     best, best_cost = 0, math.inf
     for g in range(models):
-        base = 3 + g * stride
+        base = BANK_STATES + g * stride
         for i in range(n):
             e = masses[i] - b[base + i]
             b[base + size + i] += e
@@ -876,7 +884,7 @@ def _output_error(d, state, t, motor_angle, masses):
         return math.nan, math.inf, math.nan, False
     worst = -math.inf
     for g in range(models):
-        cost = _bank_cost(b, 3 + g * stride + size, n, count)
+        cost = _bank_cost(b, BANK_STATES + g * stride + size, n, count)
         worst = max(worst, cost)
         if cost < best_cost:
             best, best_cost = g, cost
@@ -916,10 +924,10 @@ def estimator_update(d, state, t, motor_angle, masses):
         valid = valid and math.isfinite(masses[i])
     p = part(d, D_SCALARS)
     if not valid:
-        if int(p[METHOD]) == OUTPUT_ERROR and part(state, S_BANK)[0] != 0.0:
+        if int(p[METHOD]) == OUTPUT_ERROR and part(state, S_BANK)[BANK_STARTED] != 0.0:
             # the models keep time: stepped to the motor angle (held if that is bad too)
             _bank_step(d, state, motor_angle if math.isfinite(motor_angle)
-                       else part(state, S_BANK)[2], n)
+                       else part(state, S_BANK)[BANK_PREVIOUS], n)
         return
     s = part(state, S_SCALARS)
     if int(p[METHOD]) == OUTPUT_ERROR:

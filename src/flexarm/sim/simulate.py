@@ -41,7 +41,7 @@ import numpy as np
 from ..control.controller import (D_SIGNALS, S_OWN, STATUS_LOG, STATUS_PYTHON, Controller,
                                   compiled_kernel)
 from ..errors import SimulationError, describe
-from ..jit import inline, jit, part
+from ..jit import Layout, inline, jit, part
 from ..model.arm import Arm
 from .faults import FaultInjector, check_faults, sensor_faults
 from .plant import Plant, advance, advance_by, friction_events, work_arrays
@@ -337,7 +337,7 @@ class _Run:
 
     def __init__(self, **fields) -> None:
         self.__dict__.update(fields)
-        self.loop = np.zeros(3)  # (next sample, mid-sample, current held)
+        self.loop = LOOP.zeros()
         self.changes = list(self.injector.changes)
 
     def next_change(self) -> int:
@@ -355,6 +355,10 @@ class _Run:
         self.events = np.concatenate([self.events, np.empty_like(self.events)])
 
 
+# the loop's own state: the sample to run next, whether it resumes a sample the controller
+# paused in, the current held (applied over the next interval)
+LOOP = Layout("LOOP_NEXT LOOP_RESUME LOOP_HELD")
+LOOP_NEXT, LOOP_RESUME, LOOP_HELD = LOOP
 # loop status
 _DONE, _PAUSE_PYTHON, _PAUSE_PLANT, _PAUSE_LOG, _PAUSE_EVENTS, _FRICTION_STORM = range(6)
 
@@ -387,7 +391,7 @@ def _run_compiled(run: _Run, controller: Controller) -> dict:
 
 
 def _storm(run: _Run):
-    k = int(run.loop[0])
+    k = int(run.loop[LOOP_NEXT])
     raise SimulationError(f"friction model: more than 8 stick/slip transitions in one step "
                           f"near t={run.times[k]:.6f} s; reduce max_step")
 
@@ -422,47 +426,48 @@ def _interval(pt, k, x, regime, held, times, jitter, events, counts, work):
 @jit
 def _loop(kernel, d, s, log, pt, sensors, draws, times, clock, jitter, x, regime, table,
           channels, fault_state, fault_draws, change_at, loop, out, events, counts, work):
-    """The sampled-data loop from sample ``loop[0]`` with a flexarm controller's kernel
-    (a first-class function, :func:`~flexarm.control.controller.compiled_kernel`: this
-    loop is compiled once for all of them); returns a status (``_DONE`` or why it paused; ``loop`` says where to resume)."""
+    """The sampled-data loop from sample ``loop[LOOP_NEXT]`` with a flexarm controller's
+    kernel (a first-class function, :func:`~flexarm.control.controller.compiled_kernel`:
+    this loop is compiled once for all of them); returns a status (``_DONE`` or why it
+    paused; ``loop`` says where to resume)."""
     steps = times.size - 1
     n = out.measured_masses.shape[1]
     values = np.empty(n + 1)
     signal_index = part(d, D_SIGNALS)
     own = part(s, S_OWN)
-    for k in range(int(loop[0]), steps + 1):
-        if loop[1] != 0.0:  # resume the sample the controller paused in
-            loop[1] = 0.0
+    for k in range(int(loop[LOOP_NEXT]), steps + 1):
+        if loop[LOOP_RESUME] != 0.0:  # resume the sample the controller paused in
+            loop[LOOP_RESUME] = 0.0
             values[0] = out.measured_motor[k]
             for i in range(n):
                 values[1 + i] = out.measured_masses[k, i]
         else:
             if k == change_at:
-                loop[0] = k
+                loop[LOOP_NEXT] = k
                 return _PAUSE_PLANT
             if counts[0] + 8 * pt.steps + 8 > events.shape[0]:
-                loop[0] = k
+                loop[LOOP_NEXT] = k
                 return _PAUSE_EVENTS
             _sample(out, k, x, regime, sensors, draws, table, channels, fault_state,
                     fault_draws, times[k], values)
         current, status = kernel(d, s, log, clock[k], values[0], values[1:])
         if status & STATUS_PYTHON:
-            loop[0], loop[1] = k, 1.0
+            loop[LOOP_NEXT], loop[LOOP_RESUME] = k, 1.0
             return _PAUSE_PYTHON
-        held = loop[2]
+        held = loop[LOOP_HELD]
         out.command[k] = current
         out.applied[k] = min(max(held, -pt.limit), pt.limit)
         for j in range(signal_index.size):
             out.signals[k, j] = own[int(signal_index[j])]
         if k < steps and not _interval(pt, k, x, regime, held, times, jitter, events, counts,
                                        work):
-            loop[0] = k
+            loop[LOOP_NEXT] = k
             return _FRICTION_STORM
-        loop[2] = current
+        loop[LOOP_HELD] = current
         if status & STATUS_LOG:
-            loop[0] = k + 1
+            loop[LOOP_NEXT] = k + 1
             return _PAUSE_LOG
-    loop[0] = steps + 1
+    loop[LOOP_NEXT] = steps + 1
     return _DONE
 
 
@@ -496,7 +501,7 @@ def _run_python(run: _Run, controller) -> dict:
                 signals.setdefault(name, []).append(value)
         if k < steps and not _interval(run.tables, k, run.x, run.regime, held, run.times, jitter,
                                        run.events, run.event_count, work):
-            run.loop[0] = k
+            run.loop[LOOP_NEXT] = k
             _storm(run)
         held = current
     return {name: np.asarray(values, dtype=float) for name, values in signals.items()}
