@@ -18,6 +18,15 @@ again for the same sample, which it resumes where it stopped.
 The base class owns what both controllers share: the guard and its events, the
 fail-safe output (a finite current within the amplifier's limit, whatever happens), the
 calling convention, ``reset()``.
+
+Kernel registry. Every subclass is registered when it is defined
+(``__init_subclass__``): its :attr:`Controller.kernel_code` is its place in the
+registry, and :func:`compiled_kernel` turns a code into the class's kernel as a
+first-class function of :data:`KERNEL_SIGNATURE`, which the simulator's compiled loop
+takes as an argument. The loop is compiled once for every kernel, flexarm's or a
+controller defined anywhere else (a test file); an unregistered code, or a class that
+sets no kernel, raises :class:`~flexarm.errors.SimulationError` — no other kernel runs
+in its place.
 """
 
 from __future__ import annotations
@@ -29,11 +38,17 @@ import numpy as np
 
 from ..adapt.payload_estimator import REJECTIONS
 from ..errors import SimulationError
-from ..jit import jit, pack, part, view
-from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, REST_ANGLE,
-                    MeasurementGuard, guard_rest_current, refined_text)
+from numba import types
 
-__all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOTOR", "D_GUARD",
+from ..jit import Layout, first_class, inline, jit, ordered_parts, pack, part, view
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, EVENT_ESTIMATE, EVENT_REASON,
+                    EVENT_REJECTED_VALUE, EVENT_UNCERTAINTY, HAS_REST_ANGLE, MODE, MODE_NOMINAL,
+                    MODE_REST, READY, REST_ANGLE, MeasurementGuard, guard_output_failed,
+                    guard_rest_current, guard_screen, guard_screened, refined_text)
+
+__all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "KERNEL_SIGNATURE",
+           "compiled_kernel", "DESIGN_PREFIX", "STATE_PREFIX", "guard_entry", "output_ok",
+           "GUARD_RUN", "GUARD_REST", "GUARD_WAIT", "GUARD_NOMINAL", "D_OWN", "D_MOTOR", "D_GUARD",
            "D_ESTIMATOR", "D_SIGNALS", "D_FILTER", "S_OWN", "S_MOTOR", "S_GUARD",
            "S_ESTIMATOR", "S_FILTER"]
 
@@ -41,9 +56,93 @@ __all__ = ["Controller", "Event", "STATUS_LOG", "STATUS_PYTHON", "D_OWN", "D_MOT
 STATUS_LOG = 1
 STATUS_PYTHON = 2
 
-# parts every controller's design and state arrays begin with
-D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = range(6)
-S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = range(5)
+#: The parts every controller's design array begins with (:meth:`Controller._assemble`
+#: packs them): its own scalars, the motor loop, the guard, the estimator (empty without
+#: one), the indices of its signals in its own state, the measurement filter. A
+#: controller's own parts follow: ``Layout("D_X D_Y", after=DESIGN_PREFIX)``.
+DESIGN_PREFIX = Layout("D_OWN D_MOTOR D_GUARD D_ESTIMATOR D_SIGNALS D_FILTER")
+D_OWN, D_MOTOR, D_GUARD, D_ESTIMATOR, D_SIGNALS, D_FILTER = DESIGN_PREFIX
+#: The parts every controller's state array begins with (its own scalars, the motor
+#: loop, the guard, the estimator, the measurement filter); its own parts follow.
+STATE_PREFIX = Layout("S_OWN S_MOTOR S_GUARD S_ESTIMATOR S_FILTER")
+S_OWN, S_MOTOR, S_GUARD, S_ESTIMATOR, S_FILTER = STATE_PREFIX
+
+_VECTOR = types.float64[::1]
+#: What every controller's kernel takes and returns:
+#: ``(design, state, log, t, motor_angle, masses) -> (current, status)``.
+KERNEL_SIGNATURE = types.Tuple((types.float64, types.int64))(
+    _VECTOR, _VECTOR, types.float64[:, ::1], types.float64, types.float64, _VECTOR)
+
+#: The controller classes by kernel code (:meth:`Controller.__init_subclass__`).
+_REGISTRY: list[type] = []
+
+
+def compiled_kernel(code):
+    """The kernel of the controller class registered under ``code``, as a first-class
+    function of :data:`KERNEL_SIGNATURE` (:func:`flexarm.jit.first_class`).
+
+    Raises
+    ------
+    SimulationError
+        If no class is registered under ``code``, or the class has no kernel, or its
+        kernel does not return ``(float, int)``.
+    """
+    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) \
+            or not 0 <= code < len(_REGISTRY):
+        known = ", ".join(f"{i} ({cls.__name__})" for i, cls in enumerate(_REGISTRY))
+        raise SimulationError(f"kernel code: expected a registered controller's code, one of "
+                              f"{known}; got {code!r}")
+    cls = _REGISTRY[int(code)]
+    kernel = cls.__dict__.get("kernel", cls.kernel)
+    kernel = getattr(kernel, "__func__", kernel)
+    if kernel is None:
+        raise SimulationError(f"{cls.__name__}: no compiled kernel (set the class's `kernel`)")
+    try:
+        return first_class(kernel, KERNEL_SIGNATURE)
+    except TypeError as error:
+        raise SimulationError(f"{cls.__name__}.kernel: {error}") from None
+
+
+#: What a kernel does after the guard's screen (:func:`guard_entry`): run on (the sample,
+#: or the screened one), return the rest mode's current (:func:`rest_current`), return
+#: 0 A (no good value to hold yet: the arm rests before the motion), or run on in the
+#: ``"nominal"`` fallback (the controller reverts to its nominal tuning once).
+GUARD_RUN, GUARD_REST, GUARD_WAIT, GUARD_NOMINAL = 0, 1, 2, 3
+
+
+@inline
+def guard_entry(d, s, log, t, motor_angle, masses):
+    """The guard's entry into a controller's kernel, written once: screen ``(θm, Θ)``
+    (:func:`~flexarm.control.guard.guard_screen`) and say what to do.
+
+    Returns ``(action, clean, motor_angle, masses)``: one of :data:`GUARD_RUN`,
+    :data:`GUARD_REST`, :data:`GUARD_WAIT`, :data:`GUARD_NOMINAL`; whether the sample was
+    clean; the angles to use (the sample's, or the screened ones: bad channels held)."""
+    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
+    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
+    if clean:
+        return GUARD_RUN, True, motor_angle, masses
+    screened = guard_screened(gd, gs)
+    action = GUARD_RUN
+    if gs[MODE] == MODE_REST:
+        action = GUARD_REST
+    elif gs[READY] == 0.0:
+        action = GUARD_WAIT
+    elif gs[MODE] == MODE_NOMINAL:
+        action = GUARD_NOMINAL
+    return action, False, screened[0], screened[1:]
+
+
+@inline
+def output_ok(d, s, log, t, what, value, clean):
+    """The guard's exit, written once: True if the kernel's ``value`` (``what``: 0 the
+    motor reference, 1 the current) is finite; else it is recorded and the rest mode
+    latched (:func:`~flexarm.control.guard.guard_output_failed`), False: the kernel
+    returns the rest mode's current (:func:`rest_current`) instead."""
+    if math.isfinite(value):
+        return True
+    guard_output_failed(part(d, D_GUARD), part(s, S_GUARD), log, t, what, value, clean)
+    return False
 
 
 @jit
@@ -57,6 +156,19 @@ def rest_current(d, s, own, motor_angle, masses, tip_reference, motor_reference)
         own[tip_reference] = gs[REST_ANGLE]
     own[motor_reference] = own[tip_reference]
     return current
+
+
+def _pack_after(prefix: dict, parts) -> np.ndarray:
+    """The prefix's parts and a controller's own ``parts`` (``{index: array}``, or a
+    sequence: the parts in order after the prefix), packed by index."""
+    if parts is None:
+        parts = {}
+    elif not isinstance(parts, dict):
+        parts = dict(enumerate(parts, start=len(prefix)))
+    if set(parts) & set(prefix):
+        raise ValueError(f"parts: slots {sorted(set(parts) & set(prefix))} are the prefix's")
+    every = {**prefix, **parts}
+    return pack(*ordered_parts(every, len(every)))[0]
 
 
 class Event(NamedTuple):
@@ -78,31 +190,44 @@ class Controller:
     """Base of the controllers: ``period``, ``reset()``, ``step()``, ``signals()``,
     ``payload_estimate``, ``events``, ``bad_samples``.
 
-    Subclasses set ``kernel`` (their compiled step), ``kind`` (its code in the
-    simulator's dispatch), ``SIGNALS`` (names of ``signals()``) and call
-    :meth:`_assemble` once their blocks exist.
+    Subclasses set ``kernel`` (their compiled step, of :data:`KERNEL_SIGNATURE`),
+    ``SIGNALS`` (names of ``signals()``) and call :meth:`_assemble` once their blocks
+    exist; each is registered when defined, its ``kernel_code`` assigned
+    (:func:`compiled_kernel`).
     """
 
     kernel = None
-    kind = -1
+    #: The class's code in the kernel registry (assigned by ``__init_subclass__``).
+    kernel_code = -1
     SIGNALS: tuple[str, ...] = ()
     guard: MeasurementGuard
 
-    def _assemble(self, own_design, own_state, design_parts=(), state_parts=(),
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.kernel_code = len(_REGISTRY)
+        _REGISTRY.append(cls)
+
+    def _assemble(self, own_design, own_state, design_parts=None, state_parts=None,
                   signal_indices=()) -> None:
-        """Pack the blocks into the controller's two arrays (own part, motor loop, guard,
-        estimator, signal indices, then ``design_parts`` / ``state_parts``) and point
-        the blocks at their views."""
+        """Pack the blocks into the controller's two arrays (the prefixes,
+        :data:`DESIGN_PREFIX` and :data:`STATE_PREFIX`, then the controller's own parts)
+        and point the blocks at their views.
+
+        ``design_parts`` / ``state_parts``: ``{index: array}`` of the controller's own
+        parts (its layout's indices after the prefix, every one of them), packed in the
+        order of their indices; a plain sequence is taken as the parts in that order."""
         estimator = self.estimator
         empty = np.zeros(0)
-        self.design_array, _ = pack(own_design, self.motor_loop.parameters,
-                                    self.guard.parameters,
-                                    empty if estimator is None else estimator.parameters,
-                                    np.asarray(signal_indices, dtype=float),
-                                    self.measurement_filter.parameters, *design_parts)
-        self.state_array, _ = pack(own_state, self.motor_loop.state, self.guard.state,
-                                   empty if estimator is None else estimator.state,
-                                   self.measurement_filter.state, *state_parts)
+        design = {D_OWN: own_design, D_MOTOR: self.motor_loop.parameters,
+                  D_GUARD: self.guard.parameters,
+                  D_ESTIMATOR: empty if estimator is None else estimator.parameters,
+                  D_SIGNALS: np.asarray(signal_indices, dtype=float),
+                  D_FILTER: self.measurement_filter.parameters}
+        state = {S_OWN: own_state, S_MOTOR: self.motor_loop.state, S_GUARD: self.guard.state,
+                 S_ESTIMATOR: empty if estimator is None else estimator.state,
+                 S_FILTER: self.measurement_filter.state}
+        self.design_array = _pack_after(design, design_parts)
+        self.state_array = _pack_after(state, state_parts)
         self._signal_indices = [int(i) for i in signal_indices]
         self._shape = (self.arm.n,)
         self._bind_views()
@@ -230,9 +355,10 @@ class Controller:
         if kind == ESTIMATE_REFINED:
             return "estimate-refined", refined_text(row)
         if kind == ESTIMATE_RELEASED:
-            return self.estimate_event(row[2], None, row[3])
-        reason = self.estimator.rejection(REJECTIONS[int(row[2])],
-                                          None if math.isnan(row[3]) else row[3])
+            return self.estimate_event(row[EVENT_ESTIMATE], None, row[EVENT_UNCERTAINTY])
+        value = row[EVENT_REJECTED_VALUE]
+        reason = self.estimator.rejection(REJECTIONS[int(row[EVENT_REASON])],
+                                          None if math.isnan(value) else value)
         return self.estimate_event(None, reason)
 
     def estimate_event(self, estimate: float | None, rejected: str | None,

@@ -34,11 +34,11 @@ import numpy as np
 
 from ..conventions import FINAL_WINDOW
 from ..errors import DesignError, describe
-from ..jit import jit, part
+from ..jit import Layout, jit, part
 from ..model.arm import Arm
-from .controller import D_GUARD, D_MOTOR, D_OWN, S_GUARD, S_MOTOR, S_OWN, Controller, rest_current
-from .guard import (MODE, MODE_REST, READY, MeasurementGuard, SafetySettings,
-                    guard_output_failed, guard_screen, guard_screened, log_status)
+from .controller import (D_MOTOR, D_OWN, DESIGN_PREFIX, GUARD_REST, GUARD_WAIT, S_MOTOR, S_OWN,
+                         Controller, guard_entry, output_ok, rest_current)
+from .guard import MeasurementGuard, SafetySettings, log_status
 from .input_shaping import InputShaper
 from .measurement_filter import MeasurementFilter
 from .motor_loop import MotorLoop, motor_loop_step
@@ -46,10 +46,13 @@ from .motor_loop import MotorLoop, motor_loop_step
 __all__ = ["ShapedMotorController", "shaped_step"]
 
 # own design scalars; parts after the common ones
-PERIOD, = range(1)
-D_MOTOR_TABLE, D_TIP_TABLE = 6, 7
+OWN_DESIGN = Layout("PERIOD")
+PERIOD, = OWN_DESIGN
+DESIGN = Layout("D_MOTOR_TABLE D_TIP_TABLE", after=DESIGN_PREFIX)
+D_MOTOR_TABLE, D_TIP_TABLE = DESIGN
 # own state (the signals)
-TIP_REFERENCE, MOTOR_REFERENCE = range(2)
+OWN_STATE = Layout("TIP_REFERENCE MOTOR_REFERENCE")
+TIP_REFERENCE, MOTOR_REFERENCE = OWN_STATE
 
 
 class ShapedMotorController(Controller):
@@ -75,7 +78,6 @@ class ShapedMotorController(Controller):
         Measurement screening and fallback; ``None``: the defaults.
     """
 
-    kind = 2
     SIGNALS = ("tip_reference", "motor_reference")
 
     def __init__(self, arm: Arm, profile, motor_loop: MotorLoop, shaper: InputShaper, *,
@@ -99,8 +101,10 @@ class ShapedMotorController(Controller):
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
         self.measurement_filter = MeasurementFilter(None, period=self.period, n=arm.n)
-        own = np.array([self.period])
-        self._assemble(own, np.zeros(2), design_parts=(motor_table, tip_table),
+        own = OWN_DESIGN.zeros()
+        own[PERIOD] = self.period
+        self._assemble(own, OWN_STATE.zeros(),
+                       design_parts={D_MOTOR_TABLE: motor_table, D_TIP_TABLE: tip_table},
                        signal_indices=(TIP_REFERENCE, MOTOR_REFERENCE))
         self.reset()
 
@@ -149,23 +153,18 @@ def shaped_step(d, s, log, t, motor_angle, masses):
     2. ``θmr`` = the shaped profile at ``t`` (the table);
     3. the motor loop (4) turns ``θmr`` into the current."""
     own = part(s, S_OWN)
-    gd, gs = part(d, D_GUARD), part(s, S_GUARD)
-    clean = guard_screen(gd, gs, log, t, motor_angle, masses)
-    if not clean:
-        screened = guard_screened(gd, gs)
-        motor_angle, masses = screened[0], screened[1:]
-        if gs[MODE] == MODE_REST:
-            return _rest(d, s, own, motor_angle, masses), log_status(log)
-        if gs[READY] == 0.0:
-            return 0.0, log_status(log)
+    action, clean, motor_angle, masses = guard_entry(d, s, log, t, motor_angle, masses)
+    if action == GUARD_REST:
+        return _rest(d, s, own, motor_angle, masses), log_status(log)
+    if action == GUARD_WAIT:
+        return 0.0, log_status(log)
     period = part(d, D_OWN)[PERIOD]
     motor_reference = _table_at(part(d, D_MOTOR_TABLE), t, period)
     current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
                               masses)
     own[TIP_REFERENCE] = _table_at(part(d, D_TIP_TABLE), t, period)
     own[MOTOR_REFERENCE] = motor_reference
-    if not math.isfinite(current):
-        guard_output_failed(gd, gs, log, t, 1, current, clean)
+    if not output_ok(d, s, log, t, 1, current, clean):
         current = _rest(d, s, own, motor_angle, masses)
     return current, log_status(log)
 
