@@ -38,6 +38,7 @@ from scipy.optimize import differential_evolution, minimize
 
 from ..conventions import COUNT_SLACK
 from ..errors import DesignError, describe
+from ..jit import jit
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
 
 __all__ = ["DEFAULT_AMPLITUDES", "DEFAULT_BOUNDS", "MotorLoopResult", "motor_step_response",
@@ -140,14 +141,12 @@ def _samples(duration: float, period: float) -> int:
     return int(math.floor(duration / period + COUNT_SLACK)) + 1
 
 
-def _simulate(zoh, a0: float, a1: float, b0: float, b1: float, amplitude: float,
-              samples: int, limit: float) -> tuple[list[float], list[float]]:
-    """The loop of the module docstring from rest; Python floats for speed."""
-    p00, p01, p11, g0, g1 = zoh
+@jit
+def _simulate_into(zoh, a0, a1, b0, b1, amplitude, limit, angles, currents):
+    """The loop of the module docstring from rest, ``len(angles)`` samples (compiled)."""
+    p00, p01, p11, g0, g1 = zoh[0], zoh[1], zoh[2], zoh[3], zoh[4]
     theta = omega = theta_prev = w_prev = applied = 0.0
-    angles = [0.0] * samples
-    currents = [0.0] * samples
-    for k in range(samples):
+    for k in range(angles.size):
         angles[k] = theta
         currents[k] = applied
         w = amplitude - (b0 * theta + b1 * theta_prev)
@@ -160,7 +159,55 @@ def _simulate(zoh, a0: float, a1: float, b0: float, b1: float, amplitude: float,
         theta_prev = theta
         theta, omega = p00 * theta + p01 * omega + g0 * applied, p11 * omega + g1 * applied
         applied = demand  # computed at k, applied from k + 1 on
+
+
+def _simulate(zoh, a0: float, a1: float, b0: float, b1: float, amplitude: float,
+              samples: int, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """The loop of the module docstring from rest: ``(angles, currents)``."""
+    angles, currents = np.empty(samples), np.empty(samples)
+    _simulate_into(np.asarray(zoh, dtype=float), a0, a1, b0, b1, amplitude, limit, angles,
+                   currents)
     return angles, currents
+
+
+@jit
+def _measure_steps(zoh, a0, a1, b0, b1, amplitudes, samples, period, limit, band, out):
+    """Per amplitude ``j``: ``out[j] = (settling, interpolated settling, overshoot, ITAE)``
+    of the step, as :func:`settling_time` (both ways) and :func:`overshoot` measure it
+    (checked against them in the tests); a step with a non-finite sample gets ``inf``."""
+    angles = np.empty(samples)
+    currents = np.empty(samples)
+    for j in range(amplitudes.size):
+        amplitude = amplitudes[j]
+        _simulate_into(zoh, a0, a1, b0, b1, amplitude, limit, angles, currents)
+        finite = True
+        for k in range(samples):
+            if not np.isfinite(angles[k]):
+                finite = False
+        if not finite:
+            out[j, :] = np.inf
+            continue
+        sign = 1.0 if amplitude > 0 else -1.0
+        tolerance = band * abs(amplitude)
+        itae = 0.0
+        last = -1
+        excess = -np.inf
+        for k in range(samples):
+            itae += abs(angles[k] / amplitude - 1.0) * (k * period)
+            if not abs(angles[k] - amplitude) <= tolerance:
+                last = k
+            excess = max(excess, (angles[k] - amplitude) * sign)
+        out[j, 2] = max(0.0, excess / abs(amplitude))
+        out[j, 3] = itae * period
+        if last == -1:
+            out[j, 0] = out[j, 1] = 0.0
+        elif last == samples - 1:
+            out[j, 0] = out[j, 1] = np.inf
+        else:
+            e0, e1 = abs(angles[last] - amplitude), abs(angles[last + 1] - amplitude)
+            start, end = last * period, (last + 1) * period
+            out[j, 0] = end
+            out[j, 1] = start + (e0 - tolerance) / (e0 - e1) * (end - start)
 
 
 def _char_poly_roots(zoh, a0: float, a1: float, b0: float, b1: float) -> np.ndarray:
@@ -171,9 +218,14 @@ def _char_poly_roots(zoh, a0: float, a1: float, b0: float, b1: float) -> np.ndar
     """
     p00, p01, p11, g0, g1 = zoh
     n1, n0 = g0, p01 * g1 - p11 * g0
-    den = np.polymul([1.0, 0.0, 0.0, 0.0], np.polymul([1.0, -p00], [1.0, -p11]))
-    num = np.polymul(np.polymul([a0, a1], [b0, b1]), [n1, n0])
-    return np.roots(np.polyadd(den, num))
+    num = np.convolve(np.convolve([a0, a1], [b0, b1]), [n1, n0])
+    # monic of degree 5: z³ (z² − (Φ00 + Φ11) z + Φ00 Φ11) + num (degree 3); its roots are
+    # the eigenvalues of the companion matrix (as numpy.roots computes them, without its
+    # polynomial bookkeeping, which took most of an objective evaluation)
+    companion = np.diag(np.ones(4), -1)
+    companion[0, :] = -np.array([-(p00 + p11), p00 * p11, 0.0, 0.0, 0.0]) - np.concatenate(
+        ([0.0], num))
+    return np.linalg.eigvals(companion)
 
 
 # --------------------------------------------------------------------------- public API
@@ -316,19 +368,11 @@ def _closed_loop_radius(design: MotorLoopDesign, motor) -> float:
 
 def _metrics(zoh, coefficients, amplitudes, samples, period, limit, band):
     """Per amplitude: (settling, interpolated settling, overshoot, normalised ITAE)."""
-    t = np.arange(samples) * period
-    rows = []
-    for amplitude in amplitudes:
-        angles, _ = _simulate(zoh, *coefficients, amplitude, samples, limit)
-        y = np.asarray(angles)
-        if not np.all(np.isfinite(y)):
-            rows.append((math.inf, math.inf, math.inf, math.inf))
-            continue
-        itae = float(np.sum(np.abs(y / amplitude - 1.0) * t)) * period
-        rows.append((settling_time(t, y, amplitude, band),
-                     settling_time(t, y, amplitude, band, interpolate=True),
-                     overshoot(y, amplitude), itae))
-    return rows
+    out = np.empty((len(amplitudes), 4))
+    _measure_steps(np.asarray(zoh, dtype=float), *(float(c) for c in coefficients),
+                   np.asarray(amplitudes, dtype=float), int(samples), float(period),
+                   float(limit), float(band), out)
+    return [tuple(float(v) for v in row) for row in out]
 
 
 def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, *,
@@ -471,6 +515,77 @@ class MotorLoopResult:
         return "\n".join(lines)
 
 
+class _Objective:
+    """The smoothed objective of :func:`design_motor_loop` over ``(a0, a1, b0)``
+    (``b1 = 1 − b0``), counting its evaluations (see that function's docstring)."""
+
+    def __init__(self, zoh, amplitudes, samples, period, limit, band, max_overshoot,
+                 max_pole_radius, tie_break) -> None:
+        self.zoh, self.amplitudes, self.samples, self.period = zoh, amplitudes, samples, period
+        self.limit, self.band, self.max_overshoot = limit, band, max_overshoot
+        self.max_pole_radius, self.tie_break = max_pole_radius, tie_break
+        self.evaluations = 0
+
+    def __call__(self, x) -> float:
+        self.evaluations += 1
+        a0, a1, b0 = float(x[0]), float(x[1]), float(x[2])
+        b1 = 1.0 - b0
+        radius = float(np.max(np.abs(_char_poly_roots(self.zoh, a0, a1, b0, b1))))
+        if not radius <= self.max_pole_radius:
+            return _UNSTABLE_PENALTY + radius
+        worst = 0.0
+        violation = 0.0
+        itae = 0.0
+        for _, smooth, over, error in _metrics(self.zoh, (a0, a1, b0, b1), self.amplitudes,
+                                               self.samples, self.period, self.limit, self.band):
+            if not math.isfinite(smooth):
+                violation += _UNSETTLED_VIOLATION
+                continue
+            worst = max(worst, smooth)
+            itae += error
+            if over > self.max_overshoot:
+                violation += min(over - self.max_overshoot, 1.0)
+        if violation > 0.0:
+            # feasibility first: any infeasible point is worse than every feasible one, and
+            # among infeasible points the search minimises the violation
+            return _INFEASIBLE_PENALTY + violation
+        return worst + self.tie_break * itae / len(self.amplitudes)
+
+
+def _checked_result(design: MotorLoopDesign, motor, *, amplitudes, check_amplitudes, band,
+                    duration, limit, max_overshoot, max_pole_radius, reference, value,
+                    evaluations, name: str, advice: str) -> MotorLoopResult:
+    """``design`` checked against the constraints (else ``DesignError`` naming ``name``
+    and the ``advice``) and measured beside ``reference``."""
+    settling, overshoots = step_metrics(design, motor, amplitudes, band=band, duration=duration,
+                                        current_limit=limit)
+    poles = loop_poles(design, motor)
+    radius = max(float(np.max(np.abs(poles))), _closed_loop_radius(design, motor))
+    if (max(overshoots) > max_overshoot or not radius <= max_pole_radius
+            or not all(math.isfinite(s) for s in settling)):
+        raise DesignError(
+            f"{name}: expected a design with overshoot <= {max_overshoot:g}, pole radius "
+            f"<= {max_pole_radius:g} and every step settled within {duration:g} s; the best found "
+            f"({design.a0:g}, {design.a1:g}, {design.b0:g}) has overshoots {describe(overshoots)} — "
+            f"{advice}"
+        )
+    paper_settling, paper_overshoots = step_metrics(reference, motor, amplitudes, band=band,
+                                                    duration=duration, current_limit=limit)
+    check_settling, check_overshoots = step_metrics(design, motor, check_amplitudes, band=band,
+                                                    duration=duration, current_limit=limit)
+    paper_check_settling, paper_check_overshoots = step_metrics(
+        reference, motor, check_amplitudes, band=band, duration=duration, current_limit=limit)
+    return MotorLoopResult(
+        design=design, amplitudes=amplitudes, settling_times=settling, overshoots=overshoots,
+        poles=poles, paper_design=reference, paper_settling_times=paper_settling,
+        paper_overshoots=paper_overshoots, paper_poles=loop_poles(reference, motor),
+        check_amplitudes=check_amplitudes, check_settling_times=check_settling,
+        check_overshoots=check_overshoots, paper_check_settling_times=paper_check_settling,
+        paper_check_overshoots=paper_check_overshoots, band=band, max_overshoot=max_overshoot,
+        max_pole_radius=max_pole_radius, objective=value, evaluations=evaluations,
+    )
+
+
 def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLITUDES,
                       band: float = 0.01, max_overshoot: float = 1e-4,
                       max_pole_radius: float = 0.95, duration: float = 0.6,
@@ -573,33 +688,8 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
 
     zoh = _zoh(motor, period)
     samples = _samples(duration, period)
-    evaluations = 0
-
-    def objective(x: np.ndarray) -> float:
-        nonlocal evaluations
-        evaluations += 1
-        a0, a1, b0 = float(x[0]), float(x[1]), float(x[2])
-        b1 = 1.0 - b0
-        radius = float(np.max(np.abs(_char_poly_roots(zoh, a0, a1, b0, b1))))
-        if not radius <= max_pole_radius:
-            return _UNSTABLE_PENALTY + radius
-        worst = 0.0
-        violation = 0.0
-        itae = 0.0
-        for _, smooth, over, error in _metrics(zoh, (a0, a1, b0, b1), amplitudes, samples, period,
-                                               limit, band):
-            if not math.isfinite(smooth):
-                violation += _UNSETTLED_VIOLATION
-                continue
-            worst = max(worst, smooth)
-            itae += error
-            if over > max_overshoot:
-                violation += min(over - max_overshoot, 1.0)
-        if violation > 0.0:
-            # feasibility first: any infeasible point is worse than every feasible one, and
-            # among infeasible points the search minimises the violation
-            return _INFEASIBLE_PENALTY + violation
-        return worst + tie_break * itae / len(amplitudes)
+    objective = _Objective(zoh, amplitudes, samples, period, limit, band, max_overshoot,
+                           max_pole_radius, tie_break)
 
     search = differential_evolution(objective, bounds, seed=seed, maxiter=maxiter, popsize=popsize,
                                     tol=1e-10, atol=0.0, polish=False)
@@ -615,33 +705,11 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
 
     design = MotorLoopDesign(a0=float(best[0]), a1=float(best[1]), b0=float(best[2]),
                              b1=1.0 - float(best[2]), period=period)
-    settling, overshoots = step_metrics(design, motor, amplitudes, band=band, duration=duration,
-                                        current_limit=limit)
-    poles = loop_poles(design, motor)
-    radius = max(float(np.max(np.abs(poles))), _closed_loop_radius(design, motor))
-    if (max(overshoots) > max_overshoot or not radius <= max_pole_radius
-            or not all(math.isfinite(s) for s in settling)):
-        raise DesignError(
-            f"design_motor_loop: expected a design with overshoot <= {max_overshoot:g}, pole radius "
-            f"<= {max_pole_radius:g} and every step settled within {duration:g} s; the best found "
-            f"({design.a0:g}, {design.a1:g}, {design.b0:g}) has overshoots {describe(overshoots)} — "
-            f"increase maxiter/popsize, widen bounds or relax max_overshoot"
-        )
-    paper_settling, paper_overshoots = step_metrics(reference, motor, amplitudes, band=band,
-                                                    duration=duration, current_limit=limit)
-    check_settling, check_overshoots = step_metrics(design, motor, check_amplitudes, band=band,
-                                                    duration=duration, current_limit=limit)
-    paper_check_settling, paper_check_overshoots = step_metrics(
-        reference, motor, check_amplitudes, band=band, duration=duration, current_limit=limit)
-    return MotorLoopResult(
-        design=design, amplitudes=amplitudes, settling_times=settling, overshoots=overshoots,
-        poles=poles, paper_design=reference, paper_settling_times=paper_settling,
-        paper_overshoots=paper_overshoots, paper_poles=loop_poles(reference, motor),
-        check_amplitudes=check_amplitudes, check_settling_times=check_settling,
-        check_overshoots=check_overshoots, paper_check_settling_times=paper_check_settling,
-        paper_check_overshoots=paper_check_overshoots, band=band, max_overshoot=max_overshoot,
-        max_pole_radius=max_pole_radius, objective=value, evaluations=evaluations,
-    )
+    return _checked_result(design, motor, amplitudes=amplitudes, check_amplitudes=check_amplitudes,
+                           band=band, duration=duration, limit=limit, max_overshoot=max_overshoot,
+                           max_pole_radius=max_pole_radius, reference=reference, value=value,
+                           evaluations=objective.evaluations, name="design_motor_loop",
+                           advice="increase maxiter/popsize, widen bounds or relax max_overshoot")
 
 
 def _bounds(bounds) -> list[tuple[float, float]]:
@@ -681,3 +749,170 @@ def loop_bandwidth(design: MotorLoopDesign, arm) -> float:
     gain = np.abs(np.polyval(num, z) / np.polyval(den, z))
     below = np.nonzero(gain < 1.0 / np.sqrt(2.0))[0]
     return float(w[below[0]]) if below.size else float(nyquist)
+
+
+# --------------------------------------------------------------------------- scaled design
+
+#: The shape of the optimum of :func:`design_motor_loop` for the paper's motor (6.1.1;
+#: ``A(z) = 21.213 − 5.484 z⁻¹``, ``B(z) = 6.887 − 5.887 z⁻¹``, docs/motor-loop.md) in the
+#: motor's own scales: the loop gain ``A(1)·K T²/J``, the derivative time ``(b0 − 1)`` in
+#: periods and the lead ``q/(1 − q)`` of ``A(z) = a0 (1 − q z⁻¹)`` in periods.
+OPTIMUM_SHAPE = (15.729 * 0.246759 * 0.003**2 / 6.24693e-4, 5.887, 5.484 / (21.213 - 5.484))
+#: The paper's motor's largest design step in units of ``σ = K i_max T²/J`` (0.5 rad over
+#: 0.01067 rad): where its linear and saturated regimes settle alike (33 and 45 ms).
+PAPER_SATURATION_RATIO = 0.5 / (0.246759 * 3.0 * 0.003**2 / 6.24693e-4)
+
+
+@dataclass(frozen=True)
+class MotorScales:
+    """A motor's loop (5) made dimensionless by its period ``T`` (section 6.1.1).
+
+    With ``τ = t/T`` the compensated motor ``J θm'' + V θm' = K i`` is
+    ``d²θm/dτ² + β dθm/dτ = g i``; a loop's currents scale with ``1/g`` and the amplifier
+    saturates at angles ``σ``, so two motors with equal ``β`` and equal steps in units of
+    ``σ`` have the same optimal loop up to the gains' factor ``1/g``.
+
+    Attributes
+    ----------
+    gain
+        ``g = K T²/J`` [rad/A]: the angle one ampere adds over one period squared.
+    damping
+        ``β = V T/J``: the viscous friction over one period.
+    saturation
+        ``σ = g i_max`` [rad]: the angle full current adds over one period squared.
+    acceleration
+        ``K i_max/J`` [rad/s²] at full current.
+    """
+
+    gain: float
+    damping: float
+    saturation: float
+    acceleration: float
+
+    @classmethod
+    def of(cls, motor, period: float, current_limit: float | None = None) -> MotorScales:
+        inertia, viscous, torque, limit = _motor_constants(motor)
+        if current_limit is not None:
+            limit = _number("current_limit", current_limit, positive=True)
+        period = _number("period", period, positive=True)
+        gain = torque * period**2 / inertia
+        return cls(gain=gain, damping=viscous * period / inertia, saturation=gain * limit,
+                   acceleration=torque * limit / inertia)
+
+    def design(self, shape, period: float) -> MotorLoopDesign:
+        """The compensators of the dimensionless ``shape = (A(1) g, (b0 − 1), q/(1 − q))``
+        (gain, derivative time and lead in periods) at ``period``."""
+        gain, derivative, lead = (float(v) for v in shape)
+        q = lead / (1.0 + lead)
+        a0 = gain / self.gain / (1.0 - q)
+        return MotorLoopDesign(a0=a0, a1=-q * a0, b0=1.0 + derivative, b1=-derivative,
+                               period=period)
+
+
+def motor_loop_for(motor, *, period: float = 0.003, amplitudes=None, band: float = 0.01,
+                   max_overshoot: float = 1e-4, max_pole_radius: float = 0.95,
+                   duration: float | None = None, scan: int = 12, refine_maxiter: int = 150,
+                   tie_break: float = 1.0, current_limit: float | None = None,
+                   check_amplitudes=None,
+                   reference: MotorLoopDesign = PAPER_MOTOR_LOOP) -> MotorLoopResult:
+    """The optimisation of 6.1.1 posed in the motor's own scales: fast, for any motor.
+
+    The problem is :func:`design_motor_loop`'s (the worst 1 % settling time of motor
+    steps, saturation included, subject to no overshoot and a stable linear loop), but
+    the search is posed in :class:`MotorScales`: the loop gain ``A(1)`` in units of
+    ``1/g = J/(K T²)``, the derivative time ``(b0 − 1) T`` and the lead of
+    ``A(z) = a0 (1 − q z⁻¹)`` in periods. It starts from :data:`OPTIMUM_SHAPE` (the optimum
+    for the paper's motor) slowed by a time factor ``s`` (gain ``/s²``, derivative and
+    lead times ``×s``: the same loop on a motor ``s²`` times weaker), scanned on ``scan``
+    log-spaced values from 0.6 to ``2 max(1, √(ρ/ρ₀))``, where ``ρ = r_max/σ`` is the
+    largest step in units of the saturation angle and ``ρ₀`` the paper motor's
+    (:data:`PAPER_SATURATION_RATIO`): a saturated loop must brake over ``≈ √ρ`` periods.
+    The best of the scan is refined by Nelder–Mead in ``(ln gain, ln derivative, lead)``.
+
+    Parameters
+    ----------
+    motor
+        The motor (5) (:class:`flexarm.model.arm.Motor`, or anything with its fields).
+    period
+        ``T`` [s].
+    amplitudes
+        Design steps [rad]; default ``(σ/10,) + DEFAULT_AMPLITUDES``: a step that cannot
+        saturate the amplifier (the linear regime, for any loop gain below ``10/g``),
+        then the paper's 0.01–0.5 rad.
+    band, max_overshoot, max_pole_radius, tie_break, current_limit, check_amplitudes, reference
+        As for :func:`design_motor_loop`.
+    duration
+        Length of each step record [s]; default ``max(0.6 s, 12 √(r_max J/(K i_max)))``
+        (six bang-bang times of the largest step).
+    scan
+        Number of time factors scanned (at least 2).
+    refine_maxiter
+        Nelder–Mead iterations (0 keeps the best of the scan).
+
+    Returns
+    -------
+    MotorLoopResult
+
+    Raises
+    ------
+    DesignError
+        On invalid options, or if no design meets the constraints.
+    """
+    period = _number("period", period, positive=True)
+    scales = MotorScales.of(motor, period, current_limit)
+    limit = _limit(motor, current_limit)
+    if amplitudes is None:
+        amplitudes = (0.1 * scales.saturation,) + DEFAULT_AMPLITUDES
+    amplitudes = _amplitudes("amplitudes", amplitudes)
+    band = _band(band)
+    max_overshoot = _number("max_overshoot", max_overshoot, nonnegative=True)
+    max_pole_radius = _number("max_pole_radius", max_pole_radius, positive=True)
+    if max_pole_radius > 1:
+        raise DesignError(f"max_pole_radius: expected a pole modulus in (0, 1], got {describe(max_pole_radius)}")
+    largest = max(abs(a) for a in amplitudes)
+    if duration is None:
+        duration = max(0.6, 12.0 * math.sqrt(largest / scales.acceleration))
+    duration = _number("duration", duration, positive=True)
+    if duration < 2 * period:
+        raise DesignError(f"duration: expected at least two periods ({2 * period:g} s), got {describe(duration)}")
+    scan = _integer("scan", scan, 2)
+    refine_maxiter = _integer("refine_maxiter", refine_maxiter, 0)
+    tie_break = _number("tie_break", tie_break, nonnegative=True)
+    reference = _check_design(reference)
+    if check_amplitudes is None:
+        low = min(abs(a) for a in amplitudes)
+        check_amplitudes = tuple(float(a) for a in np.geomspace(low, largest, 16)) if largest > low else amplitudes
+    check_amplitudes = _amplitudes("check_amplitudes", check_amplitudes)
+
+    objective = _Objective(_zoh(motor, period), amplitudes, _samples(duration, period), period,
+                           limit, band, max_overshoot, max_pole_radius, tie_break)
+
+    def shaped(u) -> float:      # u = (ln gain, ln derivative, lead), dimensionless
+        if not (u[2] > -0.5 and math.isfinite(u[0]) and math.isfinite(u[1])):
+            return _UNSTABLE_PENALTY * 2
+        d = scales.design((math.exp(u[0]), math.exp(u[1]), u[2]), period)
+        return objective((d.a0, d.a1, d.b0))
+
+    gain0, derivative0, lead0 = OPTIMUM_SHAPE
+    ratio = largest / scales.saturation
+    factors = np.geomspace(0.6, 2.0 * max(1.0, math.sqrt(ratio / PAPER_SATURATION_RATIO)), scan)
+    starts = [np.array([math.log(gain0 / f**2), math.log(derivative0 * f), lead0 * f])
+              for f in factors]
+    values = [shaped(u) for u in starts]
+    best = starts[int(np.argmin(values))]
+    value = float(min(values))
+    if refine_maxiter:
+        simplex = np.vstack([best, best + [0.15, 0.0, 0.0], best + [0.0, 0.15, 0.0],
+                             best + [0.0, 0.0, 0.1 * max(1.0, abs(best[2]))]])
+        local = minimize(shaped, best, method="Nelder-Mead",
+                         options={"maxiter": refine_maxiter, "xatol": 1e-6, "fatol": 1e-9,
+                                  "initial_simplex": simplex})
+        if float(local.fun) < value:
+            best, value = np.asarray(local.x, dtype=float), float(local.fun)
+    design = scales.design((math.exp(best[0]), math.exp(best[1]), best[2]), period)
+    return _checked_result(design, motor, amplitudes=amplitudes, check_amplitudes=check_amplitudes,
+                           band=band, duration=duration, limit=limit, max_overshoot=max_overshoot,
+                           max_pole_radius=max_pole_radius, reference=reference, value=value,
+                           evaluations=objective.evaluations, name="motor_loop_for",
+                           advice="relax max_overshoot, give a longer duration or fewer "
+                                  "or smaller amplitudes, or design_motor_loop's global search")
