@@ -42,7 +42,7 @@ from ..model.geometry import radius_from_identified
 from ..model.reduction import ReducedModel, design_mode_count, modal_plant, reduce_arm
 from ..names import (CONTROLLER_KINDS, EXCITATION_KIND, FEEDBACK_KINDS, PAPER_CONTROLLER_KINDS,
                      RETUNE_METHODS, SHAPER_KINDS, estimator_method)
-from .motor_loop_design import loop_bandwidth
+from .motor_loop_design import arm_motor_loop, loop_bandwidth
 from .discrete import DiscreteFilter
 from .estimator_settings import EstimatorSettings
 from .feedback import TUNING_TEXT, FeedbackDesign, closed_loop_poles, lqr_design
@@ -88,7 +88,8 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      max_identification_time: float | None = None,
                      measurement_filter: float | str | None = "auto",
                      noise_budget: float | None = 0.8,
-                     motor_loop: MotorLoopDesign = PAPER_MOTOR_LOOP, pd: LeadPD | None = None,
+                     motor_loop: MotorLoopDesign | str | None = None, period: float | None = None,
+                     pd: LeadPD | None = None,
                      friction_sign: str = "velocity-or-demand", transition: float | None = None,
                      state_weight=None, input_weight: float | None = None, outer_ratio: int = 2,
                      retune: str | None = None, feedback=None,
@@ -143,8 +144,23 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         noise the estimator measures makes at most this fraction of the amplifier's
         current limit as current noise (standard deviation;
         :func:`~flexarm.control.minimum_phase.noise_limited_gain`), or ``None``.
-    motor_loop, pd
-        Inner-loop compensators (Fig. 3) and tip PD. ``pd=None``: the paper's (27), its
+    motor_loop
+        The inner loop of Fig. 3: its compensators (a
+        :class:`~flexarm.control.motor_loop.MotorLoopDesign`) or one of
+        :data:`~flexarm.control.motor_loop_design.MOTOR_LOOP_CHOICES`: ``"auto"`` (default)
+        the paper's ``A(z) = 17.442 − 2.442 z⁻¹``, ``B(z) = 6.667 − 5.667 z⁻¹`` (6.1.1) on the
+        paper's motor at 3 ms (the presets, the examples), else the loop designed for the
+        arm's own motor at ``period``
+        (:func:`~flexarm.control.motor_loop_design.motor_loop_for`, 0.1–0.3 s, kept for the
+        next builds); ``"paper"``; ``"designed"``
+        (:func:`~flexarm.control.motor_loop_design.arm_motor_loop`). The excitation
+        (``"excite"``) keeps the paper's loop by default: it runs before the motor is known.
+    period
+        Inner-loop period ``T`` [s] (default: the given design's, else 3 ms); the outer
+        loop runs at ``outer_ratio·T``. Only a designed loop runs at another period than
+        the paper's 3 ms.
+    pd
+        Tip PD. ``pd=None``: the paper's (27), its
         gain ``Kp`` re-tuned for the measurement filter when there is one so that the
         loop that runs keeps the paper's damping
         (:func:`~flexarm.control.minimum_phase.tip_pd_for_filter`: ×0.75 at 100 rad/s).
@@ -228,6 +244,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     arguments = dict(locals())
     if controller == EXCITATION_KIND:   # an arm or a motor: the excitation's defaults
         from .excitation import build_excitation
+        if motor_loop is None and period is None:
+            motor_loop = PAPER_MOTOR_LOOP   # identification: the motor is not known yet
+        else:
+            motor_loop = arm_motor_loop(getattr(arm, "motor", arm),
+                                        "paper" if motor_loop is None else motor_loop, period)
         return build_excitation(arm, motor_loop=motor_loop)
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)} or "
@@ -345,7 +366,8 @@ def design_request(arguments: dict) -> DesignRequest:
         start=arguments["start"], initial_angle=arguments["initial_angle"],
         settle_time=arguments["settle_time"], estimation=estimation,
         measurement_filter=measurement_filter, noise_budget=noise_budget,
-        motor_loop=arguments["motor_loop"], pd=arguments["pd"],
+        motor_loop=arm_motor_loop(arm.motor, option("motor_loop", "auto"), option("period")),
+        pd=arguments["pd"],
         friction_sign=arguments["friction_sign"], transition=option("transition"),
         state_weight=option("state_weight"), input_weight=option("input_weight", 1.0),
         outer_ratio=arguments["outer_ratio"], retune=retune, feedback=feedback,

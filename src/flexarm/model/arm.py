@@ -54,7 +54,8 @@ COUPLING_ERROR_RTOL = 1e-1
 #: Keys an arm's ``controller_options`` may hold (keyword defaults of
 #: :func:`flexarm.build_controller`; an arm file's ``[controller]`` section).
 CONTROLLER_OPTION_KEYS = ("feedback", "retune", "estimator", "transition", "state_weight",
-                          "input_weight", "design_modes", "sensor_positions")
+                          "input_weight", "design_modes", "sensor_positions", "motor_loop",
+                          "period")
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "") -> float:
@@ -135,6 +136,56 @@ class Motor:
                     f"({self.coulomb_friction:g} N*m), got {static:g} N*m"
                 )
             object.__setattr__(self, "static_friction", static)
+
+    @classmethod
+    def from_gearbox(cls, *, rotor_inertia: float, torque_constant: float,
+                     viscous_friction: float, coulomb_friction: float, gear_ratio: float = 1.0,
+                     gear_efficiency: float = 1.0, hub_inertia: float = 0.0,
+                     current_limit: float = 3.0, static_friction: float | None = None) -> "Motor":
+        """The joint's motor (2) from a motor's datasheet and its gearbox.
+
+        A gearbox of ratio ``N`` (motor turns per joint turn) and efficiency ``η`` reflects
+        the motor to the joint as::
+
+            J = J_hub + N² J_rotor        K = N η K_t
+
+        (the rotor turns ``N`` times faster, so its kinetic energy ``½ J_rotor (N θm')²`` is
+        that of an inertia ``N² J_rotor`` at the joint; the motor's torque ``K_t i`` is
+        multiplied by ``N`` and loses ``1 − η`` in the gears, which are taken as driving,
+        never back-driven). The frictions are the joint's as measured there (they include
+        the gearbox's), as is the current limit of the amplifier.
+
+        Parameters
+        ----------
+        rotor_inertia
+            ``J_rotor`` [kg·m²], the motor's own (rotor and motor-side gear).
+        torque_constant
+            ``K_t`` [N·m/A], the motor's own.
+        viscous_friction, coulomb_friction, current_limit, static_friction
+            As for :class:`Motor`, at the joint.
+        gear_ratio
+            ``N > 0`` (1: direct drive).
+        gear_efficiency
+            ``η`` in ``(0, 1]``.
+        hub_inertia
+            ``J_hub`` [kg·m²] ``>= 0``: the hub and joint-side gear about the joint axis.
+
+        Raises
+        ------
+        ModelError
+            On a value out of range, naming it.
+        """
+        rotor = _positive("motor.rotor_inertia", rotor_inertia, unit="kg*m^2")
+        torque = _positive("motor.torque_constant", torque_constant, unit="N*m/A")
+        ratio = _positive("motor.gear_ratio", gear_ratio)
+        efficiency = _positive("motor.gear_efficiency", gear_efficiency)
+        if efficiency > 1.0:
+            raise ModelError(f"motor.gear_efficiency: expected a fraction in (0, 1], got "
+                             f"{describe(gear_efficiency)}")
+        hub = _positive("motor.hub_inertia", hub_inertia, allow_zero=True, unit="kg*m^2")
+        return cls(inertia=hub + ratio**2 * rotor, viscous_friction=viscous_friction,
+                   torque_constant=ratio * efficiency * torque, coulomb_friction=coulomb_friction,
+                   current_limit=current_limit, static_friction=static_friction)
 
     @property
     def breakaway_torque(self) -> float:

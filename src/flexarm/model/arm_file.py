@@ -9,6 +9,11 @@
     coulomb_friction = "0.0326 N*m"
     current_limit = "3 A"
     static_friction = "0.04 N*m"                 # optional, break-away torque
+    # or, instead of inertia, the motor's datasheet and gearbox, reflected to the joint
+    # (Motor.from_gearbox: J = hub_inertia + gear_ratio^2 rotor_inertia,
+    # K = gear_ratio gear_efficiency torque_constant, torque_constant being the motor's):
+    # rotor_inertia = "1.2e-5 kg*m^2"; gear_ratio = 20; gear_efficiency = 0.8
+    # hub_inertia = "2e-3 kg*m^2"
 
     [beam]                                       # one of three forms
     # (a) lumped masses on a massless beam, from geometry
@@ -43,6 +48,11 @@
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
     input_weight = 1.0
     design_modes = 2                             # modes of the reduced design model
+    period = "3 ms"                              # the inner loop's (outer: twice it)
+    motor_loop = "auto"                          # "auto" (default: the paper's on its motor,
+                                                 # else designed for this motor) | "paper" |
+                                                 # "designed" | {a0 = ..., a1 = ..., b0 = ...,
+                                                 # b1 = ...} (flexarm design --write-loop)
 
 Files are read with the standard library's ``tomllib`` (no code is executed, nothing is
 unpickled); units are parsed by pint (:func:`flexarm.units.parse_quantity`); a bare
@@ -82,8 +92,8 @@ from ..units import parse_quantity
 from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
 from .geometry import RADIUS_RTOL
 
-__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "MAX_FILE_BYTES", "MAX_MASSES",
-           "MAX_DEPTH"]
+__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "motor_loop_toml", "MAX_FILE_BYTES",
+           "MAX_MASSES", "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000  # an arm description is a few hundred bytes
 MAX_MASSES = 500
@@ -97,6 +107,10 @@ _MOTOR_UNITS = {
     "coulomb_friction": "N*m", "current_limit": "A", "static_friction": "N*m",
 }
 _MOTOR_REQUIRED = ("inertia", "viscous_friction", "torque_constant", "coulomb_friction")
+#: A motor given by its datasheet and gearbox (:meth:`Motor.from_gearbox`): ``rotor_inertia``
+#: replaces ``inertia``, ``torque_constant`` is then the motor's own; ratios are numbers.
+_GEAR_UNITS = {"rotor_inertia": "kg*m^2", "hub_inertia": "kg*m^2"}
+_GEAR_NUMBERS = ("gear_ratio", "gear_efficiency")
 _FORMS = {
     "geometry": ({"flexural_rigidity": "N*m^2", "positions": "m", "masses": "kg"}, ()),
     "identified": ({"masses": "kg", "stiffness": "N/m", "input": "N/m", "coupling": "N*m/rad",
@@ -203,6 +217,12 @@ def _parse_controller(table: dict, n: int) -> dict:
         options["transition"] = positive_number(
             "[controller] transition", _scalar(table, "transition", "s", "controller"),
             error=ModelError, unit="s")
+    if "period" in table:
+        options["period"] = positive_number(
+            "[controller] period", _scalar(table, "period", "s", "controller"),
+            error=ModelError, unit="s")
+    if "motor_loop" in table:
+        options["motor_loop"] = _parse_motor_loop(table["motor_loop"], options.get("period"))
     if "design_modes" in table:
         modes = table["design_modes"]
         if isinstance(modes, bool) or not isinstance(modes, int):
@@ -227,6 +247,42 @@ def _parse_controller(table: dict, n: int) -> dict:
             positive_number(f"[controller] state_weight[{i}]", w, error=ModelError, allow_zero=True)
             for i, w in enumerate(weights)]
     return options
+
+
+#: The compensators of ``[controller] motor_loop = {a0 = ..., a1 = ..., b0 = ..., b1 = ...}``
+#: (``A(z) = a0 + a1 z⁻¹`` in A/rad, ``B(z) = b0 + b1 z⁻¹``; ``flexarm design --write-loop``).
+_LOOP_KEYS = ("a0", "a1", "b0", "b1")
+
+
+def _parse_motor_loop(value, period):
+    """``[controller] motor_loop``: a choice (``"auto"``, ``"paper"``, ``"designed"``) or the
+    compensators as an inline table, run at ``[controller] period`` (default 3 ms)."""
+    from ..control.motor_loop import MotorLoopDesign
+    from ..control.motor_loop_design import MOTOR_LOOP_CHOICES
+    from ..errors import DesignError
+
+    expected = (f"one of {', '.join(MOTOR_LOOP_CHOICES)} or a table "
+                "{a0 = ..., a1 = ..., b0 = ..., b1 = ...} (A(z) in A/rad, B(z) with b0 + b1 = 1)")
+    if isinstance(value, str):
+        if value not in MOTOR_LOOP_CHOICES:
+            raise ModelError(f"[controller] motor_loop: expected {expected}, got {describe(value)}")
+        return value
+    if not isinstance(value, dict):
+        raise ModelTypeError(f"[controller] motor_loop: expected {expected}, got {describe(value)}")
+    _check_keys(value, _LOOP_KEYS, "controller", form="motor_loop")
+    numbers = {}
+    for key in _LOOP_KEYS:
+        if key not in value:
+            raise ModelError(f"[controller] motor_loop.{key}: missing (expected {expected})")
+        number = value[key]
+        if isinstance(number, bool) or not isinstance(number, (int, float)):
+            raise ModelTypeError(f"[controller] motor_loop.{key}: expected a number, got "
+                                 f"{describe(number)}")
+        numbers[key] = float(number)
+    try:
+        return MotorLoopDesign(**numbers, period=0.003 if period is None else period)
+    except DesignError as exc:
+        raise ModelError(f"[controller] {exc}") from None
 
 
 def _table(data: dict, key: str, where: str, *, required: bool = True) -> dict | None:
@@ -390,6 +446,38 @@ def _warn_one_lump(length: float, ei: float, rho: float, tip: float) -> None:
                   ModelConsistencyWarning, stacklevel=2)
 
 
+def _parse_motor(table: dict) -> Motor:
+    """``[motor]``: the joint's motor (2), or a motor's datasheet and gearbox reflected to
+    the joint (``rotor_inertia``, ``gear_ratio``, ``gear_efficiency``, ``hub_inertia``:
+    :meth:`Motor.from_gearbox`, ``J = J_hub + N² J_rotor``, ``K = N η K_t``)."""
+    _check_keys(table, [*_MOTOR_UNITS, *_GEAR_UNITS, *_GEAR_NUMBERS], "motor")
+    geared = sorted(key for key in (*_GEAR_UNITS, *_GEAR_NUMBERS) if key in table)
+    if geared and "inertia" in table:
+        raise ModelError(f"[motor] inertia: given with {geared[0]}; expected either inertia (the "
+                         "joint's) or rotor_inertia with gear_ratio, gear_efficiency and "
+                         "hub_inertia (the motor's datasheet, reflected to the joint)")
+    if geared and "rotor_inertia" not in table:
+        raise ModelError(f"[motor] rotor_inertia: missing (expected a quantity in kg*m^2 with "
+                         f"{geared[0]})")
+    required = [k for k in _MOTOR_REQUIRED if not (geared and k == "inertia")]
+    for key in required:
+        if key not in table:
+            raise ModelError(f"[motor] {key}: missing (expected a quantity in {_MOTOR_UNITS[key]})")
+    values = {key: _scalar(table, key, unit, "motor")
+              for key, unit in _MOTOR_UNITS.items() if key in table}
+    if not geared:
+        return Motor(**values)
+    values.update({key: _scalar(table, key, unit, "motor")
+                   for key, unit in _GEAR_UNITS.items() if key in table})
+    for key in _GEAR_NUMBERS:
+        if key in table:
+            values[key] = positive_number(f"[motor] {key}", table[key], error=ModelError)
+    try:
+        return Motor.from_gearbox(**values)
+    except ModelError as exc:
+        raise ModelError(f"[motor] {str(exc).removeprefix('motor.')}") from None
+
+
 def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     """Build an :class:`Arm` from the parsed TOML ``data`` (see the module docstring).
 
@@ -416,13 +504,7 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
         raise ModelTypeError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
     if not name.strip() or len(name) > 200:
         raise ModelError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
-    motor_table = _table(data, "motor", where)
-    _check_keys(motor_table, _MOTOR_UNITS, "motor")
-    for key in _MOTOR_REQUIRED:
-        if key not in motor_table:
-            raise ModelError(f"[motor] {key}: missing (expected a quantity in {_MOTOR_UNITS[key]})")
-    motor = Motor(**{key: _scalar(motor_table, key, unit, "motor")
-                     for key, unit in _MOTOR_UNITS.items() if key in motor_table})
+    motor = _parse_motor(_table(data, "motor", where))
     sensors = None
     sensors_table = _table(data, "sensors", where, required=False)
     if sensors_table is not None:
@@ -537,12 +619,16 @@ def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
                   _line("duration", _quantity_text(arm.maneuver.duration, "s"),
                         comments.get("maneuver.duration"))]
     options = {k: v for k, v in arm.controller_options.items() if k != "sensor_positions"}
+    if hasattr(options.get("motor_loop"), "period"):   # compensators: their period with them
+        options["period"] = options.get("period", options["motor_loop"].period)
     if options:
         lines += ["", "[controller]"]
         for key, value in options.items():
             if isinstance(value, str):
                 text = _toml_string(value)
-            elif key == "transition":
+            elif key == "motor_loop":
+                text = motor_loop_toml(value)
+            elif key in ("transition", "period"):
                 text = _quantity_text(value, "s")
             elif isinstance(value, (list, tuple)):
                 text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
@@ -550,6 +636,14 @@ def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
                 text = repr(value)
             lines.append(f"{key} = {text}")
     return "\n".join(lines) + "\n"
+
+
+def motor_loop_toml(design) -> str:
+    """``{a0 = ..., a1 = ..., b0 = ..., b1 = ...}``: a
+    :class:`~flexarm.control.motor_loop.MotorLoopDesign`'s compensators as the inline table
+    of ``[controller] motor_loop`` (shortest text that reads back bit for bit; its period is
+    ``[controller] period``)."""
+    return "{" + ", ".join(f"{key} = {float(getattr(design, key))!r}" for key in _LOOP_KEYS) + "}"
 
 
 def _toml_string(text: str) -> str:
