@@ -33,6 +33,8 @@ from ..control.feedback import TUNING_TEXT, closed_loop_poles
 from ..control.general import GeneralController
 from ..model.arm import Arm
 from ..control.design import check_plant, tuning_loop
+from ..control.motor_loop import PAPER_MOTOR_LOOP
+from ..control.motor_loop_design import designed_loop, inner_loop_check, is_paper_motor, period_advice
 from ..control.sampled_loop import STABILITY_MARGIN, GeneralSchemeLoop, minimum_phase_scheme_poles
 
 __all__ = ["design_report", "format_report", "payload_range", "stable_range",
@@ -152,6 +154,7 @@ def design_report(arm: Arm, controller) -> dict:
             "step_settling_time_s": float((outside[-1] + 1) * loop.period) if outside.size else 0.0,
         },
     }
+    report["motor_loop"].update(_inner_loop_checks(arm, controller))
     reduction = getattr(controller, "reduction", None)
     report["design_modes"] = arm.n if reduction is None else reduction.modes
     report["design_model"] = {
@@ -345,6 +348,27 @@ def _design_model_line(report: dict) -> str:
             "arm")
 
 
+def _inner_loop_checks(arm: Arm, controller) -> dict:
+    """The inner loop's ``source`` (``"paper"``, ``"designed"`` for this motor, ``"given"``),
+    its steps against the move (:func:`~flexarm.control.motor_loop_design.inner_loop_check`)
+    and the period the motor and the design model's modes ask for
+    (:func:`~flexarm.control.motor_loop_design.period_advice`). The paper's loop on the
+    paper's motor is the reproduction of 6.1.1: its 6.7 % overshoot is the paper's result
+    (README), printed on the inner loop's line, and not warned about."""
+    loop, motor, profile = controller.motor_loop.design, arm.motor, controller.profile
+    if loop == PAPER_MOTOR_LOOP:
+        source = "paper"
+    else:
+        source = "designed" if loop == designed_loop(motor, loop.period) else "given"
+    check = inner_loop_check(loop, motor, distance=profile.distance, duration=profile.duration)
+    if source == "paper" and is_paper_motor(motor, loop.period):
+        check["warnings"] = []
+    period = period_advice(motor, loop.period,
+                           beam_frequency=float(controller.arm.natural_frequencies()[-1]),
+                           outer_ratio=getattr(controller, "outer_ratio", 1))
+    return {"source": source, "move_check": check, "period_check": period}
+
+
 def format_report(report: dict) -> str:
     """Human-readable text of :func:`design_report`."""
     def poles(values):
@@ -362,7 +386,11 @@ def format_report(report: dict) -> str:
         f"inner loop ({loop['period_s'] * 1e3:g} ms): A(z) = {loop['forward_A_z'][0]:.5g} "
         f"{loop['forward_A_z'][1]:+.5g} z^-1, B(z) = {loop['feedback_B_z'][0]:.5g} "
         f"{loop['feedback_B_z'][1]:+.5g} z^-1; step overshoot {100 * loop['step_overshoot']:.1f} %, "
-        f"1 % settling {loop['step_settling_time_s'] * 1e3:.0f} ms",
+        f"1 % settling {loop['step_settling_time_s'] * 1e3:.0f} ms"
+        + ("; designed for this motor" if loop.get("source") == "designed" else ""),
+        *(f"WARNING: {text}" for text in loop.get("move_check", {}).get("warnings", ())),
+        *([f"period: {loop['period_check']['advice']}"]
+          if loop.get("period_check", {}).get("advice") else []),
         f"feedback: {report['feedback_form']}",
         "gains: " + ", ".join(f"{g:.5g}" for g in report["feedback_gains"]),
         f"closed-loop poles (design model): {poles(report['closed_loop_poles'])}",

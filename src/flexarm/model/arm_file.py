@@ -92,7 +92,8 @@ from ..units import parse_quantity
 from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
 from .geometry import RADIUS_RTOL
 
-__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "motor_loop_toml", "MAX_FILE_BYTES",
+__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "motor_loop_toml", "with_motor_loop", "arm_file_text",
+           "MAX_FILE_BYTES",
            "MAX_MASSES", "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000  # an arm description is a few hundred bytes
@@ -525,6 +526,12 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
 
 
+def arm_file_text(path: str | os.PathLike) -> str:
+    """An arm file's text, read with :func:`read_arm_file`'s limits (newlines as ``\\n``)."""
+    path = Path(path)
+    return _read_text(path, f"arm file {str(path)!r}")
+
+
 def read_arm_file(path: str | os.PathLike) -> Arm:
     """Read an arm file (TOML) into an :class:`Arm`.
 
@@ -644,6 +651,48 @@ def motor_loop_toml(design) -> str:
     of ``[controller] motor_loop`` (shortest text that reads back bit for bit; its period is
     ``[controller] period``)."""
     return "{" + ", ".join(f"{key} = {float(getattr(design, key))!r}" for key in _LOOP_KEYS) + "}"
+
+
+_SECTION = re.compile(r"^[ \t]*\[[^\]]*\][ \t]*(#.*)?$")
+_CONTROLLER_HEADER = re.compile(r"^[ \t]*\[[ \t]*controller[ \t]*\][ \t]*(#.*)?$")
+_LOOP_LINE = re.compile(r"^[ \t]*motor_loop[ \t]*=")
+
+
+def with_motor_loop(text: str, design, *, where: str = "arm file") -> str:
+    """The arm file ``text`` with ``[controller] motor_loop`` set to ``design``'s
+    compensators (:func:`motor_loop_toml`), everything else as it was: the key's line
+    replaced, or added at the top of ``[controller]``, or a ``[controller]`` section
+    appended. The result is read back and must give the same compensators.
+
+    Raises
+    ------
+    ModelError
+        If ``text`` is not an arm file, or if the edited text does not read back to
+        ``design`` (e.g. the section written with dotted keys); the text is then not to
+        be written.
+    """
+    lines = text.splitlines()
+    entry = f"motor_loop = {motor_loop_toml(design)}  # flexarm design --write-loop"
+    header = next((i for i, line in enumerate(lines) if _CONTROLLER_HEADER.match(line)), None)
+    if header is None:
+        lines += ["", "[controller]", entry]
+    else:
+        end = next((i for i in range(header + 1, len(lines)) if _SECTION.match(lines[i])),
+                   len(lines))
+        existing = next((i for i in range(header + 1, end) if _LOOP_LINE.match(lines[i])), None)
+        if existing is None:
+            lines.insert(header + 1, entry)
+        else:
+            lines[existing] = entry
+    edited = "\n".join(lines) + "\n"
+    try:
+        loop = parse_arm(tomllib.loads(edited), where=where).controller_options.get("motor_loop")
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{where}: cannot add [controller] motor_loop to it ({exc})") from None
+    if loop != design:
+        raise ModelError(f"{where}: [controller] motor_loop written but read back as "
+                         f"{describe(loop)}; expected {design}")
+    return edited
 
 
 def _toml_string(text: str) -> str:
