@@ -40,7 +40,7 @@ BAD_FILES = {
 }
 BAD_FILE_NEEDLES = {
     "wrong_dimension.toml": "[beam] masses[0]: '20 m' has units of [length], expected a quantity convertible to kg",
-    "unknown_key.toml": "[motor] inertai: unknown key; expected one of coulomb_friction, current_limit, inertia",
+    "unknown_key.toml": "[motor] inertai: unknown key; expected one of coulomb_friction, current_limit, gear_efficiency",
     "sign_error.toml": "beam.input[0]: expected EI*B = -EI*A*1 (a rigid rotation stresses nothing)",
     "not_increasing.toml": "positions: expected strictly increasing radii, got positions[0] = 0.5 m "
                            "followed by positions[1] = 0.25 m",

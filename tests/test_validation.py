@@ -536,7 +536,8 @@ def test_bad_identified_files(tmp_path, edit, error, message):
     (IDENTIFIED + "\nfoo = 1\n", "maneuver", "foo", "distance, duration"),
     ("colour = 1\n" + IDENTIFIED, "top level", "colour", "beam, controller, maneuver, motor, name"),
     (IDENTIFIED.replace("[motor]", "[motor]\ninertai = 1"), "motor", "inertai",
-     "coulomb_friction, current_limit, inertia, static_friction, torque_constant, viscous_friction"),
+     "coulomb_friction, current_limit, gear_efficiency, gear_ratio, hub_inertia, inertia, "
+     "rotor_inertia, static_friction, torque_constant, viscous_friction"),
     (IDENTIFIED.replace("[beam]", "[beam]\nflexural_rigidity = 1"), "beam", "flexural_rigidity",
      "coupling, coupling_motor, damping, input, masses, stiffness"),
     (GEOMETRY.replace("[beam]", "[beam]\ntip_mass = 1"), "beam", "tip_mass",
@@ -544,7 +545,8 @@ def test_bad_identified_files(tmp_path, edit, error, message):
     (DISTRIBUTED.replace("[beam]", "[beam]\npositions = []"), "beam", "positions",
      "damping, flexural_rigidity, length, linear_density, lumps, tip_mass"),
     (IDENTIFIED + "\n[controller]\nfeedbak = 'lqr'\n", "controller", "feedbak",
-     "design_modes, estimator, feedback, input_weight, retune, state_weight, transition"),
+     "design_modes, estimator, feedback, input_weight, motor_loop, period, retune, "
+     "state_weight, transition"),
 ])
 def test_unknown_keys_name_the_key_and_the_allowed_ones(tmp_path, text, section, key, allowed):
     with pytest.raises(ModelError, match=_exact(f"[{section}] {key}: unknown key") + r".*"
