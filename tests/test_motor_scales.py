@@ -21,7 +21,7 @@ from flexarm.control.motor_loop_design import (MotorScales, arm_motor_loop, desi
                                                inner_loop_check, is_paper_motor, motor_loop_for,
                                                period_advice)
 from flexarm.errors import DesignError, ModelError, ModelTypeError
-from flexarm.model.arm import Arm, Maneuver, Motor
+from flexarm.model.arm import Arm, LoopCoefficients, Maneuver, Motor
 from flexarm.model.arm_file import format_arm_file, parse_arm, read_arm_file, with_motor_loop
 from flexarm.model.geometry import lumped_distributed_beam
 from flexarm.model.presets import paper_motor
@@ -127,6 +127,17 @@ def test_the_design_depends_on_the_motor_only_through_its_scales():
     assert abs(three.a0 / d1.a0 - 1) > 0.05
 
 
+def test_the_interpreted_kernel_measures_as_the_compiled_one():
+    """step_metrics runs the kernel interpreted for a few steps, the optimisers compiled:
+    the same numbers, bit for bit (every operation is IEEE in both)."""
+    from flexarm.control.motor_loop_design import DEFAULT_AMPLITUDES, _metrics, _zoh
+
+    motor, design = MOTORS["heavy hub"], PAPER_MOTOR_LOOP
+    args = (_zoh(motor, 0.003), (design.a0, design.a1, design.b0, design.b1),
+            DEFAULT_AMPLITUDES, 201, 0.003, motor.current_limit, 0.01)
+    assert _metrics(*args, compiled=False) == _metrics(*args, compiled=True)
+
+
 def test_paper_motor_recognised_within_five_percent():
     motor = paper_motor()
     assert is_paper_motor(motor)
@@ -209,8 +220,13 @@ def test_controller_motor_loop_and_period_read_and_write_back():
     text = format_arm_file(arm)
     assert 'period = "0.002 s"' in text
     again = _parse(text)
-    assert again.controller_options["motor_loop"] == design
-    assert again.controller_options["period"] == 0.002
+    options = again.controller_options
+    assert options["motor_loop"] == LoopCoefficients(a0=21.213, a1=-5.484, b0=6.887, b1=-5.887)
+    assert options["period"] == 0.002
+    assert arm_motor_loop(again.motor, options["motor_loop"], options["period"]) == design
+    import pickle
+
+    assert pickle.loads(pickle.dumps(again)).controller_options == options
     chosen = _parse(GEARED + '[controller]\nmotor_loop = "paper"\nperiod = "3 ms"\n')
     assert chosen.controller_options == {"motor_loop": "paper", "period": 0.003}
 
@@ -304,8 +320,9 @@ def test_design_write_loop_writes_the_loop_into_the_arm_file(tmp_path, capsys):
     assert main(["design", str(path), "--write-loop"]) == 0
     after = path.read_text()
     assert after.startswith(before.rstrip("\n")) and "motor_loop = {a0 = " in after
-    loop = read_arm_file(path).controller_options["motor_loop"]
-    assert loop == designed_loop(read_arm_file(path).motor)
+    written = read_arm_file(path)
+    loop = arm_motor_loop(written.motor, written.controller_options["motor_loop"])
+    assert loop == designed_loop(written.motor)
     capsys.readouterr()
     assert main(["design", str(path)]) == 0
     assert "designed for this motor" in capsys.readouterr().out
@@ -319,7 +336,8 @@ def test_with_motor_loop_adds_to_an_existing_section():
     text = GEARED + '[controller]  # mine\nfeedback = "auto"\n\n[sensors]\npositions = ["0.3 m"]\n'
     edited = with_motor_loop(text, PAPER_MOTOR_LOOP)
     assert edited.count("[controller]") == 1
-    assert _parse(edited).controller_options["motor_loop"] == PAPER_MOTOR_LOOP
+    assert arm_motor_loop(paper_motor(), _parse(edited).controller_options["motor_loop"]) \
+        == PAPER_MOTOR_LOOP
     assert _parse(edited).controller_options["feedback"] == "auto"
 
 

@@ -39,7 +39,8 @@ from scipy.optimize import differential_evolution, minimize
 
 from ..conventions import COUNT_SLACK
 from ..errors import DesignError, describe
-from ..jit import jit
+from ..jit import interpreted, jit
+from ..model.arm import MOTOR_LOOP_CHOICES, MOTOR_LOOP_KEYS, LoopCoefficients
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoopDesign
 
 __all__ = ["DEFAULT_AMPLITUDES", "DEFAULT_BOUNDS", "MotorLoopResult", "motor_step_response",
@@ -67,6 +68,9 @@ DEFAULT_BOUNDS = ((0.0, 60.0), (-60.0, 60.0), (0.0, 15.0))
 _INFEASIBLE_PENALTY = 1e3    # s: base objective of a design violating a constraint
 _UNSETTLED_VIOLATION = 1.0   # violation counted for a step not settled within ``duration``
 _UNSTABLE_PENALTY = 1e4      # s, plus the largest pole radius
+#: :func:`step_metrics` runs its kernel interpreted up to this many samples in all (a few
+#: steps: the design report's, 5-10 ms), compiled beyond (a design's measures)
+_INTERPRETED_SAMPLES = 2000
 
 
 # --------------------------------------------------------------------------- helpers
@@ -369,10 +373,14 @@ def _closed_loop_radius(design: MotorLoopDesign, motor) -> float:
     return float(np.max(np.abs(poles))) if poles.size else 0.0
 
 
-def _metrics(zoh, coefficients, amplitudes, samples, period, limit, band):
-    """Per amplitude: (settling, interpolated settling, overshoot, normalised ITAE)."""
+def _metrics(zoh, coefficients, amplitudes, samples, period, limit, band, *,
+             compiled: bool = True):
+    """Per amplitude: (settling, interpolated settling, overshoot, normalised ITAE), by the
+    compiled kernel (the optimisers) or the same function interpreted (a few measures, e.g.
+    the design report's: ``flexarm design`` on the paper's arms loads no machine code)."""
     out = np.empty((len(amplitudes), 4))
-    _measure_steps(np.asarray(zoh, dtype=float), *(float(c) for c in coefficients),
+    kernel = _measure_steps if compiled else interpreted(_measure_steps)
+    kernel(np.asarray(zoh, dtype=float), *(float(c) for c in coefficients),
                    np.asarray(amplitudes, dtype=float), int(samples), float(period),
                    float(limit), float(band), out)
     return [tuple(float(v) for v in row) for row in out]
@@ -410,8 +418,10 @@ def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, 
         raise DesignError(f"duration: expected at least one period ({design.period:g} s), "
                           f"got {describe(duration)}")
     limit = _limit(motor, current_limit)
+    samples = _samples(duration, design.period)
     rows = _metrics(_zoh(motor, design.period), (design.a0, design.a1, design.b0, design.b1),
-                    amplitudes, _samples(duration, design.period), design.period, limit, band)
+                    amplitudes, samples, design.period, limit, band,
+                    compiled=len(amplitudes) * samples > _INTERPRETED_SAMPLES)
     return tuple(r[0] for r in rows), tuple(r[2] for r in rows)
 
 
@@ -927,7 +937,6 @@ def motor_loop_for(motor, *, period: float = 0.003, amplitudes=None, band: float
 #: motor_loop=...)``): ``"auto"`` (default) the paper's on the paper's motor, else the loop
 #: designed for the arm's motor; ``"paper"`` the paper's ``PAPER_MOTOR_LOOP``; ``"designed"``
 #: :func:`motor_loop_for` the arm's motor. Or the compensators themselves.
-MOTOR_LOOP_CHOICES = ("auto", "paper", "designed")
 #: ``"auto"`` keeps the paper's loop for a motor whose :class:`MotorScales` at the period
 #: are the paper motor's at 3 ms within this (relative ``g`` and ``σ``; ``β`` within
 #: ``PAPER_MATCH_RTOL · 0.1``, since ``β ≈ 0.007`` barely acts on the loop): the motor
@@ -968,8 +977,9 @@ def designed_loop(motor, period: float = PAPER_MOTOR_LOOP.period) -> MotorLoopDe
 
 
 def arm_motor_loop(motor, choice="auto", period: float | None = None) -> MotorLoopDesign:
-    """The inner loop of an arm with ``motor``: ``choice`` (:data:`MOTOR_LOOP_CHOICES`, or a
-    :class:`MotorLoopDesign`) at ``period`` [s] (default: the given design's, else 3 ms).
+    """The inner loop of an arm with ``motor``: ``choice`` (:data:`MOTOR_LOOP_CHOICES`, a
+    :class:`MotorLoopDesign`, or :class:`~flexarm.model.arm.LoopCoefficients`) at ``period`` [s]
+    (default: the given design's, else 3 ms).
 
     Raises
     ------
@@ -977,6 +987,9 @@ def arm_motor_loop(motor, choice="auto", period: float | None = None) -> MotorLo
         On an unknown choice, the paper's loop asked at another period than its 3 ms, or
         a given design at another period than ``period``.
     """
+    if isinstance(choice, LoopCoefficients):     # an arm file's, run at ``period``
+        choice = MotorLoopDesign(**{key: getattr(choice, key) for key in MOTOR_LOOP_KEYS},
+                                 period=PAPER_MOTOR_LOOP.period if period is None else period)
     if isinstance(choice, MotorLoopDesign):
         if period is not None and abs(choice.period - period) > 1e-12 * period:
             raise DesignError(f"period: the given motor_loop runs at {choice.period:g} s; "

@@ -39,7 +39,8 @@ import scipy.signal
 from ..errors import (ModelConsistencyWarning, ModelError, ModelTypeError, describe,
                       finite_number, positive_number, real_array)
 
-__all__ = ["Motor", "Beam", "Maneuver", "Arm", "CONTROLLER_OPTION_KEYS",
+__all__ = ["Motor", "Beam", "Maneuver", "Arm", "CONTROLLER_OPTION_KEYS", "MOTOR_LOOP_CHOICES",
+           "MOTOR_LOOP_KEYS", "LoopCoefficients",
            "IDENTITY_SILENT_RTOL", "RIGID_ROTATION_ERROR_RTOL", "COUPLING_ERROR_RTOL"]
 
 #: Relative residual of ``B = −A·1`` or ``H·1 + h_{n+1} = 0`` (per row, against the
@@ -56,6 +57,26 @@ COUPLING_ERROR_RTOL = 1e-1
 CONTROLLER_OPTION_KEYS = ("feedback", "retune", "estimator", "transition", "state_weight",
                           "input_weight", "design_modes", "sensor_positions", "motor_loop",
                           "period")
+#: ``controller_options["motor_loop"]`` named (:func:`flexarm.build_controller`): ``"auto"``
+#: (default) the paper's loop on the paper's motor, else the loop designed for the arm's
+#: motor; ``"paper"``; ``"designed"``. Or the compensators: a
+#: :class:`~flexarm.control.motor_loop.MotorLoopDesign`, or :class:`LoopCoefficients` (an
+#: arm file's inline table of :data:`MOTOR_LOOP_KEYS`) run at ``period``.
+MOTOR_LOOP_CHOICES = ("auto", "paper", "designed")
+MOTOR_LOOP_KEYS = ("a0", "a1", "b0", "b1")
+
+
+@dataclass(frozen=True)
+class LoopCoefficients:
+    """The inner loop's compensators as an arm file gives them (``[controller] motor_loop =
+    {a0, a1, b0, b1}``): ``A(z) = a0 + a1 z⁻¹`` [A/rad], ``B(z) = b0 + b1 z⁻¹``, without a
+    period (``[controller] period``, 3 ms by default; :func:`flexarm.build_controller`
+    makes them a :class:`~flexarm.control.motor_loop.MotorLoopDesign`)."""
+
+    a0: float
+    a1: float
+    b0: float
+    b1: float
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False, unit: str = "") -> float:

@@ -79,6 +79,7 @@ where a quantity is expected) raise their ``TypeError`` flavours
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 import stat
@@ -89,7 +90,8 @@ from pathlib import Path
 from ..errors import ModelConsistencyWarning, ModelError, ModelTypeError, describe, positive_number
 from ..names import ESTIMATOR_METHODS, FEEDBACK_KINDS, RETUNE_METHODS
 from ..units import parse_quantity
-from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
+from .arm import (CONTROLLER_OPTION_KEYS, MOTOR_LOOP_CHOICES, MOTOR_LOOP_KEYS, Arm, Beam,
+                  LoopCoefficients, Maneuver, Motor)
 from .geometry import RADIUS_RTOL
 
 __all__ = ["read_arm_file", "parse_arm", "format_arm_file", "motor_loop_toml", "with_motor_loop", "arm_file_text",
@@ -223,7 +225,7 @@ def _parse_controller(table: dict, n: int) -> dict:
             "[controller] period", _scalar(table, "period", "s", "controller"),
             error=ModelError, unit="s")
     if "motor_loop" in table:
-        options["motor_loop"] = _parse_motor_loop(table["motor_loop"], options.get("period"))
+        options["motor_loop"] = _parse_motor_loop(table["motor_loop"])
     if "design_modes" in table:
         modes = table["design_modes"]
         if isinstance(modes, bool) or not isinstance(modes, int):
@@ -250,18 +252,11 @@ def _parse_controller(table: dict, n: int) -> dict:
     return options
 
 
-#: The compensators of ``[controller] motor_loop = {a0 = ..., a1 = ..., b0 = ..., b1 = ...}``
-#: (``A(z) = a0 + a1 z⁻¹`` in A/rad, ``B(z) = b0 + b1 z⁻¹``; ``flexarm design --write-loop``).
-_LOOP_KEYS = ("a0", "a1", "b0", "b1")
-
-
-def _parse_motor_loop(value, period):
+def _parse_motor_loop(value):
     """``[controller] motor_loop``: a choice (``"auto"``, ``"paper"``, ``"designed"``) or the
-    compensators as an inline table, run at ``[controller] period`` (default 3 ms)."""
-    from ..control.motor_loop import MotorLoopDesign
-    from ..control.motor_loop_design import MOTOR_LOOP_CHOICES
-    from ..errors import DesignError
-
+    compensators as an inline table ``{a0, a1, b0, b1}`` (``A(z) = a0 + a1 z⁻¹`` in A/rad,
+    ``B(z) = b0 + b1 z⁻¹`` with ``B(1) = 1``), run at ``[controller] period`` (3 ms by
+    default; ``flexarm design --write-loop`` writes it)."""
     expected = (f"one of {', '.join(MOTOR_LOOP_CHOICES)} or a table "
                 "{a0 = ..., a1 = ..., b0 = ..., b1 = ...} (A(z) in A/rad, B(z) with b0 + b1 = 1)")
     if isinstance(value, str):
@@ -270,20 +265,20 @@ def _parse_motor_loop(value, period):
         return value
     if not isinstance(value, dict):
         raise ModelTypeError(f"[controller] motor_loop: expected {expected}, got {describe(value)}")
-    _check_keys(value, _LOOP_KEYS, "controller", form="motor_loop")
+    _check_keys(value, MOTOR_LOOP_KEYS, "controller", form="motor_loop")
     numbers = {}
-    for key in _LOOP_KEYS:
+    for key in MOTOR_LOOP_KEYS:
         if key not in value:
             raise ModelError(f"[controller] motor_loop.{key}: missing (expected {expected})")
         number = value[key]
-        if isinstance(number, bool) or not isinstance(number, (int, float)):
-            raise ModelTypeError(f"[controller] motor_loop.{key}: expected a number, got "
+        if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
+            raise ModelTypeError(f"[controller] motor_loop.{key}: expected a finite number, got "
                                  f"{describe(number)}")
         numbers[key] = float(number)
-    try:
-        return MotorLoopDesign(**numbers, period=0.003 if period is None else period)
-    except DesignError as exc:
-        raise ModelError(f"[controller] {exc}") from None
+    if abs(numbers["b0"] + numbers["b1"] - 1.0) > 1e-3:
+        raise ModelError(f"[controller] motor_loop: expected B(1) = b0 + b1 = 1 so the motor "
+                         f"settles on its reference, got {numbers['b0'] + numbers['b1']:g}")
+    return LoopCoefficients(**numbers)
 
 
 def _table(data: dict, key: str, where: str, *, required: bool = True) -> dict | None:
@@ -645,12 +640,19 @@ def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _loop_numbers(design) -> dict:
+    """``{a0, a1, b0, b1}`` of a :class:`~flexarm.control.motor_loop.MotorLoopDesign` or of
+    :class:`LoopCoefficients`."""
+    return {key: float(getattr(design, key)) for key in MOTOR_LOOP_KEYS}
+
+
 def motor_loop_toml(design) -> str:
     """``{a0 = ..., a1 = ..., b0 = ..., b1 = ...}``: a
-    :class:`~flexarm.control.motor_loop.MotorLoopDesign`'s compensators as the inline table
-    of ``[controller] motor_loop`` (shortest text that reads back bit for bit; its period is
-    ``[controller] period``)."""
-    return "{" + ", ".join(f"{key} = {float(getattr(design, key))!r}" for key in _LOOP_KEYS) + "}"
+    :class:`~flexarm.control.motor_loop.MotorLoopDesign`'s compensators (or
+    :class:`LoopCoefficients`)
+    as the inline table of ``[controller] motor_loop`` (shortest text that reads back bit
+    for bit; its period is ``[controller] period``)."""
+    return "{" + ", ".join(f"{k} = {v!r}" for k, v in _loop_numbers(design).items()) + "}"
 
 
 _SECTION = re.compile(r"^[ \t]*\[[^\]]*\][ \t]*(#.*)?$")
@@ -689,7 +691,7 @@ def with_motor_loop(text: str, design, *, where: str = "arm file") -> str:
         loop = parse_arm(tomllib.loads(edited), where=where).controller_options.get("motor_loop")
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{where}: cannot add [controller] motor_loop to it ({exc})") from None
-    if loop != design:
+    if not isinstance(loop, LoopCoefficients) or _loop_numbers(loop) != _loop_numbers(design):
         raise ModelError(f"{where}: [controller] motor_loop written but read back as "
                          f"{describe(loop)}; expected {design}")
     return edited
