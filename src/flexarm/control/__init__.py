@@ -13,6 +13,7 @@ _EXPORTS = {
     "MinimumPhaseController": "minimum_phase", "PAPER_MOTOR_LOOP": "motor_loop",
     "MotorLoop": "motor_loop", "MotorLoopDesign": "motor_loop",
     "MotorLoopResult": "motor_loop_design", "design_motor_loop": "motor_loop_design",
+    "motor_loop_for": "motor_loop_design", "MotorScales": "motor_loop_design",
     "ParabolicProfile": "profiles",
 }
 
