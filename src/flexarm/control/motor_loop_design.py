@@ -651,7 +651,7 @@ def design_motor_loop(motor, *, period: float = 0.003, amplitudes=DEFAULT_AMPLIT
         Search box ``((a0_lo, a0_hi), (a1_lo, a1_hi), (b0_lo, b0_hi))``.
     maxiter, popsize
         Iteration budget of the differential evolution (generations; population per
-        parameter). The defaults take 7–10 s on one core (about 4 800 evaluations).
+        parameter). The defaults take about 3 s on one core (about 4 800 evaluations).
     refine_maxiter
         Nelder–Mead iterations of the local refinement (0 skips it).
     seed
