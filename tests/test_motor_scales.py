@@ -297,6 +297,9 @@ def test_period_advice():
     fits = period_advice(motor, 0.003, beam_frequency=40.0, outer_ratio=2)
     assert fits["motor_period_s"] == pytest.approx(0.003, rel=1e-4) and fits["advice"] is None
     assert fits["beam_period_s"] == pytest.approx(math.pi / 4 / 80.0)
+    twice = period_advice(motor, 0.006, beam_frequency=6.6, outer_ratio=1)
+    assert "settle faster at a shorter period, about 3 ms" in twice["advice"]
+    assert period_advice(motor, 0.0055, beam_frequency=6.6, outer_ratio=1)["advice"] is None
     fast = period_advice(motor, 0.003, beam_frequency=200.0, outer_ratio=2)
     assert "need a faster period: at most 1.96 ms" in fast["advice"]
     strong = period_advice(_motor(1e-3, 5000.0, 10.0), 0.003, beam_frequency=6.0, outer_ratio=2)

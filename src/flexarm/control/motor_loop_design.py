@@ -1022,6 +1022,9 @@ BEAM_PHASE_PER_SAMPLE = math.pi / 4.0
 #: A slower period is suggested once it is at least this many times the one in use, a
 #: faster one for the motor once the one in use is this many times too long.
 PERIOD_ADVICE_FACTOR = 2.0
+#: Relative slack of those comparisons (the paper's motor as the presets give it, in
+#: lbf·in, has ``T_m`` = 3 ms to 4e-7: 6 ms is twice it)
+_ADVICE_SLACK = 1e-3
 
 
 def inner_loop_check(design: MotorLoopDesign, motor, *, distance: float, duration: float) -> dict:
@@ -1081,7 +1084,7 @@ def period_advice(motor, period: float, *, beam_frequency: float, outer_ratio: i
         ``period_s``, ``motor_period_s`` (``T_m``), ``beam_period_s`` (``T_b``) and
         ``advice``: ``None`` if the period fits, else a text saying that the beam's modes
         need a faster period (``T > T_b``), that the motor would settle faster at one
-        (``T > 2 T_m``), or that a slower one is allowed (``min(T_m, T_b) ≥ 2 T``).
+        (``T ≥ 2 T_m``), or that a slower one is allowed (``min(T_m, T_b) ≥ 2 T``).
     """
     period = _number("period", period, positive=True)
     beam_frequency = _number("beam_frequency", beam_frequency, positive=True)
@@ -1092,10 +1095,10 @@ def period_advice(motor, period: float, *, beam_frequency: float, outer_ratio: i
     if period > beam_period * (1 + 1e-9):
         advice = (f"the beam's design modes (up to {beam_frequency:.4g} rad/s) need a faster "
                   f"period: at most {beam_period * 1e3:.3g} ms ([controller] period)")
-    elif period > PERIOD_ADVICE_FACTOR * motor_period:
+    elif period >= PERIOD_ADVICE_FACTOR * motor_period * (1 - _ADVICE_SLACK):
         advice = (f"the motor would settle faster at a shorter period, about "
                   f"{motor_period * 1e3:.3g} ms ([controller] period)")
-    elif min(motor_period, beam_period) >= PERIOD_ADVICE_FACTOR * period:
+    elif min(motor_period, beam_period) >= PERIOD_ADVICE_FACTOR * period * (1 - _ADVICE_SLACK):
         advice = (f"the motor and the beam allow a slower period, up to about "
                   f"{min(motor_period, beam_period) * 1e3:.3g} ms ([controller] period)")
     return {"period_s": period, "motor_period_s": motor_period, "beam_period_s": beam_period,
