@@ -9,6 +9,11 @@
     coulomb_friction = "0.0326 N*m"
     current_limit = "3 A"
     static_friction = "0.04 N*m"                 # optional, break-away torque
+    # or, instead of inertia, the motor's datasheet and gearbox, reflected to the joint
+    # (Motor.from_gearbox: J = hub_inertia + gear_ratio^2 rotor_inertia,
+    # K = gear_ratio gear_efficiency torque_constant, torque_constant being the motor's):
+    # rotor_inertia = "1.2e-5 kg*m^2"; gear_ratio = 20; gear_efficiency = 0.8
+    # hub_inertia = "2e-3 kg*m^2"
 
     [beam]                                       # one of three forms
     # (a) lumped masses on a massless beam, from geometry
@@ -43,6 +48,11 @@
     state_weight = [1, 1, 2, 0, 0, 0]            # LQR R1 (diagonal), R2:
     input_weight = 1.0
     design_modes = 2                             # modes of the reduced design model
+    period = "3 ms"                              # the inner loop's (outer: twice it)
+    motor_loop = "auto"                          # "auto" (default: the paper's on its motor,
+                                                 # else designed for this motor) | "paper" |
+                                                 # "designed" | {a0 = ..., a1 = ..., b0 = ...,
+                                                 # b1 = ...} (flexarm design --write-loop)
 
 Files are read with the standard library's ``tomllib`` (no code is executed, nothing is
 unpickled); units are parsed by pint (:func:`flexarm.units.parse_quantity`); a bare
@@ -69,6 +79,7 @@ where a quantity is expected) raise their ``TypeError`` flavours
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 import stat
@@ -79,11 +90,13 @@ from pathlib import Path
 from ..errors import ModelConsistencyWarning, ModelError, ModelTypeError, describe, positive_number
 from ..names import ESTIMATOR_METHODS, FEEDBACK_KINDS, RETUNE_METHODS
 from ..units import parse_quantity
-from .arm import CONTROLLER_OPTION_KEYS, Arm, Beam, Maneuver, Motor
+from .arm import (CONTROLLER_OPTION_KEYS, MOTOR_LOOP_CHOICES, MOTOR_LOOP_KEYS, Arm, Beam,
+                  LoopCoefficients, Maneuver, Motor)
 from .geometry import RADIUS_RTOL
 
-__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "MAX_FILE_BYTES", "MAX_MASSES",
-           "MAX_DEPTH"]
+__all__ = ["read_arm_file", "parse_arm", "format_arm_file", "motor_loop_toml", "with_motor_loop", "arm_file_text",
+           "MAX_FILE_BYTES",
+           "MAX_MASSES", "MAX_DEPTH"]
 
 MAX_FILE_BYTES = 1_000_000  # an arm description is a few hundred bytes
 MAX_MASSES = 500
@@ -97,6 +110,10 @@ _MOTOR_UNITS = {
     "coulomb_friction": "N*m", "current_limit": "A", "static_friction": "N*m",
 }
 _MOTOR_REQUIRED = ("inertia", "viscous_friction", "torque_constant", "coulomb_friction")
+#: A motor given by its datasheet and gearbox (:meth:`Motor.from_gearbox`): ``rotor_inertia``
+#: replaces ``inertia``, ``torque_constant`` is then the motor's own; ratios are numbers.
+_GEAR_UNITS = {"rotor_inertia": "kg*m^2", "hub_inertia": "kg*m^2"}
+_GEAR_NUMBERS = ("gear_ratio", "gear_efficiency")
 _FORMS = {
     "geometry": ({"flexural_rigidity": "N*m^2", "positions": "m", "masses": "kg"}, ()),
     "identified": ({"masses": "kg", "stiffness": "N/m", "input": "N/m", "coupling": "N*m/rad",
@@ -203,6 +220,12 @@ def _parse_controller(table: dict, n: int) -> dict:
         options["transition"] = positive_number(
             "[controller] transition", _scalar(table, "transition", "s", "controller"),
             error=ModelError, unit="s")
+    if "period" in table:
+        options["period"] = positive_number(
+            "[controller] period", _scalar(table, "period", "s", "controller"),
+            error=ModelError, unit="s")
+    if "motor_loop" in table:
+        options["motor_loop"] = _parse_motor_loop(table["motor_loop"])
     if "design_modes" in table:
         modes = table["design_modes"]
         if isinstance(modes, bool) or not isinstance(modes, int):
@@ -227,6 +250,35 @@ def _parse_controller(table: dict, n: int) -> dict:
             positive_number(f"[controller] state_weight[{i}]", w, error=ModelError, allow_zero=True)
             for i, w in enumerate(weights)]
     return options
+
+
+def _parse_motor_loop(value):
+    """``[controller] motor_loop``: a choice (``"auto"``, ``"paper"``, ``"designed"``) or the
+    compensators as an inline table ``{a0, a1, b0, b1}`` (``A(z) = a0 + a1 z⁻¹`` in A/rad,
+    ``B(z) = b0 + b1 z⁻¹`` with ``B(1) = 1``), run at ``[controller] period`` (3 ms by
+    default; ``flexarm design --write-loop`` writes it)."""
+    expected = (f"one of {', '.join(MOTOR_LOOP_CHOICES)} or a table "
+                "{a0 = ..., a1 = ..., b0 = ..., b1 = ...} (A(z) in A/rad, B(z) with b0 + b1 = 1)")
+    if isinstance(value, str):
+        if value not in MOTOR_LOOP_CHOICES:
+            raise ModelError(f"[controller] motor_loop: expected {expected}, got {describe(value)}")
+        return value
+    if not isinstance(value, dict):
+        raise ModelTypeError(f"[controller] motor_loop: expected {expected}, got {describe(value)}")
+    _check_keys(value, MOTOR_LOOP_KEYS, "controller", form="motor_loop")
+    numbers = {}
+    for key in MOTOR_LOOP_KEYS:
+        if key not in value:
+            raise ModelError(f"[controller] motor_loop.{key}: missing (expected {expected})")
+        number = value[key]
+        if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
+            raise ModelTypeError(f"[controller] motor_loop.{key}: expected a finite number, got "
+                                 f"{describe(number)}")
+        numbers[key] = float(number)
+    if abs(numbers["b0"] + numbers["b1"] - 1.0) > 1e-3:
+        raise ModelError(f"[controller] motor_loop: expected B(1) = b0 + b1 = 1 so the motor "
+                         f"settles on its reference, got {numbers['b0'] + numbers['b1']:g}")
+    return LoopCoefficients(**numbers)
 
 
 def _table(data: dict, key: str, where: str, *, required: bool = True) -> dict | None:
@@ -390,6 +442,38 @@ def _warn_one_lump(length: float, ei: float, rho: float, tip: float) -> None:
                   ModelConsistencyWarning, stacklevel=2)
 
 
+def _parse_motor(table: dict) -> Motor:
+    """``[motor]``: the joint's motor (2), or a motor's datasheet and gearbox reflected to
+    the joint (``rotor_inertia``, ``gear_ratio``, ``gear_efficiency``, ``hub_inertia``:
+    :meth:`Motor.from_gearbox`, ``J = J_hub + N² J_rotor``, ``K = N η K_t``)."""
+    _check_keys(table, [*_MOTOR_UNITS, *_GEAR_UNITS, *_GEAR_NUMBERS], "motor")
+    geared = sorted(key for key in (*_GEAR_UNITS, *_GEAR_NUMBERS) if key in table)
+    if geared and "inertia" in table:
+        raise ModelError(f"[motor] inertia: given with {geared[0]}; expected either inertia (the "
+                         "joint's) or rotor_inertia with gear_ratio, gear_efficiency and "
+                         "hub_inertia (the motor's datasheet, reflected to the joint)")
+    if geared and "rotor_inertia" not in table:
+        raise ModelError(f"[motor] rotor_inertia: missing (expected a quantity in kg*m^2 with "
+                         f"{geared[0]})")
+    required = [k for k in _MOTOR_REQUIRED if not (geared and k == "inertia")]
+    for key in required:
+        if key not in table:
+            raise ModelError(f"[motor] {key}: missing (expected a quantity in {_MOTOR_UNITS[key]})")
+    values = {key: _scalar(table, key, unit, "motor")
+              for key, unit in _MOTOR_UNITS.items() if key in table}
+    if not geared:
+        return Motor(**values)
+    values.update({key: _scalar(table, key, unit, "motor")
+                   for key, unit in _GEAR_UNITS.items() if key in table})
+    for key in _GEAR_NUMBERS:
+        if key in table:
+            values[key] = positive_number(f"[motor] {key}", table[key], error=ModelError)
+    try:
+        return Motor.from_gearbox(**values)
+    except ModelError as exc:
+        raise ModelError(f"[motor] {str(exc).removeprefix('motor.')}") from None
+
+
 def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     """Build an :class:`Arm` from the parsed TOML ``data`` (see the module docstring).
 
@@ -416,13 +500,7 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
         raise ModelTypeError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
     if not name.strip() or len(name) > 200:
         raise ModelError(f"name: expected a non-empty string of at most 200 characters, got {describe(name)}")
-    motor_table = _table(data, "motor", where)
-    _check_keys(motor_table, _MOTOR_UNITS, "motor")
-    for key in _MOTOR_REQUIRED:
-        if key not in motor_table:
-            raise ModelError(f"[motor] {key}: missing (expected a quantity in {_MOTOR_UNITS[key]})")
-    motor = Motor(**{key: _scalar(motor_table, key, unit, "motor")
-                     for key, unit in _MOTOR_UNITS.items() if key in motor_table})
+    motor = _parse_motor(_table(data, "motor", where))
     sensors = None
     sensors_table = _table(data, "sensors", where, required=False)
     if sensors_table is not None:
@@ -441,6 +519,12 @@ def parse_arm(data: dict, *, where: str = "arm file") -> Arm:
     if sensors is not None:
         options["sensor_positions"] = sensors
     return Arm(name.strip(), beam, motor, maneuver, controller_options=options)
+
+
+def arm_file_text(path: str | os.PathLike) -> str:
+    """An arm file's text, read with :func:`read_arm_file`'s limits (newlines as ``\\n``)."""
+    path = Path(path)
+    return _read_text(path, f"arm file {str(path)!r}")
 
 
 def read_arm_file(path: str | os.PathLike) -> Arm:
@@ -537,12 +621,16 @@ def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
                   _line("duration", _quantity_text(arm.maneuver.duration, "s"),
                         comments.get("maneuver.duration"))]
     options = {k: v for k, v in arm.controller_options.items() if k != "sensor_positions"}
+    if hasattr(options.get("motor_loop"), "period"):   # compensators: their period with them
+        options["period"] = options.get("period", options["motor_loop"].period)
     if options:
         lines += ["", "[controller]"]
         for key, value in options.items():
             if isinstance(value, str):
                 text = _toml_string(value)
-            elif key == "transition":
+            elif key == "motor_loop":
+                text = motor_loop_toml(value)
+            elif key in ("transition", "period"):
                 text = _quantity_text(value, "s")
             elif isinstance(value, (list, tuple)):
                 text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
@@ -550,6 +638,63 @@ def format_arm_file(arm: Arm, *, header: str = "", comments=None) -> str:
                 text = repr(value)
             lines.append(f"{key} = {text}")
     return "\n".join(lines) + "\n"
+
+
+def _loop_numbers(design) -> dict:
+    """``{a0, a1, b0, b1}`` of a :class:`~flexarm.control.motor_loop.MotorLoopDesign` or of
+    :class:`LoopCoefficients`."""
+    return {key: float(getattr(design, key)) for key in MOTOR_LOOP_KEYS}
+
+
+def motor_loop_toml(design) -> str:
+    """``{a0 = ..., a1 = ..., b0 = ..., b1 = ...}``: a
+    :class:`~flexarm.control.motor_loop.MotorLoopDesign`'s compensators (or
+    :class:`LoopCoefficients`)
+    as the inline table of ``[controller] motor_loop`` (shortest text that reads back bit
+    for bit; its period is ``[controller] period``)."""
+    return "{" + ", ".join(f"{k} = {v!r}" for k, v in _loop_numbers(design).items()) + "}"
+
+
+_SECTION = re.compile(r"^[ \t]*\[[^\]]*\][ \t]*(#.*)?$")
+_CONTROLLER_HEADER = re.compile(r"^[ \t]*\[[ \t]*controller[ \t]*\][ \t]*(#.*)?$")
+_LOOP_LINE = re.compile(r"^[ \t]*motor_loop[ \t]*=")
+
+
+def with_motor_loop(text: str, design, *, where: str = "arm file") -> str:
+    """The arm file ``text`` with ``[controller] motor_loop`` set to ``design``'s
+    compensators (:func:`motor_loop_toml`), everything else as it was: the key's line
+    replaced, or added at the top of ``[controller]``, or a ``[controller]`` section
+    appended. The result is read back and must give the same compensators.
+
+    Raises
+    ------
+    ModelError
+        If ``text`` is not an arm file, or if the edited text does not read back to
+        ``design`` (e.g. the section written with dotted keys); the text is then not to
+        be written.
+    """
+    lines = text.splitlines()
+    entry = f"motor_loop = {motor_loop_toml(design)}  # flexarm design --write-loop"
+    header = next((i for i, line in enumerate(lines) if _CONTROLLER_HEADER.match(line)), None)
+    if header is None:
+        lines += ["", "[controller]", entry]
+    else:
+        end = next((i for i in range(header + 1, len(lines)) if _SECTION.match(lines[i])),
+                   len(lines))
+        existing = next((i for i in range(header + 1, end) if _LOOP_LINE.match(lines[i])), None)
+        if existing is None:
+            lines.insert(header + 1, entry)
+        else:
+            lines[existing] = entry
+    edited = "\n".join(lines) + "\n"
+    try:
+        loop = parse_arm(tomllib.loads(edited), where=where).controller_options.get("motor_loop")
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{where}: cannot add [controller] motor_loop to it ({exc})") from None
+    if not isinstance(loop, LoopCoefficients) or _loop_numbers(loop) != _loop_numbers(design):
+        raise ModelError(f"{where}: [controller] motor_loop written but read back as "
+                         f"{describe(loop)}; expected {design}")
+    return edited
 
 
 def _toml_string(text: str) -> str:
