@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
 import flexarm
@@ -246,7 +247,8 @@ def test_run_sweep_local_cluster_matches_batch(scenarios, serial, tmp_path):
     pd.testing.assert_frame_equal(serial[COMPARED], table[COMPARED], check_exact=True)
     assert table.attrs["partial"] is False
     written = pd.read_parquet(out)
-    assert list(written.columns) == list(RECORD_COLUMNS)
+    assert list(written.columns) == [*RECORD_COLUMNS, "partial"]
+    assert not written["partial"].any()
     pd.testing.assert_frame_equal(written[COMPARED], table[COMPARED], check_exact=True,
                                   check_dtype=False)
     assert read_sweep(out).attrs == {"partial": False, "completed": 6, "total": 6}
@@ -380,8 +382,69 @@ def test_sweep_table_round_trip(serial, tmp_path, suffix):
     assert back["stable"].dtype == bool
     if suffix.lower() == ".csv":
         text = path.read_text(encoding="utf-8")
-        assert text.startswith('# flexarm.sweep: {"partial": true')
+        assert text.startswith(",".join([*RECORD_COLUMNS, "partial"]) + "\n")  # header first
         assert repr(float(serial["rms_tip_error_rad"].iloc[0])) in text  # full precision
+        sidecar = path.with_name(path.name + ".json")
+        assert json.loads(sidecar.read_text()) == {"partial": True, "completed": len(serial),
+                                                   "total": 9}
+
+
+@pytest.mark.parametrize("partial", [False, True])
+def test_pandas_reads_the_csv_table_as_it_is(serial, tmp_path, partial):
+    """``pandas.read_csv`` with no options gives the table: one row per run, the record
+    columns and ``partial``; floats bit for bit (pandas 3 parses them round-trip)."""
+    path = tmp_path / "s.csv"
+    write_sweep(serial, path, partial=partial, total=9)
+    plain = pd.read_csv(path)
+    assert plain.shape == (len(serial), len(RECORD_COLUMNS) + 1)
+    assert list(plain.columns) == [*RECORD_COLUMNS, "partial"]
+    assert plain["partial"].dtype == bool and (plain["partial"] == partial).all()
+    assert plain["stable"].dtype == bool
+    np.testing.assert_array_equal(plain["stable"], serial["stable"])
+    np.testing.assert_array_equal(plain["controller"], serial["controller"])
+    for column in ("payload_kg", "rms_tip_error_rad", "max_current_A", "settling_time_s",
+                   "wall_time_s"):
+        np.testing.assert_array_equal(plain[column], serial[column].astype(float), err_msg=column)
+    # the counterpart that can fail: the former first line broke exactly this
+    legacy = tmp_path / "legacy.csv"
+    legacy.write_text('# flexarm.sweep: {"partial": false}\n' + path.read_text())
+    assert pd.read_csv(legacy).shape != plain.shape
+
+
+def test_a_csv_without_its_sidecar_and_a_legacy_csv_read_back(serial, tmp_path):
+    path = tmp_path / "s.csv"
+    write_sweep(serial, path, partial=True, total=9)
+    path.with_name("s.csv.json").unlink()
+    back = read_sweep(path)  # the partial column says what it can
+    assert back.attrs == {"partial": True, "completed": len(serial)}
+    assert list(back.columns) == list(RECORD_COLUMNS)
+    write_sweep(serial, path, partial=False, total=len(serial))
+    path.with_name("s.csv.json").unlink()
+    assert read_sweep(path).attrs == {"partial": False, "completed": len(serial),
+                                      "total": len(serial)}
+    # a table written before the sidecar: metadata on a first '#' line, no partial column
+    legacy = tmp_path / "legacy.csv"
+    legacy.write_text('# flexarm.sweep: {"partial": true, "completed": %d, "total": 9}\n'
+                      % len(serial) + serial.to_csv(index=False, lineterminator="\n"))
+    old = read_sweep(legacy)
+    assert old.attrs == {"partial": True, "completed": len(serial), "total": 9}
+    pd.testing.assert_frame_equal(old, serial, check_exact=True, check_dtype=False)
+
+
+def test_a_sidecar_that_disagrees_with_its_table_is_refused(serial, tmp_path):
+    path = tmp_path / "s.csv"
+    write_sweep(serial, path, partial=False, total=len(serial))
+    sidecar = path.with_name("s.csv.json")
+    sidecar.write_text(json.dumps({"partial": True, "completed": len(serial), "total": 9}))
+    with pytest.raises(ScenarioError, match=r"column 'partial' is False but the metadata says "
+                                            r"partial True"):
+        read_sweep(path)
+    sidecar.write_text(json.dumps({"partial": False, "completed": 99, "total": 99}))
+    with pytest.raises(ScenarioError, match=rf"{len(serial)} rows but the metadata says 99"):
+        read_sweep(path)
+    sidecar.write_text("{not json")
+    with pytest.raises(ScenarioError, match=r"s\.csv\.json: cannot read the sweep metadata"):
+        read_sweep(path)
 
 
 def test_run_sweep_writes_csv_without_scenarios(tmp_path):

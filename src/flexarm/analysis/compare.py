@@ -30,7 +30,7 @@ from .batch import CONTROLLERS, ScenarioError
 from .sweep.command import MAX_WORKERS_PER_CORE, add_engine_option
 from .sweep.engine import run_sweep
 from .sweep.grid import MAX_SWEEP_RUNS, scenario_grid
-from .sweep.io import SWEEP_SUFFIXES
+from .sweep.io import SWEEP_SUFFIXES, sweep_files
 from .sweep.ranges import _bounded_range, _count
 
 __all__ = ["compare_scenarios", "compare_summary", "compare_figure", "compare_markdown",
@@ -259,6 +259,8 @@ def cmd_compare(args) -> int:
     for option in ("out", "summary", "plot"):
         if getattr(args, option) is not None:
             check_destination(Path(getattr(args, option)), f"--{option}")
+    for sidecar in [] if args.out is None else sweep_files(args.out)[1:]:
+        check_destination(sidecar, "--out")  # the CSV's metadata, NAME.csv.json
     total = len(arms) * len(payloads) * len(controllers) * len(seeds)
     if total > MAX_SWEEP_RUNS:
         raise FlexarmValueError(f"ARM × --payload × --controller × --seeds: {total} runs; "

@@ -25,12 +25,12 @@ from .engine import (CLUSTER_OVERHEAD_S, ENGINES, LOCAL_PROBE_S, _worth_a_cluste
                      default_chunk_size, run_sweep)
 from .figures import sweep_map_figure, sweep_scatter_figure
 from .grid import MAX_SWEEP_RUNS, random_scenarios, scenario_grid
-from .io import (CSV_METADATA_PREFIX, PARQUET_METADATA_KEY, SWEEP_SUFFIXES, read_sweep, write_csv,
-                 write_parquet, write_sweep)
+from .io import (CSV_METADATA_PREFIX, PARQUET_METADATA_KEY, PARTIAL_COLUMN, SWEEP_SUFFIXES,
+                 csv_sidecar, read_sweep, sweep_files, write_csv, write_parquet, write_sweep)
 from .ranges import parse_range
 
 __all__ = ["scenario_grid", "random_scenarios", "sweep_scatter_figure", "parse_range", "run_sweep",
            "default_chunk_size", "read_sweep", "sweep_map_figure", "add_sweep_command", "cmd_sweep",
            "PARQUET_METADATA_KEY", "write_sweep", "write_csv", "write_parquet", "SWEEP_SUFFIXES",
            "ENGINES", "MAX_SWEEP_RUNS", "MAX_WORKERS_PER_CORE", "add_engine_option",
-           "CSV_METADATA_PREFIX", "CLUSTER_OVERHEAD_S", "LOCAL_PROBE_S", "_worth_a_cluster"]
+           "CSV_METADATA_PREFIX", "PARTIAL_COLUMN", "csv_sidecar", "sweep_files", "CLUSTER_OVERHEAD_S", "LOCAL_PROBE_S", "_worth_a_cluster"]

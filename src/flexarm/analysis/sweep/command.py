@@ -17,7 +17,7 @@ from ...outputs import check_destination, temporary_beside
 from ..batch import CONTROLLERS
 from .grid import MAX_SWEEP_RUNS, random_scenarios, scenario_grid
 from .ranges import _bounded_range, _count
-from .io import SWEEP_SUFFIXES
+from .io import SWEEP_SUFFIXES, sweep_files
 from .engine import ENGINES, run_sweep
 from .figures import sweep_map_figure, sweep_scatter_figure
 
@@ -127,6 +127,8 @@ def cmd_sweep(args) -> int:
     if args.plot is not None and Path(args.plot).suffix.lower() not in _PLOT_SUFFIXES:
         raise FlexarmValueError(f"--plot: expected a {', '.join(_PLOT_SUFFIXES)} path, got {args.plot!r}")
     out = None if args.out is None else check_destination(Path(args.out), "--out")
+    for sidecar in [] if out is None else sweep_files(out)[1:]:
+        check_destination(sidecar, "--out")  # the CSV's metadata, NAME.csv.json
     plot = None if args.plot is None else check_destination(Path(args.plot), "--plot")
     if args.samples is not None:
         samples = _count(args.samples, "--samples", maximum=MAX_SWEEP_RUNS, limit=runs_limit)
@@ -197,9 +199,10 @@ def _write_sweep_figure(table, plot: Path, *, scatter: bool, table_path: Path | 
     except BaseException as exc:
         if drawn is not None:
             drawn.unlink(missing_ok=True)
-        if table_path is not None:
-            table_path.unlink(missing_ok=True)
-        removed = f"; removed {table_path} too, so that no output looks complete" if table_path else ""
+        for written in [] if table_path is None else sweep_files(table_path):
+            written.unlink(missing_ok=True)
+        removed = (f"; removed {' and '.join(map(str, sweep_files(table_path)))} too, so that no "
+                   "output looks complete") if table_path else ""
         if isinstance(exc, OSError):
             raise FlexarmValueError(f"--plot: {plot}: cannot write it ({exc.strerror or exc}){removed}") from None
         if isinstance(exc, FlexarmError) and removed:
