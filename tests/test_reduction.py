@@ -180,11 +180,31 @@ def test_damping_and_sensors_are_read_from_the_arm_file(tmp_path):
         flexarm.load_arm(str(path))
 
 
+@pytest.mark.slow
 def test_undamped_many_lump_beam_is_refused_with_advice():
     """The paper's inner loop with its delayed coupling compensation destabilises the
-    undamped beam's 4th mode (≈ 390 rad/s) whatever the outer gains: refused."""
-    with pytest.raises(DesignError, match=r"no stable design found.*design_modes"):
-        flexarm.build_controller(beam_arm(40), "nominal")
+    undamped beam's 4th mode (≈ 390 rad/s) whatever the outer gains: refused, and the
+    message says so and gives the damping from which the design succeeds — checked here:
+    applied, the design succeeds; at 15 % less (the bisection's bracket is 7.5 %, the
+    rounding up 4 % at most) it is refused."""
+    from flexarm.control.refusal import UnstableDesignError
+
+    arm = beam_arm(40)
+    with pytest.raises(UnstableDesignError, match=r"no stable design found.*Cause: the beam has "
+                                                  r"no structural damping.*set \[beam\] damping = "
+                       ) as info:
+        flexarm.build_controller(arm, "nominal")
+    remedies = info.value.remedies
+    assert [list(r.changes) for r in remedies] == [["arm"]]  # R2, design_modes: no help
+    damping = remedies[0].changes["arm"].beam.damping
+    assert f"damping = {damping:.2g} or more" in str(info.value)
+    assert 1e-4 < damping < 1e-3
+    ctrl = flexarm.build_controller(**remedies[0].apply({"arm": arm, "controller": "nominal"}))
+    assert_allclose(running_loop_poles(ctrl).real.max(), remedies[0].slowest_pole, rtol=1e-9)
+    assert remedies[0].slowest_pole < 0
+    less = dataclasses.replace(arm, beam=dataclasses.replace(arm.beam, damping=damping * 0.85))
+    with pytest.raises(DesignError, match="no stable design found"):
+        flexarm.build_controller(less, "nominal")
 
 
 @pytest.mark.parametrize("lumps", [10, 40, 100])

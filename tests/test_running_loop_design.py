@@ -44,8 +44,15 @@ def test_the_paper_lqr_on_the_distributed_beam_is_unstable_where_it_runs(beam):
     """The issue's finding: LQR (13)-(14) on the 3-lump beam, stable in the design model,
     has poles near +3.76 ± 68.8j and +0.59 ± 160j in the loop that runs."""
     with pytest.raises(DesignError, match=r"no stable design found.*unstable on the nominal "
-                                          r"arm.*Change: .*faster inner loop"):
+                                          r"arm.*Cause: the feedback asked for.*Change .*"
+                                          r"feedback=\"auto\"") as info:
         flexarm.build_controller(beam, "nominal", feedback="lqr")
+    # every suggestion was checked: applied, the design succeeds
+    assert info.value.remedies
+    for remedy in info.value.remedies:
+        ctrl = flexarm.build_controller(**remedy.apply({"arm": beam, "controller": "nominal",
+                                                        "feedback": "lqr"}))
+        assert running_loop_poles(ctrl).real.max() < 0
     lqr = flexarm.control.feedback.lqr_design(beam, [1, 1, 2, 0, 0, 0], 1.0)
     assert lqr.poles.real.max() < 0
     design = flexarm.control.PAPER_MOTOR_LOOP

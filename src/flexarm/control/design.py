@@ -55,6 +55,7 @@ from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
 from .input_shaping import shaper
+from .refusal import UnstableDesignError, diagnosed
 from .robust import multi_model_gains, payload_grid, robust_design_mass, worst_abscissa
 from .shaped import ShapedMotorController
 
@@ -226,9 +227,19 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         change.
     """
     arguments = dict(locals())
+    try:
+        return _designed(arguments)
+    except UnstableDesignError as exc:   # say what is wrong and what was checked to help
+        raise diagnosed(exc, arguments, _designed) from None
+
+
+def _designed(arguments: dict):
+    """:func:`build_controller` of ``arguments`` (all its parameters), without the
+    diagnosis of a refusal (:mod:`~flexarm.control.refusal`)."""
+    arm, controller = arguments["arm"], arguments["controller"]
     if controller == EXCITATION_KIND:   # an arm or a motor: the excitation's defaults
         from .excitation import build_excitation
-        return build_excitation(arm, motor_loop=motor_loop)
+        return build_excitation(arm, motor_loop=arguments["motor_loop"])
     if controller not in CONTROLLER_KINDS:
         raise DesignError(f"controller: expected one of {', '.join(CONTROLLER_KINDS)} or "
                           f"{EXCITATION_KIND}, got {describe(controller)}")
@@ -694,7 +705,8 @@ def _slowest_text(poles) -> str:
 def checked(controller, reduction):
     """Step 8: ``controller`` (with its ``reduction``, ``None`` for a full-model design)
     if the loop that runs on the nominal (full) arm is stable, else a
-    :class:`DesignError` saying what to change."""
+    :class:`~flexarm.control.refusal.UnstableDesignError` (to which
+    :func:`build_controller` adds what was checked to help)."""
     controller.reduction = reduction
     if isinstance(controller, GeneralController) and controller.planning:
         # what the observer-fed return and hold are checked on once retuned (service()):
@@ -708,21 +720,13 @@ def checked(controller, reduction):
     if np.all(np.isfinite(poles)) and poles.real.max() < 0.0:
         return controller
     arm = controller.arm if reduction is None else reduction.full
-    if isinstance(controller, GeneralController):
-        modes = arm.n if reduction is None else reduction.modes
-        advice = ("a feedback of lower bandwidth (a larger input_weight R2, or a smaller "
-                  "state_weight R1), a faster inner loop (motor_loop), or another number of "
-                  f"design modes (design_modes; this design used {modes} of the arm's {arm.n})")
-        what = f"the feedback ({TUNING_TEXT[controller.feedback.tuning]})"
-    else:
-        advice = ("a tip PD of lower gain (pd), a faster inner loop (motor_loop), or a "
-                  "general-scheme design")
-        what = "the tip PD (27) with law (7)"
-    raise DesignError(
+    what = (f"the feedback ({TUNING_TEXT[controller.feedback.tuning]})"
+            if isinstance(controller, GeneralController) else "the tip PD (27) with law (7)")
+    raise UnstableDesignError(
         f"arm {arm.name!r}: no stable design found: with {what} the loop that runs "
         f"(inner loop, delay, outer sampling) is unstable on the nominal arm "
         f"({arm.tip_mass * 1e3:.4g} g tip mass), slowest poles {_slowest_text(poles)} 1/s; "
-        f"expected every pole at Re < 0. Change: {advice}")
+        f"expected every pole at Re < 0.", controller=controller)
 
 
 def _given_gains(gains, n: int) -> np.ndarray:
@@ -755,12 +759,12 @@ def _robust(arguments: dict):
     own, or the plant a reduced design is tuned on, :func:`check_plant`)."""
     arm = arguments["arm"]
     options = {**arguments, "controller": "nominal"}
-    nominal = build_controller(**options)
+    nominal = _designed(options)
     if isinstance(nominal, MinimumPhaseController):
         options["pd"] = nominal.pd
 
     def design(mass: float):
-        return build_controller(**{**options, "arm": arm.with_tip_mass(mass)})
+        return _designed({**options, "arm": arm.with_tip_mass(mass)})
 
     def poles_of(controller, payload: float):
         return running_loop_poles(controller, tip_mass=payload)
@@ -771,8 +775,7 @@ def _robust(arguments: dict):
         loops = [tuning_loop(controller, payload).poles for payload in payload_grid(arm.tip_mass)]
         gains = multi_model_gains(loops, controller.feedback.gains)
         if not np.array_equal(gains, controller.feedback.gains):
-            tuned = build_controller(**{**options, "arm": arm.with_tip_mass(mass),
-                                        "feedback": gains})
+            tuned = _designed({**options, "arm": arm.with_tip_mass(mass), "feedback": gains})
             tuned_worst = worst_abscissa(tuned, payload_grid(arm.tip_mass), poles_of)
             if tuned_worst < worst:
                 controller, worst = tuned, tuned_worst
