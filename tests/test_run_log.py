@@ -36,7 +36,7 @@ SINGLE_COLUMNS = ["t_s", "motor_angle_rad", "mass1_angle_rad", "current_command_
 TWO_COLUMNS = ["t_s", "motor_angle_rad", "mass1_angle_rad", "mass2_angle_rad", "current_command_A",
                "true_t_s", "true_motor_angle_rad", "true_mass1_angle_rad", "true_mass2_angle_rad",
                "true_motor_velocity_rad_per_s", "applied_current_A", "tip_reference_rad",
-               "running_estimate_kg"]
+               "running_estimate_kg", "phase"]   # the general scheme's phase of 6.2.3
 
 
 def _simulate(folder: Path, args: list[str], name: str) -> dict:

@@ -73,7 +73,7 @@ _MASS = re.compile(r"^mass(\d+)_angle_rad$")
 _TRUE_MASS = re.compile(r"^true_mass(\d+)_angle_rad$")
 #: Optional columns read into :attr:`RunLog.extra` when present (never used by the estimator).
 EXTRA_COLUMNS = ("true_t_s", "true_motor_angle_rad", "true_motor_velocity_rad_per_s",
-                 "applied_current_A", "tip_reference_rad", "running_estimate_kg")
+                 "applied_current_A", "tip_reference_rad", "running_estimate_kg", "phase")
 
 
 class RunLogError(FlexarmValueError):
@@ -125,6 +125,8 @@ def _log_table(result) -> dict[str, np.ndarray]:
     if "payload_estimate_kg" in result.signals:
         columns["running_estimate_kg"] = np.asarray(result.signals["payload_estimate_kg"],
                                                     dtype=float)
+    if "phase" in result.signals:  # the supervisor's phase of 6.2.3 (a code, no unit)
+        columns["phase"] = np.asarray(result.signals["phase"], dtype=float)
     return columns
 
 

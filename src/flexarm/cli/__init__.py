@@ -6,10 +6,12 @@
     flexarm simulate ARM [--payload Q] [--controller nominal|adaptive] [--seed N]
                          [--adaptation four-phase|single-move]
                          [--noise Q] [--duration Q] [--json FILE] [--plot FILE]
-                         [--log FILE.csv|FILE.parquet]
+                         [--log FILE.csv|FILE.parquet] [--animate FILE.gif|FILE.mp4]
+                         [--fps N] [--speed F]
     flexarm estimate ARM LOG [--estimator METHOD]  (flexarm.names.ESTIMATOR_METHODS)
                          [--start Q] [--release-after Q] [--json FILE] [--plot FILE]
     flexarm design ARM [--json FILE] [--plot FIG]
+    flexarm animate ARM LOG --out FILE.gif|FILE.mp4 [--fps N] [--speed F]
     flexarm faults ARM [--controller nominal|adaptive] [--seed N] [--out FILE.csv]
     flexarm sweep ARM --payload 20g:200g:10 [--friction 1,2] [--noise 0.1mrad]
                       [--controller nominal,adaptive] [--seeds N | --samples N]
@@ -82,6 +84,7 @@ from .design import add_design_command
 from .estimate import add_estimate_command
 from .faults import add_faults_command
 from .plot import add_plot_command
+from .animate import add_animate_command
 from .presets import add_presets_command
 from .reproduce import REPRODUCE_OUTPUTS, add_reproduce_command
 from .simulate import MAX_DURATION, MAX_NOISE, NOISE_WARNING, add_simulate_command
@@ -96,7 +99,7 @@ __all__ = ["main", "REPRODUCE_OUTPUTS", "MAX_DURATION", "MAX_NOISE", "NOISE_WARN
 #: ~50 ms: a command line whose command is one of these gets a parser without those two
 #: (:func:`_parser`).
 _OWN_COMMANDS = frozenset({"presets", "reproduce", "simulate", "plot", "estimate", "design",
-                           "faults"})
+                           "faults", "animate"})
 
 
 def _parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -120,6 +123,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     add_simulate_command(sub)
     add_estimate_command(sub)
     add_plot_command(sub)
+    add_animate_command(sub)
     add_design_command(sub)
     add_faults_command(sub)
     if command not in _OWN_COMMANDS:

@@ -10,6 +10,7 @@ from ..errors import FlexarmValueError
 from ..names import ADAPTATIONS, EXCITATION_KIND, PAPER_CONTROLLER_KINDS
 from ..outputs import check_destination
 from .common import add_band_option, excitation_option, grams, human, json_ready, quantity, seed_number, warn
+from .animate import add_animate_options
 from .staging import LOG_FORMATS, check_outputs, commit, save_figure, stage
 
 __all__ = ["add_simulate_command", "cmd_simulate", "MAX_DURATION", "NOISE_WARNING", "MAX_NOISE",
@@ -45,6 +46,27 @@ def _controller(args, arm, build_controller):
     return build_controller(arm, args.controller, **_adaptation(args, arm))
 
 
+def _animation_out(args, *others):
+    """``(path, {"fps", "speed"})`` of ``--animate``, checked before the run (suffix,
+    ffmpeg for MP4, folder, ``--fps``, ``--speed``, not another output's path), or
+    ``None``."""
+    from .animate import animate_options
+
+    if not args.animate:
+        if args.fps is not None or args.speed is not None:
+            raise FlexarmValueError("--fps, --speed: options of the animation; expected them "
+                                    "with --animate FILE")
+        return None
+    from ..report.animate import check_animation_out
+
+    path = check_destination(check_animation_out(args.animate, "--animate"), "--animate")
+    for other, name in others:
+        if other is not None and path.resolve() == other.resolve():
+            raise FlexarmValueError(f"--animate: {args.animate!r} is also the {name} file; "
+                                    "expected different paths")
+    return path, animate_options(args)
+
+
 def cmd_simulate(args) -> int:
     from ..analysis.metrics import run_record
     from ..control.design import build_controller
@@ -64,6 +86,8 @@ def cmd_simulate(args) -> int:
             if other is not None and series.resolve() == other.resolve():
                 raise FlexarmValueError(f"--timeseries: {args.timeseries!r} is also the {name} "
                                         "file; expected different paths")
+    animation = _animation_out(args, (json_path, "--json"), (plot, "--plot"),
+                               (log_path, "--log"), (series, "--timeseries"))
     nominal = load_arm(args.arm)
     payload = nominal.tip_mass if args.payload is None else quantity(args.payload, "kg", "--payload")
     if payload <= 0:
@@ -144,6 +168,12 @@ def cmd_simulate(args) -> int:
                     frame.to_parquet(tmp, index=False)
 
             staged.append((stage(series, "--timeseries", write_series), series, "--timeseries"))
+        if animation is not None:
+            from ..report.animate import ArmMotion
+            from .animate import write_staged
+
+            path, options = animation
+            staged.append(write_staged(ArmMotion.from_result(result), path, "--animate", options))
     except BaseException:
         for tmp, _, _ in staged:
             tmp.unlink(missing_ok=True)
@@ -181,5 +211,9 @@ def add_simulate_command(sub):
     sim.add_argument("--timeseries", help="write every sampled signal of the run (true and "
                      "measured angles, currents, the controller's signals; units in the column "
                      "names) to this .csv or .parquet file")
+    sim.add_argument("--animate", help="write an animation of the arm seen from above (beam, "
+                     "tip reference, payload, current) to this .gif or .mp4 file (MP4: needs "
+                     "ffmpeg)")
+    add_animate_options(sim, out="--animate")
     sim.set_defaults(func=cmd_simulate)
     return sim

@@ -39,6 +39,7 @@ from ..errors import ModelError, ModelTypeError, describe, positive_number, real
 from .arm import Beam
 
 __all__ = [
+    "massless_beam_shape",
     "beam_from_geometry",
     "beam_from_stiffness",
     "radius_from_identified",
@@ -99,9 +100,19 @@ def _transverse_stiffness(flexural_rigidity: float, x: np.ndarray) -> np.ndarray
     conditioned, ``cond ~ n⁴``) compliance matrix. ``tests/test_geometry.py`` checks that
     the result equals the inverse of ``c_ij = x_i²(3x_j − x_i)/(6EI)``.
     """
-    n = x.size
     scale = x[-1]
-    h = np.diff(np.concatenate([[0.0], x])) / scale  # dimensionless element lengths
+    k_ww, k_wp, k_pp = _hermite_blocks(x / scale)
+    condensed = k_ww - k_wp @ np.linalg.solve(k_pp, k_wp.T)
+    condensed = 0.5 * (condensed + condensed.T)
+    return condensed * (flexural_rigidity / scale**3)
+
+
+def _hermite_blocks(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(K_ww, K_wφ, K_φφ)``: the stiffness (per ``EI``) of Hermite beam elements between
+    the radii ``0 < ξ_1 < … < ξ_n`` (dimensionless), clamped at 0, split into the nodes'
+    deflections ``w`` and slopes ``φ``."""
+    n = xi.size
+    h = np.diff(np.concatenate([[0.0], xi]))  # element lengths
     k = np.zeros((2 * n + 2, 2 * n + 2))  # DOFs (w_0, φ_0, w_1, φ_1, …); node 0 clamped
     for e, le in enumerate(h):
         ke = np.array([[12, 6 * le, -12, 6 * le],
@@ -111,10 +122,40 @@ def _transverse_stiffness(flexural_rigidity: float, x: np.ndarray) -> np.ndarray
         k[2 * e:2 * e + 4, 2 * e:2 * e + 4] += ke
     k = k[2:, 2:]
     w, phi = slice(0, None, 2), slice(1, None, 2)
-    k_ww, k_wp, k_pp = k[w, w], k[w, phi], k[phi, phi]
-    condensed = k_ww - k_wp @ np.linalg.solve(k_pp, k_wp.T)
-    condensed = 0.5 * (condensed + condensed.T)
-    return condensed * (flexural_rigidity / scale**3)
+    return k[w, w], k[w, phi], k[phi, phi]
+
+
+def massless_beam_shape(positions, deflections, radii) -> np.ndarray:
+    """The deflection [m] at ``radii`` of the model's beam — massless, Euler–Bernoulli,
+    clamped at the hub, loaded only at its masses (section 2; docs/distributed-beams.md)
+    — whose masses at ``positions`` [m] are deflected by ``deflections`` [m].
+
+    Between point loads such a beam is an exact cubic: the slopes at the masses follow
+    from the deflections (no moment acts there: ``φ = −K_φφ⁻¹ K_φw w`` of the same Hermite
+    elements as :func:`beam_from_geometry`), then each element is the Hermite cubic of
+    its ends' deflections and slopes. Independent of ``EI``. ``deflections`` may be
+    ``(frames, n)``: the result is ``(frames, radii.size)``; radii beyond the tip continue
+    the last element's cubic.
+    """
+    x = _positions(positions)
+    w = np.asarray(deflections, dtype=float)
+    r = np.asarray(radii, dtype=float)
+    if w.shape[-1] != x.size:
+        raise ModelError(f"deflections: expected {x.size} per frame (one per mass), got shape "
+                         f"{w.shape}")
+    scale = x[-1]
+    _, k_wp, k_pp = _hermite_blocks(x / scale)
+    flat = np.atleast_2d(w) / scale
+    slopes = -np.linalg.solve(k_pp, k_wp.T @ flat.T).T            # (frames, n), dw/dx
+    nodes = np.concatenate([[0.0], x])
+    wn = np.concatenate([np.zeros((flat.shape[0], 1)), flat * scale], axis=1)
+    pn = np.concatenate([np.zeros((flat.shape[0], 1)), slopes], axis=1)
+    e = np.clip(np.searchsorted(nodes, r, side="right") - 1, 0, x.size - 1)
+    le = nodes[e + 1] - nodes[e]
+    s = (r - nodes[e]) / le
+    shape = (wn[:, e] * (1 - 3 * s**2 + 2 * s**3) + pn[:, e] * le * (s - 2 * s**2 + s**3)
+             + wn[:, e + 1] * (3 * s**2 - 2 * s**3) + pn[:, e + 1] * le * (s**3 - s**2))
+    return shape if w.ndim > 1 else shape[0]
 
 
 def beam_from_geometry(flexural_rigidity: float, positions, masses) -> Beam:
