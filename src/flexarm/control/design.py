@@ -223,8 +223,11 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
     DesignError
         On invalid options, and when the loop that runs (:func:`running_loop_poles`:
         the exact sampled-data loop of the nominal arm, inner loop and outer sampling
-        included) is not stable: the message gives its slowest poles and what to
-        change.
+        included) is not stable: an
+        :class:`~flexarm.control.refusal.UnstableDesignError` whose message gives its
+        slowest poles, the cause when it is known (the option asked for; an undamped
+        beam) and only the changes that were tried and gave a stable design
+        (``remedies``; :func:`~flexarm.control.refusal.diagnosed`, a few more designs).
     """
     arguments = dict(locals())
     try:
