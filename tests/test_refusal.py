@@ -61,7 +61,8 @@ def test_a_tip_pd_of_too_high_gain_gets_the_changes_that_help(gain, remedies):
 
 def test_no_remedy_found_says_what_was_tried():
     """A design that refuses every change: nothing is offered, and the message lists
-    what was tried (the PD halved, then the damping up to 5 %)."""
+    what was tried (the inner loop designed for the motor, the PD halved, then the damping
+    up to 5 %)."""
     def never(arguments):
         raise DesignError("refused")
 
@@ -74,7 +75,9 @@ def test_no_remedy_found_says_what_was_tried():
                              "pd": None}, never)
     assert told.remedies == ()
     assert str(told).startswith("arm 'x': no stable design found. No single change tried helped "
-                                "on this arm (tried: a tip PD of half the gain: pd=LeadPD(")
+                                "on this arm (tried: the inner loop designed for this arm's "
+                                "motor: motor_loop=\"designed\"")
+    assert ", a tip PD of half the gain: pd=LeadPD(" in str(told)
     assert "beam damping up to 5 %" in str(told) and "Change" not in str(told)
 
 
