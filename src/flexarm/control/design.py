@@ -54,6 +54,7 @@ from .measurement_filter import MeasurementFilter
 from .minimum_phase import PAPER_TIP_PD, LeadPD, MinimumPhaseController, tip_pd_for_filter
 from .motor_loop import PAPER_MOTOR_LOOP, MotorLoop, MotorLoopDesign
 from .profiles import ParabolicProfile, QuasiParabolicProfile
+from .replanning import PlanSettings
 from .input_shaping import shaper
 from .robust import multi_model_gains, payload_grid, robust_design_mass, worst_abscissa
 from .shaped import ShapedMotorController
@@ -95,7 +96,7 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
                      supervisor: SupervisorSettings | None = None,
                      adaptation: str = "four-phase",
                      safety: SafetySettings | None = None, design_modes: int | None = None,
-                     sensor_positions=None):
+                     sensor_positions=None, plan: PlanSettings | None = None):
     """Design a controller for the *nominal* ``arm``.
 
     Parameters
@@ -207,6 +208,10 @@ def build_controller(arm: Arm, controller: str = "adaptive", *, maneuver: Maneuv
         Radii [m] of the reduced model's points (where the beam angles are measured), each
         that of a mass of the arm, the tip last; default: the masses nearest
         ``j·L/k``, ``j = 1 … k``.
+    plan
+        General scheme, adaptive: the replanning at the switch and the four phases'
+        planned return (:class:`~flexarm.control.replanning.PlanSettings`, e.g.
+        ``estimate_friction``); ``None``: the defaults.
 
     Arguments left at ``None`` take the arm's ``controller_options`` (an arm file's
     ``[controller]`` section), then the defaults above.
@@ -280,6 +285,7 @@ class DesignRequest:
     safety: SafetySettings
     design_modes: int | None
     sensor_positions: object
+    plan: PlanSettings | None
 
 
 def design_request(arguments: dict) -> DesignRequest:
@@ -290,6 +296,8 @@ def design_request(arguments: dict) -> DesignRequest:
         safety = SafetySettings()
     elif not isinstance(safety, SafetySettings):
         raise DesignError(f"safety: expected a SafetySettings or None, got {describe(safety)}")
+    if arguments["plan"] is not None and not isinstance(arguments["plan"], PlanSettings):
+        raise DesignError(f"plan: expected a PlanSettings or None, got {describe(arguments['plan'])}")
     options = arm.controller_options
     estimation = arguments["estimation"]
     if estimation is None:
@@ -353,7 +361,7 @@ def design_request(arguments: dict) -> DesignRequest:
         experiment=(adaptation if adaptation != "four-phase" or supervisor is None
                     else supervisor.adaptation),
         safety=safety, design_modes=option("design_modes"),
-        sensor_positions=option("sensor_positions"))
+        sensor_positions=option("sensor_positions"), plan=arguments["plan"])
 
 
 # -- 2. the design model ------------------------------------------------------------------------
@@ -541,7 +549,8 @@ def assembly_step(request: DesignRequest, model: DesignModel, loop: MotorLoop, t
                                  estimator=estimator, retune_method=request.retune,
                                  supervisor=supervisor, hold_time=request.settle_time,
                                  target_poles=tip_loop.target_poles, safety=request.safety,
-                                 measurement_filter=request.measurement_filter)
+                                 measurement_filter=request.measurement_filter,
+                                 plan=request.plan)
     profile = ParabolicProfile(distance=maneuver.distance, duration=maneuver.duration, start=start,
                                initial=request.initial_angle)
     budget = request.noise_budget

@@ -56,7 +56,8 @@ from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN
                                 SupervisorSettings, supervisor_restart_return,
                                 supervisor_return_overdue, supervisor_update)
 from . import replanning
-from .motor_loop import COMPENSATION, H, H_MOTOR, K as TORQUE_CONSTANT, PREVIOUS_MOTOR, PREVIOUS_W
+from .motor_loop import (COMPENSATION, H, H_MOTOR, K as TORQUE_CONSTANT,
+                         LIMIT as CURRENT_LIMIT, PREVIOUS_MOTOR, PREVIOUS_W)
 from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..jit import inline, jit, part, view
@@ -67,12 +68,14 @@ from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
 from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
                     MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_observer_abandoned,
+                    guard_screen, guard_screened, log_estimate, log_friction_estimated,
+                    log_observer_abandoned,
                     log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
 from .profiles import QuasiParabolicProfile
+from ..adapt.friction_estimate import coulomb_friction
 from ..adapt.rest_test import AT_REST, RestTest, rest_check, rest_record, rest_restart
 from .sampled_loop import (STABILITY_MARGIN, GeneralSchemeLoop, general_scheme_noise_gain,
                            tune_on_sampled_loop)
@@ -95,7 +98,7 @@ GENERAL_RETUNE_METHODS = RETUNE_METHODS + ("lqr", "auto", "sampled")
  PHASE_SIGNAL, RUNNING_ESTIMATE, ESTIMATING, ABANDONED, RESUME, CLEAN, RETUNED,
  PENDING_READY, PLAN_ACTIVE, PLAN_LENGTH, PLAN_START, FRICTION_PART, HISTORY_COUNT,
  SWITCH_INDEX, REFINING, DEFERRED, SWITCH_ESTIMATE, SWITCH_UNCERTAINTY,
- OBSERVER_OFF, PLAN_SETTLED) = range(26)
+ OBSERVER_OFF, PLAN_SETTLED, COULOMB_LAST, COULOMB_BEFORE, COULOMB_EXCESS) = range(29)
 S_SUPERVISOR, S_GAINS, S_PENDING, S_PREVIOUS, S_VELOCITY = range(5, 10)
 # the replanning's parts (issue 13): observer (x̂, the last two applied currents), its
 # model (Φ, Γ, L), the history of the identification, the x̂ it started from, the plan
@@ -103,6 +106,9 @@ S_OBSERVER, S_OBSERVER_MODEL, S_HISTORY, S_HISTORY_START, S_PLAN = range(10, 15)
 # the plan's predicted states and the gain of the LQ feedback about them; the rest test
 S_PLAN_STATES, S_TRACKING_GAIN, S_REST = range(15, 18)
 CURRENT_LAST, CURRENT_BEFORE = 0, 1   # in S_OBSERVER, then x̂
+#: A row of the identification's history: the applied current less its Coulomb part (the
+#: observer's input), θm, Θ (n), then that Coulomb part (the friction estimate's).
+HISTORY_WIDTH = 3
 #: Single move with a refinement to come: an estimate released this many of its standard
 #: deviations or fewer from the band ``keep_nominal_within`` about the nominal tip mass
 #: waits for the refinement before anything is switched.
@@ -292,14 +298,14 @@ class GeneralController(Controller):
         observer_model, self._history_rows, plan_size = self._replanning_parts()
         own[HISTORY_ROWS] = self._history_rows
         self._assemble(
-            own, np.zeros(26),
+            own, np.zeros(29),
             design_parts=(self.supervisor.parameters, ff.tip_reference, ff.payload_free,
                           ff.payload_coefficient, self._command_free, self._command_coefficient,
                           feedback.gains,
                           np.zeros(0) if self.rest_test is None else self.rest_test.parameters),
             state_parts=(self.supervisor.state, np.zeros(2 * n), np.zeros(2 * n), np.zeros(n),
                          np.zeros(n), np.zeros(2 + 2 * n + 2), observer_model,
-                         np.zeros(self._history_rows * (n + 2)), np.zeros(2 * n + 2),
+                         np.zeros(self._history_rows * (n + HISTORY_WIDTH)), np.zeros(2 * n + 2),
                          np.zeros(2 * plan_size),
                          np.zeros(plan_size * (2 * n + 5) if self.planning else 0),
                          np.zeros(2 * n + 5 if self.planning else 0),
@@ -335,6 +341,9 @@ class GeneralController(Controller):
                "tip_mass_model_kg", "payload_estimate_kg")
 
     def reset(self) -> None:
+        #: The Coulomb friction fitted at the switch
+        #: (:class:`~flexarm.adapt.friction_estimate.FrictionEstimate`), or ``None``.
+        self.friction_estimate = None
         self.motor_loop.reset()
         self.measurement_filter.reset()
         if self.estimator is not None:
@@ -465,6 +474,22 @@ class GeneralController(Controller):
         half = plan.size // 2
         return plan[:length].copy(), plan[half:half + length].copy()
 
+    def _estimate_friction(self, record: np.ndarray) -> None:
+        """The Coulomb friction fitted to the identification's ``record`` (rows of the
+        history: the applied current less its Coulomb part, θm, Θ, that Coulomb part):
+        from this sample on the compensation (4) cancels it (``own[COULOMB_EXCESS]``, the
+        estimate's excess over the model's ``CF``), event ``friction-estimated``."""
+        n = self.arm.n
+        estimate = coulomb_friction(self.arm, record[:, 0] + record[:, n + 2], record[:, 1],
+                                    record[:, 2:2 + n], period=self.period)
+        self.friction_estimate = estimate
+        if estimate is None:
+            return
+        model = self.motor_loop.coulomb_friction
+        self._own[COULOMB_EXCESS] = estimate.value / model - 1.0
+        log_friction_estimated(self.guard.log.array, float(self._own[COUNT]) * self.period,
+                               estimate.value, model, estimate.samples, estimate.standard_error)
+
     def _observer_noise(self) -> float:
         """The mass sensors' noise the observer is designed for at a switch [rad]: the
         standard deviation of the estimator's fit residuals (the tip sensor's noise,
@@ -480,7 +505,16 @@ class GeneralController(Controller):
         :mod:`~flexarm.control.replanning`."""
         own, n, s = self._own, self.arm.n, self.state_array
         count = int(own[HISTORY_COUNT])
-        history = view(s, S_HISTORY)[:count * (n + 2)].reshape(count, n + 2)
+        record = view(s, S_HISTORY)[:count * (n + HISTORY_WIDTH)].reshape(count, n + HISTORY_WIDTH)
+        if self.plan_settings.estimate_friction and self.motor_loop.coulomb_friction > 0.0:
+            self._estimate_friction(record)
+        # the observer's input: the applied current less the Coulomb part the estimate gives
+        excess = float(own[COULOMB_EXCESS])
+        history = record[:, :n + 2].copy()
+        history[:, 0] -= excess * record[:, n + 2]
+        observer = view(s, S_OBSERVER)
+        observer[CURRENT_LAST] -= excess * own[COULOMB_LAST]
+        observer[CURRENT_BEFORE] -= excess * own[COULOMB_BEFORE]
 
         noise = self._observer_noise()
 
@@ -495,7 +529,6 @@ class GeneralController(Controller):
                 observer, view(s, S_HISTORY_START), history)
 
         model, observer_model, x = replayed(estimate)
-        observer = view(s, S_OBSERVER)
         observer[2:] = x
         view(s, S_OBSERVER_MODEL)[:] = observer_model.ravel()
         z0 = np.zeros(model.a.shape[0])
@@ -628,6 +661,8 @@ def _finish(d, s, own, current, log):
         observer = part(s, S_OBSERVER)
         observer[CURRENT_BEFORE] = observer[CURRENT_LAST]
         observer[CURRENT_LAST] = current - own[FRICTION_PART]
+        own[COULOMB_BEFORE] = own[COULOMB_LAST]
+        own[COULOMB_LAST] = own[FRICTION_PART]
         own[FRICTION_PART] = 0.0
     own[PHASE_SIGNAL] = part(s, S_SUPERVISOR)[PHASE]
     if part(d, D_OWN)[ADAPTIVE] != 0.0:
@@ -731,9 +766,10 @@ def _observe(d, s, own, motor_angle, masses):
     if identifying and recording and count < int(own_d[HISTORY_ROWS]):
         if count == 0:
             part(s, S_HISTORY_START)[:] = x
-        row = part(s, S_HISTORY)[count * (n + 2):(count + 1) * (n + 2)]
+        row = part(s, S_HISTORY)[count * (n + HISTORY_WIDTH):(count + 1) * (n + HISTORY_WIDTH)]
         row[0], row[1] = applied, motor_angle
-        row[2:] = masses
+        row[2:2 + n] = masses
+        row[2 + n] = own[COULOMB_BEFORE]
         own[HISTORY_COUNT] = count + 1
     replanning.observer_update(model, x, applied, motor_angle, masses)
 
@@ -960,7 +996,12 @@ def general_step(d, s, log, t, motor_angle, masses):
     current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
                               masses)
     if own_d[PLANNING] != 0.0:
-        own[FRICTION_PART] = _friction_part(d, s, motor_angle, masses)
+        coulomb = _friction_part(d, s, motor_angle, masses)
+        if own[COULOMB_EXCESS] != 0.0:   # the compensation (4) for the estimated friction
+            limit = part(d, D_MOTOR)[CURRENT_LIMIT]
+            current = min(max(current + own[COULOMB_EXCESS] * coulomb, -limit), limit)
+            coulomb *= 1.0 + own[COULOMB_EXCESS]
+        own[FRICTION_PART] = coulomb
     if not math.isfinite(current):
         guard_output_failed(gd, gs, log, t, 1, current, clean)
         current = _rest(d, s, own, motor_angle, masses)

@@ -100,11 +100,12 @@ GOOD = 11  # then HAS_GOOD, GAPS, CHANNEL_BAD, SCREENED, each ``channels`` long
 
 # event log: row 0 = (rows written, rows lost); each row (t, kind, data…)
 BAD_SAMPLE, FALLBACK, NON_FINITE_OUTPUT, ESTIMATE_RELEASED, ESTIMATE_REJECTED = 1, 2, 3, 4, 5
-GAIN_LIMITED, ESTIMATE_REFINED, OBSERVER_ABANDONED = 6, 7, 8
+GAIN_LIMITED, ESTIMATE_REFINED, OBSERVER_ABANDONED, FRICTION_ESTIMATED = 6, 7, 8, 9
 EVENT_NAMES = {BAD_SAMPLE: "bad-sample", FALLBACK: "fallback",
                NON_FINITE_OUTPUT: "non-finite-output", ESTIMATE_RELEASED: "estimate-released",
                ESTIMATE_REJECTED: "estimate-rejected", GAIN_LIMITED: "gain-limited",
-               ESTIMATE_REFINED: "estimate-refined", OBSERVER_ABANDONED: "observer-abandoned"}
+               ESTIMATE_REFINED: "estimate-refined", OBSERVER_ABANDONED: "observer-abandoned",
+               FRICTION_ESTIMATED: "friction-estimated"}
 # why a fallback happened
 WHY_MOTOR, WHY_BAD, WHY_MOTOR_REFERENCE, WHY_CURRENT = 0, 1, 2, 3
 _OUTPUTS = ("motor reference", "current")
@@ -398,6 +399,17 @@ def log_observer_abandoned(log, t, timeout, slowest):
         log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, OBSERVER_ABANDONED, timeout, slowest
 
 
+@jit
+def log_friction_estimated(log, t, estimate, model, samples, error):
+    """Record that the compensation (4) takes the Coulomb friction ``estimate`` [N·m]
+    (standard error ``error``) fitted to ``samples`` moving samples, for the model's
+    ``model``."""
+    row = log_row(log)
+    if row >= 0:
+        log[row, 0], log[row, 1], log[row, 2], log[row, 3] = t, FRICTION_ESTIMATED, estimate, model
+        log[row, 4], log[row, 5] = samples, error
+
+
 @inline
 def log_status(log):
     """1 (:data:`flexarm.control.controller.STATUS_LOG`) when the log is half full."""
@@ -466,6 +478,11 @@ class EventLog:
             return (f"phase 2 did not bring the arm to rest within {row[2]:g} s on the "
                     "observer's state (its model is not the arm's): the feedback (13) takes "
                     "the measured angles and (17) from here on, and phase 2 starts again")
+        if kind == FRICTION_ESTIMATED:
+            return (f"Coulomb friction {row[2]:.4g} N·m from {int(row[4])} moving samples "
+                    f"of the identification (the model's: {row[3]:.4g} N·m, "
+                    f"{100 * (row[2] / row[3] - 1):+.0f} %): the compensation (4) and the "
+                    "observer take it from here on")
         if kind == GAIN_LIMITED:
             return (f"m̂_n retuned to {row[3] * 1e3:.4g} g, not to the estimate "
                     f"{row[2] * 1e3:.4g} g: with the sensor noise the fit shows "

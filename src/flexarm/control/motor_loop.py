@@ -178,6 +178,11 @@ class MotorLoop(Block):
         self.state = np.zeros(STATE_SIZE)
 
     @property
+    def coulomb_friction(self) -> float:
+        """The Coulomb friction ``CF`` the compensation (4) cancels [N·m] (0: none)."""
+        return float(self.parameters[CF])
+
+    @property
     def current_limit(self) -> float:
         """The amplifier's current limit [A]."""
         return float(self.parameters[LIMIT])

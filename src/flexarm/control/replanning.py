@@ -119,6 +119,10 @@ class PlanSettings:
         nearly at rest where the four phases' observer is used (the return's end, the
         hold), accelerating hard where the single move switches, so an estimate's error
         acts ten times as strongly.
+    estimate_friction
+        Estimate the motor's Coulomb friction from the identification's record at the
+        switch (:mod:`~flexarm.adapt.friction_estimate`) and from there on compensate (4)
+        and replay the observer with it; ``False``: the model's ``CF`` throughout.
     """
 
     smoothing: float = 0.3
@@ -137,8 +141,12 @@ class PlanSettings:
     mass_noise: float = 1e-3
     input_noise: float = 0.02
     beam_acceleration_noise: float | None = None
+    estimate_friction: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.estimate_friction, bool):
+            raise DesignError(f"plan.estimate_friction: expected true or false, got "
+                              f"{describe(self.estimate_friction)}")
         for name in ("smoothing", "rest_weight", "return_rest_weight", "settle_time",
                      "current_margin",
                      "current_weight", "return_time", "motor_noise", "mass_noise",
