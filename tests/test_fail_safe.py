@@ -308,7 +308,8 @@ def test_estimate_outside_the_configured_range_is_rejected_and_reported(single_m
 def test_general_scheme_reports_released_and_inconsistent_estimates(two_mass):
     ctrl = _design("two-mass", "adaptive")
     result = flexarm.simulate(two_mass.with_tip_mass(0.133), ctrl, duration=0.5)
-    (t, kind, detail), = result.controller_events
+    friction, (t, kind, detail) = result.controller_events   # the motor's friction fitted too
+    assert friction.kind == "friction-estimated" and friction.time == t
     assert kind == "estimate-released"
     assert detail.endswith("; gains retuned (auto: lqr, the least current noise)")
     assert abs(float(detail.split(" g")[0]) / 133 - 1) < 0.15

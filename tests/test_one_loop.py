@@ -57,8 +57,12 @@ def test_step_is_the_code_the_simulation_runs(arm_name, kind, payload, options):
     assert ctrl.payload_estimate == estimate
     assert tuple(tuple(e) for e in ctrl.events) == events
     if kind == "adaptive":
-        kinds = [e[1] for e in events]   # the minimum-phase scheme refines its estimate
+        # the minimum-phase scheme refines its estimate; the general scheme's four phases
+        # fit the motor's friction at the switch (the event just before the release's)
+        kinds = [e[1] for e in events if e[1] != "friction-estimated"]
         assert kinds[0] == "estimate-released" and set(kinds[1:]) <= {"estimate-refined"}
+        if arm_name == "two-mass":
+            assert [e[1] for e in events][0] == "friction-estimated"
         assert estimate == pytest.approx(payload, rel=0.15)
 
 
