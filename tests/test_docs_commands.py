@@ -48,8 +48,10 @@ SHORTENED = {
 #: Commands run first in a document's folder: the files its commands read that the
 #: reader brings. hardware.md: the log its real-time session wrote (a simulation of the
 #: same arm, payload and noise stands in); identification.md: "my-arm.toml" (the example
-#: beam, measured at 0.25 m and the tip as its --radii say) and a second log to validate on.
+#: beam, measured at 0.25 m and the tip as its --radii say) and a second log to validate on;
+#: examples/README.md: "my-arm.toml" (the heavy-hub example) for --write-loop.
 SETUP = {
+    "README.md": ["@copy examples/heavy-hub.toml my-arm.toml"],
     "hardware.md": ["simulate two-mass --payload 133g --noise 1mrad --duration 2s --log run.csv"],
     "identification.md": ["@copy examples/distributed-beam.toml my-arm.toml",
                           "simulate my-arm.toml --controller excite --seed 1 --log another.csv"],

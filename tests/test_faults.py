@@ -330,8 +330,9 @@ EXPECTED = {
                               "- - rest - - - - - - - - - -"),
     # 300 ms tip dropout: the fallback to rest comes just after the move, the beam rings
     # about the held motor (no structural damping); payload → 135 g: settled within the
-    # hold (the horizon covers two return timeouts)
-    ("two-mass", "adaptive"): ("yes yes NO yes yes yes yes yes yes NO yes NO yes",
+    # hold (the horizon covers two return timeouts); Coulomb friction x3: the friction
+    # fitted at the switch is compensated, the hold does not hunt (the nominal one does)
+    ("two-mass", "adaptive"): ("yes yes NO yes yes yes yes yes yes yes yes NO yes",
                                "- - rest - - - - - - - - - -"),
 }
 

@@ -138,11 +138,16 @@ def test_the_interpreted_kernel_measures_as_the_compiled_one():
     assert _metrics(*args, compiled=False) == _metrics(*args, compiled=True)
 
 
-def test_paper_motor_recognised_within_five_percent():
+def test_paper_motor_recognised_within_ten_percent():
+    """The paper's motor within 10 % (and as flexarm identify finds it from the 40-lump
+    beam: J 8.7 % high, V 3.5x) keeps the paper's loop; 15 % off, or V 6x, does not."""
     motor = paper_motor()
     assert is_paper_motor(motor)
-    assert is_paper_motor(dataclasses.replace(motor, inertia=motor.inertia * 1.03))
-    assert not is_paper_motor(dataclasses.replace(motor, inertia=motor.inertia * 1.1))
+    assert is_paper_motor(dataclasses.replace(motor, inertia=motor.inertia * 1.087,
+                                              viscous_friction=motor.viscous_friction * 3.5))
+    assert not is_paper_motor(dataclasses.replace(motor, inertia=motor.inertia * 1.15))
+    assert not is_paper_motor(dataclasses.replace(motor,
+                                                  viscous_friction=motor.viscous_friction * 6))
     assert not is_paper_motor(motor, 0.002)            # same motor, another period
     assert arm_motor_loop(motor) is PAPER_MOTOR_LOOP
     assert arm_motor_loop(motor, "designed") != PAPER_MOTOR_LOOP

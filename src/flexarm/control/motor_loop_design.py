@@ -939,10 +939,15 @@ def motor_loop_for(motor, *, period: float = 0.003, amplitudes=None, band: float
 #: :func:`motor_loop_for` the arm's motor. Or the compensators themselves.
 #: ``"auto"`` keeps the paper's loop for a motor whose :class:`MotorScales` at the period
 #: are the paper motor's at 3 ms within this (relative ``g`` and ``σ``; ``β`` within
-#: ``PAPER_MATCH_RTOL · 0.1``, since ``β ≈ 0.007`` barely acts on the loop): the motor
-#: 6.1.1 designed it for, as the presets and the examples give it and as ``flexarm
-#: identify`` finds it.
-PAPER_MATCH_RTOL = 0.05
+#: :data:`PAPER_MATCH_DAMPING`): the motor 6.1.1 designed it for, as the presets and the
+#: examples give it and as ``flexarm identify`` finds it — from the 40-lump example
+#: beam's log it finds ``J`` 8.7 % high and ``V`` 3.5× the true one (``β`` 0.0215 for
+#: 0.0066), and the loop designed for that motor made the adaptive estimate at 162 g
+#: inconsistent (rejected), where the paper's loop, and the loop designed for the true
+#: motor, give 162 g.
+PAPER_MATCH_RTOL = 0.10
+#: ``β = V T/J`` within this of the paper motor's (0.0066; ``β ≪ 1`` barely acts on the loop).
+PAPER_MATCH_DAMPING = 0.02
 
 
 def _paper_scales() -> MotorScales:
@@ -957,7 +962,7 @@ def is_paper_motor(motor, period: float = PAPER_MOTOR_LOOP.period) -> bool:
     own, paper = MotorScales.of(motor, period), _paper_scales()
     return (abs(own.gain / paper.gain - 1.0) <= PAPER_MATCH_RTOL
             and abs(own.saturation / paper.saturation - 1.0) <= PAPER_MATCH_RTOL
-            and abs(own.damping - paper.damping) <= 0.1 * PAPER_MATCH_RTOL)
+            and abs(own.damping - paper.damping) <= PAPER_MATCH_DAMPING)
 
 
 @functools.lru_cache(maxsize=32)
