@@ -58,20 +58,21 @@ from ..adapt.supervisor import (HOLD, IDENTIFY, MOVE, PHASE, PHASE_START, RETURN
 from . import replanning
 from .motor_loop import (COMPENSATION, H, H_MOTOR, K as TORQUE_CONSTANT,
                          LIMIT as CURRENT_LIMIT, PREVIOUS_MOTOR, PREVIOUS_W)
+from ..conventions import COUNT_SLACK, FINAL_WINDOW
 from ..determinism import one_blas_thread
 from ..errors import DesignError, describe
 from ..jit import Layout, inline, jit, part, view
 from ..model.arm import Arm
-from .controller import (DESIGN_PREFIX, STATE_PREFIX, STATUS_PYTHON, D_ESTIMATOR, D_FILTER,
-                         D_GUARD, D_MOTOR, D_OWN, S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR,
-                         S_OWN, Controller)
+from .controller import (DESIGN_PREFIX, GUARD_NOMINAL, GUARD_REST, GUARD_WAIT, STATE_PREFIX,
+                         STATUS_PYTHON, D_ESTIMATOR, D_FILTER, D_GUARD, D_MOTOR, D_OWN,
+                         S_ESTIMATOR, S_FILTER, S_GUARD, S_MOTOR, S_OWN, Controller,
+                         guard_entry, output_ok)
 from .feedback import FeedbackDesign, closed_loop_poles, lqr_design
 from .feedforward import Feedforward
-from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, HAS_REST_ANGLE, MODE, MODE_NOMINAL, MODE_REST, READY, REST_ANGLE,
-                    MeasurementGuard, SafetySettings, guard_output_failed, guard_rest_current,
-                    guard_screen, guard_screened, log_estimate, log_friction_estimated,
-                    log_observer_abandoned,
-                    log_refined, log_status)
+from .guard import (ESTIMATE_REFINED, ESTIMATE_RELEASED, EVENT_ESTIMATE, EVENT_KEPT_WITHIN,
+                    EVENT_UNCERTAINTY, HAS_REST_ANGLE, READY, REST_ANGLE, MeasurementGuard,
+                    SafetySettings, guard_rest_current, guard_screened, log_estimate,
+                    log_friction_estimated, log_observer_abandoned, log_refined, log_status)
 from .measurement_filter import MeasurementFilter, filter_measurements
 from .motor_inverse import preview_command
 from .motor_loop import MotorLoop, MotorLoopDesign, motor_loop_step
@@ -257,7 +258,7 @@ class GeneralController(Controller):
         self.initial = relative.initial
         self.target = relative.final
         motion = relative.duration + self.settings.move_tail
-        steps = outer_ratio * int(math.ceil(motion / self.outer_period - 1e-9))
+        steps = outer_ratio * int(math.ceil(motion / self.outer_period - COUNT_SLACK))
         # designed on the inner grid: the open-loop phases update θmr every inner sample
         self.feedforward = Feedforward.design(arm, relative, np.arange(steps + 1) * self.period)
         self._last_index = steps
@@ -275,9 +276,9 @@ class GeneralController(Controller):
             expected += (self.estimator.max_time if self.estimator.release == "consistent"
                          else self.estimator.release_after) + returns * self.settings.return_timeout
         self.horizon = expected
-        #: Lower bound of a run whose final 0.3 s window follows the motion [s] (the
+        #: Lower bound of a run whose final window (FINAL_WINDOW) follows the motion [s] (the
         #: return phase of the adaptive experiment may take longer).
-        self.minimum_duration = self.start + motion + 0.3 + (
+        self.minimum_duration = self.start + motion + FINAL_WINDOW + (
             self.estimator.release_after if self.adaptive and not self.single_move else 0.0)
         self.safety = SafetySettings() if safety is None else safety
         self.guard = MeasurementGuard(self.safety, period=self.period, n=arm.n)
@@ -386,8 +387,8 @@ class GeneralController(Controller):
             n = self.arm.n
             observer = view(self.state_array, S_OBSERVER)
             observer[:] = 0.0                      # no current yet; x̂ at rest at the start:
-            observer[2] = self.initial             # θm,
-            observer[4:4 + n] = self.initial       # Θ (velocities 0)
+            observer[OBSERVER_X] = self.initial                       # θm,
+            observer[OBSERVER_X + 2:OBSERVER_X + 2 + n] = self.initial   # Θ (velocities 0)
             view(self.state_array, S_OBSERVER_MODEL)[:] = self._observer_nominal
             view(self.state_array, S_PLAN)[:] = 0.0
             view(self.state_array, S_PLAN_STATES)[:] = 0.0
@@ -481,7 +482,7 @@ class GeneralController(Controller):
     @property
     def observer_state(self) -> np.ndarray | None:
         """The observer's plant state ``x̂ = (θm, ωm, Θ, Θ')`` (a copy), or ``None``."""
-        return view(self.state_array, S_OBSERVER)[2:].copy() if self.planning else None
+        return view(self.state_array, S_OBSERVER)[OBSERVER_X:].copy() if self.planning else None
 
     @property
     def plan(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -548,7 +549,7 @@ class GeneralController(Controller):
                 observer, view(s, S_HISTORY_START), history)
 
         model, observer_model, x = replayed(estimate)
-        observer[2:] = x
+        observer[OBSERVER_X:] = x
         view(s, S_OBSERVER_MODEL)[:] = observer_model.ravel()
         z0 = np.zeros(model.a.shape[0])
         z0[:x.size] = x
@@ -643,11 +644,13 @@ class GeneralController(Controller):
     def _estimate_text(self, kind: int, row: list) -> tuple[str, str]:
         if kind == ESTIMATE_REFINED and self.refines_in_return:
             return ("estimate-refined",
-                    f"{self._estimate_text_of(row[2], row[3])}; refined through phase 2: "
+                    f"{self._estimate_text_of(row[EVENT_ESTIMATE], row[EVENT_UNCERTAINTY])}; "
+                    "refined through phase 2: "
                     "phase 3's feedforward (21) for it (the gains stay those of the release)")
-        if kind == ESTIMATE_RELEASED and math.isfinite(row[4]):   # kept nominal (single move)
+        if kind == ESTIMATE_RELEASED and math.isfinite(row[EVENT_KEPT_WITHIN]):   # kept nominal
             return ("estimate-released",
-                    f"{self._estimate_text_of(row[2], row[3])}; within {100 * row[4]:.3g} % "
+                    f"{self._estimate_text_of(row[EVENT_ESTIMATE], row[EVENT_UNCERTAINTY])}; "
+                    f"within {100 * row[EVENT_KEPT_WITHIN]:.3g} % "
                     f"of the nominal {self.arm.tip_mass * 1e3:.4g} g (the estimate error the "
                     "paper's conclusion says the scheme tolerates): nominal tuning and "
                     "feedforward kept, the move not replanned")
@@ -753,7 +756,7 @@ def _outer(d, s, own, log, t, masses):
         position, rate = masses, velocity
         if own_d[PLANNING] != 0.0 and own[RETUNED] != 0.0 and own[OBSERVER_OFF] == 0.0:
             # the observer's state (its model carries the estimate) instead of (17)
-            x = part(s, S_OBSERVER)[2:]
+            x = part(s, S_OBSERVER)[OBSERVER_X:]
             position, rate = x[2:2 + n], x[2 + n:2 + 2 * n]
         total = 0.0
         for i in range(n):
@@ -771,7 +774,7 @@ def _observe(d, s, own, motor_angle, masses):
     while the payload is being identified, the history it is replayed over at the switch."""
     own_d = part(d, D_OWN)
     observer = part(s, S_OBSERVER)
-    x = observer[2:]
+    x = observer[OBSERVER_X:]
     nx = x.size
     n = masses.size
     model = part(s, S_OBSERVER_MODEL).reshape((nx, nx + n + 2))
@@ -815,7 +818,7 @@ def _play_plan(d, s, own, phase):
         plan = part(s, S_PLAN)
         predicted = part(s, S_PLAN_STATES)[j * size:(j + 1) * size]
         for i in range(nx):
-            correction += gain[i] * (observer[2 + i] - predicted[i])
+            correction += gain[i] * (observer[OBSERVER_X + i] - predicted[i])
         correction += gain[nx] * (observer[CURRENT_LAST] - predicted[nx])
         correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - predicted[nx + 1])
         correction += gain[nx + 2] * (motor[PREVIOUS_W] - predicted[nx + 2])
@@ -827,9 +830,10 @@ def _play_plan(d, s, own, phase):
         own[PLAN_SETTLED] = 1.0
         rest = own_d[INITIAL]
         n = (nx - 2) // 2
-        correction = gain[0] * (observer[2] - rest) + gain[1] * observer[3]
+        x = observer[OBSERVER_X:]
+        correction = gain[0] * (x[0] - rest) + gain[1] * x[1]
         for i in range(n):
-            correction += gain[2 + i] * (observer[4 + i] - rest) + gain[2 + n + i] * observer[4 + n + i]
+            correction += gain[2 + i] * (x[2 + i] - rest) + gain[2 + n + i] * x[2 + n + i]
         correction += gain[nx] * observer[CURRENT_LAST]
         correction += gain[nx + 1] * (motor[PREVIOUS_MOTOR] - rest)
         correction += gain[nx + 2] * motor[PREVIOUS_W]
@@ -901,7 +905,7 @@ def _keep_nominal(own, own_d, log, t, e):
     row = int(log[0, 0]) + 1
     log_estimate(log, t, True, e[ESTIMATE], e[REJECTED], e[UNCERTAINTY])
     if int(log[0, 0]) == row:
-        log[row, 4] = own_d[KEEP_NOMINAL]
+        log[row, EVENT_KEPT_WITHIN] = own_d[KEEP_NOMINAL]
 
 
 @jit
@@ -941,26 +945,22 @@ def general_step(d, s, log, t, motor_angle, masses):
                 own[RETUNED] == 0.0 or own[REFINING] != 0.0):
             _switch_single_move(s, own, log, t)
     else:
-        clean = guard_screen(gd, gs, log, t, motor_angle, masses)
-        if not clean:
-            screened = guard_screened(gd, gs)
-            motor_angle, masses = screened[0], screened[1:]
+        action, clean, motor_angle, masses = guard_entry(d, s, log, t, motor_angle, masses)
         if own_d[PLANNING] != 0.0 and (clean or gs[READY] != 0.0):
             _observe(d, s, own, motor_angle, masses)
-        if not clean:
-            if gs[MODE] == MODE_REST:
-                own[COUNT] += 1.0
-                return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
-            if gs[READY] == 0.0:
-                own[COUNT] += 1.0
-                return _finish(d, s, own, 0.0, log)  # no value to hold yet: at rest before the motion
-            if gs[MODE] == MODE_NOMINAL and own[ABANDONED] == 0.0:
-                # the "nominal" fallback: nominal gains and feedforward, no more estimation
-                own[ABANDONED] = 1.0
-                own[ESTIMATING] = 0.0
-                part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
-                own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
-                own[PLAN_ACTIVE] = 0.0
+        if action == GUARD_REST:
+            own[COUNT] += 1.0
+            return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
+        if action == GUARD_WAIT:
+            own[COUNT] += 1.0
+            return _finish(d, s, own, 0.0, log)  # no value to hold yet: at rest before the motion
+        if action == GUARD_NOMINAL and own[ABANDONED] == 0.0:
+            # the "nominal" fallback: nominal gains and feedforward, no more estimation
+            own[ABANDONED] = 1.0
+            own[ESTIMATING] = 0.0
+            part(s, S_GAINS)[:] = part(d, D_NOMINAL_GAINS)
+            own[TIP_MASS_MODEL] = own_d[NOMINAL_MASS]
+            own[PLAN_ACTIVE] = 0.0
         identifying = ss[PHASE] <= IDENTIFY or (own_d[SINGLE] != 0.0 and ss[PHASE] == MOVE) or (
             own_d[REFINE_RETURN] != 0.0 and ss[PHASE] == RETURN)
         if own[ESTIMATING] != 0.0 and identifying:  # raw angles: white residuals
@@ -1009,8 +1009,7 @@ def general_step(d, s, log, t, motor_angle, masses):
         own[MOTOR_REFERENCE] = part(d, D_COMMAND_FREE)[k] + m * part(d, D_COMMAND_COEFFICIENT)[k]
     own[COUNT] += 1.0
     motor_reference = own[MOTOR_REFERENCE]
-    if not math.isfinite(motor_reference):
-        guard_output_failed(gd, gs, log, t, 0, motor_reference, clean)
+    if not output_ok(d, s, log, t, 0, motor_reference, clean):
         return _finish(d, s, own, _rest(d, s, own, motor_angle, masses), log)
     current = motor_loop_step(part(d, D_MOTOR), part(s, S_MOTOR), motor_reference, motor_angle,
                               masses)
@@ -1021,8 +1020,7 @@ def general_step(d, s, log, t, motor_angle, masses):
             current = min(max(current + own[COULOMB_EXCESS] * coulomb, -limit), limit)
             coulomb *= 1.0 + own[COULOMB_EXCESS]
         own[FRICTION_PART] = coulomb
-    if not math.isfinite(current):
-        guard_output_failed(gd, gs, log, t, 1, current, clean)
+    if not output_ok(d, s, log, t, 1, current, clean):
         current = _rest(d, s, own, motor_angle, masses)
     return _finish(d, s, own, current, log)
 
