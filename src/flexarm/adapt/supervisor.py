@@ -37,7 +37,8 @@ from enum import IntEnum
 import numpy as np
 
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, interpreted, jit
+from ..conventions import TIME_SLACK
+from ..jit import Block, Layout, interpreted, jit
 from ..names import ADAPTATIONS, REST_TESTS, estimator_method
 
 __all__ = ["Phase", "SupervisorSettings", "FourPhaseSupervisor", "supervisor_update",
@@ -84,10 +85,7 @@ def adaptation_options(adaptation: str, *, estimator: str = SINGLE_MOVE_ESTIMATO
             "refine_to": SINGLE_MOVE_REFINE_TO}
 
 REST, IDENTIFY, RETURN, MOVE, HOLD = range(5)
-# design array (issue 24: this import belongs with the others above; here, beside the
-# layouts, so that this block is the only change)
-from ..jit import Layout  # noqa: E402
-
+# design array
 DESIGN = Layout("START MOTION_TIME ADAPTIVE REST_TOLERANCE REST_TIME RETURN_TIMEOUT MOVE_TAIL "
                 "SINGLE_MOVE")
 START, MOTION_TIME, ADAPTIVE, REST_TOLERANCE, REST_TIME, RETURN_TIMEOUT, MOVE_TAIL, SINGLE_MOVE = DESIGN
@@ -97,6 +95,7 @@ STATE = Layout("PHASE PHASE_START REST_SINCE TRANSITIONS", tail="FIRST_ROW")
 PHASE, PHASE_START, REST_SINCE, TRANSITIONS, FIRST_ROW = STATE
 TRANSITION_ROW = Layout("ROW_TIME ROW_FROM ROW_TO ROW_REASON")
 ROW_TIME, ROW_FROM, ROW_TO, ROW_REASON = TRANSITION_ROW
+ROW_WIDTH = TRANSITION_ROW.stop   # a plain int: the kernels read it
 MAX_TRANSITIONS = 16
 STATE_SIZE = FIRST_ROW + TRANSITION_ROW.stop * MAX_TRANSITIONS
 # reasons, by code
@@ -237,7 +236,7 @@ class FourPhaseSupervisor(Block):
             window = 0.0                     # the fit's verdict covers its own samples
         #: How long phase 2's rest test lasts [s].
         self.rest_window = float(window)
-        d = np.empty(8)
+        d = DESIGN.zeros()
         d[START], d[MOTION_TIME], d[ADAPTIVE] = self.start, self.motion_time, self.adaptive
         d[REST_TOLERANCE] = settings.rest_position_tolerance
         d[REST_TIME], d[RETURN_TIMEOUT] = self.rest_window, settings.return_timeout
@@ -271,7 +270,7 @@ class FourPhaseSupervisor(Block):
     def transitions(self) -> list[tuple[float, Phase, Phase, str]]:
         """``(time, from_phase, to_phase, reason)`` of every switch since ``reset()``."""
         count = min(int(self.state[TRANSITIONS]), MAX_TRANSITIONS)
-        rows = self.state[FIRST_ROW:FIRST_ROW + 4 * count].reshape(count, 4)
+        rows = self.state[FIRST_ROW:FIRST_ROW + ROW_WIDTH * count].reshape(count, ROW_WIDTH)
         return [(float(t), Phase(int(a)), Phase(int(b)), self._reason(int(r)))
                 for t, a, b, r in rows.tolist()]
 
@@ -298,7 +297,7 @@ def supervisor_reset(s):
 def supervisor_return_overdue(d, s, t):
     """In phase 2 for ``return_timeout`` already at ``t``: the arm has not come to rest
     (the machine moves on to phase 3 at this update)."""
-    return s[PHASE] == RETURN and t - s[PHASE_START] >= d[RETURN_TIMEOUT] - 1e-12
+    return s[PHASE] == RETURN and t - s[PHASE_START] >= d[RETURN_TIMEOUT] - TIME_SLACK
 
 
 @jit
@@ -312,8 +311,9 @@ def supervisor_restart_return(s, t):
 def _switch(s, t, phase, reason):
     count = int(s[TRANSITIONS])
     if count < MAX_TRANSITIONS:
-        row = FIRST_ROW + 4 * count
-        s[row], s[row + 1], s[row + 2], s[row + 3] = t, s[PHASE], phase, reason
+        row = FIRST_ROW + ROW_WIDTH * count
+        s[row + ROW_TIME], s[row + ROW_FROM], s[row + ROW_TO], s[row + ROW_REASON] = (
+            t, s[PHASE], phase, reason)
     s[TRANSITIONS] = count + 1
     s[PHASE], s[PHASE_START], s[REST_SINCE] = phase, t, np.nan
 
@@ -322,7 +322,7 @@ def _switch(s, t, phase, reason):
 def supervisor_update(d, s, t, estimator_done, at_initial_rest):
     """Advance the four-phase machine of 6.2.3 at ``t``; returns the phase in force
     from ``t`` on (``REST`` … ``HOLD``)."""
-    if s[PHASE] == REST and t >= d[START] - 1e-12:
+    if s[PHASE] == REST and t >= d[START] - TIME_SLACK:
         if d[ADAPTIVE] != 0.0 and d[SINGLE_MOVE] == 0.0:
             _switch(s, t, IDENTIFY, STARTS_IDENTIFY)
         else:
@@ -335,10 +335,10 @@ def supervisor_update(d, s, t, estimator_done, at_initial_rest):
                 s[REST_SINCE] = t
         else:
             s[REST_SINCE] = np.nan
-        if not math.isnan(s[REST_SINCE]) and t - s[REST_SINCE] >= d[REST_TIME] - 1e-12:
+        if not math.isnan(s[REST_SINCE]) and t - s[REST_SINCE] >= d[REST_TIME] - TIME_SLACK:
             _switch(s, t, MOVE, BACK_AT_REST)
         elif supervisor_return_overdue(d, s, t):
             _switch(s, t, MOVE, RETURN_TIMED_OUT)
-    if s[PHASE] == MOVE and t - s[PHASE_START] >= d[MOTION_TIME] + d[MOVE_TAIL] - 1e-12:
+    if s[PHASE] == MOVE and t - s[PHASE_START] >= d[MOTION_TIME] + d[MOVE_TAIL] - TIME_SLACK:
         _switch(s, t, HOLD, MOTION_DONE)
     return int(s[PHASE])
