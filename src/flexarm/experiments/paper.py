@@ -11,6 +11,7 @@ seeds and judges every row on all of them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -20,7 +21,8 @@ import control
 import numpy as np
 
 from ..adapt.retune import pole_deviation, retune
-from ..adapt.supervisor import SupervisorSettings
+from ..adapt.supervisor import (BACK_AT_REST, FIRST_ROW, RETURN_TIMED_OUT, Phase,
+                                SupervisorSettings)
 from ..analysis.metrics import phase_rms_tip_error, run_record
 from ..control.design import build_controller
 from ..control.feedback import closed_loop_poles
@@ -36,12 +38,20 @@ from .claims import Claim, evaluate, load_claims
 
 __all__ = ["Run", "Claim", "ExperimentOutput", "run_experiment", "run_claims", "EXPERIMENTS",
            "MEASUREMENTS", "measure", "judge_outputs", "SINGLE_MASS_RUNS", "SINGLE_MASS_RANGE", "TWO_MASS_RUNS",
-           "TWO_MASS_RANGE", "LITERAL", "LAW"]
+           "TWO_MASS_RANGE", "LITERAL", "LAW", "FIXED", "AMPLIFIER_100A", "NO_FRICTION", "phase2_end", "supervisor_switches"]
 
 #: Variants of a run (``Run.variant``): the paper's four-phase scheme with the feedforward
 #: sent to the inner loop unchanged, and with the retuning law (35)–(36).
 LITERAL = "literal, no preview"
 LAW = "law (35)-(36)"
+#: Variant: flexarm's own four phases (its defaults: the planned return, the fitted rest
+#: test, its estimator), not the paper's (:data:`PAPER_ESTIMATION`).
+FIXED = "flexarm's four phases"
+#: Changes of the simulated arm (``Run.plant``), to find what causes phase 2's swings:
+#: a 100 A amplifier (the design's and the arm's: nothing saturates), and an arm without
+#: Coulomb friction (the controller as designed, its friction compensation included).
+AMPLIFIER_100A = "100 A amplifier"
+NO_FRICTION = "no Coulomb friction"
 NOMINAL_KG = 0.054
 #: Payloads within this of each other are the same run's [kg].
 SAME_PAYLOAD = 1e-9
@@ -59,7 +69,9 @@ class Run:
 
     ``variant``: ``""`` (the experiment's controller), :data:`LITERAL`, :data:`LAW`, or
     ``"tuned for … g"`` (a nominal controller designed for ``design_kg`` instead of the
-    nominal tip mass: the state an estimate ``design_kg`` leaves the loop in).
+    nominal tip mass: the state an estimate ``design_kg`` leaves the loop in), or
+    :data:`FIXED`. ``plant``: ``""`` (the arm of the experiment), :data:`AMPLIFIER_100A`
+    or :data:`NO_FRICTION`.
     """
 
     figure: int | None
@@ -67,11 +79,12 @@ class Run:
     controller: str
     variant: str = ""
     design_kg: float | None = None
+    plant: str = ""
 
     @property
     def label(self) -> str:
         """The run record's ``controller`` field."""
-        return self.controller if not self.variant else f"{self.controller}, {self.variant}"
+        return ", ".join(part for part in (self.controller, self.variant, self.plant) if part)
 
 
 @dataclass
@@ -83,6 +96,10 @@ class ExperimentOutput:
     results: list[tuple[Run, SimulationResult]] = field(default_factory=list)
     records: list[dict] = field(default_factory=list)
     claims: list[Claim] = field(default_factory=list)
+    #: The supervisor's switches of every run, ``(time, from, to, reason, reason code)``
+    #: (codes of :mod:`flexarm.adapt.supervisor`: ``BACK_AT_REST``, ``RETURN_TIMED_OUT``,
+    #: …), in the order of ``results`` (empty for a controller without phases).
+    transitions: list[tuple] = field(default_factory=list)
 
     def result(self, figure: int | None, controller: str,
                payload_kg: float | None = None) -> SimulationResult:
@@ -90,6 +107,14 @@ class ExperimentOutput:
             if run.figure == figure and run.label == controller and (
                     payload_kg is None or abs(run.payload_kg - payload_kg) < SAME_PAYLOAD):
                 return result
+        raise KeyError((figure, controller, payload_kg))
+
+    def switches(self, figure: int | None, controller: str, payload_kg: float | None = None) -> tuple:
+        """The supervisor's transitions of the run :meth:`result` finds."""
+        wanted = self.result(figure, controller, payload_kg)
+        for (_, result), transitions in zip(self.results, self.transitions, strict=True):
+            if result is wanted:
+                return transitions
         raise KeyError((figure, controller, payload_kg))
 
     def record(self, figure: int | None, controller: str, payload_kg: float | None = None) -> dict:
@@ -129,6 +154,11 @@ TWO_MASS_RUNS = (
     Run(None, 0.054, "nominal"),
     Run(19, 0.133, "adaptive"),
     Run(20, 0.133, "nominal"),
+    # phase 2 of flexarm's own four phases, and what makes the paper's swing at 133 g
+    Run(None, 0.054, "adaptive", FIXED),
+    Run(None, 0.133, "adaptive", FIXED),
+    Run(None, 0.133, "adaptive", plant=AMPLIFIER_100A),
+    Run(None, 0.133, "adaptive", plant=NO_FRICTION),
 )
 
 #: The payload range (no figure), both controllers; the literal scheme and the law
@@ -174,32 +204,65 @@ def _literal(controller: GeneralController) -> GeneralController:
     return literal
 
 
+def _plant(arm, plant: str):
+    """``arm`` changed as ``Run.plant`` says."""
+    if plant == AMPLIFIER_100A:
+        return arm.with_motor(dataclasses.replace(arm.motor, current_limit=100.0))
+    if plant == NO_FRICTION:
+        return arm.with_motor(arm.motor.with_friction_scale(0.0))
+    if plant:
+        raise ValueError(f"run plant: expected '', {AMPLIFIER_100A!r} or {NO_FRICTION!r}, got {plant!r}")
+    return arm
+
+
 def _controller(arm_name: str, run: Run):
     nominal = load_arm(arm_name)
-    options = dict(PAPER_ESTIMATION[arm_name])
+    options = {} if run.variant == FIXED else dict(PAPER_ESTIMATION[arm_name])
     if run.variant == LAW:
         options["retune"] = "law"
     design = nominal if run.design_kg is None else nominal.with_tip_mass(run.design_kg)
+    if run.plant == AMPLIFIER_100A:       # the controller's own limit too
+        design = _plant(design, run.plant)
     controller = build_controller(design, run.controller, **options)
     return _literal(controller) if run.variant == LITERAL else controller
 
 
 def _simulate_runs(arm_name: str, runs, *, seed: int, sensors: Sensors | None,
                    progress: Progress | None, output: ExperimentOutput) -> None:
-    """Simulate ``runs``; every run lasts as long as the longest controller horizon, so
-    all runs are judged over the same time."""
+    """Simulate ``runs``; every run lasts as long as the longest horizon of the paper's
+    controllers, so all runs are judged over the same time (flexarm's own four phases,
+    :data:`FIXED`, too: its horizon covers its worst case, its phase 2 ends long before)."""
     nominal = load_arm(arm_name)
     controllers = [_controller(arm_name, run) for run in runs]
-    duration = max(c.horizon for c in controllers)
+    duration = max(c.horizon for c, run in zip(controllers, runs) if run.variant != FIXED)
     for index, (run, controller) in enumerate(zip(runs, controllers)):
         if progress is not None:
             progress(index, len(runs), f"{arm_name}: {run.label} controller, payload "
                                        f"{run.payload_kg * 1e3:g} g, seed {seed}")
-        result = simulate(nominal.with_tip_mass(run.payload_kg), controller, seed=seed,
-                          sensors=sensors, duration=duration)
+        result = simulate(_plant(nominal.with_tip_mass(run.payload_kg), run.plant), controller,
+                          seed=seed, sensors=sensors, duration=duration)
         output.results.append((run, result))
+        output.transitions.append(supervisor_switches(controller))
         output.records.append(run_record(result, experiment=arm_name, figure=run.figure,
                                          controller=run.label))
+
+
+def supervisor_switches(controller) -> tuple:
+    """The supervisor's transitions of ``controller``'s last run, each
+    ``(time, from, to, reason, reason code)`` (``()`` without a supervisor)."""
+    supervisor = getattr(controller, "supervisor", None)
+    if supervisor is None:
+        return ()
+    rows = supervisor.transitions
+    codes = supervisor.state[FIRST_ROW + 3:FIRST_ROW + 4 * len(rows):4]
+    return tuple((*row, int(code)) for row, code in zip(rows, codes, strict=True))
+
+
+def phase2_end(transitions) -> int | None:
+    """How phase 2 (``RETURN``) ended in ``transitions`` (:attr:`ExperimentOutput.transitions`
+    of one run): ``BACK_AT_REST``, ``RETURN_TIMED_OUT``, or ``None`` (it never ended)."""
+    ends = [row[4] for row in transitions if row[1] == Phase.RETURN]
+    return ends[-1] if ends else None
 
 
 # -- measurements (each returns the named values the claims table judges) -----------------
@@ -453,21 +516,62 @@ def _phase_stats(result: SimulationResult, phase: int) -> dict:
     inside = result.signals["phase"] == phase
     saturated = np.abs(result.current[inside]) >= result.arm.motor.current_limit - 1e-9
     return {"s": float(inside.sum() * result.period), "saturated_ms": 1e3 * float(saturated.sum()) * result.period,
-            "swings": float(_swings(result.tip_angle[inside], 2e-3))}
+            "swings": float(_swings(result.tip_angle[inside], 2e-3)),
+            "peak_A": float(np.abs(result.current[inside]).max()) if inside.any() else 0.0}
+
+
+def _four_phases(output: ExperimentOutput, figure: int | None, controller: str, payload_kg: float) -> dict:
+    """Every phase's statistics of one four-phase run, and how its phase 2 ended:
+    ``at_rest`` only if the supervisor found the arm back at rest (a phase 2 ended by the
+    return timeout is not the paper's phase 2: its length and swings are the timeout's);
+    ``end``, that said in words."""
+    result = output.result(figure, controller, payload_kg)
+    stats = {k: _phase_stats(result, k) for k in (1, 2, 3, 4)}
+    end = phase2_end(output.switches(figure, controller, payload_kg))
+    stats["at_rest"] = end == BACK_AT_REST
+    stats["end"] = ("at rest" if end == BACK_AT_REST
+                    else "timed out: not measurable" if end == RETURN_TIMED_OUT
+                    else "never ended: not measurable")
+    return stats
+
+
+def _longest(s54: dict, s133: dict) -> tuple[float, float]:
+    """Phases 1 and 3 at most [s], and the shorter phase 2 over that."""
+    other = max(s[k]["s"] for s in (s54, s133) for k in (1, 3))
+    return other, min(s54[2]["s"], s133[2]["s"]) / other
 
 
 def phases(output: ExperimentOutput) -> dict:
-    """6.2.3: the four phases of the 54 g (Fig. 17) and 133 g (Fig. 19) adaptive runs."""
-    r54, r133 = output.result(17, "adaptive"), output.result(19, "adaptive")
-    s54 = {k: _phase_stats(r54, k) for k in (1, 2, 3, 4)}
-    s133 = {k: _phase_stats(r133, k) for k in (1, 2, 3, 4)}
-    other = max(s[k]["s"] for s in (s54, s133) for k in (1, 3))
+    """6.2.3: the four phases of the 54 g (Fig. 17) and 133 g (Fig. 19) adaptive runs of
+    the paper's scheme; the same two runs of flexarm's four phases (:data:`FIXED`); and
+    the 133 g run of the paper's scheme with a 100 A amplifier and without Coulomb
+    friction (what makes phase 2 swing)."""
+    r54 = output.result(17, "adaptive")
+    s54 = _four_phases(output, 17, "adaptive", 0.054)
+    s133 = _four_phases(output, 19, "adaptive", 0.133)
+    f54 = _four_phases(output, None, f"adaptive, {FIXED}", 0.054)
+    f133 = _four_phases(output, None, f"adaptive, {FIXED}", 0.133)
+    amp = _four_phases(output, None, f"adaptive, {AMPLIFIER_100A}", 0.133)
+    free = _four_phases(output, None, f"adaptive, {NO_FRICTION}", 0.133)
+    other, ratio = _longest(s54, s133)
+    fixed_other, fixed_ratio = _longest(f54, f133)
     in_phase1 = r54.signals["phase"] == 1
     return {"phase1_dip_mrad": 1e3 * float(r54.tip_angle[in_phase1].min() - r54.tip_angle[0]),
             "phase2_s": s54[2]["s"], "phase2_133_s": s133[2]["s"], "other_s": other,
-            "phase2_ratio": min(s54[2]["s"], s133[2]["s"]) / other,
+            "phase2_ratio": ratio, "phase2_at_rest": s54["at_rest"] and s133["at_rest"],
+            "phase2_54_end": s54["end"], "phase2_133_end": s133["end"],
+            "phase2_133_at_rest": s133["at_rest"],
             "phase2_saturated_ms": s133[2]["saturated_ms"], "phase2_swings": s133[2]["swings"],
             "phase4_saturated_ms": s133[4]["saturated_ms"], "phase4_swings": s133[4]["swings"],
+            "fixed_54_end": f54["end"], "fixed_133_end": f133["end"], "fixed_other_s": fixed_other,
+            "fixed_phase2_s": f54[2]["s"], "fixed_phase2_133_s": f133[2]["s"],
+            "fixed_ratio": fixed_ratio, "fixed_at_rest": f54["at_rest"] and f133["at_rest"],
+            "fixed_saturated_ms": f133[2]["saturated_ms"], "fixed_swings": f133[2]["swings"],
+            "amp100_saturated_ms": amp[2]["saturated_ms"], "amp100_swings": amp[2]["swings"],
+            "amp100_peak_A": max(amp[k]["peak_A"] for k in (1, 2, 3, 4)), "amp100_end": amp["end"],
+            "nofriction_swings": free[2]["swings"], "nofriction_end": free["end"],
+            "nofriction_phase2_s": free[2]["s"], "amp100_phase2_s": amp[2]["s"],
+            "nofriction_at_rest": free["at_rest"],
             "final_mrad": 1e3 * max(output.record(17, "adaptive")["final_tip_error_rad"],
                                      output.record(19, "adaptive")["final_tip_error_rad"])}
 
