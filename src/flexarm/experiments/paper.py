@@ -31,6 +31,7 @@ from ..control.general import GeneralController
 from ..control.minimum_phase import PAPER_TIP_PD
 from ..control.motor_loop import PAPER_MOTOR_LOOP
 from ..control.optimal_filter import optimal_filter_coefficients
+from ..errors import FlexarmValueError
 from ..model.presets import LBF_IN, load_arm
 from ..sim.sensors import Sensors
 from ..sim.simulate import SimulationResult, simulate
@@ -211,7 +212,8 @@ def _plant(arm, plant: str):
     if plant == NO_FRICTION:
         return arm.with_motor(arm.motor.with_friction_scale(0.0))
     if plant:
-        raise ValueError(f"run plant: expected '', {AMPLIFIER_100A!r} or {NO_FRICTION!r}, got {plant!r}")
+        raise FlexarmValueError(f"Run.plant: expected '', {AMPLIFIER_100A!r} or {NO_FRICTION!r}, "
+                                f"got {plant!r}")
     return arm
 
 
