@@ -210,7 +210,7 @@ def test_torque_bursts_between_check_points_are_not_missed(beams, monkeypatch):
 
 
 def _curvature(plant, x, regime, current):
-    from flexarm.sim.plant import _curvature, work_arrays
+    from flexarm.sim.plant_interval import _curvature, work_arrays
     return _curvature(plant.tables(0.003), x, np.array(regime, dtype=np.int64), current,
                       work_arrays(x.size))
 
