@@ -16,7 +16,7 @@ from flexarm.jit import Layout, view
 MODULES = ["flexarm.control.controller", "flexarm.control.motor_loop",
            "flexarm.control.minimum_phase", "flexarm.control.guard",
            "flexarm.control.measurement_filter", "flexarm.control.shaped",
-           "flexarm.control.general", "flexarm.adapt.payload_estimator",
+           "flexarm.control.general", "flexarm.adapt.estimator_layout",
            "flexarm.adapt.rest_test", "flexarm.adapt.supervisor", "flexarm.sim.faults",
            "flexarm.sim.simulate"]
 CONTROLLERS = ["flexarm.control.minimum_phase", "flexarm.control.shaped",

@@ -77,8 +77,12 @@ model's own beam (no ``reduction``); ``regression``, ``filter_cutoff``, ``window
 ``subtract_rest_force`` do not apply to it.
 
 The estimator is the compiled block :func:`estimator_update` over a design array and a
-state array (packed by :func:`flexarm.jit.pack`; layouts below); the controllers call it
-from their compiled steps, :meth:`PayloadEstimator.update` from Python.
+state array (packed by :func:`flexarm.jit.pack`; layouts in
+:mod:`flexarm.adapt.estimator_layout`); the controllers call it from their compiled steps,
+:meth:`PayloadEstimator.update` from Python. Its parts: :mod:`flexarm.adapt.tip_relation_fit`
+(the least squares of (18)/(19)), :mod:`flexarm.adapt.output_error` (the bank of models),
+:mod:`flexarm.adapt.estimator_release` (the release rules); this module (the public import
+path) holds the estimator and its block.
 """
 
 from __future__ import annotations
@@ -89,67 +93,33 @@ import numpy as np
 
 from ..conventions import TIME_SLACK
 from ..errors import DesignError, describe, positive_number
-from ..jit import Block, Layout, inline, interpreted, jit, part, view
+from ..jit import Block, inline, interpreted, jit, part, view
 from ..control.measurement_filter import MeasurementFilter, filter_measurements
 from ..model.arm import Arm
 from ..model.reduction import ReducedModel, TipRelation, tip_relation
-from ..names import ESTIMATOR_METHODS, ESTIMATORS, REGRESSIONS, estimator_method
+from ..names import ESTIMATOR_METHODS, REGRESSIONS, estimator_method
+from .estimator_layout import (RELEASE_RULES, REJECTIONS, DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION,
+                               OUTPUT_ERROR, REJECT_NONE, DESIGN_SCALARS, METHOD, PERIOD, START,
+                               RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
+                               CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
+                               MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL, DESIGN,
+                               D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION, D_BANK, STATE_SCALARS,
+                               ESTIMATE, RUNNING, RELEASED_AT, OFFSET, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
+                               REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, SAMPLES, TARGET_SQUARES,
+                               UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT, STATE, S_SCALARS, S_FILTERED,
+                               S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH, S_GRAM, S_Z,
+                               S_WEIGHTS, S_RELATION, S_BANK, BANK_SIZE, BANK_STATE, BANK_STARTED,
+                               BANK_PREVIOUS)
+from .estimator_release import _conclude_sample, estimator_conclude
+from .output_error import _bank, _bank_step, _output_error
+from .tip_relation_fit import _accumulate, _contract, _damping_weights, _get, _push, _solve
 
 __all__ = ["PayloadEstimator", "ESTIMATOR_METHODS", "RELEASE_RULES", "estimator_update",
            "estimator_reset", "estimator_done", "estimator_refined", "estimator_conclude"]
-
-RELEASE_RULES = ("time", "consistent")
-#: Reasons of a rejection, by code (1 … 4).
-REJECTIONS = ("", "inconsistent", "no-motion", "range", "uncertain")
-
-# the methods' codes in the design array (flexarm.names.ESTIMATORS: their unknowns, their
-# properties), the branches of estimator_update
-DOUBLE_INTEGRATION, INTERMEDIATE, ACCELERATION, OUTPUT_ERROR = (
-    ESTIMATORS[name].code for name in ("double-integration", "intermediate", "acceleration",
-                                       "output-error"))
-#: Step of the output-error method's bank of models in ``ln m`` (4 %: the parabola through
-#: three of them is within 0.1 % of the least cost's tip mass), and the models it has
-#: beyond each end of ``mass_range`` (so that a mass near an end is refined, not rejected).
-BANK_STEP, BANK_BEYOND = 0.04, 2
-REJECT_NONE, REJECT_INCONSISTENT, REJECT_NO_MOTION, REJECT_RANGE, REJECT_UNCERTAIN = 0, 1, 2, 3, 4
-
-# design: part 0 the scalars below, part 1 the tip row of EI·A, part 2 the parabola fit,
-# part 3 the low-pass filter of the signals (flexarm.control.measurement_filter's design)
-DESIGN_SCALARS = Layout("METHOD PERIOD START RELEASE_AFTER LOW HIGH WINDOW SUBTRACT_REST "
-                        "TIME_RELEASE CONSISTENCY_SAMPLES TOLERANCE MAX_TIME ROW_B UNKNOWNS "
-                        "COMPLIANCE MAX_UNCERTAINTY REFINE_TO EXTRA MASS_OFFSET GRID NOMINAL")
-(METHOD, PERIOD, START, RELEASE_AFTER, LOW, HIGH, WINDOW, SUBTRACT_REST, TIME_RELEASE,
- CONSISTENCY_SAMPLES, TOLERANCE, MAX_TIME, ROW_B, UNKNOWNS, COMPLIANCE,
- MAX_UNCERTAINTY, REFINE_TO, EXTRA, MASS_OFFSET, GRID, NOMINAL) = DESIGN_SCALARS
-# part 4 the tip relation's corrections (relation=, :class:`~flexarm.model.reduction.TipRelation`):
-# the inertia row (n + 1), log of the table's masses (GRID), the damping table (GRID × n)
-# (part 5, D_BANK: the output-error method's bank, below)
-DESIGN = Layout("D_SCALARS D_ROW_A D_FIT D_FILTER D_RELATION D_BANK")
-D_SCALARS, D_ROW_A, D_FIT, D_FILTER, D_RELATION, D_BANK = DESIGN
-# state: part 0 the scalars below, then the arrays
-STATE_SCALARS = Layout("ESTIMATE RUNNING RELEASED_AT OFFSET I1 I2 PREVIOUS_F HAS_ESTIMATE "
-                       "HAS_RUNNING REJECTED REJECTED_VALUE STARTED REST_N REST_HEAD TIPS_N "
-                       "TIPS_HEAD HISTORY_N SAMPLES TARGET_SQUARES UNCERTAINTY RESIDUAL_STD "
-                       "FINAL REFINED_AT")
-(ESTIMATE, RUNNING, RELEASED_AT, OFFSET, I1, I2, PREVIOUS_F, HAS_ESTIMATE, HAS_RUNNING,
- REJECTED, REJECTED_VALUE, STARTED, REST_N, REST_HEAD, TIPS_N, TIPS_HEAD,
- HISTORY_N, SAMPLES, TARGET_SQUARES, UNCERTAINTY, RESIDUAL_STD, FINAL, REFINED_AT) = STATE_SCALARS
-STATE = Layout("S_SCALARS S_FILTERED S_REST S_TIPS S_TERMS S_NORMAL S_RHS S_HISTORY S_SCRATCH "
-               "S_GRAM S_Z S_WEIGHTS S_RELATION S_BANK")
-(S_SCALARS, S_FILTERED, S_REST, S_TIPS, S_TERMS, S_NORMAL, S_RHS, S_HISTORY, S_SCRATCH,
- S_GRAM, S_Z, S_WEIGHTS, S_RELATION, S_BANK) = STATE
-# then: the Gram matrix of the relation's terms z (S_GRAM, z·z; z = the force side's EXTRA + 1
-# terms, the tip side, the nuisance unknowns), z itself (S_Z), the force side's weights
-# (S_WEIGHTS, EXTRA + 1) and the corrections' state (S_RELATION: the angles at the start
-# (n + 1), the last deflections (n), their running integrals (n))
-# output-error: design part D_BANK the bank (its size G, the step in ln m, ln of its first
-# mass, then from BANK_MODELS per model Φ (2n × 2n), Γ0 and Γ1 (2n each)); state part S_BANK
-# (started, samples, the previous motor angle, then from BANK_STATES per model its state
-# (2n), Σ e_i and Σ e_i² over the masses (n each))
-BANK = Layout("BANK_SIZE BANK_LOG_STEP BANK_FIRST", tail="BANK_MODELS")
-BANK_SIZE, BANK_LOG_STEP, BANK_FIRST, BANK_MODELS = BANK
-BANK_STATE = Layout("BANK_STARTED BANK_SAMPLES BANK_PREVIOUS", tail="BANK_STATES")
-BANK_STARTED, BANK_SAMPLES, BANK_PREVIOUS, BANK_STATES = BANK_STATE
+#: Also importable from here (the public path; defined in :mod:`flexarm.adapt.estimator_layout`).
+__all__ += ["ESTIMATE", "HAS_ESTIMATE", "HAS_RUNNING", "REJECTED", "REJECTED_VALUE", "RESIDUAL_STD",
+            "UNCERTAINTY", "RUNNING", "RELEASED_AT", "S_SCALARS", "REJECTIONS", "DOUBLE_INTEGRATION",
+            "INTERMEDIATE", "ACCELERATION", "OUTPUT_ERROR", "REGRESSIONS"]
 
 
 class PayloadEstimator(Block):
@@ -417,26 +387,6 @@ class PayloadEstimator(Block):
                           f"got {describe(reason)}")
 
 
-def _bank(arm: Arm, mass_range: tuple[float, float], period: float) -> np.ndarray:
-    """The output-error method's bank: tip masses every :data:`BANK_STEP` in ``ln m``
-    over ``mass_range`` and :data:`BANK_BEYOND` steps beyond each end and, for each, the
-    beam of :meth:`~flexarm.model.arm.Arm.plant_matrices` (modal damping included) driven
-    by the motor angle, over one ``period`` with the motor angle interpolated linearly
-    between samples (first-order hold; its rate, which the damping acts on, constant
-    between them): ``x_{k+1} = Φ x_k + Γ0 θm_k + Γ1 θm_{k+1}``, ``x = (Θ, Θ')``."""
-    low, high = math.log(mass_range[0]), math.log(mass_range[1])
-    inner = max(int(math.ceil((high - low) / BANK_STEP)), 2)
-    step = (high - low) / inner
-    logs = low + step * np.arange(-BANK_BEYOND, inner + BANK_BEYOND + 1)
-    head = BANK.zeros()
-    head[BANK_SIZE], head[BANK_LOG_STEP], head[BANK_FIRST] = logs.size, step, logs[0]
-    rows = [head]
-    for log_mass in logs:
-        phi, hold, ramp = arm.with_tip_mass(math.exp(log_mass)).beam_transition(period)
-        rows += [phi.ravel(), hold, ramp]
-    return np.concatenate(rows)
-
-
 def _relation(reduction, method: str, arm: Arm, mass_range) -> TipRelation | None:
     """The tip relation's corrections for an estimator on ``reduction.arm``, or ``None``
     (no reduction, or a reduced model that is its full arm)."""
@@ -474,437 +424,6 @@ def estimator_done(state):
 def estimator_refined(state):
     """True once a released estimate has been refined (its value may have changed)."""
     return part(state, S_SCALARS)[REFINED_AT] != 0.0
-
-
-@jit
-def _push(buffer, s, count_index, head_index, value):
-    """Append to a ring buffer (its fill count and head in ``s``)."""
-    size = buffer.size
-    head = int(s[head_index])
-    buffer[head] = value
-    s[head_index] = (head + 1) % size
-    if s[count_index] < size:
-        s[count_index] += 1
-
-
-@jit
-def _get(buffer, s, count_index, head_index, i):
-    """Element ``i`` (0 = oldest) of a ring buffer."""
-    size = buffer.size
-    start = (int(s[head_index]) - int(s[count_index])) % size
-    return buffer[(start + i) % size]
-
-
-@jit
-def _condition(a, u):
-    """2-norm condition number of the symmetric positive semi-definite ``a`` (u ≤ 3):
-    the ratio of its extreme eigenvalues in closed form (what ``numpy.linalg.cond``
-    computes by an SVD, to rounding). ``inf`` if singular."""
-    if u == 1:
-        return 1.0 if a[0, 0] > 0 else np.inf
-    if u == 2:
-        mean = 0.5 * (a[0, 0] + a[1, 1])
-        radius = math.hypot(0.5 * (a[0, 0] - a[1, 1]), a[0, 1])
-        low, high = mean - radius, mean + radius
-    else:  # symmetric 3×3: the trigonometric solution of the characteristic cubic
-        off = a[0, 1] ** 2 + a[0, 2] ** 2 + a[1, 2] ** 2
-        q = (a[0, 0] + a[1, 1] + a[2, 2]) / 3.0
-        p = math.sqrt(((a[0, 0] - q) ** 2 + (a[1, 1] - q) ** 2 + (a[2, 2] - q) ** 2 + 2.0 * off) / 6.0)
-        if p == 0.0:
-            return 1.0 if q > 0 else np.inf
-        b00, b11, b22 = (a[0, 0] - q) / p, (a[1, 1] - q) / p, (a[2, 2] - q) / p
-        b01, b02, b12 = a[0, 1] / p, a[0, 2] / p, a[1, 2] / p
-        det = (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
-               + b02 * (b01 * b12 - b11 * b02))
-        phi = math.acos(min(1.0, max(-1.0, 0.5 * det))) / 3.0
-        high = q + 2.0 * p * math.cos(phi)
-        low = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
-    if not low > 0.0:
-        return np.inf
-    return high / low
-
-
-@jit
-def _first_unknown(m, r, u, x):
-    """First unknown of ``m x = r`` (u ≤ 3; ``m``, ``r`` overwritten) by Gaussian
-    elimination with partial pivoting."""
-    for col in range(u):
-        pivot = col
-        for row in range(col + 1, u):
-            if abs(m[row, col]) > abs(m[pivot, col]):
-                pivot = row
-        if pivot != col:
-            for j in range(u):
-                m[col, j], m[pivot, j] = m[pivot, j], m[col, j]
-            r[col], r[pivot] = r[pivot], r[col]
-        for row in range(col + 1, u):
-            factor = m[row, col] / m[col, col]
-            for j in range(col, u):
-                m[row, j] -= factor * m[col, j]
-            r[row] -= factor * r[col]
-    for row in range(u - 1, -1, -1):
-        total = r[row]
-        for j in range(row + 1, u):
-            total -= m[row, j] * x[j]
-        x[row] = total / m[row, row]
-    return x[0]
-
-
-@jit
-def _solve(u, normal, rhs, target_squares, samples, scratch):
-    """The first unknown of the normal equations (equilibrated, refused above a condition
-    number of 1e12), its variance from the residuals and the residuals' standard deviation:
-    ``(value, variance, residual_std, ok)``."""
-    for i in range(u):
-        if not math.isfinite(rhs[i]):
-            return math.nan, math.nan, math.nan, False
-        for j in range(u):
-            if not math.isfinite(normal[i * u + j]):
-                return math.nan, math.nan, math.nan, False
-    scale = scratch[:u]
-    scaled_rhs = scratch[u:2 * u]
-    x = scratch[2 * u:3 * u]
-    unit = scratch[3 * u:4 * u]
-    y = scratch[4 * u:5 * u]
-    scaled = scratch[5 * u:5 * u + u * u].reshape((u, u))
-    copy = scratch[5 * u + u * u:5 * u + 2 * u * u].reshape((u, u))
-    for i in range(u):
-        scale[i] = math.sqrt(normal[i * u + i])
-        if scale[i] == 0.0:
-            return math.nan, math.nan, math.nan, False
-    for i in range(u):
-        scaled_rhs[i] = rhs[i] / scale[i]
-        unit[i] = 1.0 if i == 0 else 0.0
-        for j in range(u):
-            scaled[i, j] = normal[i * u + j] / (scale[i] * scale[j])
-            copy[i, j] = scaled[i, j]
-    if _condition(scaled, u) > 1e12:
-        return math.nan, math.nan, math.nan, False
-    _first_unknown(scaled, scaled_rhs, u, x)
-    # residual sum of squares at the optimum: Σy² − βᵀ Xᵀy (β = x / scale)
-    residual = target_squares
-    for i in range(u):
-        residual -= x[i] / scale[i] * rhs[i]
-    inverse00 = _first_unknown(copy, unit, u, y) / (scale[0] * scale[0])   # (XᵀX)⁻¹₀₀
-    dof = samples - u
-    mean_square = max(residual, 0.0) / dof if dof > 0 else math.inf
-    return x[0] / scale[0], mean_square * inverse00, math.sqrt(mean_square), True
-
-
-@jit
-def _accumulate(d, state, force, tip, elapsed, angles):
-    """Add one sample to the Gram matrix of the method's relation: ``z`` = the force
-    side's terms (the relation's, then with ``relation=`` the ``EXTRA`` damping integrals),
-    the tip side, the nuisance regressors."""
-    p = part(d, D_SCALARS)
-    s = part(state, S_SCALARS)
-    u = int(p[UNKNOWNS])
-    extra = int(p[EXTRA])
-    period = p[PERIOD]
-    previous_i1 = s[I1]
-    s[I1] += 0.5 * period * (force + s[PREVIOUS_F])
-    s[PREVIOUS_F] = force
-    z = part(state, S_Z)
-    tip_side = extra + 1
-    method = int(p[METHOD])
-    if method == DOUBLE_INTEGRATION:
-        s[I2] += 0.5 * period * (s[I1] + previous_i1)
-        # ∫∫f = m·θn(t) + (−m θ0)·1 + (−m v0)·(t − t0)           (19)
-        z[0], z[tip_side], z[tip_side + 1], z[tip_side + 2] = s[I2], tip, 1.0, elapsed
-        if extra > 0:
-            _corrections(d, state, angles, z)
-    else:
-        window = int(p[WINDOW])
-        tips = part(state, S_TIPS)
-        terms = part(state, S_TERMS)
-        _push(tips, s, TIPS_N, TIPS_HEAD, tip)
-        # the terms share the tips' head and count (same size, pushed together)
-        terms[(int(s[TIPS_HEAD]) - 1) % window] = s[I1] if method == INTERMEDIATE else force
-        if s[TIPS_N] < window:
-            return
-        fit = part(d, D_FIT)
-        c1 = 0.0
-        c2 = 0.0
-        for i in range(window):
-            value = _get(tips, s, TIPS_N, TIPS_HEAD, i)
-            c1 += fit[window + i] * value
-            c2 += fit[2 * window + i] * value
-        z[0] = _get(terms, s, TIPS_N, TIPS_HEAD, (window - 1) // 2)
-        if method == INTERMEDIATE:  # ∫f = m·θn' + (−m v0)
-            z[tip_side], z[tip_side + 1] = c1, 1.0
-        else:  # f = m·θn''                                          (18)
-            z[tip_side] = 2.0 * c2
-    size = extra + u + 1
-    gram = part(state, S_GRAM)
-    for i in range(size):
-        for j in range(size):
-            gram[i * size + j] += z[i] * z[j]
-    s[SAMPLES] += 1.0
-
-
-@jit
-def _corrections(d, state, angles, z):
-    """The tip relation's corrections for the beam between the points (``relation=``):
-    the inertia row on the angles' changes since the start, added to ``∬f`` (``z[0]``),
-    and the integrals ``−∫(Δθ_j − Δθm)`` the damping forces multiply (``z[1 … n]``)."""
-    n = angles.size - 1
-    period = part(d, D_SCALARS)[PERIOD]
-    inertia = part(d, D_RELATION)[:n + 1]
-    r = part(state, S_RELATION)
-    initial, last, integral = r[:n + 1], r[n + 1:2 * n + 1], r[2 * n + 1:3 * n + 1]
-    if r[3 * n] == 0.0:       # the first sample: the start
-        r[3 * n] = 1.0
-        initial[:] = angles
-    total = 0.0
-    for i in range(n + 1):
-        total += inertia[i] * (angles[i] - initial[i])
-    z[0] += total
-    motor = angles[0] - initial[0]
-    for j in range(n):
-        deflection = angles[1 + j] - initial[1 + j] - motor
-        integral[j] -= 0.5 * period * (deflection + last[j])
-        last[j] = deflection
-        z[1 + j] = integral[j]
-
-
-@jit
-def _damping_weights(d, state, mass):
-    """The force side's weights ``(1, d_1(m) … d_n(m))``: the damping table interpolated
-    linearly in ``log m`` (the nearest entry outside it)."""
-    p = part(d, D_SCALARS)
-    extra = int(p[EXTRA])
-    weights = part(state, S_WEIGHTS)
-    weights[0] = 1.0
-    if extra == 0:
-        return weights
-    grid = int(p[GRID])
-    rel = part(d, D_RELATION)
-    logs = rel[extra + 1:extra + 1 + grid]
-    table = rel[extra + 1 + grid:]
-    x = math.log(mass) if mass > 0 and math.isfinite(mass) else logs[0]
-    k = 0
-    while k < grid - 2 and x > logs[k + 1]:
-        k += 1
-    w = min(1.0, max(0.0, (x - logs[k]) / (logs[k + 1] - logs[k])))
-    for j in range(extra):
-        weights[1 + j] = (1.0 - w) * table[k * extra + j] + w * table[(k + 1) * extra + j]
-    return weights
-
-
-@jit
-def _contract(d, state, weights):
-    """The normal equations of the ``u`` unknowns from the Gram matrix, the force side
-    weighted by ``weights``: ``(normal, rhs, Σ target²)``. Compliance: regressors (force
-    side, nuisances), target the tip side; the paper's form: regressors (tip side,
-    nuisances), target the force side."""
-    p = part(d, D_SCALARS)
-    u = int(p[UNKNOWNS])
-    extra = int(p[EXTRA])
-    size = extra + u + 1
-    gram = part(state, S_GRAM)
-    normal = part(state, S_NORMAL)
-    rhs = part(state, S_RHS)
-    tip_side = extra + 1
-    # the force side's weighted products with itself and with each other term
-    force_force = 0.0
-    for a in range(extra + 1):
-        for b in range(extra + 1):
-            force_force += weights[a] * gram[a * size + b] * weights[b]
-    force_with = part(state, S_SCRATCH)[:u]     # with the tip side, then the nuisances
-    for c in range(u):
-        total = 0.0
-        for a in range(extra + 1):
-            total += weights[a] * gram[a * size + tip_side + c]
-        force_with[c] = total
-    compliance = p[COMPLIANCE] != 0.0
-    for i in range(u):
-        for j in range(u):
-            if i == 0 and j == 0:
-                value = force_force if compliance else gram[tip_side * size + tip_side]
-            elif i == 0 or j == 0:
-                other = tip_side + max(i, j)
-                value = force_with[max(i, j)] if compliance else gram[tip_side * size + other]
-            else:
-                value = gram[(tip_side + i) * size + tip_side + j]
-            normal[i * u + j] = value
-    if compliance:
-        rhs[0] = force_with[0]
-        for i in range(1, u):
-            rhs[i] = gram[(tip_side + i) * size + tip_side]
-        return gram[tip_side * size + tip_side]
-    for i in range(u):
-        rhs[i] = force_with[i]
-    return force_force
-
-
-@jit
-def _consistent(p, s, history):
-    """The last ``consistency_samples`` running estimates lie within ±tolerance of the
-    current one."""
-    samples = int(p[CONSISTENCY_SAMPLES])
-    if s[HISTORY_N] < samples or s[HAS_RUNNING] == 0.0:
-        return False
-    running = s[RUNNING]
-    if running <= 0:
-        return False
-    worst = 0.0
-    for i in range(samples):
-        value = history[i]
-        if not math.isfinite(value):
-            return False
-        worst = max(worst, abs(value / running - 1.0))
-    return worst <= p[TOLERANCE]
-
-
-@jit
-def _release(p, s, t):
-    value = s[RUNNING]
-    if s[HAS_RUNNING] == 0.0 or not math.isfinite(value):
-        s[REJECTED] = REJECT_NO_MOTION
-    elif not (p[LOW] <= value <= p[HIGH]):
-        s[REJECTED] = REJECT_RANGE
-        s[REJECTED_VALUE] = value
-    else:
-        s[ESTIMATE] = value
-        s[HAS_ESTIMATE] = 1.0
-    s[RELEASED_AT] = t
-    if p[REFINE_TO] == 0.0 or s[HAS_ESTIMATE] == 0.0:
-        s[FINAL] = 1.0
-
-
-@jit
-def _refine(p, s, t, elapsed):
-    """After a release with ``refine_to``: the running estimate replaces the released one
-    once its relative standard deviation is within ``refine_to``, or at ``max_time``
-    (if it is then within the range; :func:`estimator_conclude` ends it earlier)."""
-    value = s[RUNNING]
-    certain = s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[REFINE_TO]
-    if not certain and elapsed < p[MAX_TIME] - TIME_SLACK:
-        return
-    if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
-        s[ESTIMATE] = value
-        s[REFINED_AT] = t
-    s[FINAL] = 1.0
-
-
-@jit
-def estimator_conclude(d, state, t):
-    """End a refinement at ``t``: the running estimate replaces the released one if it is
-    valid and within the range (:func:`_refine`'s rule at its deadline). Nothing to do
-    unless an estimate has been released and is not final."""
-    p = part(d, D_SCALARS)
-    s = part(state, S_SCALARS)
-    if s[HAS_ESTIMATE] == 0.0 or s[FINAL] != 0.0:
-        return
-    value = s[RUNNING]
-    if s[HAS_RUNNING] != 0.0 and math.isfinite(value) and p[LOW] <= value <= p[HIGH]:
-        s[ESTIMATE] = value
-        s[REFINED_AT] = t
-    s[FINAL] = 1.0
-
-
-@jit
-def _certain(p, s):
-    """The running estimate's relative standard deviation is within the allowed one
-    (always, without a limit)."""
-    if p[MAX_UNCERTAINTY] == 0.0:
-        return True
-    return s[HAS_RUNNING] != 0.0 and s[UNCERTAINTY] <= p[MAX_UNCERTAINTY]
-
-
-@jit
-def _bank_cost(b, sums, n, count):
-    """``Σ_i (Σe_i² − (Σe_i)²/N)`` of the model whose sums start at ``b[sums]``."""
-    cost = 0.0
-    for i in range(n):
-        total = b[sums + i]
-        cost += b[sums + n + i] - total * total / count
-    return cost
-
-
-@jit
-def _bank_step(d, state, motor_angle, n):
-    """Advance every model of the bank by one period to the motor angle ``motor_angle``
-    (from the previous one, first-order hold)."""
-    size = 2 * n
-    bank = part(d, D_BANK)
-    b = part(state, S_BANK)
-    width = size * size + 2 * size           # per model: Φ, Γ0, Γ1
-    stride = size + 2 * n
-    previous = b[BANK_PREVIOUS]
-    scratch = part(state, S_SCRATCH)
-    for g in range(int(bank[BANK_SIZE])):
-        model = bank[BANK_MODELS + g * width:BANK_MODELS + (g + 1) * width]
-        x = b[BANK_STATES + g * stride:BANK_STATES + g * stride + size]
-        for i in range(size):
-            total = model[size * size + i] * previous + model[size * size + size + i] * motor_angle
-            for j in range(size):
-                total += model[i * size + j] * x[j]
-            scratch[i] = total
-        for i in range(size):
-            x[i] = scratch[i]
-    b[BANK_PREVIOUS] = motor_angle
-
-
-@jit
-def _output_error(d, state, t, motor_angle, masses):
-    """Advance every model of the bank by one sample, driven by the measured motor angle,
-    and add its residuals ``e_i = θi − x_i`` to its sums. From the motion's start, the
-    estimate: the bank's least cost ``J(m) = Σ_i (Σe_i² − (Σe_i)²/N)`` (a constant
-    offset of each mass sensor fitted away), refined by a parabola in ``ln m`` through
-    its neighbours, its standard deviation ``√(2σ²/J'')`` with ``σ²`` the residuals'
-    variance: ``(running, relative std, residual std, ok)``; nothing before the start."""
-    n = masses.size
-    size = 2 * n
-    bank = part(d, D_BANK)
-    b = part(state, S_BANK)
-    models = int(bank[BANK_SIZE])
-    step, first = bank[BANK_LOG_STEP], bank[BANK_FIRST]
-    stride = size + 2 * n                    # per model: x, Σe, Σe²
-    if b[BANK_STARTED] == 0.0:               # at rest: Θ = θm·1, no velocity
-        b[BANK_STARTED] = 1.0
-        for g in range(models):
-            x = b[BANK_STATES + g * stride:BANK_STATES + g * stride + size]
-            for i in range(n):
-                x[i] = motor_angle
-                x[n + i] = 0.0
-        b[BANK_PREVIOUS] = motor_angle
-    else:
-        _bank_step(d, state, motor_angle, n)
-    b[BANK_SAMPLES] += 1.0
-    count = b[BANK_SAMPLES]
-    best, best_cost = 0, math.inf
-    for g in range(models):
-        base = BANK_STATES + g * stride
-        for i in range(n):
-            e = masses[i] - b[base + i]
-            b[base + size + i] += e
-            b[base + size + n + i] += e * e
-    if t < part(d, D_SCALARS)[START] - TIME_SLACK:
-        return math.nan, math.inf, math.nan, False
-    worst = -math.inf
-    for g in range(models):
-        cost = _bank_cost(b, BANK_STATES + g * stride + size, n, count)
-        worst = max(worst, cost)
-        if cost < best_cost:
-            best, best_cost = g, cost
-    dof = count * n - n - 1
-    if not math.isfinite(best_cost) or dof <= 0:
-        return math.nan, math.inf, math.nan, False
-    if worst - best_cost <= 1e-9 * worst:    # every model fits alike: no motion seen yet
-        return math.nan, math.inf, math.nan, False
-    if best == 0 or best == models - 1:      # an end of the bank, beyond the range: uncertain
-        return math.exp(first + best * step), math.inf, math.sqrt(max(best_cost, 0.0) / dof), True
-    c0 = _bank_cost(b, 3 + (best - 1) * stride + size, n, count)
-    c2 = _bank_cost(b, 3 + (best + 1) * stride + size, n, count)
-    curvature = c0 - 2.0 * best_cost + c2
-    if not curvature > 0.0:
-        return math.nan, math.inf, math.nan, False
-    shift = 0.5 * (c0 - c2) / curvature
-    least = best_cost - 0.125 * (c0 - c2) ** 2 / curvature
-    variance = max(least, 0.0) / dof
-    log_std = math.sqrt(2.0 * variance / (curvature / (step * step)))
-    return math.exp(first + (best + shift) * step), log_std, math.sqrt(variance), True
 
 
 @jit
@@ -988,42 +507,3 @@ def estimator_update(d, state, t, motor_angle, masses):
     else:
         uncertainty = math.sqrt(variance) / abs(running)
     _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok)
-
-
-@jit
-def _conclude_sample(p, s, state, t, running, uncertainty, residual_std, ok):
-    """Record a sample's running estimate, its relative standard deviation and the
-    residuals' standard deviation, and apply the release (or refinement) rule."""
-    ok = ok and math.isfinite(running)
-    s[RUNNING] = running
-    s[HAS_RUNNING] = 1.0 if ok else 0.0
-    s[UNCERTAINTY] = uncertainty if ok else math.inf
-    s[RESIDUAL_STD] = residual_std if ok else math.nan
-    start = p[START]
-    history = part(state, S_HISTORY)
-    samples = int(p[CONSISTENCY_SAMPLES])
-    if s[HISTORY_N] < samples:  # oldest first; short, so shifted rather than a ring
-        history[int(s[HISTORY_N])] = running if ok else math.nan
-        s[HISTORY_N] += 1
-    else:
-        for i in range(samples - 1):
-            history[i] = history[i + 1]
-        history[samples - 1] = running if ok else math.nan
-    elapsed = t - start
-    if s[HAS_ESTIMATE] != 0.0:
-        _refine(p, s, t, elapsed)
-        return
-    if elapsed < p[RELEASE_AFTER] - TIME_SLACK:
-        return
-    agreed = p[TIME_RELEASE] != 0.0 or _consistent(p, s, history)
-    if agreed and (_certain(p, s) or (p[TIME_RELEASE] != 0.0 and s[HAS_RUNNING] == 0.0)):
-        _release(p, s, t)  # (the time rule rejects "no motion" at once: waiting won't help)
-    elif elapsed >= p[MAX_TIME] - TIME_SLACK:
-        if s[HAS_RUNNING] == 0.0:
-            s[REJECTED] = REJECT_NO_MOTION
-        elif not agreed:
-            s[REJECTED] = REJECT_INCONSISTENT
-        else:
-            s[REJECTED] = REJECT_UNCERTAIN
-            s[REJECTED_VALUE] = s[UNCERTAINTY]
-        s[RELEASED_AT] = t
