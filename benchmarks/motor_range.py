@@ -30,8 +30,8 @@ import time
 
 import flexarm
 from flexarm.analysis.metrics import tip_metrics
-from flexarm.control.motor_loop_design import (MotorScales, _designed_loop, motor_loop_for,
-                                               period_advice)
+from flexarm.control.motor_loop_choice import _designed_loop
+from flexarm.control.motor_loop_design import MotorScales, motor_loop_for, period_advice
 from flexarm.model.arm import Arm, Maneuver, Motor
 from flexarm.model.geometry import lumped_distributed_beam
 

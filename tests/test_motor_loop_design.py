@@ -147,7 +147,7 @@ def test_paper_design_overshoots_and_settles_in_69_ms(motor):
 
 
 def test_loop_poles_match_closed_loop_and_characteristic_polynomial(motor, single_mass):
-    from flexarm.control.motor_loop_design import _char_poly_roots, _zoh
+    from flexarm.control.motor_loop_response import _char_poly_roots, _zoh
 
     for design in (PAPER_MOTOR_LOOP, NEAR_OPTIMUM):
         poles = loop_poles(design, motor)

@@ -130,7 +130,7 @@ def test_the_design_depends_on_the_motor_only_through_its_scales():
 def test_the_interpreted_kernel_measures_as_the_compiled_one():
     """step_metrics runs the kernel interpreted for a few steps, the optimisers compiled:
     the same numbers, bit for bit (every operation is IEEE in both)."""
-    from flexarm.control.motor_loop_design import DEFAULT_AMPLITUDES, _metrics, _zoh
+    from flexarm.control.motor_loop_response import DEFAULT_AMPLITUDES, _metrics, _zoh
 
     motor, design = MOTORS["heavy hub"], PAPER_MOTOR_LOOP
     args = (_zoh(motor, 0.003), (design.a0, design.a1, design.b0, design.b1),
