@@ -77,6 +77,24 @@ caching.CacheImpl._locator_classes[:0] = [
     _stamped(caching.UserProvidedCacheLocator), _stamped(caching.InTreeCacheLocator),
     _stamped(caching.UserWideCacheLocator)]
 
+_load_index = caching.IndexDataCacheFile._load_index
+
+
+def _load_index_or_forget(self):
+    """numba's index of a cached function, or ``{}`` (stale: recompile) when it cannot be
+    unpickled. An index names the types of its signatures by module and attribute, and
+    numba unpickles it before it compares the stamp: after a type moves (flexarm's
+    ``Work`` from ``sim/plant.py`` to ``sim/plant_interval.py``) a checkout whose
+    ``__pycache__`` predates the move raised ``AttributeError`` on every cached kernel
+    that takes it, instead of recompiling."""
+    try:
+        return _load_index(self)
+    except (AttributeError, ImportError):
+        return {}
+
+
+caching.IndexDataCacheFile._load_index = _load_index_or_forget
+
 #: ``numba.njit(cache=True, error_model="numpy")``.
 jit = numba.njit(cache=True, error_model="numpy")
 #: The same, inlined into its callers (numba IR inlining): for the few-line helpers on
