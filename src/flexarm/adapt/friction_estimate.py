@@ -31,6 +31,11 @@ encoder differences keep one sign; its first and last period (where the motor ma
 have started or stopped within the period) are left out, and runs of fewer than
 :data:`MIN_RUN` periods are not used. The beam's structural damping, which the designs
 do not use, is left out of ``Ct``.
+
+Not :func:`flexarm.identify.start.motor_regression`: that one fits ``J``, ``V``, ``H`` and
+``CF`` together from a long excitation log through Savitzky–Golay derivatives (a rough
+start for the identification's fit, ``J`` 5–20 % high); here the model's ``J``, ``V``,
+``H`` stand and ``CF`` alone comes from the 0.15 s of phase 1.
 """
 
 from __future__ import annotations

@@ -115,6 +115,15 @@ def _samples(duration: float, period: float) -> int:
     return int(math.floor(duration / period + COUNT_SLACK)) + 1
 
 
+def _record_samples(duration, period: float) -> int:
+    """The samples of a step record ``duration`` [s] long (checked: at least one period)."""
+    duration = _number("duration", duration, positive=True)
+    if duration < period:
+        raise DesignError(f"duration: expected at least one period ({period:g} s), "
+                          f"got {describe(duration)}")
+    return _samples(duration, period)
+
+
 @jit
 def _simulate_into(zoh, a0, a1, b0, b1, amplitude, limit, angles, currents):
     """The loop of the module docstring from rest, ``len(angles)`` samples (compiled)."""
@@ -246,12 +255,8 @@ def motor_step_response(design: MotorLoopDesign, motor, amplitude: float, durati
     """
     design = _check_design(design)
     amplitude = _number("amplitude", amplitude, nonzero=True)
-    duration = _number("duration", duration, positive=True)
-    if duration < design.period:
-        raise DesignError(f"duration: expected at least one period ({design.period:g} s), "
-                          f"got {describe(duration)}")
+    samples = _record_samples(duration, design.period)
     limit = _limit(motor, current_limit)
-    samples = _samples(duration, design.period)
     angles, currents = _simulate(_zoh(motor, design.period), design.a0, design.a1, design.b0,
                                  design.b1, amplitude, samples, limit)
     t = np.arange(samples) * design.period
@@ -378,12 +383,8 @@ def step_metrics(design: MotorLoopDesign, motor, amplitudes=DEFAULT_AMPLITUDES, 
     design = _check_design(design)
     amplitudes = _amplitudes("amplitudes", amplitudes)
     band = _band(band)
-    duration = _number("duration", duration, positive=True)
-    if duration < design.period:
-        raise DesignError(f"duration: expected at least one period ({design.period:g} s), "
-                          f"got {describe(duration)}")
+    samples = _record_samples(duration, design.period)
     limit = _limit(motor, current_limit)
-    samples = _samples(duration, design.period)
     rows = _metrics(_zoh(motor, design.period), (design.a0, design.a1, design.b0, design.b1),
                     amplitudes, samples, design.period, limit, band,
                     compiled=len(amplitudes) * samples > _INTERPRETED_SAMPLES)
